@@ -1,0 +1,83 @@
+"""Parameter declarations: each parameter once, with its unit, default and valid range.
+
+A parameter is a frozen-dataclass field made with `param(...)`. Its metadata
+carries the unit (also in the name, e.g. `r0_m`), the closed or open bounds and
+a one-line doc, so that `check(obj)` can name the field and the range when a
+value is wrong. Fits of measured data are `PolyFit`s in pressure (Pa in).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+
+
+def param(default, unit: str, lo=None, hi=None, doc: str = "", lo_open=False, hi_open=False):
+    """A dataclass field with its unit and valid range in the metadata."""
+    return field(default=default, metadata=dict(unit=unit, lo=lo, hi=hi, doc=doc,
+                                                lo_open=lo_open, hi_open=hi_open))
+
+
+def _range_text(md) -> str:
+    lo, hi = md.get("lo"), md.get("hi")
+    left = "(" if md.get("lo_open") else "["
+    right = ")" if md.get("hi_open") else "]"
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    unit = md.get("unit", "")
+    return f"{left}{lo_s}, {hi_s}{right} {unit}".strip()
+
+
+def check(obj, source: str | None = None, prefix: str = ""):
+    """Validate every `param` field of a dataclass instance; raise InputError naming it."""
+    for f in dataclasses.fields(obj):
+        md = f.metadata
+        value = getattr(obj, f.name)
+        name = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            check(value, source, prefix=name + ".")
+            continue
+        if "unit" not in md or not isinstance(value, (int, float)):
+            continue
+        if isinstance(value, float) and math.isnan(value):
+            raise InputError(name, value, _range_text(md), source, "NaN is not a value")
+        lo, hi = md.get("lo"), md.get("hi")
+        bad_lo = lo is not None and (value <= lo if md.get("lo_open") else value < lo)
+        bad_hi = hi is not None and (value >= hi if md.get("hi_open") else value > hi)
+        if bad_lo or bad_hi:
+            raise InputError(name, value, _range_text(md), source, md.get("doc", ""))
+    return obj
+
+
+@dataclass(frozen=True)
+class PolyFit:
+    """value = sum_k coef[k] * P**k, P in Pa gauge (the fit forms of measured data)."""
+
+    coef: tuple
+    unit: str = ""
+
+    def __post_init__(self):
+        c = tuple(float(x) for x in self.coef)
+        object.__setattr__(self, "coef", c)
+        if not c or any(math.isnan(x) or math.isinf(x) for x in c):
+            raise InputError("coef", self.coef, "a non-empty list of finite numbers")
+
+    def __call__(self, p_Pa):
+        return np.polynomial.polynomial.polyval(p_Pa, self.coef)
+
+    def as_array(self) -> np.ndarray:
+        return np.asarray(self.coef, dtype=np.float64)
+
+    @classmethod
+    def from_json(cls, obj, field_name: str, source: str | None = None, unit: str = ""):
+        """Read {"kind": "poly", "coef": [...]} with a clear error on anything else."""
+        if not isinstance(obj, dict) or obj.get("kind") != "poly" or "coef" not in obj:
+            raise InputError(field_name, obj, '{"kind": "poly", "coef": [c0, c1, ...]} (P in Pa)', source)
+        try:
+            return cls(tuple(obj["coef"]), unit)
+        except (TypeError, ValueError) as e:
+            raise InputError(field_name + ".coef", obj.get("coef"), "finite numbers", source) from e
