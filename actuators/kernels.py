@@ -54,22 +54,29 @@ def ideal_force(p, eps, r0, alpha0):
 
 
 @jit
-def tuned_force(p, eps, r0, alpha0, fmax_coef, emax_coef):
+def tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef):
     """Seed Eqs. 6-7: F = kF pi r0^2 P [a(1 - k_eps eps)^2 - b].
 
     kF = Fmax(P)/(pi r0^2 P (a-b)) and k_eps = eps_ideal/eps_max(P), so F(eps=0) = Fmax(P)
-    and F(eps_max(P)) = 0. Which simplifies to Fmax(P) [a(1-k eps)^2 - b]/(a-b).
+    and F(eps_max(P)) = 0; the product simplifies to Fmax(P) [a(1-k eps)^2 - b]/(a-b).
+    a, b and eps_ideal come from fiber_ab/ideal_free_strain (precomputed on hot paths).
+    No tension at P <= 0 or beyond the free strain; never compression.
     """
     if p <= 0.0:
         return 0.0
     emax = poly(emax_coef, p)
     if emax <= 0.0 or eps >= emax:
         return 0.0
-    a, b = fiber_ab(alpha0)
-    k_eps = ideal_free_strain(alpha0) / emax
-    fmax = poly(fmax_coef, p)
-    f = fmax * (a * (1.0 - k_eps * eps) ** 2 - b) / (a - b)
+    k_eps = eps_ideal / emax
+    f = poly(fmax_coef, p) * (a * (1.0 - k_eps * eps) ** 2 - b) / (a - b)
     return f if f > 0.0 else 0.0
+
+
+@jit
+def tuned_force(p, eps, r0, alpha0, fmax_coef, emax_coef):
+    """Tuned force from the fiber's geometry (r0 enters only through the fits)."""
+    a, b = fiber_ab(alpha0)
+    return tuned_force_ab(p, eps, a, b, ideal_free_strain(alpha0), fmax_coef, emax_coef)
 
 
 @jit
@@ -92,25 +99,43 @@ def dvolume_deps(eps, r0, l0, alpha0):
 
 
 @jit
-def pressure_for_force(force, eps, r0, alpha0, fmax_coef, emax_coef, p_max):
-    """Smallest pressure in [0, p_max] whose tuned force meets `force` (bisection).
+def pressure_for_force_ab(force, eps, a, b, eps_ideal, fmax_coef, emax_coef, p_max):
+    """Smallest pressure in [0, p_max] whose tuned force meets `force`.
 
-    Returns p_max when even p_max falls short; the caller sees the shortfall from the force.
-    Force is monotone in P for any fit that passed validation.
+    Illinois regula falsi on a bracket: converges in a few iterations for the smooth,
+    monotone force-pressure curves that pass fiber validation, and never leaves the
+    bracket. Returns p_max when even p_max falls short (the caller sees the shortfall).
     """
     if force <= 0.0:
         return 0.0
-    if tuned_force(p_max, eps, r0, alpha0, fmax_coef, emax_coef) <= force:
+    f_hi = tuned_force_ab(p_max, eps, a, b, eps_ideal, fmax_coef, emax_coef) - force
+    if f_hi <= 0.0:
         return p_max
-    lo = 0.0
-    hi = p_max
-    for _ in range(60):  # 2^-60 of p_max: far below any sensor resolution
-        mid = 0.5 * (lo + hi)
-        if tuned_force(mid, eps, r0, alpha0, fmax_coef, emax_coef) < force:
-            lo = mid
+    lo, hi = 0.0, p_max
+    f_lo = -force
+    side = 0
+    for _ in range(100):
+        p = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
+        fp = tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef) - force
+        if abs(fp) <= 1e-12 * force or hi - lo <= 1e-12 * p_max:
+            return p
+        if fp > 0.0:
+            hi, f_hi = p, fp
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
         else:
-            hi = mid
+            lo, f_lo = p, fp
+            if side == -1:
+                f_hi *= 0.5
+            side = -1
     return hi
+
+
+@jit
+def pressure_for_force(force, eps, r0, alpha0, fmax_coef, emax_coef, p_max):
+    a, b = fiber_ab(alpha0)
+    return pressure_for_force_ab(force, eps, a, b, ideal_free_strain(alpha0), fmax_coef, emax_coef, p_max)
 
 
 @jit

@@ -1,0 +1,233 @@
+"""The project's own default gait: a parametric generator, no data file needed.
+
+Idea: plan the ankle's path relative to the hip, then get the joint angles by
+planar two-link inverse kinematics.
+
+- Stance (first `duty_factor` of the cycle, from the right heel strike): the
+  ankle moves straight backward at exactly `speed_m_s`, at a constant depth
+  below the hip. If the hip moves forward at speed_m_s the stance foot is
+  then still on the floor: no slip, and the robot advances at the commanded
+  speed.
+- Swing: the ankle returns forward on a quintic that matches the stance
+  position, velocity (backward at speed_m_s) and zero acceleration at both
+  ends, so the whole path is C2 and the periodic spline sees no kink. Matching
+  the touchdown velocity means the foot lands with zero speed relative to the
+  floor (a little swing-leg retraction, as humans do).
+  The foot lifts on a C2 bump of height `foot_clearance_m` with a flat top.
+- Ankle: sole parallel to the floor in stance; in swing it blends smoothly
+  half-way towards neutral (0), then back to flat before touchdown.
+- Left leg = right leg half a cycle later.
+
+Because the path is C2 by construction, no low-pass smoothing is applied: it
+would blur the stance segment and break the exact no-slip property.
+
+Frames: x forward, z up, origin at the hip joint. A limb angle is measured
+from straight down, positive when its lower end is forward of its upper end.
+thigh = hip, shank = hip - knee, foot pitch (toes up) = hip - knee + ankle.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from actuators.errors import InputError
+from .reference import GaitCycle
+
+
+@dataclass(frozen=True)
+class LegGeometry:
+    """Leg dimensions (m) and the gait's posture parameters."""
+
+    thigh_m: float = 0.42          # hip joint to knee joint
+    shank_m: float = 0.42          # knee joint to ankle joint
+    ankle_height_m: float = 0.06   # ankle joint above the sole
+    hip_height_m: float = 0.86     # hip above the floor while walking: a crouch keeps the knee off its lock
+    foot_clearance_m: float = 0.05 # sole lift at mid-swing
+    duty_factor: float = 0.6       # fraction of the cycle each foot is on the ground
+    knee_min_rad: float = math.radians(5.0)  # never straighter than this: a straight knee is singular for IK
+
+    def validate(self, source=None):
+        for name in ("thigh_m", "shank_m", "ankle_height_m", "hip_height_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(name, v, "a length > 0 m", source=source)
+        if not (math.isfinite(self.foot_clearance_m) and 0 <= self.foot_clearance_m < self.hip_height_m):
+            raise InputError("foot_clearance_m", self.foot_clearance_m,
+                             f"[0, hip_height_m={self.hip_height_m}) m", source=source)
+        # Walking needs double support (> 0.5); above 0.9 the swing is too short to be sane.
+        if not (0.5 < self.duty_factor <= 0.9):
+            raise InputError("duty_factor", self.duty_factor, "(0.5, 0.9]", source=source)
+        if not (0 < self.knee_min_rad < math.radians(60)):
+            raise InputError("knee_min_rad", self.knee_min_rad, "(0, 1.047) rad", source=source)
+        depth = self.hip_height_m - self.ankle_height_m
+        if not (0 < depth < self.max_reach_m()):
+            raise InputError("hip_height_m", self.hip_height_m,
+                             f"({self.ankle_height_m}, {self.ankle_height_m + self.max_reach_m():.4f}) m "
+                             "(ankle must be reachable with the knee at knee_min_rad)", source=source)
+
+    def max_reach_m(self) -> float:
+        """Hip-to-ankle distance with the knee at its minimum flexion."""
+        a, b = self.thigh_m, self.shank_m
+        return math.sqrt(a * a + b * b + 2 * a * b * math.cos(self.knee_min_rad))
+
+    def max_step_m(self) -> float:
+        """Longest step whose stance fits under the hip (stance travel = 2*duty*step)."""
+        depth = self.hip_height_m - self.ankle_height_m
+        return math.sqrt(max(self.max_reach_m() ** 2 - depth ** 2, 0.0)) / self.duty_factor
+
+
+# Named presets. hip_height_m is part of a preset because a constant-height
+# hip with a flat stance foot limits the step: stance travel 2*duty*step must
+# fit under the hip within the leg's reach (LegGeometry.max_step_m). With the
+# default 0.84 m leg, 0.86 m hip and duty 0.6 the longest step is 0.42 m, so
+# the longer presets walk a little lower. A geometry passed explicitly to
+# generate()/load_gait() replaces the whole default, hip height included.
+PRESETS = {
+    # Nominal: a moderate human-like walk (human: ~1.3 m/s, 0.7 m steps; the
+    # robot has no heel/toe rocker nor hip vaulting, so it steps shorter).
+    "walk": dict(speed_m_s=0.8, step_length_m=0.45, hip_height_m=0.84),
+    # Cautious walk for first tests: short steps, taller posture.
+    "walk-slow": dict(speed_m_s=0.5, step_length_m=0.35, hip_height_m=0.86),
+    # Faster walk: the same step at a higher cadence. Measured: at 1.1 m/s and above
+    # the boom-held robot starts to bounce (flight phases at touch-down) and walks
+    # backwards, so 1.0 m/s is the fastest preset that tracks.
+    "walk-fast": dict(speed_m_s=1.0, step_length_m=0.45, hip_height_m=0.84),
+}
+
+N_SAMPLES = 256  # per cycle; even, so the left leg is an exact index shift
+
+
+def _smoothstep5(u):
+    """0 -> 1 with zero slope and curvature at both ends (C2 joins)."""
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+
+
+def _lift_bump(s, rise=0.3):
+    """Flat-topped C2 bump on swing progress s in [0, 1]: 0 at the ends, 1 in the middle.
+
+    A quick rise matters: the foot overshoots the stance range slightly at
+    both ends of swing (velocity matching), and must be off the floor there.
+    """
+    return np.minimum(_smoothstep5(s / rise), _smoothstep5((1.0 - s) / rise))
+
+
+def _swing_x(s, a, c):
+    """Quintic from x=-a to x=+a with slope -c and zero curvature at both ends.
+
+    -a - c*s is the stance motion continued; the min-jerk term adds the
+    forward return without disturbing the end slopes or curvatures.
+    """
+    return -a - c * s + (2.0 * a + c) * _smoothstep5(s)
+
+
+def ankle_path(phase, speed_m_s, step_length_m, geometry):
+    """Right ankle position (x, z) relative to the hip, in m, at phases in [0, 1)."""
+    g = geometry
+    phase = np.asarray(phase, dtype=float)
+    stride = 2.0 * step_length_m
+    beta = g.duty_factor
+    a = stride * beta / 2.0           # half the stance travel
+    depth = g.hip_height_m - g.ankle_height_m
+    stance = phase < beta
+    s = np.clip((phase - beta) / (1.0 - beta), 0.0, 1.0)
+    # Per unit of phase the ankle moves back by one stride (v*T = stride);
+    # per unit of swing progress s that is stride*(1-beta).
+    x = np.where(stance, a - stride * phase, _swing_x(s, a, stride * (1.0 - beta)))
+    z = -depth + np.where(stance, 0.0, g.foot_clearance_m * _lift_bump(s))
+    return x, z, stance
+
+
+def leg_ik(x, z, geometry):
+    """Hip and knee angles (rad) that put the ankle at (x, z) from the hip, knee forward.
+
+    Returns (hip, knee, ok) where ok is False where the point is out of reach
+    (beyond knee_min_rad straightness or too close).
+    """
+    l1, l2 = geometry.thigh_m, geometry.shank_m
+    r2 = x * x + z * z
+    r = np.sqrt(r2)
+    c_knee = (r2 - l1 * l1 - l2 * l2) / (2 * l1 * l2)   # cos of the knee's deviation from straight
+    ok = (c_knee <= math.cos(geometry.knee_min_rad) + 1e-12) & (c_knee >= -1.0)
+    knee = np.arccos(np.clip(c_knee, -1.0, 1.0))
+    # Angle of the hip->ankle line from straight down (forward positive), plus
+    # the angle the thigh sits ahead of that line so the knee points forward.
+    line = np.arctan2(x, -z)
+    c_off = (l1 * l1 + r2 - l2 * l2) / (2 * l1 * np.maximum(r, 1e-12))
+    hip = line + np.arccos(np.clip(c_off, -1.0, 1.0))
+    return hip, knee, ok
+
+
+def leg_fk(hip, knee, ankle, geometry):
+    """Ankle (x, z) relative to the hip, and the foot pitch (rad, toes up > 0)."""
+    thigh = np.asarray(hip, dtype=float)
+    shank = thigh - knee
+    x = geometry.thigh_m * np.sin(thigh) + geometry.shank_m * np.sin(shank)
+    z = -geometry.thigh_m * np.cos(thigh) - geometry.shank_m * np.cos(shank)
+    return x, z, shank + ankle
+
+
+def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | None = None,
+             name: str = "generated", n_samples: int = N_SAMPLES) -> GaitCycle:
+    """Build the periodic cycle for a commanded speed and step length."""
+    g = geometry or LegGeometry()
+    src = "gaits.generator"
+    g.validate(source=src)
+    v = float(speed_m_s)
+    if not (math.isfinite(v) and 0 < v <= 3.0):
+        raise InputError("speed_m_s", speed_m_s, "(0, 3] m/s (a walk)", source=src)
+    step = float(step_length_m)
+    max_step = g.max_step_m()
+    if not (math.isfinite(step) and 0.02 <= step <= max_step):
+        raise InputError("step_length_m", step_length_m,
+                         f"[0.02, {max_step:.3f}] m for this leg at hip_height_m={g.hip_height_m}",
+                         source=src, hint="step too long for the leg: shorten it or lower hip_height_m")
+    n = int(n_samples)
+    if n < 16 or n % 2:
+        raise InputError("n_samples", n_samples, "an even integer >= 16", source=src)
+
+    period = 2.0 * step / v
+    if not (0.2 <= period <= 5.0):
+        raise InputError("speed_m_s", speed_m_s,
+                         f"a value giving a period 2*step/speed in [0.2, 5] s (got {period:.3f} s)", source=src)
+    phase = np.arange(n) / n
+    x, z, stance = ankle_path(phase, v, step, g)
+    hip, knee, ok = leg_ik(x, z, g)
+    if not np.all(ok):
+        # Stance fits (checked above) but the swing's end overshoot does not.
+        raise InputError("step_length_m", step_length_m,
+                         f"a shorter step: the swing path leaves the leg's reach at hip_height_m={g.hip_height_m}",
+                         source=src, hint="lower hip_height_m or raise foot_clearance_m")
+    flat = knee - hip                  # ankle angle that keeps the sole level
+    s = np.clip((phase - g.duty_factor) / (1.0 - g.duty_factor), 0.0, 1.0)
+    # Half-way to neutral in mid-swing: fully neutral would point the toes
+    # down by the whole shank lean and scuff them; fully flat would need
+    # large dorsiflexion. Both ends of swing stay flat for a level landing.
+    ankle = flat * (1.0 - 0.5 * np.where(stance, 0.0, _lift_bump(s)))
+    right = np.column_stack([hip, knee, ankle])
+    left = np.roll(right, -n // 2, axis=0)  # left(phase) = right(phase + 1/2)
+    q = np.hstack([right, left])
+    return GaitCycle(
+        name=name,
+        source=f"{src}: speed_m_s={v}, step_length_m={step}, geometry={asdict(g)}",
+        period_s=period,
+        speed_m_s=v,
+        step_length_m=step,
+        phase=phase,
+        q_rad=q,
+        right_stance=stance,
+        meta={"generator": "gaits.generator", "geometry": asdict(g),
+              "hip_height_m": g.hip_height_m, "duty_factor": g.duty_factor},
+    )
+
+
+def preset(name: str, geometry: LegGeometry | None = None) -> GaitCycle:
+    """One of PRESETS; geometry=None uses LegGeometry() with the preset's hip height."""
+    if name not in PRESETS:
+        raise InputError("gait", name, ", ".join(sorted(PRESETS)), source="gaits.generator")
+    p = dict(PRESETS[name])
+    hip_h = p.pop("hip_height_m")
+    g = geometry if geometry is not None else LegGeometry(hip_height_m=hip_h)
+    return generate(geometry=g, name=name, **p)

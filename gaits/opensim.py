@@ -1,0 +1,295 @@
+"""Import one gait cycle from OpenSim storage files (.mot / .sto).
+
+Format: a free-text header ending in a line `endheader`, with `key=value`
+lines among it (we use `inDegrees`), then a whitespace-separated table whose
+first row names the columns.
+
+Mapping to the robot (see gaits.reference for the robot's signs):
+    hip_flexion_r/l -> hip_r/l   (+)
+    knee_angle_r/l  -> knee_r/l  (-: OpenSim's knee flexion is negative)
+    ankle_angle_r/l -> ankle_r/l (+)
+
+The cycle runs right heel strike to right heel strike. Heel strikes come from
+the ground reaction file beside the kinematics when there is one (right
+vertical force rising through 20 N), else from the kinematics (the right
+ankle's most forward point relative to the hip, about 15 ms early on the
+shared trial). Linear drift between the two ends is removed so the cycle is
+exactly periodic.
+
+Speed: relative to the hip, a flat stance foot moves backward at the walking
+speed, whether the subject walks overground or on a treadmill. We take the
+mean of that backward speed over mid-stance (the middle half of right stance)
+from planar leg kinematics with the subject's segment lengths. The pelvis_tx
+displacement alone is wrong on a treadmill: the shared subject01 trial is one
+(pelvis_tx stays near 0.6 m while the feet move backward at ~1 m/s), so it is
+only recorded, as meta["pelvis_tx_speed_m_s"].
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from actuators.errors import InputError
+from .reference import JOINTS, GaitCycle
+
+TRIAL_NAME = "opensim-walk-subject01"
+IK_FILE = "subject01_walk_IK.mot"
+ID_FILE = "subject01_walk_ID.sto"
+GRF_FILE = "subject01_walk_grf.mot"
+
+# (OpenSim column, sign) for each robot joint, in JOINTS order.
+COORDS = {
+    "hip_r": ("hip_flexion_r", +1.0), "knee_r": ("knee_angle_r", -1.0), "ankle_r": ("ankle_angle_r", +1.0),
+    "hip_l": ("hip_flexion_l", +1.0), "knee_l": ("knee_angle_l", -1.0), "ankle_l": ("ankle_angle_l", +1.0),
+}
+
+GRF_THRESHOLD_N = 20.0   # above the force plate's noise, well below body weight
+# subject01.osim (Gait10dof18musc, opensim-models): femur 0.3966 m x scale
+# 1.14724 (knee at near extension), tibia knee->ankle 0.42506 m.
+SUBJECT01_THIGH_M = 0.455
+SUBJECT01_SHANK_M = 0.425
+N_PHASE = 128            # samples per imported cycle (the trial has ~74 at 60 Hz)
+
+
+def read_storage(path):
+    """Parse an OpenSim storage file.
+
+    Returns (header, columns, data): header is a dict of the `key=value`
+    lines (keys lower-cased, plus "title" for the first line), columns a list
+    of names, data an (n, len(columns)) float array, values exactly as in the
+    file (no unit conversion).
+    """
+    path = Path(path)
+    src = str(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as e:
+        raise InputError("path", src, "a readable OpenSim .mot/.sto file", source=src, hint=str(e)) from None
+    header = {}
+    end = None
+    for i, raw in enumerate(lines):
+        line = raw.strip()
+        if line.lower() == "endheader":
+            end = i
+            break
+        if i == 0 and "=" not in line:
+            header["title"] = line
+        elif "=" in line:
+            k, v = line.split("=", 1)
+            header[k.strip().lower()] = v.strip()
+    if end is None:
+        raise InputError("endheader", "missing", "a header ending in a line 'endheader'", source=src)
+    body = [ln for ln in lines[end + 1:] if ln.strip()]
+    if len(body) < 2:
+        raise InputError("rows", max(len(body) - 1, 0), "a column-name row and at least one data row", source=src)
+    columns = body[0].split()
+    try:
+        data = np.array([[float(x) for x in ln.split()] for ln in body[1:]])
+    except ValueError as e:
+        raise InputError("data", "non-numeric cell", "numbers only below the column row", source=src,
+                         hint=str(e)) from None
+    if data.ndim != 2 or data.shape[1] != len(columns):
+        raise InputError("columns", len(columns), "the same number of values on every row as column names",
+                         source=src)
+    return header, columns, data
+
+
+def _in_degrees(header, src):
+    flag = header.get("indegrees", "no").strip().lower()  # OpenSim's default is radians
+    if flag not in ("yes", "no"):
+        raise InputError("inDegrees", flag, "yes or no", source=src)
+    return flag == "yes"
+
+
+def _column(columns, data, name, src):
+    try:
+        return data[:, columns.index(name)]
+    except ValueError:
+        raise InputError(name, "missing", f"a column named {name}", source=src) from None
+
+
+def _angle(columns, data, name, deg, src, optional=False):
+    """An angle column in rad (translations like pelvis_tx are never passed here)."""
+    if optional and name not in columns:
+        return np.zeros(data.shape[0])
+    a = _column(columns, data, name, src)
+    a = np.deg2rad(a) if deg else a
+    if np.ptp(a) > 2 * math.pi:
+        raise InputError(name, f"range {np.ptp(a):.1f}", "angles spanning < 2*pi rad", source=src,
+                         hint="looks like degrees: is inDegrees right?")
+    return a
+
+
+def _upward_crossings(t, f, threshold):
+    """Times where f rises through threshold, linearly interpolated between samples."""
+    above = f > threshold
+    i = np.nonzero(~above[:-1] & above[1:])[0]
+    w = (threshold - f[i]) / (f[i + 1] - f[i])
+    return t[i] + w * (t[i + 1] - t[i])
+
+
+def find_grf(kin_path):
+    """The ground reaction file beside a kinematics file, or None."""
+    kin_path = Path(kin_path)
+    found = sorted(p for p in kin_path.parent.glob("*grf*.mot") if p != kin_path)
+    return found[0] if found else None
+
+
+def _leg_x(thigh_abs, knee_os, l1, l2):
+    """Ankle x ahead of the hip (m); thigh_abs from vertical, knee_os in OpenSim sign."""
+    return l1 * np.sin(thigh_abs) + l2 * np.sin(thigh_abs + knee_os)
+
+
+def load_opensim(path, grf_path=None, *, thigh_m=SUBJECT01_THIGH_M, shank_m=SUBJECT01_SHANK_M,
+                 include_pelvis_tilt=False, name="opensim") -> GaitCycle:
+    """One right-heel-strike-to-right-heel-strike cycle from an OpenSim IK file.
+
+    grf_path: ground reactions for the heel strikes and stance; None looks
+    for a `*grf*.mot` beside `path` and falls back to kinematics.
+    thigh_m, shank_m: the subject's segment lengths, used only for the speed
+    estimate and kinematic events (defaults: subject01).
+    include_pelvis_tilt: add pelvis_tilt to the hips, i.e. keep each thigh's
+    angle to the vertical instead of to the pelvis (the robot's trunk is
+    upright; the subject's pelvis is tilted 6-10 deg).
+    """
+    path = Path(path)
+    src = str(path)
+    header, cols, data = read_storage(path)
+    deg = _in_degrees(header, src)
+    t = _column(cols, data, "time", src)
+    if np.any(np.diff(t) <= 0):
+        raise InputError("time", "not increasing", "strictly increasing times", source=src)
+    q_os = {j: _angle(cols, data, c, deg, src) for j, (c, _) in COORDS.items()}
+    tilt = _angle(cols, data, "pelvis_tilt", deg, src, optional=True)
+    tx = _column(cols, data, "pelvis_tx", src) if "pelvis_tx" in cols else None  # m, never converted
+
+    x_r = _leg_x(tilt + q_os["hip_r"], q_os["knee_r"], thigh_m, shank_m)
+    if grf_path is None:
+        grf_path = find_grf(path)
+    events = "grf"
+    if grf_path is not None:
+        gsrc = str(grf_path)
+        _, gcols, gdata = read_storage(grf_path)
+        gt = _column(gcols, gdata, "time", gsrc)
+        fy = _column(gcols, gdata, "ground_force_vy", gsrc)
+        strikes = _upward_crossings(gt, fy, GRF_THRESHOLD_N)
+    else:
+        events = "kinematics"
+        strikes = _kinematic_strikes(t, x_r)
+    strikes = strikes[(strikes >= t[0]) & (strikes <= t[-1])]
+    if strikes.size < 2:
+        raise InputError("heel strikes", strikes.size, "two right heel strikes within the kinematics' time range",
+                         source=str(grf_path or path))
+    t0, t1 = float(strikes[0]), float(strikes[1])
+    period = t1 - t0
+
+    phase = np.arange(N_PHASE) / N_PHASE
+    tq = t0 + phase * period
+    sign = np.array([COORDS[j][1] for j in JOINTS])
+    raw = np.column_stack([q_os[j] for j in JOINTS]) * sign
+    if include_pelvis_tilt:
+        raw[:, [0, 3]] += tilt[:, None]
+    spline = CubicSpline(t, raw, axis=0)
+    q = spline(tq)
+    drift = spline(t1) - spline(t0)
+    q -= phase[:, None] * drift[None, :]  # end value now equals the start value
+
+    if grf_path is not None:
+        stance = np.interp(tq, gt, fy) > GRF_THRESHOLD_N
+        stance[0] = True  # phase 0 is the heel strike itself (the force is at the threshold there)
+    else:
+        stance = phase < 0.6  # typical walking duty factor
+    duty = float(np.mean(stance))
+
+    # Mid-stance: the middle half of right stance, where the foot is flat.
+    xs = CubicSpline(t, x_r)
+    tm = np.linspace(t0 + 0.25 * duty * period, t0 + 0.75 * duty * period, 50)
+    speed = -float(np.polyfit(tm, xs(tm), 1)[0])
+    meta = {"t_start_s": t0, "t_end_s": t1, "events_from": events, "grf_path": str(grf_path) if grf_path else None,
+            "drift_removed_rad": dict(zip(JOINTS, drift.tolist())), "in_degrees": deg,
+            "thigh_m": thigh_m, "shank_m": shank_m, "include_pelvis_tilt": include_pelvis_tilt}
+    if tx is not None:
+        meta["pelvis_tx_speed_m_s"] = float((np.interp(t1, t, tx) - np.interp(t0, t, tx)) / period)
+    return GaitCycle(name=name, source=src, period_s=period, speed_m_s=speed,
+                     step_length_m=speed * period / 2.0, phase=phase, q_rad=q,
+                     right_stance=stance, meta=meta)
+
+
+def _kinematic_strikes(t, x_r):
+    """Right heel strikes ~ the ankle's most forward point relative to the hip."""
+    from scipy.signal import find_peaks
+    dt = float(np.median(np.diff(t)))
+    # Strides last > 0.6 s; peaks must stand 10 cm above their surroundings.
+    idx, _ = find_peaks(x_r, distance=max(1, int(0.6 / dt)), prominence=0.1)
+    out = []
+    for i in idx:  # parabolic refinement between samples
+        if 0 < i < len(t) - 1:
+            y0, y1, y2 = x_r[i - 1], x_r[i], x_r[i + 1]
+            den = y0 - 2 * y1 + y2
+            off = 0.5 * (y0 - y2) / den if den != 0 else 0.0
+            out.append(t[i] + off * dt)
+    return np.array(out)
+
+
+def load_opensim_moments(path, body_mass_kg=None):
+    """Joint moments from an OpenSim inverse-dynamics .sto, robot joints and signs.
+
+    Returns a dict: "time_s" and one array per robot joint, in N*m (a moment
+    that would flex the joint is positive), or N*m/kg if body_mass_kg is given.
+    """
+    src = str(path)
+    _, cols, data = read_storage(path)
+    out = {"time_s": _column(cols, data, "time", src).copy()}
+    scale = 1.0
+    if body_mass_kg is not None:
+        m = float(body_mass_kg)
+        if not (math.isfinite(m) and m > 0):
+            raise InputError("body_mass_kg", body_mass_kg, "a mass > 0 kg", source=src)
+        scale = 1.0 / m
+    for j in JOINTS:
+        c, sign = COORDS[j]
+        out[j] = sign * scale * _column(cols, data, c + "_moment", src)
+    return out
+
+
+def default_trial_dir() -> Path:
+    """The shared subject01 trial folder.
+
+    Looks in $MCKIBBEN_DATA (a folder containing opensim-walk-subject01/),
+    then ../shared/data from the current directory, then shared/data beside
+    the repository (from this file's location).
+    """
+    env = os.environ.get("MCKIBBEN_DATA")
+    if env:
+        d = Path(env) / TRIAL_NAME
+        if (d / IK_FILE).is_file():
+            return d
+        # An explicit setting that is wrong should not silently fall back.
+        raise InputError("MCKIBBEN_DATA", env, f"a folder containing {TRIAL_NAME}/{IK_FILE}", source=str(d))
+    tried = [Path.cwd() / ".." / "shared" / "data" / TRIAL_NAME,
+             Path(__file__).resolve().parents[2] / "shared" / "data" / TRIAL_NAME]
+    for d in tried:
+        if (d / IK_FILE).is_file():
+            return d.resolve()
+    raise InputError("opensim data", "not found", f"{TRIAL_NAME}/{IK_FILE} under $MCKIBBEN_DATA or one of: "
+                     + ", ".join(str(d) for d in tried), hint="set MCKIBBEN_DATA to the folder holding it")
+
+
+# Playback of the human trial on the robot (measured with every actuation scheme):
+# hip angles are taken to the vertical (pelvis tilt added), since the boom holds the
+# robot's trunk upright; and the cycle plays at 0.8 of the subject's cadence. At the
+# subject's own 1.04 m/s the robot bounces at touch-down and slips backwards, as the
+# generated gaits do above 1.0 m/s.
+DEFAULT_TRIAL_SPEED_SCALE = 0.8
+
+
+def load_default_trial() -> GaitCycle:
+    """The shared subject01 walking cycle (CC BY 3.0, credit the OpenSim project)."""
+    d = default_trial_dir()
+    cyc = load_opensim(d / IK_FILE, d / GRF_FILE, include_pelvis_tilt=True)
+    cyc.meta["default_speed_scale"] = DEFAULT_TRIAL_SPEED_SCALE
+    return cyc

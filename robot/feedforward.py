@@ -1,0 +1,67 @@
+"""Inverse-dynamics feedforward with Pinocchio's RNEA, tabulated over the gait cycle.
+
+For each phase sample: tau = RNEA(q_ref, qd_ref, qdd_ref) - J_c^T f_c, with the base
+moving at the gait's speed and no base acceleration, and f_c the ground reaction that
+carries the robot's weight, on the stance foot (shared linearly over double support),
+applied under the ankle. The table feeds the compiled playback; PD closes the rest.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from gaits import JOINTS, GaitCycle
+
+COP_AHEAD_OF_ANKLE_M = 0.03   # centre of pressure: a little ahead of the ankle, mid-heel
+SOLE_BELOW_ANKLE_M = 0.06
+
+
+def _stance_weights(cycle: GaitCycle, phase: np.ndarray) -> np.ndarray:
+    """(n, 2) share of body weight on the right and left foot, smooth over double support."""
+    ph = np.asarray(cycle.phase)
+    rs = np.asarray(cycle.right_stance, dtype=float)
+    right = np.interp(phase, np.append(ph, 1.0), np.append(rs, rs[0]), period=1.0)
+    left = np.interp((phase + 0.5) % 1.0, np.append(ph, 1.0), np.append(rs, rs[0]), period=1.0)
+    tot = right + left
+    tot[tot == 0] = 1.0
+    return np.stack([right / tot, left / tot], axis=1)
+
+
+def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_height_m: float) -> dict:
+    """Dense q, qd (per unit phase rate) and tau_ff (N m) over one cycle, JOINTS order."""
+    model = pin.buildModelFromMJCF(mjcf_path)
+    data = model.createData()
+    tab = cycle.table(n, speed_scale)
+    q_ref, qd_ref, qdd_ref = tab["q"], tab["qd"], tab["qdd"]
+    idx_q = [model.joints[model.getJointId(j)].idx_q for j in JOINTS]
+    idx_v = [model.joints[model.getJointId(j)].idx_v for j in JOINTS]
+    feet = [model.getFrameId(f"foot_{s}") for s in "rl"]
+    weight = sum(model.inertias[i].mass for i in range(model.njoints)) * 9.81
+    speed = cycle.speed_m_s * speed_scale if np.isfinite(cycle.speed_m_s) else 0.0
+    shares = _stance_weights(cycle, tab["phase"])
+    ff = np.zeros((n, 6))
+    for k in range(n):
+        q = pin.neutral(model)
+        v = np.zeros(model.nv)
+        a = np.zeros(model.nv)
+        q[1] = hip_height_m - 0.90  # rootz slide is relative to the torso's MJCF position
+        v[0] = speed
+        for j in range(6):
+            q[idx_q[j]] = q_ref[k, j]
+            v[idx_v[j]] = qd_ref[k, j]
+            a[idx_v[j]] = qdd_ref[k, j]
+        tau = pin.rnea(model, data, q, v, a).copy()
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        for s, fid in enumerate(feet):
+            if shares[k, s] <= 0:
+                continue
+            # Jacobian of the contact point: the foot flat, the point below and ahead of the ankle
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            offset = np.array([COP_AHEAD_OF_ANKLE_M, 0.0, -SOLE_BELOW_ANKLE_M])
+            Jp = J[:3] - pin.skew(offset) @ J[3:]
+            f = np.array([0.0, 0.0, shares[k, s] * weight])
+            tau -= Jp.T @ f
+        ff[k] = [tau[i] for i in idx_v]
+    return {"phase": tab["phase"], "q": q_ref, "qd_per_rate": qd_ref * tab["period_s"], "tau_ff": ff,
+            "period_s": tab["period_s"]}

@@ -1,0 +1,76 @@
+"""Layout of the flat buffers shared by the compiled and the Python callbacks.
+
+The callbacks see only float64 arrays (MuJoCo's own and these), so each slot has a
+name here and nowhere else. `Buffers` owns them for the lifetime of one binding;
+their addresses are what the compiled callbacks are built around.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# Scalars in P
+DT, P_SUPPLY, P_TANK, SCHEME, N_FIBERS, BAND, TAU_VALVE, TABLE_N, RATE, PHASE0, USE_BIAS, NU = range(12)
+LEG_BODY0 = 12   # 6 slots: body ids whose origin heights are logged (fall check)
+P_SIZE = 18
+SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
+
+# Per joint (6 rows) in JP
+J_QADR, J_DOFADR, J_KP, J_KD, J_ARM, J_CYL_AREA, J_ACT_FLEX, J_ACT_EXT, J_ACT_CYL = range(9)
+JP_COLS = 9
+
+# Per muscle (12 rows, 2*j + side) in MP: one fiber of the bundle
+M_A, M_B, M_EIDEAL, M_R0, M_L0, M_ALPHA0, M_EPS0 = range(7)
+M_FCOEF = 7       # 4 slots, polynomial in P
+M_ECOEF = 11      # 4 slots
+MP_COLS = 15
+FIT_SLOTS = 4
+
+# Gait table T (K rows): q_ref, qd_ref, tau_ff per joint
+T_Q, T_QD, T_FF = 0, 6, 12
+T_COLS = 18
+
+# State S
+S_STEP, S_LOG_BASE, S_LOG_CAP = 0, 1, 2
+S_NACT = 3        # 12 slots
+S_SIZE = 16
+
+# Ledger accumulators ACC (nu rows)
+A_SUPPLY, A_THROTTLING, A_DELIVERED, A_MECH_POS, A_MECH_NEG, A_RETURNED = range(6)
+ACC_COLS = 6
+ACC_NAMES = ("supply", "throttling", "delivered", "mechanical_positive", "mechanical_negative", "returned")
+
+# Log columns: one row per step
+L_TIME, L_X, L_Z = 0, 1, 2
+L_Q, L_QREF, L_QD, L_QDREF, L_TAU_DEM, L_TAU = 3, 9, 15, 21, 27, 33
+L_ACT0 = 39       # then per actuator a: L_ACT0 + a * L_ACT_STRIDE + field
+(LA_PRESSURE, LA_NACT, LA_FLOW, LA_SUPPLY, LA_THROTTLING, LA_DELIVERED, LA_RETURNED, LA_MECH,
+ LA_FORCE) = range(9)
+L_ACT_STRIDE = 9
+LA_NAMES = ("pressure_Pa", "active_fibers", "flow_m3_s", "supply_power_W", "throttling_power_W",
+            "delivered_power_W", "returned_power_W", "mechanical_power_W", "tension_N")
+
+
+def log_cols(nu: int) -> int:
+    return L_ACT0 + nu * L_ACT_STRIDE + 6  # + z of the 6 leg-body origins (fall check)
+
+
+def l_legz(nu: int) -> int:
+    return L_ACT0 + nu * L_ACT_STRIDE
+
+
+class Buffers:
+    """The arrays one binding writes and reads; allocated once, refilled per run."""
+
+    def __init__(self, nu: int, table_n: int = 400, log_cap: int = 2000):
+        self.P = np.zeros(P_SIZE)
+        self.JP = np.zeros((6, JP_COLS))
+        self.MP = np.zeros((12, MP_COLS))
+        self.T = np.zeros((table_n, T_COLS))
+        self.S = np.zeros(S_SIZE)
+        self.ACC = np.zeros((nu, ACC_COLS))
+        self.FOUT = np.zeros(nu)
+        self.ADOT = np.zeros(nu)
+        self.LOG = np.zeros((log_cap, log_cols(nu)))
+        self.S[S_LOG_CAP] = log_cap
+        self.P[TABLE_N] = table_n
+        self.P[NU] = nu

@@ -1,0 +1,183 @@
+"""Load and validate the biped MJCF; derive the actuation design from its numerics.
+
+Everything the callbacks need about the model is gathered here once: joint
+addresses, actuator ids, moment arms from the tendon coefficients, the muscle
+strain map and the actuator sizing. A model that lacks an expected joint, tendon
+or actuator is refused with one clear line naming the file and the element.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from actuators import kernels as K
+from actuators.cylinder import DEFAULT_MARGIN, size_area
+from actuators.errors import InputError
+from actuators.fiber import FiberParams, validate_fiber
+from actuators.params import PolyFit
+from gaits import JOINTS
+
+SIDES = ("flexor", "extensor")
+KINDS = ("hip", "knee", "ankle")
+ROOT_JOINTS = ("rootx", "rootz")
+
+
+def default_model_path() -> Path:
+    return Path(str(resources.files("mjcf").joinpath("biped.xml")))
+
+
+@dataclass(frozen=True)
+class MuscleDesign:
+    """The equivalent single muscle on one side of a joint (a bundle splits it in N)."""
+
+    fiber: FiberParams
+    eps0: float      # strain at tendon length 0 (joint angle 0)
+    moment_arm_m: float
+
+
+@dataclass
+class RobotModel:
+    path: str
+    model: mujoco.MjModel
+    joint_qadr: np.ndarray        # (6,) qpos address per JOINTS entry
+    joint_dofadr: np.ndarray      # (6,)
+    joint_range: np.ndarray       # (6, 2)
+    muscle_act: np.ndarray        # (6, 2) actuator id: [:,0] flexor, [:,1] extensor
+    cylinder_act: np.ndarray      # (6,)
+    moment_arm_m: np.ndarray      # (6,) from the tendon coefficients
+    sizing_torque_Nm: np.ndarray  # (6,)
+    muscles: list = field(default_factory=list)   # 12 MuscleDesign, index 2*j + side
+    mass_kg: float = 0.0
+    root_qadr: np.ndarray = None  # rootx, rootz
+    torso_body: int = 0
+    foot_geoms: tuple = ()
+    leg_bodies: np.ndarray = None  # (6,) thigh/shank bodies whose origins mark hips and knees
+
+    def cylinder_area(self, supply_Pa: float, margin: float = DEFAULT_MARGIN) -> np.ndarray:
+        return np.array([size_area(self.sizing_torque_Nm[j] / self.moment_arm_m[j], supply_Pa, margin)
+                         for j in range(6)])
+
+
+def _id(m, objtype, name, what, path):
+    i = mujoco.mj_name2id(m, objtype, name)
+    if i < 0:
+        raise InputError(what, name, f"an element of that name in the MJCF", path, "the model lacks it")
+    return i
+
+
+def _numeric(m, name, path, n=1):
+    i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    if i < 0:
+        raise InputError("custom numeric", name, "present in <custom>", path)
+    adr, size = m.numeric_adr[i], m.numeric_size[i]
+    if size < n:
+        raise InputError(f"numeric {name}", size, f"{n} values", path)
+    return m.numeric_data[adr:adr + n].copy()
+
+
+def load(path: str | Path | None = None, supply_Pa: float = 2.0684e6, margin: float = DEFAULT_MARGIN) -> RobotModel:
+    """Compile (no callbacks installed yet: see robot/binding.py) and validate the model."""
+    path = str(path or default_model_path())
+    if not Path(path).is_file():
+        raise InputError("--model", path, "an existing MJCF file", path)
+    try:
+        m = mujoco.MjModel.from_xml_path(path)
+    except ValueError as e:
+        raise InputError("MJCF", path, "a model MuJoCo compiles", path, str(e).splitlines()[0]) from None
+    J = mujoco.mjtObj.mjOBJ_JOINT
+    qadr, dadr, rng = [], [], []
+    for name in JOINTS:
+        j = _id(m, J, name, "joint", path)
+        if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            raise InputError(f"joint {name} type", int(m.jnt_type[j]), "hinge", path)
+        qadr.append(m.jnt_qposadr[j]); dadr.append(m.jnt_dofadr[j]); rng.append(m.jnt_range[j])
+    root = np.array([m.jnt_qposadr[_id(m, J, r, "joint", path)] for r in ROOT_JOINTS])
+    arms, acts, cyl = [], [], []
+    for jn in JOINTS:
+        row = []
+        for side in SIDES:
+            tname = f"{jn}_{side}"
+            t = _id(m, mujoco.mjtObj.mjOBJ_TENDON, tname, "tendon", path)
+            if m.tendon_num[t] != 1:
+                raise InputError(f"tendon {tname}", int(m.tendon_num[t]), "a fixed tendon on one joint", path)
+            coef = float(m.wrap_prm[m.tendon_adr[t]])
+            sign = -1.0 if side == "flexor" else 1.0
+            if coef * sign <= 0:
+                raise InputError(f"tendon {tname} coef", coef, f"{'< 0' if side == 'flexor' else '> 0'} "
+                                 "(flexor length = -r q, extensor = +r q)", path)
+            if side == "flexor":
+                arms.append(abs(coef))
+            a = _id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, tname, "actuator", path)
+            _check_user(m, a, tname, path)
+            row.append(a)
+        acts.append(row)
+        a = _id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{jn}_cylinder", "actuator", path)
+        _check_user(m, a, f"{jn}_cylinder", path)
+        cyl.append(a)
+    sizing = np.array([_numeric(m, f"sizing_torque_{jn.split('_')[0]}", path)[0] for jn in JOINTS])
+    window = _numeric(m, "strain_window", path, 2)
+    rng = np.array(rng)
+    robot = RobotModel(
+        path=path, model=m, joint_qadr=np.array(qadr), joint_dofadr=np.array(dadr), joint_range=rng,
+        muscle_act=np.array(acts), cylinder_act=np.array(cyl), moment_arm_m=np.array(arms),
+        sizing_torque_Nm=sizing, mass_kg=float(np.sum(m.body_mass)), root_qadr=root,
+        torso_body=_id(m, mujoco.mjtObj.mjOBJ_BODY, "torso", "body", path),
+        foot_geoms=tuple(_id(m, mujoco.mjtObj.mjOBJ_GEOM, f"foot_{s}_geom", "geom", path) for s in "rl"),
+        leg_bodies=np.array([_id(m, mujoco.mjtObj.mjOBJ_BODY, f"{b}_{s}", "body", path)
+                             for s in "rl" for b in ("thigh", "shank", "foot")]))
+    robot.muscles = design_muscles(robot, window, supply_Pa, margin)
+    return robot
+
+
+def _check_user(m, a, name, path):
+    if (m.actuator_gaintype[a] != mujoco.mjtGain.mjGAIN_USER or m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_USER
+            or m.actuator_dyntype[a] != mujoco.mjtDyn.mjDYN_USER):
+        raise InputError(f"actuator {name}", "not user-typed",
+                         'gaintype="user" biastype="user" dyntype="user"', path)
+
+
+# The equivalent muscle's fiber family: the paper's fiber (actuators/presets.py) with
+# its area scaled per joint. kF and the free-strain fit carry over unchanged.
+ALPHA0_DEG = 25.0
+KAPPA_F = None  # taken from the paper fiber's fit (0.85 at 100 psi)
+
+
+def design_muscles(robot: RobotModel, window, supply_Pa: float, margin: float) -> list:
+    """Size each joint's equivalent muscle from its sizing torque and strain window.
+
+    Length: the strain window spans the joint's range: l0 = r (q_hi - q_lo) / (e_hi - e_lo).
+    Area: the muscle's capacity at supply pressure and mid-window strain meets
+    margin * sizing torque / r. Blocked force scales with area, free strain does not.
+    """
+    paper = FiberParams()
+    e_lo, e_hi = float(window[0]), float(window[1])
+    out = []
+    for j in range(6):
+        r = robot.moment_arm_m[j]
+        q_lo, q_hi = robot.joint_range[j]
+        l0 = r * (q_hi - q_lo) / (e_hi - e_lo)
+        e_mid = 0.5 * (e_lo + e_hi)
+        fiber = FiberParams(r0_m=paper.r0_m, l0_m=l0, alpha0_deg=paper.alpha0_deg,
+                            blocked_force_fit=paper.blocked_force_fit, free_strain_fit=paper.free_strain_fit,
+                            fit_min_Pa=paper.fit_min_Pa, rating_Pa=paper.rating_Pa)
+        cap = K.tuned_force(supply_Pa, e_mid, fiber.r0_m, fiber.alpha0_rad,
+                            fiber.blocked_force_fit.as_array(), fiber.free_strain_fit.as_array())
+        need = margin * robot.sizing_torque_Nm[j] / r
+        fiber = fiber.scaled(need / cap)
+        validate_fiber(fiber, robot.path)
+        # flexor: length -r q, strain rises with q; at q_lo it sits at e_lo.
+        eps0_flex = e_lo + r * (0.0 - q_lo) / l0
+        eps0_ext = e_lo + r * (q_hi - 0.0) / l0
+        out.append(MuscleDesign(fiber, eps0_flex, r))
+        out.append(MuscleDesign(fiber, eps0_ext, r))
+    return out
+
+
+def strain(design: MuscleDesign, tendon_length):
+    """eps = eps0 - L / l0: the tendon length is the change in muscle length from q = 0."""
+    return design.eps0 - np.asarray(tendon_length) / design.fiber.l0_m

@@ -1,0 +1,53 @@
+"""`mckibben`: the command line. Thin: parse, call the library, format.
+
+Each subcommand lives in a module with `register(subparsers)` that sets
+`func=run`. Bad input anywhere raises `InputError`, printed here as one line
+with exit status 2 and no traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from actuators.errors import InputError
+
+# Subcommand modules, in the order `mckibben --help` lists them.
+COMMANDS = (
+    "tools.dyno_cmd",
+    "tools.walk_cmd",
+    "tools.bench",
+    "tools.energetics",
+    "tools.diagnosis.cli",
+    "tools.sweep",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mckibben",
+        description="Hydraulic McKibben-bundle biped: dynamometer, walking, energy, diagnosis.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except InputError as e:
+        print(f"mckibben {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"mckibben {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""The spring example and CSV profiles on the simulated dynamometer: results and plots.
+
+Reads actuator runs (actuators.dyno) and turns them into the paper's Figs. 7 and 8
+comparisons, the JSON summary and printed tables. No physics here.
+"""
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from actuators import dyno, presets
+from actuators.bundle import Bundle
+from actuators.errors import InputError
+from actuators.ledger import closure_rel
+from actuators.units import N_to_lbf, m_to_in
+
+
+def _result_dict(r: dyno.DynoResult) -> dict:
+    s = r.series
+    return {
+        "series": {
+            "stroke_m": s["stroke_m"], "force_N": s["force_N"], "demand_N": s["demand_N"],
+            "pressure_Pa": s["pressure_Pa"], "active_fibers": s["active_fibers"].astype(int),
+            "supply_energy_cum_J": dyno.cumulative(s, "supply_W"),
+            "mechanical_work_cum_J": np.cumsum(np.maximum(s["mechanical_W"], 0) * s["dt_s"]),
+            "efficiency": dyno.instantaneous_efficiency(s),
+        },
+        "totals": {**{f"{k}_J": v for k, v in r.totals.items()}, "efficiency": r.efficiency(),
+                   "ledger_closure_rel": closure_rel(r.totals), "switches": r.switches},
+    }
+
+
+def run_pair(t, x, F, n_fibers=presets.N_FIBERS, band=None, source=None) -> dict:
+    """Single equivalent muscle and an N-fiber bundle on one profile."""
+    single = dyno.run_profile(Bundle(presets.bundle_params(1, band)), x, F, t, presets.SUPPLY, source)
+    bundle = dyno.run_profile(Bundle(presets.bundle_params(n_fibers, band)), x, F, t, presets.SUPPLY, source)
+    n = bundle.series["active_fibers"]
+    full = np.flatnonzero(n == n_fibers)
+    x_b = float(bundle.series["stroke_m"][full[0]]) if full.size else float(x[-1])
+    ab = dyno.segment_efficiency(bundle.series, x[0], x_b) / max(dyno.segment_efficiency(single.series, x[0], x_b), 1e-300)
+    effs = np.concatenate([dyno.instantaneous_efficiency(single.series), dyno.instantaneous_efficiency(bundle.series)])
+    return {
+        "single": _result_dict(single),
+        "bundle": _result_dict(bundle),
+        "points_m": {"A": float(x[0]), "B": x_b, "C": float(x[-1])},
+        "ab_efficiency_ratio": float(ab),
+        "ledger_closure_rel": max(closure_rel(single.totals), closure_rel(bundle.totals)),
+        "max_efficiency": float(effs.max()),
+        "bundle_switches": int(bundle.switches),
+        "supply_Pa": presets.SUPPLY.supply_Pa,
+    }
+
+
+def spring() -> dict:
+    t, x, F = presets.SpringExample().profile()
+    out = run_pair(t, x, F)
+    out["spring"] = {"preload_N": presets.SpringExample().preload_N,
+                     "stiffness_N_m": presets.SpringExample().stiffness_N_m()}
+    return out
+
+
+def read_profile_csv(path) -> tuple:
+    """Columns stroke_m, force_N and optionally time_s (else 1 ms per sample)."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("profile file", str(p), "an existing CSV file", str(p))
+    with open(p, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise InputError("rows", 0, ">= 2 data rows under a header", str(p))
+    cols = rows[0].keys()
+    for c in ("stroke_m", "force_N"):
+        if c not in cols:
+            raise InputError("column", c, f"present (found: {', '.join(cols)})", str(p), "required column missing")
+    def col(name):
+        try:
+            return np.array([float(r[name]) for r in rows])
+        except (TypeError, ValueError) as e:
+            raise InputError(name, "non-numeric entry", "numbers", str(p)) from e
+    x, F = col("stroke_m"), col("force_N")
+    t = col("time_s") if "time_s" in cols else np.arange(x.size) * 1e-3
+    return t, x, F
+
+
+def summary_lines(out: dict) -> list[str]:
+    lines = [f"{'actuator':8s} {'supply J':>10s} {'work J':>9s} {'eff':>6s} {'switches':>8s} {'closure':>9s}"]
+    for k in ("single", "bundle"):
+        tt = out[k]["totals"]
+        lines.append(f"{k:8s} {tt['supply_J']:10.3f} {tt['mechanical_positive_J']:9.3f} {tt['efficiency']:6.3f} "
+                     f"{tt['switches']:8d} {tt['ledger_closure_rel']:9.1e}")
+    pts = out["points_m"]
+    lines.append(f"A = {m_to_in(pts['A']):.2f} in, B = {m_to_in(pts['B']):.2f} in (last fiber recruited), "
+                 f"C = {m_to_in(pts['C']):.2f} in")
+    lines.append(f"A->B efficiency ratio bundle/single = {out['ab_efficiency_ratio']:.3f}; "
+                 f"max efficiency = {out['max_efficiency']:.3f}")
+    return lines
+
+
+def plot(out: dict, prefix) -> list[Path]:
+    """Fig. 7 (tension and cumulative fluid energy vs stroke) and Fig. 8 (efficiency vs stroke)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tools.fileio import save_figure
+
+    prefix = Path(prefix)
+    pts = out["points_m"]
+    paths = []
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for k, style in (("single", "-"), ("bundle", "--")):
+        s = out[k]["series"]
+        xs = m_to_in(np.asarray(s["stroke_m"]))
+        ax1.plot(xs, N_to_lbf(np.asarray(s["force_N"])), style, label=f"{k} tension")
+        ax2.plot(xs, np.asarray(s["supply_energy_cum_J"]), style, label=f"{k} supply energy")
+    s = out["single"]["series"]
+    ax2.plot(m_to_in(np.asarray(s["stroke_m"])), s["mechanical_work_cum_J"], ":", label="mechanical work")
+    for ax in (ax1, ax2):
+        for name, xv in pts.items():
+            ax.axvline(m_to_in(xv), color="grey", lw=0.6)
+            ax.annotate(name, (m_to_in(xv), 1.0), xycoords=("data", "axes fraction"), ha="center", va="bottom")
+        ax.set_xlabel("stroke (in)")
+        ax.legend()
+    ax1.set_ylabel("tension (lbf)")
+    ax2.set_ylabel("cumulative energy (J)")
+    fig.suptitle("Spring pulled A->C at 100 psi: tension and fluid energy (cf. paper Fig. 7)")
+    p = prefix.with_name(prefix.name + "_fig7.png")
+    save_figure(fig, p)
+    plt.close(fig)
+    paths.append(p)
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for k, style in (("single", "-"), ("bundle", "--")):
+        s = out[k]["series"]
+        ax.plot(m_to_in(np.asarray(s["stroke_m"])), s["efficiency"], style, label=k)
+    for name, xv in pts.items():
+        ax.axvline(m_to_in(xv), color="grey", lw=0.6)
+        ax.annotate(name, (m_to_in(xv), 1.0), xycoords=("data", "axes fraction"), ha="center", va="bottom")
+    ax.set_xlabel("stroke (in)")
+    ax.set_ylabel("efficiency, mechanical / supply power (-)")
+    ax.set_ylim(0, 1)
+    ax.legend()
+    ax.set_title("Efficiency vs stroke (cf. paper Fig. 8)")
+    p = prefix.with_name(prefix.name + "_fig8.png")
+    save_figure(fig, p)
+    plt.close(fig)
+    paths.append(p)
+    return paths
