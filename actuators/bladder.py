@@ -134,6 +134,9 @@ class LdpeBladder:
     friction: float = _friction_param()
     name = "ldpe"
 
+    def __post_init__(self):
+        check(self)
+
     @classmethod
     def ideal(cls) -> "LdpeBladder":
         """No fold threshold, no friction: with an incompressible fluid, efficiency 1."""
@@ -160,6 +163,9 @@ class LatexBladder:
                                "radial gap between the tube's outer surface and the braid at rest")
     friction: float = _friction_param()
     name = "latex"
+
+    def __post_init__(self):
+        check(self)
 
     def on(self, fiber: FiberParams, source: str | None = None) -> "BladderModel":
         check(self, source)

@@ -25,6 +25,7 @@ from gaits import JOINTS
 SIDES = ("flexor", "extensor")
 KINDS = ("hip", "knee", "ankle")
 ROOT_JOINTS = ("rootx", "rootz")
+DESIGN_SUPPLY_PA = 2.0684271879505082e6  # 300 psi: the supply the actuators are sized for
 
 
 def default_model_path() -> Path:
@@ -53,14 +54,17 @@ class RobotModel:
     sizing_torque_Nm: np.ndarray  # (6,)
     muscles: list = field(default_factory=list)   # 12 MuscleDesign, index 2*j + side
     mass_kg: float = 0.0
+    design_supply_Pa: float = DESIGN_SUPPLY_PA
+    margin: float = DEFAULT_MARGIN
     root_qadr: np.ndarray = None  # rootx, rootz
     torso_body: int = 0
     foot_geoms: tuple = ()
     leg_bodies: np.ndarray = None  # (6,) thigh/shank bodies whose origins mark hips and knees
 
-    def cylinder_area(self, supply_Pa: float, margin: float = DEFAULT_MARGIN) -> np.ndarray:
-        return np.array([size_area(self.sizing_torque_Nm[j] / self.moment_arm_m[j], supply_Pa, margin)
-                         for j in range(6)])
+    def cylinder_area(self) -> np.ndarray:
+        """Piston areas: design supply x area = margin x sizing force (actuators/cylinder.py)."""
+        return np.array([size_area(self.sizing_torque_Nm[j] / self.moment_arm_m[j], self.design_supply_Pa,
+                                   self.margin) for j in range(6)])
 
 
 def _id(m, objtype, name, what, path):
@@ -80,8 +84,11 @@ def _numeric(m, name, path, n=1):
     return m.numeric_data[adr:adr + n].copy()
 
 
-def load(path: str | Path | None = None, supply_Pa: float = 2.0684e6, margin: float = DEFAULT_MARGIN) -> RobotModel:
-    """Compile (no callbacks installed yet: see robot/binding.py) and validate the model."""
+def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, margin: float = DEFAULT_MARGIN) -> RobotModel:
+    """Compile (no callbacks installed yet: see robot/binding.py) and validate the model.
+
+    supply_Pa is the design supply the actuators are sized at; a run may use another.
+    """
     path = str(path or default_model_path())
     if not Path(path).is_file():
         raise InputError("--model", path, "an existing MJCF file", path)
@@ -97,6 +104,8 @@ def load(path: str | Path | None = None, supply_Pa: float = 2.0684e6, margin: fl
             raise InputError(f"joint {name} type", int(m.jnt_type[j]), "hinge", path)
         qadr.append(m.jnt_qposadr[j]); dadr.append(m.jnt_dofadr[j]); rng.append(m.jnt_range[j])
     root = np.array([m.jnt_qposadr[_id(m, J, r, "joint", path)] for r in ROOT_JOINTS])
+    if list(root) != [0, 1]:
+        raise InputError("root joints", list(root), "rootx, rootz as the first two qpos entries", path)
     arms, acts, cyl = [], [], []
     for jn in JOINTS:
         row = []
@@ -126,6 +135,7 @@ def load(path: str | Path | None = None, supply_Pa: float = 2.0684e6, margin: fl
         path=path, model=m, joint_qadr=np.array(qadr), joint_dofadr=np.array(dadr), joint_range=rng,
         muscle_act=np.array(acts), cylinder_act=np.array(cyl), moment_arm_m=np.array(arms),
         sizing_torque_Nm=sizing, mass_kg=float(np.sum(m.body_mass)), root_qadr=root,
+        design_supply_Pa=supply_Pa, margin=margin,
         torso_body=_id(m, mujoco.mjtObj.mjOBJ_BODY, "torso", "body", path),
         foot_geoms=tuple(_id(m, mujoco.mjtObj.mjOBJ_GEOM, f"foot_{s}_geom", "geom", path) for s in "rl"),
         leg_bodies=np.array([_id(m, mujoco.mjtObj.mjOBJ_BODY, f"{b}_{s}", "body", path)

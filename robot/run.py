@@ -40,7 +40,7 @@ class RunConfig:
     actuation: str = "bundle"
     fibers: int = 4
     supply_psi: float = DEFAULT_SUPPLY_PSI
-    duration_s: float = 15.0
+    duration_s: float | None = None    # None: long enough for 10 m (tools/walking.py)
     speed_scale: float | None = None   # None: the gait's own default (1.0 for most)
     hysteresis_band: float = DEFAULT_BAND
     valve_tau_s: float = 0.010
@@ -55,7 +55,7 @@ class RunConfig:
             raise InputError("--fibers", self.fibers, "an integer in [1, 16]")
         if not (10.0 <= self.supply_psi <= 400.0):
             raise InputError("--supply-psi", self.supply_psi, "[10, 400] psi (the fibers' rating is 400 psi)")
-        if not (0.0 < self.duration_s <= 600.0):
+        if self.duration_s is not None and not (0.0 < self.duration_s <= 600.0):
             raise InputError("--duration", self.duration_s, "(0, 600] s")
         if self.speed_scale is not None and not (0.25 <= self.speed_scale <= 4.0):
             raise InputError("--speed-scale", self.speed_scale, "[0.25, 4]")
@@ -101,7 +101,7 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.T[:, L.T_Q:L.T_Q + 6] = ff["q"]
     buf.T[:, L.T_QD:L.T_QD + 6] = ff["qd_per_rate"]
     buf.T[:, L.T_FF:L.T_FF + 6] = ff["tau_ff"]
-    areas = robot.cylinder_area(supply)
+    areas = robot.cylinder_area()
     for j, jn in enumerate(JOINTS):
         kp, kd = GAINS[jn.split("_")[0]]
         buf.JP[j] = 0.0
@@ -174,6 +174,8 @@ class Runner:
         fill_buffers(buf, robot, cycle, cfg, hip_height)
         initial_state(robot, d, cycle, cfg, hip_height)
         dt = m.opt.timestep
+        if cfg.duration_s is None:
+            raise InputError("--duration", None, "(0, 600] s")
         steps = int(round(cfg.duration_s / dt))
         log = np.zeros((steps, buf.LOG.shape[1]))
         chunk = buf.LOG.shape[0]

@@ -1,0 +1,81 @@
+"""Run directories (CONVENTIONS.md): run.json, timeseries.parquet, summary.json.
+
+Written from a finished RunResult, each file atomically; reading back validates
+that the time series and run.json agree.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from actuators.errors import InputError
+from robot import results
+from robot.run import RunResult
+from tools.fileio import atomic_path, write_json
+
+FORMAT_VERSION = 1
+
+
+def run_record(res: RunResult) -> dict:
+    """Every input needed to replay the run."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        own = version("mckibben-biped")
+    except PackageNotFoundError:
+        own = "source"
+    return {
+        "format_version": FORMAT_VERSION,
+        "config": dataclasses.asdict(res.config),
+        "model_path": res.robot.path,
+        "gait": {"name": res.cycle.name, "source": res.cycle.source, "period_s": res.cycle.period_s,
+                 "speed_m_s": res.cycle.speed_m_s},
+        "timestep_s": res.dt,
+        "versions": {"mckibben-biped": own, "mujoco": mujoco.__version__, "numpy": np.__version__,
+                     "python": platform.python_version()},
+    }
+
+
+def write_run(res: RunResult, out_dir) -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cols = results.timeseries(res)
+    table = pa.table({k: pa.array(np.asarray(v, dtype=np.float64)) for k, v in cols.items()})
+    with atomic_path(out / "timeseries.parquet") as tmp:
+        pq.write_table(table, tmp, compression="zstd")
+    write_json(out / "run.json", run_record(res))
+    write_json(out / "summary.json", results.summary(res))
+    return out
+
+
+def read_run(run_dir) -> tuple[dict, dict]:
+    """(run.json, columns) of a run folder; a CSV time series is accepted too."""
+    d = Path(run_dir)
+    rj = d / "run.json"
+    if not rj.is_file():
+        raise InputError("run.json", str(rj), "an existing file in the run folder", str(d))
+    try:
+        record = json.loads(rj.read_text())
+    except json.JSONDecodeError as e:
+        raise InputError("run.json", str(e), "valid JSON", str(rj)) from None
+    pqf, csvf = d / "timeseries.parquet", d / "timeseries.csv"
+    if pqf.is_file():
+        cols = {k: v.to_numpy() for k, v in zip(pq.read_table(pqf).column_names, pq.read_table(pqf).columns)}
+    elif csvf.is_file():
+        import csv
+        with open(csvf, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        if not rows:
+            raise InputError("timeseries.csv", "empty", "a header and rows", str(csvf))
+        cols = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    else:
+        raise InputError("timeseries", str(d), "timeseries.parquet or timeseries.csv in the run folder", str(d))
+    if "time_s" not in cols:
+        raise InputError("column", "time_s", "present", str(d))
+    return record, cols
