@@ -126,6 +126,7 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.S[:] = 0.0
     buf.S[L.S_LOG_CAP] = buf.LOG.shape[0]
     buf.ACC[:] = 0.0
+    buf.LOG[:] = 0.0   # the other scheme's columns are never written: no stale values
     buf.FOUT[:] = 0.0
     buf.ADOT[:] = 0.0
 

@@ -1,2 +1,44 @@
+"""`mckibben sweep SPEC.toml`: a parameter sweep of walking runs on Dask (docs/sweep.md)."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+
+def default_out(spec) -> Path:
+    """`<spec stem>_sweep/` beside the spec."""
+    spec = Path(spec)
+    return spec.with_name(f"{spec.stem}_sweep")
+
+
 def register(sub):
-    pass
+    p = sub.add_parser("sweep", help="a grid of walking runs on Dask; results.parquet + plots, resumable")
+    p.add_argument("spec", metavar="SPEC", help="TOML spec: [grid] lists, [fixed] values, [[points]]")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="local worker processes (default: the CPU count); ignored with --address")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="an existing Dask scheduler, tcp://host:port (default: a local cluster)")
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: <spec stem>_sweep/ beside SPEC)")
+    p.add_argument("--no-retry-failed", action="store_true", help="on resume, keep failed points as they are")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from actuators.errors import InputError
+    from tools import sweep_engine as E
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers", args.workers, "an integer >= 1")
+    out = Path(args.out) if args.out else default_out(args.spec)
+    points = E.load_spec(args.spec)
+    rep = E.run_sweep(points, out, workers=args.workers, address=args.address,
+                      retry_failed=not args.no_retry_failed)
+    print(f"{rep['points']} points: {rep['skipped']} already done, {rep['ran']} run, {rep['failed']} failed "
+          f"({rep['wall_s']:.1f} s)")
+    print(f"wrote {rep['results']}")
+    for p in rep["plots"]:
+        print(f"wrote {p}")
+    if rep["failed"]:
+        print(f"warning: {rep['failed']} points failed; their `error` column says why", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,43 @@
+"""The speed reference: the same MJCF with MuJoCo's own native `general` actuators.
+
+User gain/bias/dynamics become fixed gain, affine bias and a first-order filter (the
+same act dimension and time constant as the pressure state). The cylinder actuators
+become native PD position servos holding the gait's first pose, so the robot stands
+on its feet with contacts like a walking one; the muscle actuators stay at zero. No
+callback and no Python runs per step.
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from gaits import JOINTS
+from robot.run import GAINS
+
+
+def native_model(path: str) -> mujoco.MjModel:
+    spec = mujoco.MjSpec.from_file(path)
+    for act in spec.actuators:
+        act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        gain = np.zeros(10)
+        bias = np.zeros(10)
+        if act.name.endswith("_cylinder"):
+            joint = act.name[: -len("_cylinder")]
+            kp, kd = GAINS[joint.split("_")[0]]
+            r = float(act.gear[0])
+            gain[0] = kp / r ** 2
+            bias[1], bias[2] = -kp / r ** 2, -kd / r ** 2
+        act.gainprm = gain
+        act.biasprm = bias
+    return spec.compile()
+
+
+def servo_ctrl(m: mujoco.MjModel, q_pose: np.ndarray) -> np.ndarray:
+    """ctrl holding each joint at q_pose (actuator length = gear * q)."""
+    ctrl = np.zeros(m.nu)
+    for j, jn in enumerate(JOINTS):
+        a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{jn}_cylinder")
+        ctrl[a] = m.actuator_gear[a, 0] * q_pose[j]
+    return ctrl

@@ -1,0 +1,13 @@
+"""Shared fixtures. Runs are expensive only the first time in a process (callback compile)."""
+from __future__ import annotations
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def walk_compare():
+    """The three schemes on the default gait at its default duration (long enough for 10 m)."""
+    from robot.run import RunConfig
+    from tools import walking
+    runs, out = walking.compare(RunConfig(gait="walk"))
+    return runs, out

@@ -1,0 +1,79 @@
+"""The paper's spring example on the simulated dynamometer, and the dyno CLI."""
+import json
+
+import numpy as np
+import pytest
+
+from tools import dyno_report
+from tools.cli import main
+
+
+@pytest.fixture(scope="module")
+def spring():
+    return dyno_report.spring()
+
+
+def test_ab_ratio_doubles(spring):
+    # Paper: "the efficiency doubles" from A to B. Issue band 1.6-2.5.
+    assert 1.6 <= spring["ab_efficiency_ratio"] <= 2.5
+    # Regression: 2.172 measured with the parameters of actuators/presets.py. Tolerance 1e-3:
+    # the dynamometer is deterministic quasi-static arithmetic, only summation order can move it.
+    assert spring["ab_efficiency_ratio"] == pytest.approx(2.172, abs=1e-3)
+
+
+def test_ledgers_close_and_efficiency_bounded(spring):
+    assert spring["ledger_closure_rel"] < 1e-9
+    assert spring["max_efficiency"] <= 1.0
+    for k in ("single", "bundle"):
+        t = spring[k]["totals"]
+        assert t["efficiency"] <= 1.0
+        assert t["supply_J"] >= t["delivered_J"] >= t["mechanical_positive_J"] > 0
+
+
+def test_same_work_less_supply(spring):
+    s, b = spring["single"]["totals"], spring["bundle"]["totals"]
+    assert b["mechanical_positive_J"] == pytest.approx(s["mechanical_positive_J"], rel=1e-9)
+    assert b["supply_J"] < s["supply_J"]
+    # Regression (J): single 110.48, bundle 55.82 from this run; same arithmetic tolerance.
+    assert s["supply_J"] == pytest.approx(110.476, rel=1e-4)
+    assert b["supply_J"] == pytest.approx(55.824, rel=1e-4)
+
+
+def test_bundle_efficiency_is_a_sawtooth(spring):
+    eff = np.asarray(spring["bundle"]["series"]["efficiency"])
+    n = np.asarray(spring["bundle"]["series"]["active_fibers"])
+    switch = np.flatnonzero(np.diff(n) != 0)
+    assert spring["bundle_switches"] == 3 == switch.size
+    for i in switch:                       # a drop of more than 0.1 at each recruitment
+        assert eff[i + 1] < eff[i] - 0.1
+    rising = np.diff(eff)[np.setdiff1d(np.arange(eff.size - 1), switch)]
+    assert np.all(rising > -1e-9)           # and rising in between
+    single = np.asarray(spring["single"]["series"]["efficiency"])
+    assert np.all(np.diff(single) > -1e-9)  # the single muscle's curve has no teeth
+
+
+def test_cli_spring_json(tmp_path):
+    out = tmp_path / "out.json"
+    assert main(["dyno", "spring", "--json", str(out), "--plots", str(tmp_path / "spring")]) == 0
+    d = json.loads(out.read_text())
+    for key in ("single", "bundle", "ab_efficiency_ratio", "ledger_closure_rel", "max_efficiency", "bundle_switches"):
+        assert key in d
+    assert (tmp_path / "spring_fig7.png").stat().st_size > 10000
+    assert (tmp_path / "spring_fig8.png").stat().st_size > 10000
+
+
+def test_cli_profile_and_bad_profile(tmp_path, capsys):
+    good = tmp_path / "p.csv"
+    x = np.linspace(0, 0.05, 200)
+    good.write_text("time_s,stroke_m,force_N\n" + "\n".join(f"{i*0.01},{xi},{300 + 8000 * xi}" for i, xi in enumerate(x)))
+    assert main(["dyno", "profile", str(good), "--json", str(tmp_path / "p.json")]) == 0
+    assert json.loads((tmp_path / "p.json").read_text())["ledger_closure_rel"] < 1e-9
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time_s,stroke_m\n0,0\n1,0.01\n")
+    assert main(["dyno", "profile", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "force_N" in err[0] and "bad.csv" in err[0]
+    nan = tmp_path / "nan.csv"
+    nan.write_text("time_s,stroke_m,force_N\n0,0,1\n1,nan,2\n2,0.02,3\n")
+    assert main(["dyno", "profile", str(nan)]) == 2
+    assert "NaN" in capsys.readouterr().err

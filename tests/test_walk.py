@@ -1,0 +1,113 @@
+"""The biped walks under every scheme; the energy totals close, order and regress."""
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from robot import layout as L, results
+from robot.binding import Binding, BindingError
+from robot.run import RunConfig
+from tools import walking
+
+GAITS = ("walk", "walk-slow", "walk-fast", "opensim")
+
+
+def test_compare_walks_closes_and_bundle_is_cheapest(walk_compare):
+    runs, out = walk_compare
+    s = out["schemes"]
+    for name, r in s.items():
+        assert not r["fell"], name
+        assert r["distance_m"] >= 10.0, name
+        assert r["ledger_closure_rel"] < 1e-6, name
+        for jn, pj in r["per_joint"].items():
+            assert pj["ledger_closure_rel"] < 1e-6, (name, jn)
+        assert r["supply_J"] >= r["delivered_J"]
+        assert r["supply_J"] >= r["mechanical_positive_J"]
+    assert s["bundle"]["supply_J"] < s["single"]["supply_J"] < s["cylinder"]["supply_J"]
+    assert out["bundle_saving_vs_cylinder_pct"] > 50.0
+
+
+def test_regression_totals(walk_compare):
+    """Recorded on this project's CI machine (MuJoCo 4.0.1), default gait, 19 s, 300 psi.
+
+    Tolerance 3 %: the walk is a contact-rich closed loop, so a last-bit change in
+    MuJoCo's solver or in libm moves the trajectory a little; the totals integrate
+    19 000 steps and were seen to agree to far better than that between runs here.
+    """
+    s = walk_compare[1]["schemes"]
+    recorded = {"cylinder": (23335.0, 12.94), "single": (11394.0, 13.00), "bundle": (4697.0, 12.88)}
+    for name, (supply, dist) in recorded.items():
+        assert s[name]["supply_J"] == pytest.approx(supply, rel=0.03), name
+        assert s[name]["distance_m"] == pytest.approx(dist, rel=0.03), name
+
+
+def test_deterministic():
+    cfg = RunConfig(gait="walk", actuation="bundle", duration_s=3.0)
+    a = results.summary(walking.walk(cfg))
+    b = results.summary(walking.walk(cfg))
+    for k in ("supply_J", "throttling_J", "mechanical_positive_J", "distance_m"):
+        assert a[k] == b[k]
+
+
+@pytest.mark.parametrize("gait", GAITS[1:])
+def test_every_scheme_walks_ten_metres(gait):
+    for scheme in ("cylinder", "single", "bundle"):
+        res = walking.walk(RunConfig(gait=gait, actuation=scheme))
+        s = results.summary(res)
+        assert not s["fell"], (gait, scheme)
+        assert s["distance_m"] >= 10.0, (gait, scheme, s["distance_m"])
+        assert s["ledger_closure_rel"] < 1e-6
+        rms = s["tracking_rms_rad"]
+        print(gait, scheme, {k: round(float(np.degrees(v)), 2) for k, v in rms.items()})
+        assert max(rms.values()) < np.radians(8.0)
+
+
+def test_fibers_nest_monotonically():
+    supply = {}
+    for n in (1, 2, 3, 4, 6):
+        res = walking.walk(RunConfig(gait="walk", actuation="bundle", fibers=n, duration_s=8.0))
+        supply[n] = results.summary(res)["supply_J"]
+    print("supply J by fibers:", {k: round(v) for k, v in supply.items()})
+    # 1, 2 and 4 fibers: each level set contains the previous one, so cost falls.
+    assert supply[1] > supply[2] > supply[4]
+    assert supply[6] > 0 and supply[3] > 0
+
+
+def test_compiled_matches_python_reference_over_a_gait_cycle():
+    """The two callback paths through the same step agree to 1e-10 over one full cycle."""
+    cfg = RunConfig(gait="walk", actuation="bundle", duration_s=1.2)
+    fast = walking.walk(cfg)
+    slow = walking.walk(dataclasses.replace(cfg, compiled=False))
+    assert fast.log.shape == slow.log.shape
+    scale = np.maximum(np.abs(fast.log).max(axis=0), 1.0)
+    assert np.max(np.abs(fast.log - slow.log) / scale) < 1e-10, _debug_diff(fast.log, slow.log)
+    assert np.allclose(fast.acc, slow.acc, rtol=1e-10, atol=1e-10)
+
+
+def test_second_binding_refused_and_callbacks_restored():
+    r = walking.runner(None)
+    other = walking.runner(None, compiled=False)
+    assert mujoco.get_mjcb_control() is None
+    with r.binding:
+        with pytest.raises(BindingError, match="one active model"):
+            with other.binding:
+                pass
+    assert mujoco.get_mjcb_control() is None and mujoco.get_mjcb_act_bias() is None
+
+
+def test_log_columns_hold_what_the_issue_names(walk_compare):
+    cols = results.timeseries(walk_compare[0]["bundle"])
+    for name in ("knee_r.angle_rad", "knee_r.ref_angle_rad", "knee_r.velocity_rad_s",
+                 "knee_r.flexor.pressure_Pa", "knee_r.flexor.active_fibers", "knee_r.flexor.flow_m3_s",
+                 "knee_r.supply_power_W", "knee_r.throttling_power_W", "knee_r.mechanical_power_W"):
+        assert name in cols
+    n = cols["knee_r.extensor.active_fibers"]
+    assert set(np.unique(n)) <= {0, 1, 2, 3, 4} and n.max() >= 2
+
+
+def _debug_diff(a, b):
+    scale = np.maximum(np.abs(a).max(axis=0), 1.0)
+    err = np.abs(a - b) / scale
+    row = int(np.argmax(err.max(axis=1) > 1e-12))
+    return row, np.flatnonzero(err[row] > 1e-12)[:10], err.max()

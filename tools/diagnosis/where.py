@@ -1,0 +1,198 @@
+"""WHERE is the gap: noise floor, regime and frequency localisation, effect signatures.
+
+Noise floor: the residual's spectrum above a quarter of the sampling rate holds no model
+misfit at these stroke rates, only white sensor noise (the measured channel's and what
+the inputs' noise carries through the nominal model). Its level, estimated robustly
+(median periodogram / ln 2, exact for white Gaussian noise), is the floor sigma.
+A gap is significant when the residual energy below LF_CUTOFF_HZ exceeds what white
+noise at the floor would put there by LF_RATIO_MIN (the test is one-sided and has ~1000
+degrees of freedom on a nine-trial set, so 1.5 is many standard deviations away).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import coherence
+
+from . import model as M
+
+LF_CUTOFF_HZ = 25.0
+LF_RATIO_MIN = 1.5
+FREQ_BANDS_HZ = (0.0, 1.0, 3.0, 10.0, 25.0)
+
+
+def _psd(r, fs):
+    n = r.size
+    R = np.fft.rfft(r)
+    p = (R.real ** 2 + R.imag ** 2) / n          # E[p] = sigma^2 for white noise
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    w = np.full(p.size, 2.0)
+    w[0] = 1.0
+    if n % 2 == 0:
+        w[-1] = 1.0
+    return f, p, w                               # sum(w p) = sum(r^2)
+
+
+def _segments(inp: M.Inputs, r: np.ndarray, signal: str):
+    m = inp.mask(signal)
+    for s in inp.segs:
+        mm = m[s]
+        if mm.sum() >= 32 and mm.all():
+            dt = float(np.median(inp.dt[s][1:]))
+            yield s, r[s], 1.0 / dt
+
+
+def noise_floor(inp: M.Inputs, r: np.ndarray, signal: str) -> dict:
+    """sigma of the white part of residual r, and the low-frequency excess ratio."""
+    num = den = 0.0
+    lf_obs = lf_exp_unit = 0.0
+    dsig = []
+    for _, rr, fs in _segments(inp, r, signal):
+        f, p, w = _psd(rr, fs)
+        hf = f >= fs / 4.0
+        s2 = float(np.median(p[hf])) / np.log(2.0)
+        num += s2 * rr.size
+        den += rr.size
+        lf = f <= min(LF_CUTOFF_HZ, fs / 10.0)
+        lf_obs += float(np.sum(w[lf] * p[lf]))
+        lf_exp_unit += float(np.sum(w[lf]))
+        d2 = np.diff(rr, 2)
+        dsig.append(1.4826 * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0))
+    if den == 0:
+        return {"sigma": float("nan"), "lf_ratio": float("nan"), "sigma_differencing": float("nan")}
+    sigma2 = num / den
+    return {"sigma": float(np.sqrt(sigma2)),
+            "sigma_differencing": float(np.median(dsig)),
+            "lf_ratio": float(lf_obs / (sigma2 * lf_exp_unit)) if sigma2 > 0 else float("inf"),
+            "method": "median periodogram above fs/4 of the nominal residual (white-noise level)"}
+
+
+def channel_noise(inp: M.Inputs, x: np.ndarray, signal: str) -> float:
+    vals = []
+    for _, xx, fs in _segments(inp, x, signal):
+        f, p, _ = _psd(xx - xx.mean(), fs)
+        vals.append(float(np.median(p[f >= fs / 4.0])) / np.log(2.0))
+    return float(np.sqrt(np.mean(vals))) if vals else float("nan")
+
+
+def _bins(r, keys, labels, sigma):
+    e = r * r
+    tot = float(e.sum()) or 1.0
+    exc = [max(float(e[k].sum()) - sigma ** 2 * int(k.sum()), 0.0) for k in keys]
+    etot = sum(exc) or 1.0
+    out = []
+    for k, lab, x in zip(keys, labels, exc):
+        cnt = int(k.sum())
+        out.append({"label": lab, "samples": cnt, "sample_share": cnt / max(r.size, 1),
+                    "energy_share": float(e[k].sum()) / tot, "excess_share": x / etot,
+                    "rms": float(np.sqrt(e[k].mean())) if cnt else None})
+    return out
+
+
+def regimes(inp: M.Inputs, r: np.ndarray, signal: str, sigma: float) -> dict:
+    m = inp.mask(signal)
+    rr = r[m]
+    pr = inp.p[m] / inp.rig.supply_Pa
+    eps = inp.eps[m]
+    ed = inp.epsdot[m]
+    out = {}
+    edges = (0.0, 1 / 3, 2 / 3)
+    keys = [(pr >= lo) & (pr < hi) for lo, hi in zip(edges, edges[1:] + (np.inf,))]
+    keys[0] |= pr < 0
+    out["pressure_band"] = _bins(rr, keys, ["P < 0.33 Ps", "0.33-0.67 Ps", "P > 0.67 Ps"], sigma)
+    q = np.quantile(eps, [0, 0.25, 0.5, 0.75, 1.0]) if eps.size else np.zeros(5)
+    keys = [(eps >= q[i]) & ((eps < q[i + 1]) if i < 3 else (eps <= q[4])) for i in range(4)]
+    out["strain_band"] = _bins(rr, keys, [f"eps {q[i]:.3f}-{q[i + 1]:.3f}" for i in range(4)], sigma)
+    thr = 0.05 * float(np.max(np.abs(ed))) if ed.size else 0.0
+    keys = [ed > thr, ed < -thr, np.abs(ed) <= thr]
+    out["direction"] = _bins(rr, keys, ["shortening", "lengthening", "holding"], sigma)
+    a = np.abs(ed)
+    q = np.quantile(a, [1 / 3, 2 / 3]) if a.size else (0, 0)
+    keys = [a < q[0], (a >= q[0]) & (a < q[1]), a >= q[1]]
+    out["speed"] = _bins(rr, keys, [f"|deps/dt| < {q[0]:.3g}/s", f"{q[0]:.3g}-{q[1]:.3g}/s",
+                                    f"> {q[1]:.3g}/s"], sigma)
+    return out
+
+
+def hysteresis(inp: M.Inputs, r: np.ndarray) -> list:
+    """Loop width per pressure band: mean residual lengthening minus shortening (N), and per unit
+    active pressure-area n P pi r0^2 (constant across bands for pressure-proportional friction)."""
+    ed = inp.epsdot
+    thr = 0.1 * float(np.max(np.abs(ed)))
+    pr = inp.p / inp.rig.supply_Pa
+    edges = (0.0, 1 / 3, 2 / 3, np.inf)
+    out = []
+    for lo, hi, lab in zip(edges, edges[1:], ["P < 0.33 Ps", "0.33-0.67 Ps", "P > 0.67 Ps"]):
+        b = (pr >= lo) & (pr < hi)
+        up, dn = b & (ed > thr), b & (ed < -thr)
+        if up.sum() < 20 or dn.sum() < 20:
+            out.append({"label": lab, "width_N": None, "width_per_PA": None})
+            continue
+        w = float(r[dn].mean() - r[up].mean())
+        pa = float(np.mean((inp.n * np.maximum(inp.p, 0) * inp.rig.area_m2)[b & (np.abs(ed) > thr)]))
+        out.append({"label": lab, "width_N": w, "width_per_PA": w / pa if pa > 0 else None,
+                    "mean_pressure_Pa": float(inp.p[b].mean())})
+    return out
+
+
+def frequency(inp: M.Inputs, r: np.ndarray, signal: str, sigma: float) -> dict:
+    edges = list(FREQ_BANDS_HZ)
+    energy, expected = np.zeros(len(edges)), np.zeros(len(edges))
+    coh = {}
+    regs = {"strain": inp.eps, "strain_rate": inp.epsdot, "pressure": inp.p, "pressure_rate": inp.pdot}
+    for s, rr, fs in _segments(inp, r, signal):
+        f, p, w = _psd(rr, fs)
+        idx = np.searchsorted(edges, f, side="right") - 1
+        for b in range(len(edges)):
+            k = idx == b
+            energy[b] += float(np.sum(w[k] * p[k]))
+            expected[b] += sigma ** 2 * float(np.sum(w[k]))
+        nper = min(256, rr.size)
+        for name, x in regs.items():
+            ff, c = coherence(rr, x[s], fs=fs, nperseg=nper)
+            lf = (ff > 0) & (ff <= LF_CUTOFF_HZ)
+            coh.setdefault(name, []).append(float(np.mean(c[lf])) if lf.any() else 0.0)
+    tot = float(energy.sum()) or 1.0
+    exc = np.maximum(energy - expected, 0.0)
+    etot = float(exc.sum()) or 1.0
+    labels = [f"{edges[i]:g}-{edges[i + 1]:g} Hz" for i in range(len(edges) - 1)] + [f"> {edges[-1]:g} Hz"]
+    bands = [{"label": lab, "energy_share": float(energy[i]) / tot, "excess_share": float(exc[i]) / etot,
+              "noise_share": float(expected[i]) / tot} for i, lab in enumerate(labels)]
+    return {"bands": bands, "coherence_lf": {k: float(np.mean(v)) for k, v in coh.items()}}
+
+
+# Signature regressor of each effect and the sign its residual correlation must have.
+def _signature_regressor(effect_id, inp: M.Inputs, nominal_pred: dict):
+    if effect_id == "braid_friction":
+        thr = 0.05 * float(np.max(np.abs(inp.epsdot)))
+        return inp.n * np.maximum(inp.p, 0) * np.sign(inp.epsdot) * (np.abs(inp.epsdot) > thr), -1, \
+            "n P sign(deps/dt)"
+    if effect_id == "viscous_damping":
+        return inp.n * inp.epsdot, -1, "n deps/dt"
+    if effect_id == "bladder_elasticity":
+        return inp.n * inp.eps, -1, "n eps"
+    if effect_id == "sensor_delay":
+        fd = np.empty(inp.size)
+        for s in inp.segs:
+            fd[s] = np.gradient(nominal_pred["force"][s], inp.t[s])
+        return fd, -1, "dF_nominal/dt"
+    if effect_id == "fluid_compressibility":
+        r = inp.rig
+        return inp.n * M.volume_vec(inp.eps, r.r0_m, r.l0_m, r.alpha0) * inp.pdot, +1, "n V dP/dt"
+    if effect_id == "valve_dynamics":
+        pc = np.where(np.isfinite(inp.pcmd), inp.pcmd, 0.0)
+        d = np.empty(inp.size)
+        for s in inp.segs:
+            d[s] = np.gradient(pc[s], inp.t[s])
+        return d, -1, "dP_command/dt"
+    return None, 0, ""
+
+
+def signature(effect_id, signal, inp: M.Inputs, r: np.ndarray, nominal_pred: dict) -> dict:
+    x, sign, name = _signature_regressor(effect_id, inp, nominal_pred)
+    if x is None:
+        return {}
+    m = inp.mask(signal) & np.isfinite(x)
+    if m.sum() < 10 or np.std(x[m]) == 0 or np.std(r[m]) == 0:
+        return {"regressor": name, "corr": 0.0, "share_explained": 0.0, "sign_ok": False}
+    c = float(np.corrcoef(x[m], r[m])[0, 1])
+    return {"regressor": name, "corr": c, "share_explained": c * c, "sign_ok": bool(np.sign(c) == sign)}

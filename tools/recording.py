@@ -1,0 +1,473 @@
+"""Rerun recordings (.rrd) of one walk, written from a finished RunResult.
+
+`write_rrd(res, path)` writes, on the `sim_time` timeline:
+
+* world/robot/<body>/<geom>: every body's geoms from the compiled model, static, in body
+  coordinates; world/robot/<body> carries the body's pose (Transform3D) per 3D frame.
+  Poses come from replaying the logged qpos through `mj_kinematics` (fk()).
+* world/muscles/<joint>.<side>: one line per muscle between two attachment points
+  (MUSCLE_PATH; a drawing only: the model's tendons are fixed tendons), coloured by
+  pressure from 0 (blue) to the supply pressure (red).
+* world/grf/<foot>: ground reaction force arrows from a replayed contact solve (grf()).
+* time series: joints/<joint>/angle|reference, muscles/<joint>.<side>/pressure|active_fibers
+  (or cylinders/<joint>/pressure), power/<joint>/supply|throttling|mechanical,
+  ledger/<item> (cumulative J), cot/so_far, grf/<foot>/vertical.
+* a default blueprint: the 3D view beside tabs of time-series panels.
+
+Everything goes through `send_columns` with numpy arrays, so a recording costs a small
+fraction of the walk it records (overhead_ratio()). The file is written atomically.
+"""
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from actuators.units import psi_to_Pa
+from gaits import JOINTS
+from robot import layout as L
+from robot import results
+from robot.run import RunResult
+
+APP_ID = "mckibben-biped"
+TIMELINE = "sim_time"
+FRAME_HZ = 100.0       # 3D poses, muscles
+SCALAR_HZ = 200.0      # time series
+GRF_HZ = 50.0          # replayed contact solve
+GRF_SCALE_M_PER_N = 0.0005   # arrow length: 0.5 m per kN
+COT_MIN_DISTANCE_M = 0.5
+G = results.G
+
+# Muscle drawing: (origin, insertion), each (body, local point) or a site name.
+# Torso points are not sites (the torso has only torso_site): they sit 0.09 m in front of
+# / behind the hip axis, 0.12 m up. Knee muscles are long (hip to upper shank, like
+# quadriceps / hamstrings); ankle muscles run from the upper shank to toe / heel.
+_TORSO_FRONT, _TORSO_BACK = (0.09, 0.12), (-0.09, 0.12)
+
+
+def muscle_path(joint: str, side: str):
+    """(origin, insertion) of the drawn muscle: each a site name or ("torso", (x, y, z))."""
+    s = joint.split("_")[1]
+    y = -0.09 if s == "r" else 0.09
+    kind = joint.split("_")[0]
+    front = side == "flexor"
+    if kind == "hip":
+        tx, tz = _TORSO_FRONT if front else _TORSO_BACK
+        return ("torso", (tx, y, tz)), f"thigh_{s}_{'front' if front else 'back'}"
+    if kind == "knee":   # knee flexor behind (hamstring), extensor in front (quadriceps)
+        return (f"hip_{s}_back", f"shank_{s}_back") if front else (f"hip_{s}_front", f"shank_{s}_front")
+    # ankle: flexor = dorsiflexor in front (tibialis), extensor behind (calf)
+    return (f"shank_{s}_front", f"foot_{s}_toe") if front else (f"shank_{s}_back", f"foot_{s}_heel")
+
+
+# ---------------------------------------------------------------------------------------
+# replay
+
+
+def qpos_from_log(res: RunResult, rows=slice(None)) -> np.ndarray:
+    lg = res.log[rows]
+    m = res.robot.model
+    q = np.zeros((len(lg), m.nq))
+    q[:, 0] = lg[:, L.L_X]
+    q[:, 1] = lg[:, L.L_Z]
+    q[:, res.robot.joint_qadr] = lg[:, L.L_Q:L.L_Q + 6]
+    return q
+
+
+def fk(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Body xpos (F, nbody, 3), xquat wxyz (F, nbody, 4), xmat (F, nbody, 3, 3) at log rows."""
+    m = res.robot.model
+    d = mujoco.MjData(m)
+    q = qpos_from_log(res, rows)
+    n = len(q)
+    xpos = np.empty((n, m.nbody, 3))
+    xquat = np.empty((n, m.nbody, 4))
+    xmat = np.empty((n, m.nbody, 9))
+    for k in range(n):
+        d.qpos[:] = q[k]
+        mujoco.mj_kinematics(m, d)
+        xpos[k] = d.xpos
+        xquat[k] = d.xquat
+        xmat[k] = d.xmat
+    return xpos, xquat, xmat.reshape(n, m.nbody, 3, 3)
+
+
+def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
+    """Ground reaction force on each foot (F, 2, 3) N and its point (F, 2, 3), feet r, l.
+
+    The run's contact forces are not logged, so the contact solve is replayed: qpos and the
+    joint velocities from the log, the root velocity by central differences of the logged
+    x and z, the logged actuator joint torques as qfrc_applied (actuation disabled on a copy
+    of the model, so no callback is needed), then mj_forward and mj_contactForce summed over
+    the contacts of each foot geom. It is the same soft-contact problem the step solved,
+    up to the solver's warm start and the finite-difference root velocity.
+    """
+    m = copy.copy(res.robot.model)
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
+    d = mujoco.MjData(m)
+    lg = res.log
+    t = lg[:, L.L_TIME]
+    q = qpos_from_log(res, rows)
+    idx = np.arange(len(lg))[rows]
+    vx = np.gradient(lg[:, L.L_X], t)[idx] if len(lg) > 1 else np.zeros(len(idx))
+    vz = np.gradient(lg[:, L.L_Z], t)[idx] if len(lg) > 1 else np.zeros(len(idx))
+    dof = res.robot.joint_dofadr
+    qd = lg[idx, L.L_QD:L.L_QD + 6]
+    tau = lg[idx, L.L_TAU:L.L_TAU + 6]
+    feet = res.robot.foot_geoms
+    force = np.zeros((len(idx), 2, 3))
+    point = np.full((len(idx), 2, 3), np.nan)
+    f6 = np.zeros(6)
+    for k in range(len(idx)):
+        d.qpos[:] = q[k]
+        d.qvel[0], d.qvel[1] = vx[k], vz[k]
+        d.qvel[dof] = qd[k]
+        d.qfrc_applied[:] = 0.0
+        d.qfrc_applied[dof] = tau[k]
+        mujoco.mj_forward(m, d)
+        wsum = np.zeros(2)
+        psum = np.zeros((2, 3))
+        for c in range(d.ncon):
+            con = d.contact[c]
+            for i, g in enumerate(feet):
+                if con.geom1 == g or con.geom2 == g:
+                    mujoco.mj_contactForce(m, d, c, f6)
+                    fw = con.frame.reshape(3, 3).T @ f6[:3]   # on geom2, frame normal geom1 -> geom2
+                    if con.geom1 == g:
+                        fw = -fw
+                    force[k, i] += fw
+                    w = max(f6[0], 0.0)
+                    wsum[i] += w
+                    psum[i] += w * con.pos
+        for i in range(2):
+            if wsum[i] > 0:
+                point[k, i] = psum[i] / wsum[i]
+    return force, point
+
+
+# ---------------------------------------------------------------------------------------
+# derived series
+
+
+def ledger_series(res: RunResult) -> dict:
+    """Cumulative J per step over the actuators in use: supply, throttling, delivered,
+    mechanical_positive (positive mechanical work summed per actuator, as the ledger does)."""
+    lg = res.log
+    cols = L.L_ACT0 + np.asarray(res.active) * L.L_ACT_STRIDE
+    out = {}
+    for name, f in (("supply", L.LA_SUPPLY), ("throttling", L.LA_THROTTLING), ("delivered", L.LA_DELIVERED)):
+        out[name] = np.cumsum(lg[:, cols + f].sum(axis=1)) * res.dt
+    out["mechanical_positive"] = np.cumsum(np.clip(lg[:, cols + L.LA_MECH], 0.0, None).sum(axis=1)) * res.dt
+    return out
+
+
+def cot_so_far(res: RunResult, supply_cum: np.ndarray | None = None) -> np.ndarray:
+    """Cumulative supply / (m g distance so far); NaN until 0.5 m travelled."""
+    if supply_cum is None:
+        supply_cum = ledger_series(res)["supply"]
+    dist = res.log[:, L.L_X] - res.log[0, L.L_X]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cot = supply_cum / (res.robot.mass_kg * G * dist)
+    cot[dist < COT_MIN_DISTANCE_M] = np.nan
+    return cot
+
+
+def pressure_colors(p: np.ndarray, p_max: float) -> np.ndarray:
+    """RGBA uint8: 0 Pa blue, half supply yellow, supply red (linear between)."""
+    stops = np.array([[40, 80, 220], [240, 220, 40], [220, 30, 30]], dtype=float)
+    x = np.clip(np.asarray(p, float) / p_max, 0.0, 1.0) * 2.0
+    i = np.minimum(x.astype(int), 1)
+    f = (x - i)[..., None]
+    rgb = stops[i] * (1 - f) + stops[i + 1] * f
+    out = np.empty(rgb.shape[:-1] + (4,), dtype=np.uint8)
+    out[..., :3] = rgb.round()
+    out[..., 3] = 255
+    return out
+
+
+def _stride(res: RunResult, hz: float) -> int:
+    return max(1, int(round(1.0 / (hz * res.dt))))
+
+
+def muscle_points(res: RunResult, xpos, xmat) -> dict:
+    """{'<joint>.<side>': (F, 2, 3)} world end points of each drawn muscle."""
+    m = res.robot.model
+    out = {}
+    for jn in JOINTS:
+        for side in ("flexor", "extensor"):
+            ends = []
+            for a in muscle_path(jn, side):
+                if isinstance(a, tuple):
+                    b, local = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, a[0]), np.array(a[1])
+                else:
+                    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, a)
+                    b, local = int(m.site_bodyid[sid]), m.site_pos[sid]
+                ends.append(xpos[:, b] + np.einsum("fij,j->fi", xmat[:, b], local))
+            out[f"{jn}.{side}"] = np.stack(ends, axis=1)
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# writing
+
+
+def _xyzw(wxyz):
+    w = np.asarray(wxyz)
+    return np.concatenate([w[..., 1:], w[..., :1]], axis=-1)
+
+
+def _static_geometry(rec, rr, m):
+    for g in range(m.ngeom):
+        b = int(m.geom_bodyid[g])
+        gname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        bname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+        size, pos, quat = m.geom_size[g], m.geom_pos[g], _xyzw(m.geom_quat[g])
+        color = (np.asarray(m.geom_rgba[g]) * 255).round().astype(np.uint8)
+        typ = m.geom_type[g]
+        path = f"world/robot/{bname}/{gname}" if b > 0 else f"world/{gname}"
+        rot = rr.Quaternion(xyzw=quat)
+        if typ == mujoco.mjtGeom.mjGEOM_PLANE:
+            hx, hy = (size[0] or 50.0), (size[1] or 50.0)
+            rec.log(path, rr.Boxes3D(half_sizes=[[hx, hy, 0.001]], centers=[pos - [0, 0, 0.001]],
+                                     colors=[color], fill_mode="solid"), static=True)
+        elif typ == mujoco.mjtGeom.mjGEOM_BOX:
+            rec.log(path, rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=[rot], colors=[color],
+                                     fill_mode="solid"), static=True)
+        elif typ == mujoco.mjtGeom.mjGEOM_CAPSULE or typ == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            R = np.empty(9)
+            mujoco.mju_quat2Mat(R, m.geom_quat[g])
+            axis = R.reshape(3, 3)[:, 2]
+            rec.log(path, rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]],
+                                        translations=[pos - size[1] * axis], quaternions=[rot],
+                                        colors=[color]), static=True)
+        elif typ == mujoco.mjtGeom.mjGEOM_SPHERE:
+            rec.log(path, rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], centers=[pos], colors=[color],
+                                          fill_mode="solid"), static=True)
+        elif typ == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+            rec.log(path, rr.Ellipsoids3D(half_sizes=[size], centers=[pos], quaternions=[rot], colors=[color],
+                                          fill_mode="solid"), static=True)
+
+
+def series_entities(res: RunResult) -> dict:
+    """{entity path: (values per step, step plot?)}: every time series the recording holds."""
+    cols = results.timeseries(res)
+    out = {}
+    for jn in JOINTS:
+        out[f"joints/{jn}/angle"] = (cols[f"{jn}.angle_rad"], False)
+        out[f"joints/{jn}/reference"] = (cols[f"{jn}.ref_angle_rad"], False)
+    for _, name in results.actuator_labels(res):
+        jn, side = name.split(".")
+        if side == "cylinder":
+            out[f"cylinders/{jn}/pressure"] = (cols[f"{name}.pressure_Pa"], False)
+        else:
+            out[f"muscles/{name}/pressure"] = (cols[f"{name}.pressure_Pa"], False)
+            out[f"muscles/{name}/active_fibers"] = (cols[f"{name}.active_fibers"], True)
+    for jn in JOINTS:
+        for sig in ("supply", "throttling", "mechanical"):
+            out[f"power/{jn}/{sig}"] = (cols[f"{jn}.{sig}_power_W"], False)
+    led = ledger_series(res)
+    for k, v in led.items():
+        out[f"ledger/{k}"] = (v, False)
+    out["cot/so_far"] = (cot_so_far(res, led["supply"]), False)
+    return out
+
+
+def blueprint(res: RunResult):
+    import rerun.blueprint as rrb
+    ts = rrb.TimeSeriesView
+    pressure = "cylinders" if res.config.actuation == "cylinder" else "muscles"
+    tabs = [
+        rrb.Grid(*[ts(origin=f"joints/{jn}", name=f"{jn} angle (rad)") for jn in JOINTS], name="joints"),
+        rrb.Grid(*[ts(origin=f"{pressure}", contents=[f"{pressure}/{jn}*/pressure"], name=f"{jn} pressure (Pa)")
+                   for jn in JOINTS], name="pressure"),
+    ]
+    if pressure == "muscles":
+        tabs.append(rrb.Grid(*[ts(origin="muscles", contents=[f"muscles/{jn}*/active_fibers"],
+                                  name=f"{jn} active fibers") for jn in JOINTS], name="fibers"))
+    tabs += [
+        rrb.Grid(*[ts(origin=f"power/{jn}", name=f"{jn} power (W)") for jn in JOINTS], name="power"),
+        rrb.Vertical(ts(origin="ledger", name="ledger (J, cumulative)"), ts(origin="cot", name="COT so far"),
+                     ts(origin="grf", name="vertical GRF (N)"), name="ledger"),
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Spatial3DView(origin="world", name="robot"), rrb.Tabs(*tabs), column_shares=[1, 1]),
+        collapse_panels=True)
+
+
+def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None) -> Path:
+    """Write the run as a rerun recording at `path` (atomically).
+
+    every_n: log steps per 3D frame (default: 100 Hz); scalar_every: per time-series sample
+    (default: 200 Hz). Returns the path.
+    """
+    import rerun as rr
+
+    from tools.fileio import atomic_path
+
+    path = Path(path)
+    every_n = every_n or _stride(res, FRAME_HZ)
+    scalar_every = scalar_every or _stride(res, SCALAR_HZ)
+    m = res.robot.model
+    lg = res.log
+    t = lg[:, L.L_TIME]
+    rows3 = slice(0, len(lg), every_n)
+    rowss = slice(0, len(lg), scalar_every)
+    rowsg = slice(0, len(lg), max(every_n, _stride(res, GRF_HZ)))
+    t3, ts, tg = t[rows3], t[rowss], t[rowsg]
+    p_max = psi_to_Pa(res.config.supply_psi)
+
+    with atomic_path(path, ".rrd") as tmp:
+        rec = rr.RecordingStream(APP_ID, send_properties=False)
+        rec.save(tmp, default_blueprint=blueprint(res))
+        try:
+            rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            _static_geometry(rec, rr, m)
+            xpos, xquat, xmat = fk(res, rows3)
+            idx3 = [rr.TimeColumn(TIMELINE, duration=t3)]
+            for b in range(1, m.nbody):
+                bname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+                rec.send_columns(f"world/robot/{bname}", indexes=idx3,
+                                 columns=rr.Transform3D.columns(translation=xpos[:, b],
+                                                                quaternion=_xyzw(xquat[:, b])))
+            if res.config.actuation != "cylinder":
+                pts = muscle_points(res, xpos, xmat)
+                for a, name in results.actuator_labels(res):
+                    p = lg[rows3, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE]
+                    rec.log(f"world/muscles/{name}", rr.LineStrips3D.from_fields(radii=[0.012]), static=True)
+                    rec.send_columns(f"world/muscles/{name}", indexes=idx3,
+                                     columns=rr.LineStrips3D.columns(strips=pts[name],
+                                                                     colors=pressure_colors(p, p_max)))
+            force, point = grf(res, rowsg)
+            idxg = [rr.TimeColumn(TIMELINE, duration=tg)]
+            for i, foot in enumerate(("foot_r", "foot_l")):
+                origin = np.where(np.isnan(point[:, i]), 0.0, point[:, i])
+                rec.log(f"world/grf/{foot}", rr.Arrows3D.from_fields(colors=[[20, 160, 60]], radii=[0.01]),
+                        static=True)
+                rec.send_columns(f"world/grf/{foot}", indexes=idxg,
+                                 columns=rr.Arrows3D.columns(vectors=force[:, i] * GRF_SCALE_M_PER_N,
+                                                             origins=origin))
+                rec.log(f"grf/{foot}/vertical", rr.SeriesLines(names=f"{foot} vertical (N)"), static=True)
+                rec.send_columns(f"grf/{foot}/vertical", indexes=idxg,
+                                 columns=rr.Scalars.columns(scalars=force[:, i, 2]))
+            idxs = [rr.TimeColumn(TIMELINE, duration=ts)]
+            for ent, (v, step) in series_entities(res).items():
+                leaf = ent.split("/")
+                label = leaf[-2] + " " + leaf[-1] if leaf[0] not in ("ledger", "cot") else leaf[-1]
+                rec.log(ent, rr.SeriesLines(names=label, interpolation_mode="StepAfter" if step else "Linear"),
+                        static=True)
+                rec.send_columns(ent, indexes=idxs, columns=rr.Scalars.columns(scalars=np.asarray(v)[rowss]))
+            rec.flush()
+        finally:
+            rec.disconnect()
+    return path
+
+
+# ---------------------------------------------------------------------------------------
+# measurement and a static rendering
+
+
+def overhead_ratio(duration_s: float = 10.0, repeats: int = 3, gait: str = "walk",
+                   actuation: str = "bundle") -> float:
+    """(walk + write_rrd) / walk wall time, best of `repeats` each, in one process."""
+    import tempfile
+
+    from robot.run import RunConfig
+    from tools import walking
+
+    cfg = RunConfig(gait=gait, actuation=actuation, duration_s=duration_s)
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "bench.rrd"
+        write_rrd(walking.walk(cfg), out)   # warm: compile callbacks, import rerun
+        walk_t, both_t = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            walking.walk(cfg)
+            walk_t.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            r = walking.walk(cfg)
+            write_rrd(r, out)
+            both_t.append(time.perf_counter() - t0)
+    return min(both_t) / min(walk_t)
+
+
+def snapshot_png(res: RunResult, t_s: float, path) -> Path:
+    """A matplotlib rendering of the recording's content at t_s (not a viewer screenshot):
+    side view of the robot with muscles coloured by pressure and GRF arrows, plus joint
+    angles, pressures and the cumulative ledger with a cursor at t_s."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tools.fileio import save_figure
+
+    lg = res.log
+    k = int(np.clip(np.searchsorted(lg[:, L.L_TIME], t_s), 0, len(lg) - 1))
+    rows = slice(k, k + 1)
+    xpos, _, xmat = fk(res, rows)
+    m = res.robot.model
+    p_max = psi_to_Pa(res.config.supply_psi)
+    fig = plt.figure(figsize=(13, 6.5))
+    ax = fig.add_axes([0.03, 0.08, 0.42, 0.85])
+    x0 = xpos[0, 1, 0]
+    ax.fill_between([x0 - 1, x0 + 1], -0.05, 0, color="0.8")
+    for b in range(1, m.nbody):
+        for g in np.where(m.geom_bodyid == b)[0]:
+            R, c = xmat[0, b], xpos[0, b]
+            col = m.geom_rgba[g][:3] * (0.75 if mujoco.mj_id2name(m, 1, b).endswith("_l") else 1.0)
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+                h = m.geom_size[g]
+                corners = np.array([[-h[0], 0, -h[2]], [h[0], 0, -h[2]], [h[0], 0, h[2]], [-h[0], 0, h[2]]])
+                gm = np.empty(9)
+                mujoco.mju_quat2Mat(gm, m.geom_quat[g])
+                w = c + (m.geom_pos[g] + corners @ gm.reshape(3, 3).T) @ R.T
+                ax.fill(w[:, 0], w[:, 2], color=col, alpha=0.6, zorder=2)
+            elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                gm = np.empty(9)
+                mujoco.mju_quat2Mat(gm, m.geom_quat[g])
+                axis = gm.reshape(3, 3)[:, 2] * m.geom_size[g][1]
+                e = np.array([m.geom_pos[g] - axis, m.geom_pos[g] + axis]) @ R.T + c
+                ax.plot(e[:, 0], e[:, 2], color=col, lw=m.geom_size[g][0] * 400, solid_capstyle="round",
+                        alpha=0.7, zorder=2)
+    if res.config.actuation != "cylinder":
+        pts = muscle_points(res, xpos, xmat)
+        for a, name in results.actuator_labels(res):
+            p = lg[k, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE]
+            c = pressure_colors(np.array([p]), p_max)[0, :3] / 255
+            e = pts[name][0]
+            ax.plot(e[:, 0], e[:, 2], color=c, lw=3, zorder=3)
+    force, point = grf(res, rows)
+    for i in range(2):
+        if np.isfinite(point[0, i, 0]):
+            f = force[0, i] * GRF_SCALE_M_PER_N
+            ax.arrow(point[0, i, 0], point[0, i, 2], f[0], f[2], color="tab:green", width=0.008, zorder=4)
+    ax.set_aspect("equal")
+    ax.set_xlim(x0 - 0.6, x0 + 0.6)
+    ax.set_ylim(-0.1, 1.4)
+    ax.set_title(f"world (side view) at t = {lg[k, L.L_TIME]:.2f} s; muscles 0 (blue) to "
+                 f"{res.config.supply_psi:.0f} psi (red), GRF green")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("z (m)")
+    cols = results.timeseries(res)
+    tt = cols["time_s"]
+    axes = [fig.add_axes([0.52, 0.70 - 0.31 * i, 0.45, 0.25]) for i in range(3)]
+    for jn in ("hip_r", "knee_r", "ankle_r"):
+        ln, = axes[0].plot(tt, cols[f"{jn}.angle_rad"], label=jn)
+        axes[0].plot(tt, cols[f"{jn}.ref_angle_rad"], "--", color=ln.get_color(), lw=0.8)
+    axes[0].set_ylabel("joints/*/angle (rad)")
+    labels = results.actuator_labels(res)
+    for a, name in labels[:6]:
+        axes[1].plot(tt, lg[:, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE] / 1e6, label=name, lw=0.8)
+    axes[1].set_ylabel("pressure (MPa)")
+    for kk, v in ledger_series(res).items():
+        axes[2].plot(tt, v, label=kk)
+    axes[2].set_ylabel("ledger (J)")
+    axes[2].set_xlabel("sim_time (s)")
+    for a in axes:
+        a.axvline(lg[k, L.L_TIME], color="k", lw=0.8)
+        a.legend(fontsize=7, loc="upper left", ncol=3)
+    save_figure(fig, path)
+    plt.close(fig)
+    return Path(path)

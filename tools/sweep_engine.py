@@ -1,0 +1,471 @@
+"""Parameter sweeps of `walking.walk` on Dask distributed (docs/sweep.md).
+
+A spec (TOML) expands to points; each point is one `RunConfig`. Points run in Dask
+worker *processes* (MuJoCo callbacks are process-global: never threads), results come
+back to the client, which writes one Parquet part file per finished point
+(`DIR/parts/<point_id>.parquet`, atomically) and consolidates them into
+`DIR/results.parquet`. A rerun skips every point whose part file holds a success, so an
+interrupted sweep resumes where it stopped; failed points are retried.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from actuators.errors import InputError
+from robot.run import RunConfig
+from tools.fileio import atomic_path, save_figure
+
+# spec key -> (RunConfig field, accepted python types, default)
+KEYS = {
+    "gait": ("gait", (str,), "walk"),
+    "actuation": ("actuation", (str,), "bundle"),
+    "fibers": ("fibers", (int,), 4),
+    "supply_psi": ("supply_psi", (int, float), RunConfig.supply_psi),
+    "duration": ("duration_s", (int, float), None),
+    "speed_scale": ("speed_scale", (int, float), None),
+    "hysteresis_band": ("hysteresis_band", (int, float), RunConfig.hysteresis_band),
+    "model": ("model", (str,), None),
+}
+TABLES = ("grid", "fixed", "points")
+GAIT_FILE_SUFFIXES = (".csv", ".mot", ".sto")
+
+SCHEMA = pa.schema([
+    ("point_id", pa.string()),
+    ("gait", pa.string()),
+    ("actuation", pa.string()),
+    ("fibers", pa.int64()),
+    ("supply_psi", pa.float64()),
+    ("duration", pa.float64()),
+    ("speed_scale", pa.float64()),
+    ("hysteresis_band", pa.float64()),
+    ("model", pa.string()),
+    ("cot", pa.float64()),
+    ("mechanical_cot", pa.float64()),
+    ("supply_J", pa.float64()),
+    ("mechanical_positive_J", pa.float64()),
+    ("throttling_J", pa.float64()),
+    ("distance_m", pa.float64()),
+    ("duration_run_s", pa.float64()),
+    ("fell", pa.bool_()),
+    ("ledger_closure_rel", pa.float64()),
+    ("tracking_rms_rad", pa.float64()),
+    ("wall_s", pa.float64()),
+    ("worker", pa.string()),
+    ("error", pa.string()),
+])
+OUTPUTS = [f.name for f in SCHEMA if f.name not in KEYS and f.name not in ("point_id", "error", "worker")]
+
+
+# ---------------------------------------------------------------- spec -> points
+
+def _check_value(key, value, source, where):
+    types = KEYS[key][1]
+    ok = isinstance(value, types) and not isinstance(value, bool)
+    if not ok:
+        names = " | ".join(t.__name__ for t in types)
+        raise InputError(f"{where}.{key}", value, f"a {names}", source=source)
+    return float(value) if float in types else value
+
+
+def _resolve(key, value, base: Path | None):
+    """Relative model / gait-file paths are relative to the spec's folder."""
+    if base is None or not isinstance(value, str):
+        return value
+    if key == "model" or (key == "gait" and value.lower().endswith(GAIT_FILE_SUFFIXES)):
+        p = Path(value).expanduser()
+        return str(p if p.is_absolute() else (base / p).resolve())
+    return value
+
+
+def _check_keys(table: dict, where: str, source):
+    for k in table:
+        if k not in KEYS:
+            raise InputError(f"{where}.{k}", table[k], "keys " + ", ".join(KEYS), source=source,
+                             hint="unknown key")
+
+
+def points_from_spec(spec: dict, source: str | None = None, base: Path | None = None) -> list[dict]:
+    """Expand a parsed spec into validated points (full dicts over KEYS), duplicates dropped."""
+    for k in spec:
+        if k not in TABLES:
+            raise InputError(k, spec[k], "tables [grid], [fixed], [[points]]", source=source, hint="unknown table")
+    grid, fixed, explicit = spec.get("grid", {}), spec.get("fixed", {}), spec.get("points", [])
+    if not isinstance(grid, dict) or not isinstance(fixed, dict) or not isinstance(explicit, list):
+        raise InputError("spec", {k: type(v).__name__ for k, v in spec.items()},
+                         "[grid] and [fixed] tables, [[points]] an array of tables", source=source)
+    _check_keys(grid, "grid", source)
+    _check_keys(fixed, "fixed", source)
+    for k, v in grid.items():
+        if not isinstance(v, list) or not v:
+            raise InputError(f"grid.{k}", v, "a non-empty list of values", source=source)
+        if k in fixed:
+            raise InputError(f"fixed.{k}", fixed[k], "a key in [grid] or in [fixed], not both", source=source)
+    raw: list[tuple[str, dict]] = []
+    if grid or not explicit:
+        keys = list(grid)
+        for combo in itertools.product(*(grid[k] for k in keys)):
+            raw.append(("grid", {**fixed, **dict(zip(keys, combo))}))
+    for i, p in enumerate(explicit):
+        if not isinstance(p, dict):
+            raise InputError(f"points[{i}]", p, "a table of walk options", source=source)
+        _check_keys(p, f"points[{i}]", source)
+        raw.append((f"points[{i}]", {**fixed, **p}))
+    out, seen = [], set()
+    for where, p in raw:
+        point = {k: d for k, (_, _, d) in KEYS.items()}
+        for k, v in p.items():
+            point[k] = _resolve(k, _check_value(k, v, source, where), base)
+        try:
+            to_config(point).validate()
+        except InputError as e:
+            key = str(e.field).lstrip("-").replace("-", "_")
+            raise InputError(f"{where}.{key}", e.value, e.accepted, source=source) from None
+        pid = point_id(point)
+        if pid not in seen:
+            seen.add(pid)
+            out.append(point)
+    if not out:
+        raise InputError("spec", spec, "at least one point ([grid] lists or [[points]])", source=source)
+    return out
+
+
+def load_spec(path) -> list[dict]:
+    path = Path(path)
+    try:
+        spec = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError("SPEC", str(path), "an existing TOML file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError("TOML", str(e), "valid TOML", source=str(path)) from None
+    return points_from_spec(spec, str(path), path.parent.resolve())
+
+
+def to_config(point: dict) -> RunConfig:
+    return RunConfig(**{KEYS[k][0]: v for k, v in point.items()})
+
+
+def point_id(point: dict) -> str:
+    """Stable over processes and machines: sha256 of the canonical JSON of the inputs."""
+    canon = {}
+    for k, (_, types, default) in KEYS.items():
+        v = point.get(k, default)
+        canon[k] = float(v) if float in types and v is not None else v
+    return hashlib.sha256(json.dumps(canon, sort_keys=True).encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------- one point (on a worker)
+
+_LOCK = threading.Lock()   # a worker with several threads still runs one walk at a time
+
+
+def _blank(point: dict, error: str = "") -> dict:
+    row = {f.name: None for f in SCHEMA}
+    row.update(point)
+    row["point_id"] = point_id(point)
+    row["error"] = error
+    row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
+    return row
+
+
+def run_point(point: dict) -> dict:
+    """Run one point and return its flat row; any exception becomes the row's `error`."""
+    from robot import results
+    from tools import walking
+    row = _blank(point)
+    t0 = time.perf_counter()
+    try:
+        with _LOCK:
+            res = walking.walk(to_config(point))
+        s = results.summary(res)
+        for k in ("cot", "mechanical_cot", "supply_J", "mechanical_positive_J", "throttling_J", "distance_m",
+                  "ledger_closure_rel"):
+            row[k] = float(s[k])
+        row["fell"] = bool(s["fell"])
+        row["duration_run_s"] = float(s["duration_s"])
+        tr = list(s["tracking_rms_rad"].values())
+        row["tracking_rms_rad"] = float(sum(tr) / len(tr))
+    except Exception as e:  # noqa: BLE001 - recorded, never raised: one bad point must not end a sweep
+        row["error"] = f"{type(e).__name__}: {e}"
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _warm(duration: float = 0.2) -> str:
+    """Load the default model and compile its callbacks in this process."""
+    run_point({**{k: d for k, (_, _, d) in KEYS.items()}, "duration": duration})
+    return f"{os.getpid()}"
+
+
+# ---------------------------------------------------------------- storage
+
+def parts_dir(out_dir) -> Path:
+    return Path(out_dir) / "parts"
+
+
+def write_part(out_dir, row: dict) -> Path:
+    path = parts_dir(out_dir) / f"{row['point_id']}.parquet"
+    table = pa.Table.from_pylist([row], schema=SCHEMA)
+    with atomic_path(path, ".parquet") as tmp:
+        pq.write_table(table, tmp)
+    return path
+
+
+def read_parts(out_dir) -> dict[str, dict]:
+    """{point_id: row} from every part file (temporary files of an interrupted write are skipped)."""
+    rows = {}
+    d = parts_dir(out_dir)
+    if not d.is_dir():
+        return rows
+    for p in sorted(d.glob("*.parquet")):
+        if p.name.startswith("."):
+            continue
+        try:
+            for r in pq.read_table(p).cast(SCHEMA).to_pylist():
+                rows[r["point_id"]] = r
+        except Exception:  # noqa: BLE001 - an unreadable part is simply run again
+            continue
+    return rows
+
+
+def consolidate(out_dir, points: list[dict] | None = None) -> pa.Table:
+    """Write DIR/results.parquet: the rows of `points` (spec order) or of every part file."""
+    rows = read_parts(out_dir)
+    if points is not None:
+        ids = [point_id(p) for p in points]
+        rows = {i: rows[i] for i in ids if i in rows}
+    table = pa.Table.from_pylist(list(rows.values()), schema=SCHEMA)
+    with atomic_path(Path(out_dir) / "results.parquet", ".parquet") as tmp:
+        pq.write_table(table, tmp)
+    return table
+
+
+def _restore_parts(out_dir):
+    """Rows in results.parquet whose part file is gone get their part file back (nothing reruns)."""
+    res = Path(out_dir) / "results.parquet"
+    if not res.exists():
+        return
+    try:
+        table = pq.read_table(res).cast(SCHEMA)
+    except Exception:  # noqa: BLE001
+        return
+    have = read_parts(out_dir)
+    for r in table.to_pylist():
+        if r["point_id"] not in have:
+            write_part(out_dir, r)
+
+
+# ---------------------------------------------------------------- the engine
+
+def _client(workers: int | None, address: str | None):
+    """(client, cluster or None). Local: one single-threaded worker process per core."""
+    from distributed import Client, LocalCluster
+    if address:
+        try:
+            return Client(address, timeout="15s"), None
+        except (OSError, TimeoutError) as e:
+            raise InputError("--address", address, "a reachable Dask scheduler (tcp://host:port)",
+                             hint=str(e)) from None
+    cluster = LocalCluster(n_workers=max(1, int(workers or os.cpu_count() or 1)), threads_per_worker=1,
+                           processes=True, dashboard_address=None, silence_logs=40)
+    return Client(cluster), cluster
+
+
+def _bar(total, enabled):
+    if not enabled or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, unit="run", file=sys.stderr, desc="sweep")
+
+
+def run_sweep(spec, out_dir, workers: int | None = None, address: str | None = None,
+              progress: bool = True, retry_failed: bool = True, plots: bool = True) -> dict:
+    """Run every point of `spec` (a path, a parsed dict or a list of points) not already done in `out_dir`.
+
+    Returns {"points", "skipped", "ran", "failed", "results", "plots", "wall_s"}. A KeyboardInterrupt
+    consolidates what has finished and is re-raised.
+    """
+    t0 = time.perf_counter()
+    if isinstance(spec, (str, os.PathLike)):
+        points = load_spec(spec)
+    elif isinstance(spec, dict):
+        points = points_from_spec(spec)
+    else:
+        points = list(spec)
+    out_dir = Path(out_dir)
+    parts_dir(out_dir).mkdir(parents=True, exist_ok=True)
+    _restore_parts(out_dir)
+    have = read_parts(out_dir)
+    todo = [p for p in points
+            if point_id(p) not in have or (retry_failed and have[point_id(p)]["error"])]
+    report = {"points": len(points), "skipped": len(points) - len(todo), "ran": 0, "failed": 0}
+    try:
+        if todo:
+            client, cluster = _client(min(workers or os.cpu_count() or 1, len(todo)), address)
+            bar = _bar(len(todo), progress)
+            try:
+                from distributed import as_completed
+                futs = {client.submit(run_point, p, pure=False, retries=0): p for p in todo}
+                for fut in as_completed(futs):
+                    p = futs[fut]
+                    try:
+                        row = fut.result()
+                    except Exception as e:  # noqa: BLE001 - e.g. the worker process died
+                        row = _blank(p, f"{type(e).__name__}: {e}")
+                    write_part(out_dir, row)
+                    report["ran"] += 1
+                    if bar:
+                        bar.update(1)
+                    fut.release()
+            finally:
+                if bar:
+                    bar.close()
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+    finally:
+        table = consolidate(out_dir, points)
+    report["failed"] = sum(1 for e in table.column("error").to_pylist() if e)
+    report["results"] = str(out_dir / "results.parquet")
+    report["plots"] = [str(p) for p in plot_results(table, out_dir)] if plots else []
+    report["wall_s"] = time.perf_counter() - t0
+    return report
+
+
+# ---------------------------------------------------------------- plots
+
+def pareto_front(xs, ys) -> list[int]:
+    """Indices of the points not dominated when minimising both x and y, sorted by x."""
+    order = sorted(range(len(xs)), key=lambda i: (xs[i], ys[i]))
+    front, best = [], math.inf
+    for i in order:
+        if ys[i] < best:
+            front.append(i)
+            best = ys[i]
+    return front
+
+
+def plot_results(table: pa.Table, out_dir) -> list[Path]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in table.to_pylist() if not r["error"] and r["cot"] is not None and math.isfinite(r["cot"])]
+    out_dir = Path(out_dir)
+    paths = []
+    # COT against fibers, one line per (actuation, supply); mean over any other varied keys
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["actuation"], r["supply_psi"]), {}).setdefault(r["fibers"], []).append(r["cot"])
+    for (act, psi), byf in sorted(groups.items()):
+        f = sorted(byf)
+        ax.plot(f, [sum(byf[x]) / len(byf[x]) for x in f], "o-", label=f"{act}, {psi:g} psi")
+    ax.set_xticks(sorted({f for byf in groups.values() for f in byf}))
+    ax.set_xlabel("fibers per bundle")
+    ax.set_ylabel("cost of transport (supply)")
+    ax.set_title("COT against fibers")
+    if groups:
+        ax.legend(fontsize=8)
+    p = out_dir / "cot_vs_fibers.png"
+    save_figure(fig, p)
+    plt.close(fig)
+    paths.append(p)
+    # Pareto front: COT against mean tracking error, fallen runs marked and excluded from the front
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ok = [r for r in rows if not r["fell"] and r["tracking_rms_rad"] is not None]
+    fell = [r for r in rows if r["fell"]]
+    ax.scatter([r["tracking_rms_rad"] for r in ok], [r["cot"] for r in ok], s=18, label="runs")
+    if fell:
+        ax.scatter([r["tracking_rms_rad"] for r in fell], [r["cot"] for r in fell], marker="x", c="grey",
+                   label="fell")
+    if ok:
+        xs, ys = [r["tracking_rms_rad"] for r in ok], [r["cot"] for r in ok]
+        fr = pareto_front(xs, ys)
+        ax.step([xs[i] for i in fr], [ys[i] for i in fr], "r-", where="post", label="Pareto front")
+        ax.scatter([xs[i] for i in fr], [ys[i] for i in fr], c="r", s=30, zorder=3)
+    ax.set_xlabel("tracking error, mean RMS over joints (rad)")
+    ax.set_ylabel("cost of transport (supply)")
+    ax.set_title("COT against tracking error")
+    if rows:
+        ax.legend(fontsize=8)
+    p = out_dir / "pareto.png"
+    save_figure(fig, p)
+    plt.close(fig)
+    paths.append(p)
+    return paths
+
+
+# ---------------------------------------------------------------- scaling
+
+def _bench_points(n: int, duration: float) -> list[dict]:
+    base = {k: d for k, (_, _, d) in KEYS.items()}
+    combos = itertools.cycle(itertools.product(("bundle", "single", "cylinder"), (1, 2, 4, 8),
+                                               (200.0, 300.0)))
+    return [{**base, "actuation": a, "fibers": f, "supply_psi": s, "duration": float(duration),
+             "hysteresis_band": 0.10 + 1e-3 * i}      # distinct point_ids even when combos repeat
+            for i, (a, f, s) in zip(range(n), combos)]
+
+
+def _timed_batch(n_workers: int, points: list[dict]) -> dict:
+    from distributed import Client, LocalCluster, wait
+    t0 = time.perf_counter()
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=40)
+    client = Client(cluster)
+    try:
+        client.wait_for_workers(n_workers)
+        t_up = time.perf_counter()
+        client.run(_warm)                    # every worker: load the model, compile the callbacks
+        t_warm = time.perf_counter()
+        futs = client.map(run_point, points, pure=False)
+        wait(futs)
+        rows = client.gather(futs)
+        t_done = time.perf_counter()
+    finally:
+        client.close()
+        cluster.close()
+    errors = [r["error"] for r in rows if r["error"]]
+    if errors:
+        raise RuntimeError(f"scaling benchmark: {len(errors)} runs failed, first: {errors[0]}")
+    n = len(points)
+    return {"workers": n_workers,
+            "cluster_start_s": t_up - t0, "warm_s": t_warm - t_up, "runs_s": t_done - t_warm,
+            "runs_per_min_warm": 60.0 * n / (t_done - t_warm),
+            "runs_per_min_cold": 60.0 * n / (t_done - t0),
+            "mean_run_wall_s": sum(r["wall_s"] for r in rows) / n}
+
+
+def scaling_benchmark(points: int = 24, duration: float = 10.0) -> dict:
+    """Throughput at 1 and 2 local workers on the same points.
+
+    "warm" rates exclude cluster start and the per-process model load + callback compile (each
+    worker runs one short walk first); "cold" rates include both (cluster start to last result).
+    Efficiency is rate2 / (2 * rate1) on the warm rates. The 1,000-point estimate uses the
+    2-worker warm rate and charges each worker for the time it is held, plus one warm-up per worker.
+    """
+    pts = _bench_points(int(points), float(duration))
+    one = _timed_batch(1, pts)
+    two = _timed_batch(2, pts)
+    r1, r2 = one["runs_per_min_warm"], two["runs_per_min_warm"]
+    per_run_core_s = 2 * 60.0 / r2
+    core_hours = (1000 * per_run_core_s + 2 * (two["cluster_start_s"] + two["warm_s"])) / 3600.0
+    return {"points": len(pts), "duration_s": float(duration), "cores": os.cpu_count(),
+            "one_worker": one, "two_workers": two,
+            "runs_per_min_1": r1, "runs_per_min_2": r2,
+            "runs_per_min_1_cold": one["runs_per_min_cold"], "runs_per_min_2_cold": two["runs_per_min_cold"],
+            "scaling_efficiency": r2 / (2.0 * r1),
+            "core_hours_per_1000_points": core_hours,
+            "note": "warm rates exclude cluster start and per-worker compile; cold rates include them; "
+                    f"each point simulates {float(duration):g} s of walking"}
