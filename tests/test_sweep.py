@@ -107,6 +107,8 @@ gait = "missing_gait.csv"
     ("[grid]\nsupply_psi = ['high']\n", "grid.supply_psi"),
     ("[grid]\nactuation = ['piston']\n", "grid.actuation"),
     ("[grid]\nfibers = [1]\n[fixed]\nfibers = 2\n", "fixed.fibers"),
+    ("[grid]\nfibers = [1]\n[fixed]\nduration = 0\n", "fixed.duration"),
+    ("[fixed]\nmodel = 3\n[[points]]\nfibers = 2\n", "fixed.model"),
     ("[grid\n", "TOML"),
 ])
 def test_bad_spec_is_input_error(tmp_path, text, field):

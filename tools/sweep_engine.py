@@ -116,22 +116,23 @@ def points_from_spec(spec: dict, source: str | None = None, base: Path | None = 
     if grid or not explicit:
         keys = list(grid)
         for combo in itertools.product(*(grid[k] for k in keys)):
-            raw.append(("grid", {**fixed, **dict(zip(keys, combo))}))
+            raw.append(("grid", dict(zip(keys, combo))))
     for i, p in enumerate(explicit):
         if not isinstance(p, dict):
             raise InputError(f"points[{i}]", p, "a table of walk options", source=source)
         _check_keys(p, f"points[{i}]", source)
-        raw.append((f"points[{i}]", {**fixed, **p}))
+        raw.append((f"points[{i}]", p))
     out, seen = [], set()
-    for where, p in raw:
+    for where, own in raw:
         point = {k: d for k, (_, _, d) in KEYS.items()}
-        for k, v in p.items():
-            point[k] = _resolve(k, _check_value(k, v, source, where), base)
+        for k, v in {**fixed, **own}.items():
+            point[k] = _resolve(k, _check_value(k, v, source, where if k in own else "fixed"), base)
         try:
             to_config(point).validate()
         except InputError as e:
             key = str(e.field).lstrip("-").replace("-", "_")
-            raise InputError(f"{where}.{key}", e.value, e.accepted, source=source) from None
+            at = where if key in own or key not in fixed else "fixed"
+            raise InputError(f"{at}.{key}", e.value, e.accepted, source=source) from None
         pid = point_id(point)
         if pid not in seen:
             seen.add(pid)

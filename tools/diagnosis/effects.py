@@ -78,10 +78,13 @@ def _delay(inp, f, prm):
 
 def _valve(inp, p, prm):
     out = np.array(p, dtype=float)
+    d = prm["dead_time_s"]
     for s in inp.segs:
         seg = p[s]
         if np.all(np.isfinite(seg)):
-            out[s] = M.lag1(seg, inp.dt[s], prm["tau_s"])
+            t = inp.t[s]
+            u = np.interp(t - d, t, seg) if d > 0 else seg
+            out[s] = M.lag1(u, inp.dt[s], prm["tau_s"])
     return out
 
 
@@ -136,10 +139,11 @@ register(Effect(
 register(Effect(
     "valve_dynamics", "pressure",
     (Param("tau_s", "s", 1e-4, 1.0, 0.01, "first-order time constant of pressure after command",
-           log=True, grid=(0.003, 0.01, 0.03, 0.1)),),
-    "measured pressure lags its command: the pressure residual follows -tau dP_cmd/dt and "
-    "peaks at command steps",
-    "tau dP/dt = P_cmd - P (first order)"))
+           log=True, grid=(0.002, 0.006, 0.02, 0.06)),
+     Param("dead_time_s", "s", 0.0, 0.2, 0.0, "transport delay before the lag")),
+    "measured pressure lags its command: the pressure residual follows -(tau + dead time) dP_cmd/dt "
+    "and peaks at command steps",
+    "tau dP/dt = P_cmd(t - dead time) - P (first order plus dead time)"))
 
 CALIBRATION = {
     "force": (Param("g_blocked_force", "1", 0.6, 1.4, 1.0, "gain on the blocked-force fit"),

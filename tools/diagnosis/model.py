@@ -103,6 +103,17 @@ def derivative(x, t, seconds: float) -> np.ndarray:
     return savgol_filter(x, w, 3, deriv=1, delta=dt, mode="interp")
 
 
+def smooth(x, t, seconds: float) -> np.ndarray:
+    """Savitzky-Golay (cubic) smoothing over about `seconds`; identity when too short."""
+    dt = float(np.median(np.diff(t)))
+    w = _window(dt, seconds, x.size)
+    return savgol_filter(x, w, 3, mode="interp") if w >= 7 and w <= x.size else np.asarray(x, float)
+
+
+# The model's inputs (measured strain and pressure) are lightly smoothed (cubic over ~16 ms: a
+# 40 ms pressure step keeps its shape to < 1 %) so that their sensor noise is not carried into the
+# prediction; the measured channels the model is compared with are left as logged.
+INPUT_SMOOTH_S = 0.016
 STRAIN_RATE_WINDOW_S = 0.04    # 20 samples at 500 Hz: cubic fits a 3 Hz stroke to < 0.5 %
 PRESSURE_RATE_WINDOW_S = 0.06  # wider: pressure noise is larger relative to its swings
 
@@ -147,8 +158,9 @@ def build_inputs(rig: Rig, trials: list) -> Inputs:
     segs, names, start = [], [], 0
     for i, tr in enumerate(trials):
         t = np.asarray(tr["time_s"], float)
-        eps = np.asarray(tr["contraction_m"], float) / rig.l0_m
-        p = np.asarray(tr["pressure_Pa"], float)
+        eps_raw = np.asarray(tr["contraction_m"], float) / rig.l0_m
+        p_raw = np.asarray(tr["pressure_Pa"], float)
+        eps, p = smooth(eps_raw, t, INPUT_SMOOTH_S), smooth(p_raw, t, INPUT_SMOOTH_S)
         m = t.size
         dt = np.empty(m)
         dt[1:] = np.diff(t)
@@ -156,16 +168,16 @@ def build_inputs(rig: Rig, trials: list) -> Inputs:
         parts["t"].append(t)
         parts["dt"].append(dt)
         parts["eps"].append(eps)
-        parts["epsdot"].append(derivative(eps, t, STRAIN_RATE_WINDOW_S))
+        parts["epsdot"].append(derivative(eps_raw, t, STRAIN_RATE_WINDOW_S))
         parts["p"].append(p)
-        parts["pdot"].append(derivative(p, t, PRESSURE_RATE_WINDOW_S))
+        parts["pdot"].append(derivative(p_raw, t, PRESSURE_RATE_WINDOW_S))
         nan = np.full(m, np.nan)
         parts["pcmd"].append(np.asarray(tr.get("pressure_command_Pa", nan), float))
         parts["n"].append(np.asarray(tr["active_fibers"], float))
         parts["trial"].append(np.full(m, i))
         parts["force"].append(np.asarray(tr["force_N"], float))
         parts["flow"].append(np.asarray(tr.get("flow_m3_s", nan), float))
-        parts["pressure"].append(p)
+        parts["pressure"].append(p_raw)
         segs.append(slice(start, start + m))
         names.append(tr.get("name", f"trial{i}"))
         start += m

@@ -180,7 +180,7 @@ def _lib_params(effect: str, m: float, rig: M.Rig, fmax_supply: float) -> dict:
     if effect == "sensor_delay":
         return {"delay_s": m}
     if effect == "valve_dynamics":
-        return {"tau_s": m}
+        return {"tau_s": m, "dead_time_s": 0.0}
     raise KeyError(effect)
 
 
