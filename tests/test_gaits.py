@@ -31,7 +31,19 @@ def trial_dir():
 
 @pytest.fixture(scope="module")
 def trial(trial_dir):
-    return load_gait("opensim")
+    # the raw import: hips relative to the pelvis, as OpenSim gives them
+    return osim.load_opensim(trial_dir / osim.IK_FILE, trial_dir / osim.GRF_FILE)
+
+
+def test_named_opensim_gait_is_the_trial_with_pelvis_tilt(trial):
+    # `load_gait("opensim")` is what the robot plays: thighs to the vertical (boom-held trunk),
+    # at 0.8 of the subject's cadence by default.
+    named = load_gait("opensim")
+    assert named.meta["default_speed_scale"] == osim.DEFAULT_TRIAL_SPEED_SCALE
+    hip = JOINTS.index("hip_r")
+    tilt = named.q_rad[:, hip] - trial.q_rad[:, hip]
+    assert 4 * DEG < np.mean(tilt) < 12 * DEG       # the subject's pelvis is tilted 6-10 deg
+    np.testing.assert_allclose(named.q_rad[:, JOINTS.index("knee_r")], trial.q_rad[:, JOINTS.index("knee_r")])
 
 
 # ---------------------------------------------------------------- OpenSim --

@@ -96,14 +96,17 @@ def fk(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
-    """Ground reaction force on each foot (F, 2, 3) N and its point (F, 2, 3), feet r, l.
+    """Ground reaction force on each foot (F, 2, 3) N and its centre of pressure (F, 2, 3),
+    feet r, l; the centre is NaN while the foot carries under 1 N.
 
     The run's contact forces are not logged, so the contact solve is replayed: qpos and the
     joint velocities from the log, the root velocity by central differences of the logged
     x and z, the logged actuator joint torques as qfrc_applied (actuation disabled on a copy
-    of the model, so no callback is needed), then mj_forward and mj_contactForce summed over
-    the contacts of each foot geom. It is the same soft-contact problem the step solved,
-    up to the solver's warm start and the finite-difference root velocity.
+    of the model, so no callback is needed), then mj_forward + mj_rnePostConstraint; the
+    foot body's cfrc_ext is the total contact wrench on it, and the centre of pressure is
+    where that wrench's line of action meets the floor (z = 0). It is the same soft-contact
+    problem the step solved, up to the solver's warm start and the finite-difference root
+    velocity: over a walk the mean total vertical force is m g within about 1 %.
     """
     m = copy.copy(res.robot.model)
     m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
@@ -112,40 +115,49 @@ def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
     t = lg[:, L.L_TIME]
     q = qpos_from_log(res, rows)
     idx = np.arange(len(lg))[rows]
-    vx = np.gradient(lg[:, L.L_X], t)[idx] if len(lg) > 1 else np.zeros(len(idx))
-    vz = np.gradient(lg[:, L.L_Z], t)[idx] if len(lg) > 1 else np.zeros(len(idx))
+    n = len(idx)
+    v = np.zeros((n, m.nv))
+    if len(lg) > 1:
+        v[:, 0] = np.gradient(lg[:, L.L_X], t)[idx]
+        v[:, 1] = np.gradient(lg[:, L.L_Z], t)[idx]
     dof = res.robot.joint_dofadr
-    qd = lg[idx, L.L_QD:L.L_QD + 6]
-    tau = lg[idx, L.L_TAU:L.L_TAU + 6]
-    feet = res.robot.foot_geoms
-    force = np.zeros((len(idx), 2, 3))
-    point = np.full((len(idx), 2, 3), np.nan)
-    f6 = np.zeros(6)
-    for k in range(len(idx)):
-        d.qpos[:] = q[k]
-        d.qvel[0], d.qvel[1] = vx[k], vz[k]
-        d.qvel[dof] = qd[k]
-        d.qfrc_applied[:] = 0.0
-        d.qfrc_applied[dof] = tau[k]
-        mujoco.mj_forward(m, d)
-        wsum = np.zeros(2)
-        psum = np.zeros((2, 3))
-        for c in range(d.ncon):
-            con = d.contact[c]
-            for i, g in enumerate(feet):
-                if con.geom1 == g or con.geom2 == g:
-                    mujoco.mj_contactForce(m, d, c, f6)
-                    fw = con.frame.reshape(3, 3).T @ f6[:3]   # on geom2, frame normal geom1 -> geom2
-                    if con.geom1 == g:
-                        fw = -fw
-                    force[k, i] += fw
-                    w = max(f6[0], 0.0)
-                    wsum[i] += w
-                    psum[i] += w * con.pos
-        for i in range(2):
-            if wsum[i] > 0:
-                point[k, i] = psum[i] / wsum[i]
+    v[:, dof] = lg[idx, L.L_QD:L.L_QD + 6]
+    fa = np.zeros((n, m.nv))
+    fa[:, dof] = lg[idx, L.L_TAU:L.L_TAU + 6]
+    feet = np.array([m.geom_bodyid[g] for g in res.robot.foot_geoms])
+    root = m.body_rootid[feet[0]]
+    ext = np.empty((n, m.nbody, 6))
+    sub = np.empty((n, m.nbody, 3))
+    qpos, qvel, qfrc, cfrc, scom = d.qpos, d.qvel, d.qfrc_applied, d.cfrc_ext, d.subtree_com
+    fwd, post = mujoco.mj_forward, mujoco.mj_rnePostConstraint
+    for k in range(n):
+        qpos[:] = q[k]
+        qvel[:] = v[k]
+        qfrc[:] = fa[k]
+        fwd(m, d)
+        post(m, d)
+        ext[k] = cfrc
+        sub[k] = scom
+    wrench = ext[:, feet]
+    com = sub[:, root]
+    fy = np.broadcast_to(m.body_pos[feet, 1] * 0 + _feet_y(res, feet), (n, 2))
+    force = wrench[:, :, 3:]
+    torque = wrench[:, :, :3]
+    fz = force[:, :, 2]
+    loaded = fz > 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        px = com[:, None, 0] + (-com[:, None, 2] * force[:, :, 0] - torque[:, :, 1]) / fz
+    point = np.stack([px, fy, np.zeros_like(px)], axis=-1)
+    point[~loaded] = np.nan
     return force, point
+
+
+def _feet_y(res: RunResult, feet) -> np.ndarray:
+    """The feet's (constant: the model is planar) lateral position."""
+    m = res.robot.model
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    return d.xpos[feet, 1].copy()
 
 
 # ---------------------------------------------------------------------------------------
@@ -186,6 +198,22 @@ def pressure_colors(p: np.ndarray, p_max: float) -> np.ndarray:
     out[..., :3] = rgb.round()
     out[..., 3] = 255
     return out
+
+
+def _packed(rgba: np.ndarray) -> np.ndarray:
+    """RGBA uint8 (..., 4) as rerun's packed 0xRRGGBBAA uint32 (no per-colour conversion)."""
+    c = rgba.astype(np.uint32)
+    return ((c[..., 0] << 24) | (c[..., 1] << 16) | (c[..., 2] << 8) | c[..., 3]).reshape(-1)
+
+
+def _segments(rr, seg: np.ndarray):
+    """(N, 2, 3) segments as a LineStrip3D arrow array, built without a Python loop."""
+    import pyarrow as pa
+    dt = rr.components.LineStrip3DBatch._ARROW_DATATYPE
+    n = len(seg)
+    pts = pa.FixedSizeListArray.from_arrays(pa.array(seg.astype(np.float32).reshape(-1)), type=dt.value_type)
+    return pa.ListArray.from_arrays(pa.array(np.arange(0, 2 * n + 1, 2, dtype=np.int32)), pts,
+                                    type=dt)
 
 
 def _stride(res: RunResult, hz: float) -> int:
@@ -251,42 +279,53 @@ def _static_geometry(rec, rr, m):
                                           fill_mode="solid"), static=True)
 
 
-def series_entities(res: RunResult) -> dict:
-    """{entity path: (values per step, step plot?)}: every time series the recording holds."""
-    cols = results.timeseries(res)
+def series_groups(res: RunResult, rows=slice(None)) -> dict:
+    """{entity path: (series names, values (samples, k), step plot?)} at log rows `rows`.
+
+    The values are robot.results.timeseries() columns (tests/test_recording.py checks it),
+    read straight from the log. Related series share one entity (one Scalars column of
+    width k, one chunk), which keeps a recording cheap: rerun's cost is mostly per chunk.
+    """
+    lg = res.log[rows]
     out = {}
-    for jn in JOINTS:
-        out[f"joints/{jn}/angle"] = (cols[f"{jn}.angle_rad"], False)
-        out[f"joints/{jn}/reference"] = (cols[f"{jn}.ref_angle_rad"], False)
-    for _, name in results.actuator_labels(res):
-        jn, side = name.split(".")
-        if side == "cylinder":
-            out[f"cylinders/{jn}/pressure"] = (cols[f"{name}.pressure_Pa"], False)
+    for j, jn in enumerate(JOINTS):
+        out[f"joints/{jn}"] = (["angle", "reference"], lg[:, [L.L_Q + j, L.L_QREF + j]], False)
+    labels = dict((name, a) for a, name in results.actuator_labels(res))
+    c = L.L_ACT0 + L.L_ACT_STRIDE * np.array([[labels[f"{jn}.{side}"] for side in ("flexor", "extensor")]
+                                               for jn in JOINTS] if res.config.actuation != "cylinder" else
+                                              [[labels[f"{jn}.cylinder"]] for jn in JOINTS])
+    for j, jn in enumerate(JOINTS):
+        if res.config.actuation == "cylinder":
+            out[f"cylinders/{jn}/pressure"] = (["pressure"], lg[:, c[j] + L.LA_PRESSURE], False)
         else:
-            out[f"muscles/{name}/pressure"] = (cols[f"{name}.pressure_Pa"], False)
-            out[f"muscles/{name}/active_fibers"] = (cols[f"{name}.active_fibers"], True)
-    for jn in JOINTS:
-        for sig in ("supply", "throttling", "mechanical"):
-            out[f"power/{jn}/{sig}"] = (cols[f"{jn}.{sig}_power_W"], False)
+            out[f"muscles/{jn}/pressure"] = (["flexor", "extensor"], lg[:, c[j] + L.LA_PRESSURE], False)
+            out[f"muscles/{jn}/active_fibers"] = (["flexor", "extensor"], lg[:, c[j] + L.LA_NACT], True)
+    fields = [L.LA_SUPPLY, L.LA_THROTTLING, L.LA_MECH]
+    for j, jn in enumerate(JOINTS):
+        v = lg[:, (c[j][:, None] + np.array(fields)[None, :]).ravel()].reshape(len(lg), len(c[j]), 3)
+        out[f"power/{jn}"] = (list(POWER_SERIES), v.sum(axis=1), False)
     led = ledger_series(res)
-    for k, v in led.items():
-        out[f"ledger/{k}"] = (v, False)
-    out["cot/so_far"] = (cot_so_far(res, led["supply"]), False)
+    cot = cot_so_far(res, led["supply"])
+    out["ledger"] = (list(led), np.column_stack(list(led.values()))[rows], False)
+    out["cot/so_far"] = (["COT so far"], cot[rows][:, None], False)
     return out
+
+
+POWER_SERIES = ("supply", "throttling", "mechanical")
 
 
 def blueprint(res: RunResult):
     import rerun.blueprint as rrb
     ts = rrb.TimeSeriesView
-    pressure = "cylinders" if res.config.actuation == "cylinder" else "muscles"
-    tabs = [
-        rrb.Grid(*[ts(origin=f"joints/{jn}", name=f"{jn} angle (rad)") for jn in JOINTS], name="joints"),
-        rrb.Grid(*[ts(origin=f"{pressure}", contents=[f"{pressure}/{jn}*/pressure"], name=f"{jn} pressure (Pa)")
-                   for jn in JOINTS], name="pressure"),
-    ]
-    if pressure == "muscles":
-        tabs.append(rrb.Grid(*[ts(origin="muscles", contents=[f"muscles/{jn}*/active_fibers"],
-                                  name=f"{jn} active fibers") for jn in JOINTS], name="fibers"))
+    tabs = [rrb.Grid(*[ts(origin=f"joints/{jn}", name=f"{jn} angle (rad)") for jn in JOINTS], name="joints")]
+    if res.config.actuation == "cylinder":
+        tabs.append(rrb.Grid(*[ts(origin=f"cylinders/{jn}", name=f"{jn} pressure (Pa)") for jn in JOINTS],
+                             name="cylinders"))
+    else:
+        tabs.append(rrb.Grid(*[ts(origin=f"muscles/{jn}/pressure", name=f"{jn} pressure (Pa)") for jn in JOINTS],
+                             name="pressure"))
+        tabs.append(rrb.Grid(*[ts(origin=f"muscles/{jn}/active_fibers", name=f"{jn} active fibers")
+                               for jn in JOINTS], name="fibers"))
     tabs += [
         rrb.Grid(*[ts(origin=f"power/{jn}", name=f"{jn} power (W)") for jn in JOINTS], name="power"),
         rrb.Vertical(ts(origin="ledger", name="ledger (J, cumulative)"), ts(origin="cot", name="COT so far"),
@@ -334,31 +373,31 @@ def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: in
                                                                 quaternion=_xyzw(xquat[:, b])))
             if res.config.actuation != "cylinder":
                 pts = muscle_points(res, xpos, xmat)
-                for a, name in results.actuator_labels(res):
-                    p = lg[rows3, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE]
-                    rec.log(f"world/muscles/{name}", rr.LineStrips3D.from_fields(radii=[0.012]), static=True)
-                    rec.send_columns(f"world/muscles/{name}", indexes=idx3,
-                                     columns=rr.LineStrips3D.columns(strips=pts[name],
-                                                                     colors=pressure_colors(p, p_max)))
+                labels = results.actuator_labels(res)
+                strips = np.stack([pts[name] for _, name in labels], axis=1)          # (F, 12, 2, 3)
+                p = lg[rows3][:, [L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE for a, _ in labels]]
+                nf, nm = p.shape
+                rec.log("world/muscles", rr.LineStrips3D.from_fields(
+                    radii=[0.012], labels=[name for _, name in labels], show_labels=False), static=True)
+                rec.send_columns("world/muscles", indexes=idx3, columns=rr.LineStrips3D.columns(
+                    strips=_segments(rr, strips.reshape(nf * nm, 2, 3)),
+                    colors=_packed(pressure_colors(p.reshape(-1), p_max))).partition([nm] * nf))
             force, point = grf(res, rowsg)
             idxg = [rr.TimeColumn(TIMELINE, duration=tg)]
-            for i, foot in enumerate(("foot_r", "foot_l")):
-                origin = np.where(np.isnan(point[:, i]), 0.0, point[:, i])
-                rec.log(f"world/grf/{foot}", rr.Arrows3D.from_fields(colors=[[20, 160, 60]], radii=[0.01]),
-                        static=True)
-                rec.send_columns(f"world/grf/{foot}", indexes=idxg,
-                                 columns=rr.Arrows3D.columns(vectors=force[:, i] * GRF_SCALE_M_PER_N,
-                                                             origins=origin))
-                rec.log(f"grf/{foot}/vertical", rr.SeriesLines(names=f"{foot} vertical (N)"), static=True)
-                rec.send_columns(f"grf/{foot}/vertical", indexes=idxg,
-                                 columns=rr.Scalars.columns(scalars=force[:, i, 2]))
+            origin = np.where(np.isnan(point), 0.0, point)
+            vec = np.where(np.isnan(point), 0.0, force * GRF_SCALE_M_PER_N)
+            rec.log("world/grf", rr.Arrows3D.from_fields(colors=[[20, 160, 60]], radii=[0.01],
+                                                          labels=["foot_r", "foot_l"], show_labels=False),
+                    static=True)
+            rec.send_columns("world/grf", indexes=idxg, columns=rr.Arrows3D.columns(
+                vectors=vec.reshape(-1, 3), origins=origin.reshape(-1, 3)).partition([2] * len(tg)))
+            rec.log("grf/vertical", rr.SeriesLines(names=["foot_r", "foot_l"]), static=True)
+            rec.send_columns("grf/vertical", indexes=idxg, columns=rr.Scalars.columns(scalars=force[:, :, 2]))
             idxs = [rr.TimeColumn(TIMELINE, duration=ts)]
-            for ent, (v, step) in series_entities(res).items():
-                leaf = ent.split("/")
-                label = leaf[-2] + " " + leaf[-1] if leaf[0] not in ("ledger", "cot") else leaf[-1]
-                rec.log(ent, rr.SeriesLines(names=label, interpolation_mode="StepAfter" if step else "Linear"),
+            for ent, (names, v, step) in series_groups(res, rowss).items():
+                rec.log(ent, rr.SeriesLines(names=names, interpolation_mode="StepAfter" if step else "Linear"),
                         static=True)
-                rec.send_columns(ent, indexes=idxs, columns=rr.Scalars.columns(scalars=np.asarray(v)[rowss]))
+                rec.send_columns(ent, indexes=idxs, columns=rr.Scalars.columns(scalars=v))
             rec.flush()
         finally:
             rec.disconnect()

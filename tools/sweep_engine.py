@@ -419,7 +419,7 @@ def _bench_points(n: int, duration: float) -> list[dict]:
             for i, (a, f, s) in zip(range(n), combos)]
 
 
-def _timed_batch(n_workers: int, points: list[dict]) -> dict:
+def _timed_batch(n_workers: int, points: list[dict], repeats: int = 3) -> dict:
     from distributed import Client, LocalCluster, wait
     t0 = time.perf_counter()
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
@@ -430,10 +430,15 @@ def _timed_batch(n_workers: int, points: list[dict]) -> dict:
         t_up = time.perf_counter()
         client.run(_warm)                    # every worker: load the model, compile the callbacks
         t_warm = time.perf_counter()
-        futs = client.map(run_point, points, pure=False)
-        wait(futs)
-        rows = client.gather(futs)
-        t_done = time.perf_counter()
+        best = math.inf
+        for _ in range(max(1, int(repeats))):   # best of a few: the least disturbed batch
+            t1 = time.perf_counter()
+            futs = client.map(run_point, points, pure=False)
+            wait(futs)
+            rows = client.gather(futs)
+            best = min(best, time.perf_counter() - t1)
+            if _ == 0:
+                t_done = time.perf_counter()     # cold: cluster start to the first batch's last result
     finally:
         client.close()
         cluster.close()
@@ -442,23 +447,24 @@ def _timed_batch(n_workers: int, points: list[dict]) -> dict:
         raise RuntimeError(f"scaling benchmark: {len(errors)} runs failed, first: {errors[0]}")
     n = len(points)
     return {"workers": n_workers,
-            "cluster_start_s": t_up - t0, "warm_s": t_warm - t_up, "runs_s": t_done - t_warm,
-            "runs_per_min_warm": 60.0 * n / (t_done - t_warm),
+            "cluster_start_s": t_up - t0, "warm_s": t_warm - t_up, "runs_s": best,
+            "runs_per_min_warm": 60.0 * n / best,
             "runs_per_min_cold": 60.0 * n / (t_done - t0),
             "mean_run_wall_s": sum(r["wall_s"] for r in rows) / n}
 
 
-def scaling_benchmark(points: int = 24, duration: float = 10.0) -> dict:
+def scaling_benchmark(points: int = 24, duration: float = 10.0, repeats: int = 3) -> dict:
     """Throughput at 1 and 2 local workers on the same points.
 
     "warm" rates exclude cluster start and the per-process model load + callback compile (each
-    worker runs one short walk first); "cold" rates include both (cluster start to last result).
+    worker runs one short walk first) and are the best of `repeats` batches; "cold" rates include
+    both (cluster start to the first batch's last result).
     Efficiency is rate2 / (2 * rate1) on the warm rates. The 1,000-point estimate uses the
     2-worker warm rate and charges each worker for the time it is held, plus one warm-up per worker.
     """
     pts = _bench_points(int(points), float(duration))
-    one = _timed_batch(1, pts)
-    two = _timed_batch(2, pts)
+    one = _timed_batch(1, pts, repeats)
+    two = _timed_batch(2, pts, repeats)
     r1, r2 = one["runs_per_min_warm"], two["runs_per_min_warm"]
     per_run_core_s = 2 * 60.0 / r2
     core_hours = (1000 * per_run_core_s + 2 * (two["cluster_start_s"] + two["warm_s"])) / 3600.0
@@ -468,5 +474,7 @@ def scaling_benchmark(points: int = 24, duration: float = 10.0) -> dict:
             "runs_per_min_1_cold": one["runs_per_min_cold"], "runs_per_min_2_cold": two["runs_per_min_cold"],
             "scaling_efficiency": r2 / (2.0 * r1),
             "core_hours_per_1000_points": core_hours,
-            "note": "warm rates exclude cluster start and per-worker compile; cold rates include them; "
+            "repeats": int(repeats),
+            "note": "warm rates: best of `repeats` batches, excluding cluster start and per-worker compile; "
+                    "cold rates: first batch, including them; "
                     f"each point simulates {float(duration):g} s of walking"}

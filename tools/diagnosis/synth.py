@@ -33,6 +33,7 @@ from .effects import REGISTRY
 
 FS_HZ = 500.0
 DURATION_S = 4.0
+STEP_EDGE_S = 0.08  # raised-cosine edges of the pressure-command steps
 # (split, pressure level / supply, stroke frequency Hz)
 DESIGN = (("train", 0.25, 0.5), ("train", 0.25, 2.0), ("train", 0.55, 1.0), ("train", 0.55, 2.5),
           ("train", 0.85, 0.6), ("train", 0.85, 1.8),
@@ -148,7 +149,7 @@ def design_trials(rig: TrueRig, rng, design=DESIGN, fs=FS_HZ, duration=DURATION_
         s = 0.85 * np.sin(2 * np.pi * f * t + ph1) + 0.15 * np.sin(2 * np.pi * 2.7 * f * t + ph2)
         eps = e_lo + (e_hi - e_lo) * (0.5 + 0.5 * s / 1.0)
         fp = rng.uniform(0.5, 2.0)
-        sq = _smooth_square(t, rng.uniform(0.9, 1.6), 0.04, rng.uniform(0, 1))
+        sq = _smooth_square(t, rng.uniform(0.9, 1.6), STEP_EDGE_S, rng.uniform(0, 1))
         pr = level + 0.08 * np.sin(2 * np.pi * fp * t + rng.uniform(0, 2 * np.pi)) + 0.07 * sq
         pcmd = ps * np.clip(pr, 0.1, 0.97)
         out.append(TrialDesign(split, int(ns[i]), t, np.clip(eps, e_lo, e_hi), pcmd,

@@ -119,7 +119,7 @@ def valve(pcmd, t, magnitude, rng, supply_Pa):
         y = _second_order(pcmd, t, zeta, wn)
         return y, {"form": "second order", "zeta": zeta, "wn_rad_s": wn}
     tau = 0.6 * magnitude
-    rate = 2.0 * supply_Pa
+    rate = 3.5 * supply_Pa
     return _rate_limited(pcmd, t, tau, rate), {"form": "rate-limited first order", "tau_s": tau,
                                                 "rate_limit_Pa_s": rate}
 
