@@ -5,17 +5,19 @@
 * world/robot/<body>/<geom>: every body's geoms from the compiled model, static, in body
   coordinates; world/robot/<body> carries the body's pose (Transform3D) per 3D frame.
   Poses come from replaying the logged qpos through `mj_kinematics` (fk()).
-* world/muscles/<joint>.<side>: one line per muscle between two attachment points
-  (MUSCLE_PATH; a drawing only: the model's tendons are fixed tendons), coloured by
-  pressure from 0 (blue) to the supply pressure (red).
-* world/grf/<foot>: ground reaction force arrows from a replayed contact solve (grf()).
-* time series: joints/<joint>/angle|reference, muscles/<joint>.<side>/pressure|active_fibers
-  (or cylinders/<joint>/pressure), power/<joint>/supply|throttling|mechanical,
-  ledger/<item> (cumulative J), cot/so_far, grf/<foot>/vertical.
+* world/muscles: one segment per muscle between two attachment points (muscle_path();
+  a drawing only: the model's tendons are fixed tendons), coloured by pressure from 0
+  (blue) to the supply pressure (red).
+* world/grf: ground reaction force arrows from a replayed contact solve (grf()).
+* time series, related ones sharing an entity: joints/<joint> (angle, reference),
+  muscles/<joint>/pressure and /active_fibers (flexor, extensor) or
+  cylinders/<joint>/pressure, power/<joint> (supply, throttling, mechanical),
+  ledger (cumulative J), cot/so_far, grf/vertical.
 * a default blueprint: the 3D view beside tabs of time-series panels.
 
-Everything goes through `send_columns` with numpy arrays, so a recording costs a small
-fraction of the walk it records (overhead_ratio()). The file is written atomically.
+Everything goes through `send_columns` with numpy arrays; a 10 s recording still adds about
+a third to the walk's wall time (overhead_ratio(); docs/recording.md has the breakdown).
+The file is written atomically.
 """
 from __future__ import annotations
 
@@ -36,7 +38,7 @@ APP_ID = "mckibben-biped"
 TIMELINE = "sim_time"
 FRAME_HZ = 100.0       # 3D poses, muscles
 SCALAR_HZ = 200.0      # time series
-GRF_HZ = 50.0          # replayed contact solve
+GRF_HZ = 25.0          # replayed contact solve (the costliest part of a recording)
 GRF_SCALE_M_PER_N = 0.0005   # arrow length: 0.5 m per kN
 COT_MIN_DISTANCE_M = 0.5
 G = results.G
@@ -140,7 +142,7 @@ def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
         sub[k] = scom
     wrench = ext[:, feet]
     com = sub[:, root]
-    fy = np.broadcast_to(m.body_pos[feet, 1] * 0 + _feet_y(res, feet), (n, 2))
+    fy = np.broadcast_to(_feet_y(res, feet), (n, 2))
     force = wrench[:, :, 3:]
     torque = wrench[:, :, :3]
     fz = force[:, :, 2]
@@ -315,22 +317,24 @@ POWER_SERIES = ("supply", "throttling", "mechanical")
 
 
 def blueprint(res: RunResult):
+    """The 3D view beside tabs of time series; each tab a right-leg and a left-leg panel
+    (a panel per joint reads better but triples the blueprint's cost, see docs/recording.md)."""
     import rerun.blueprint as rrb
-    ts = rrb.TimeSeriesView
-    tabs = [rrb.Grid(*[ts(origin=f"joints/{jn}", name=f"{jn} angle (rad)") for jn in JOINTS], name="joints")]
+
+    def legs(title, path, unit):
+        return [rrb.TimeSeriesView(origin="/", contents=[f"+ {path.format(jn)}/**" for jn in JOINTS if jn.endswith(s)],
+                                   name=f"{title} {leg} ({unit})") for s, leg in (("_r", "right"), ("_l", "left"))]
+
     if res.config.actuation == "cylinder":
-        tabs.append(rrb.Grid(*[ts(origin=f"cylinders/{jn}", name=f"{jn} pressure (Pa)") for jn in JOINTS],
-                             name="cylinders"))
+        pressure = [rrb.Vertical(*legs("cylinder pressure", "cylinders/{}/pressure", "Pa"), name="pressure")]
     else:
-        tabs.append(rrb.Grid(*[ts(origin=f"muscles/{jn}/pressure", name=f"{jn} pressure (Pa)") for jn in JOINTS],
-                             name="pressure"))
-        tabs.append(rrb.Grid(*[ts(origin=f"muscles/{jn}/active_fibers", name=f"{jn} active fibers")
-                               for jn in JOINTS], name="fibers"))
-    tabs += [
-        rrb.Grid(*[ts(origin=f"power/{jn}", name=f"{jn} power (W)") for jn in JOINTS], name="power"),
-        rrb.Vertical(ts(origin="ledger", name="ledger (J, cumulative)"), ts(origin="cot", name="COT so far"),
-                     ts(origin="grf", name="vertical GRF (N)"), name="ledger"),
-    ]
+        pressure = [rrb.Vertical(*legs("muscle pressure", "muscles/{}/pressure", "Pa"), name="pressure"),
+                    rrb.Vertical(*legs("active fibers", "muscles/{}/active_fibers", "-"), name="fibers")]
+    tabs = [rrb.Vertical(*legs("joint angle", "joints/{}", "rad"), name="joints"), *pressure,
+            rrb.Vertical(*legs("power", "power/{}", "W"), name="power"),
+            rrb.Vertical(rrb.TimeSeriesView(origin="ledger", name="ledger (J, cumulative)"),
+                         rrb.TimeSeriesView(origin="cot", name="COT so far"),
+                         rrb.TimeSeriesView(origin="grf", name="vertical GRF (N)"), name="ledger")]
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Spatial3DView(origin="world", name="robot"), rrb.Tabs(*tabs), column_shares=[1, 1]),
         collapse_panels=True)

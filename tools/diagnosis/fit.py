@@ -29,7 +29,8 @@ from scipy.optimize import least_squares
 from . import model as M
 from .effects import CALIBRATION, CALIBRATION_ONLY, REGISTRY
 
-SIG = {"dbic": 10.0, "nominal_fraction": 0.5, "calibration_fraction": 0.5, "abs": 0.02}
+SIG = {"dbic": 10.0, "nominal_fraction": 0.5, "calibration_fraction": 0.5, "abs": 0.02,
+       "tie": 0.05, "tie_abs": 10.0}
 
 
 @dataclass
@@ -172,9 +173,15 @@ def score(fits: dict, nominal: dict, floor: dict, norm: dict, gap: dict) -> list
 
 
 def verdict(ranking: list, gap: dict) -> str:
-    for r in ranking:
-        if r["effect"] != CALIBRATION_ONLY and r["significant"]:
-            return r["effect"]
+    """Best significant effect; held-out gains within SIG["tie"] of the best (relative to what
+    calibration alone gains on that signal) are a tie, broken by the train BIC."""
+    sig = [r for r in ranking if r["effect"] != CALIBRATION_ONLY and r["significant"]]
+    if sig:
+        best = sig[0]
+        cal = next(r for r in ranking if r["effect"] == CALIBRATION_ONLY and r["signal"] == best["signal"])
+        tol = max(SIG["tie_abs"], SIG["tie"] * (best["heldout_gain"] - cal["heldout_gain"]))
+        tied = [r for r in sig if r["signal"] == best["signal"] and r["heldout_gain"] >= best["heldout_gain"] - tol]
+        return min(tied, key=lambda r: r["bic_train"])["effect"]
     for r in ranking:
         if r["effect"] == CALIBRATION_ONLY and r["significant"]:
             return CALIBRATION_ONLY

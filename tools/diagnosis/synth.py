@@ -14,6 +14,7 @@ held-out), pressure commands a level (0.25, 0.55, 0.85 x supply for train; 0.40,
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -49,9 +50,9 @@ NOISE = {"force_fs": 0.001, "pressure_supply": 0.0015, "contraction_m": 5e-6, "f
 #  fluid_compressibility: P_supply / bulk modulus; sensor_delay: s; valve_dynamics: s;
 #  calibration: fractional error of the blocked-force fit (free strain: 0.7 of it).
 MAGNITUDES = {
-    "braid_friction": {"small": 0.06, "large": 0.18},
+    "braid_friction": {"small": 0.04, "large": 0.12},
     "viscous_damping": {"small": 0.004, "large": 0.012},
-    "bladder_elasticity": {"small": 0.015, "large": 0.045},
+    "bladder_elasticity": {"small": 0.006, "large": 0.02},
     "fluid_compressibility": {"small": 0.04, "large": 0.12},
     "sensor_delay": {"small": 0.002, "large": 0.006},
     "valve_dynamics": {"small": 0.004, "large": 0.015},
@@ -282,6 +283,7 @@ def make_trial_set(outdir, effect: str | None = None, magnitude="small", form: s
     effect: a registry id, "none"/None, or "calibration" (the rig's fits wrong, no effect).
     calibration_error: extra fractional error of the fits (with a random sign), for any effect.
     """
+    outdir = Path(outdir)
     rng = np.random.default_rng(seed)
     rig = random_rig(rng, vary_rig)
     effects = {}
@@ -305,5 +307,5 @@ def make_trial_set(outdir, effect: str | None = None, magnitude="small", form: s
                  "calibration_gains": {"g_blocked_force": rig.g_blocked_force, "g_free_strain": rig.g_free_strain},
                  **info}
     if write_truth:
-        atomic_write_json(outdir / "truth.json" if hasattr(outdir, "joinpath") else f"{outdir}/truth.json", truth_obj)
+        atomic_write_json(outdir / "truth.json", truth_obj)
     return truth_obj

@@ -11,7 +11,6 @@ degrees of freedom on a nine-trial set, so 1.5 is many standard deviations away)
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import coherence
 
 from . import model as M
 
@@ -134,6 +133,29 @@ def hysteresis(inp: M.Inputs, r: np.ndarray) -> list:
     return out
 
 
+def _coherence(r, xs, fs, nper):
+    """Magnitude-squared coherence of r with each x (Welch, Hann, 50 % overlap, mean removed)."""
+    step = max(nper // 2, 1)
+    starts = range(0, r.size - nper + 1, step)
+    win = np.hanning(nper)
+
+    def segs(x):
+        a = np.stack([x[i:i + nper] for i in starts])
+        a = (a - a.mean(axis=1, keepdims=True)) * win
+        return np.fft.rfft(a, axis=1)
+
+    R = segs(r)
+    prr = np.mean(np.abs(R) ** 2, axis=0)
+    out = []
+    for x in xs:
+        X = segs(x)
+        pxx = np.mean(np.abs(X) ** 2, axis=0)
+        prx = np.mean(R * np.conj(X), axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out.append(np.nan_to_num(np.abs(prx) ** 2 / (prr * pxx)))
+    return np.fft.rfftfreq(nper, 1.0 / fs), out
+
+
 def frequency(inp: M.Inputs, r: np.ndarray, signal: str, sigma: float) -> dict:
     edges = list(FREQ_BANDS_HZ)
     energy, expected = np.zeros(len(edges)), np.zeros(len(edges))
@@ -146,10 +168,9 @@ def frequency(inp: M.Inputs, r: np.ndarray, signal: str, sigma: float) -> dict:
             k = idx == b
             energy[b] += float(np.sum(w[k] * p[k]))
             expected[b] += sigma ** 2 * float(np.sum(w[k]))
-        nper = min(256, rr.size)
-        for name, x in regs.items():
-            ff, c = coherence(rr, x[s], fs=fs, nperseg=nper)
-            lf = (ff > 0) & (ff <= LF_CUTOFF_HZ)
+        ff, cs = _coherence(rr, [x[s] for x in regs.values()], fs, min(256, rr.size))
+        lf = (ff > 0) & (ff <= LF_CUTOFF_HZ)
+        for name, c in zip(regs, cs):
             coh.setdefault(name, []).append(float(np.mean(c[lf])) if lf.any() else 0.0)
     tot = float(energy.sum()) or 1.0
     exc = np.maximum(energy - expected, 0.0)

@@ -1,0 +1,145 @@
+"""The rerun recording, read back with rerun's own reader (rerun.chunk.RrdReader)."""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402
+
+from gaits import JOINTS  # noqa: E402
+from robot import layout as L, results  # noqa: E402
+from robot.run import RunConfig  # noqa: E402
+from tools import recording, walking  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def run_and_rrd(tmp_path_factory):
+    res = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=2.0))
+    path = tmp_path_factory.mktemp("rrd") / "walk.rrd"
+    recording.write_rrd(res, path)
+    reader = RrdReader(str(path))
+    temporal, static = {}, {}
+    for ch in reader.store().stream():
+        rb = ch.to_record_batch()
+        ent = str(ch.entity_path)
+        cols = {n: (rb.column(n).cast("int64").to_pylist() if n == "sim_time" else rb.column(n).to_pylist())
+                for n in rb.schema.names if n != "rerun.controls.RowId"}
+        into = static if ch.is_static else temporal
+        dst = into.setdefault(ent, {})
+        for n, v in cols.items():
+            dst.setdefault(n, []).extend(v)
+    for ent, cols in temporal.items():   # chunks may come out of order: sort by time
+        t = np.array(cols["sim_time"], dtype=float) / 1e9
+        order = np.argsort(t, kind="stable")
+        temporal[ent] = {n: [v[i] for i in order] for n, v in cols.items()}
+        temporal[ent]["t"] = t[order]
+    return res, path, reader, temporal, static
+
+
+def _at(temporal, ent, comp, t):
+    e = temporal[ent]
+    i = int(np.argmin(np.abs(e["t"] - t)))
+    assert abs(e["t"][i] - t) < 1e-9, (ent, t, e["t"][i])
+    return np.asarray(e[comp][i], dtype=float)
+
+
+def test_entity_paths(run_and_rrd):
+    res, _, _, temporal, static = run_and_rrd
+    want = [f"/world/robot/{b}" for b in ("torso", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foot_l")]
+    want += ["/world/muscles", "/world/grf", "/ledger", "/cot/so_far", "/grf/vertical"]
+    want += [f"/joints/{jn}" for jn in JOINTS] + [f"/power/{jn}" for jn in JOINTS]
+    want += [f"/muscles/{jn}/{s}" for jn in JOINTS for s in ("pressure", "active_fibers")]
+    for ent in want:
+        assert ent in temporal, ent
+    for g in ("torso_box", "thigh_r_geom", "foot_l_geom"):
+        assert any(e.endswith("/" + g) for e in static), g
+    assert "/world/floor" in static
+    assert static["/muscles/knee_r/active_fibers"]["SeriesLines:interpolation_mode"]
+
+
+def test_blueprint_present(run_and_rrd):
+    _, _, reader, _, _ = run_and_rrd
+    assert len(reader.blueprints()) == 1
+    assert reader.recordings()[0].application_id == recording.APP_ID
+
+
+def test_series_equal_timeseries(run_and_rrd):
+    res, _, _, temporal, _ = run_and_rrd
+    cols = results.timeseries(res)
+    t = cols["time_s"]
+    led = recording.ledger_series(res)
+    for k in (0, 137 * 5, len(t) // 2 // 5 * 5, (len(t) - 1) // 5 * 5):
+        for jn in JOINTS:
+            np.testing.assert_allclose(_at(temporal, f"/joints/{jn}", "Scalars:scalars", t[k]),
+                                       [cols[f"{jn}.angle_rad"][k], cols[f"{jn}.ref_angle_rad"][k]])
+            np.testing.assert_allclose(_at(temporal, f"/muscles/{jn}/pressure", "Scalars:scalars", t[k]),
+                                       [cols[f"{jn}.flexor.pressure_Pa"][k], cols[f"{jn}.extensor.pressure_Pa"][k]])
+            np.testing.assert_allclose(_at(temporal, f"/muscles/{jn}/active_fibers", "Scalars:scalars", t[k]),
+                                       [cols[f"{jn}.flexor.active_fibers"][k], cols[f"{jn}.extensor.active_fibers"][k]])
+            np.testing.assert_allclose(_at(temporal, f"/power/{jn}", "Scalars:scalars", t[k]),
+                                       [cols[f"{jn}.supply_power_W"][k], cols[f"{jn}.throttling_power_W"][k],
+                                        cols[f"{jn}.mechanical_power_W"][k]], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(_at(temporal, "/ledger", "Scalars:scalars", t[k]),
+                                   [led[n][k] for n in ("supply", "throttling", "delivered", "mechanical_positive")])
+
+
+def test_ledger_ends_at_the_run_totals(run_and_rrd):
+    res = run_and_rrd[0]
+    led = recording.ledger_series(res)
+    acc = res.acc[res.active]
+    for n, c in (("supply", L.A_SUPPLY), ("throttling", L.A_THROTTLING), ("delivered", L.A_DELIVERED),
+                 ("mechanical_positive", L.A_MECH_POS)):
+        np.testing.assert_allclose(led[n][-1], acc[:, c].sum(), rtol=1e-9, atol=1e-9)
+    cot = recording.cot_so_far(res)
+    dist = res.log[:, L.L_X] - res.log[0, L.L_X]
+    assert np.all(np.isnan(cot[dist < 0.5]))
+
+
+def test_foot_transform_equals_mujoco(run_and_rrd):
+    res, _, _, temporal, _ = run_and_rrd
+    m = res.robot.model
+    d = mujoco.MjData(m)
+    for k in (0, 770, 1500):
+        row = res.log[k]
+        d.qpos[:] = 0.0
+        d.qpos[0], d.qpos[1] = row[L.L_X], row[L.L_Z]
+        d.qpos[res.robot.joint_qadr] = row[L.L_Q:L.L_Q + 6]
+        mujoco.mj_kinematics(m, d)
+        for foot in ("foot_r", "foot_l"):
+            b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, foot)
+            ent = f"/world/robot/{foot}"
+            pos = _at(temporal, ent, "Transform3D:translation", row[L.L_TIME]).reshape(3)
+            quat = _at(temporal, ent, "Transform3D:quaternion", row[L.L_TIME]).reshape(4)
+            np.testing.assert_allclose(pos, d.xpos[b], atol=1e-6)      # stored as float32
+            wxyz = d.xquat[b]
+            xyzw = np.array([wxyz[1], wxyz[2], wxyz[3], wxyz[0]])
+            if np.dot(quat, xyzw) < 0:
+                quat = -quat
+            np.testing.assert_allclose(quat, xyzw, atol=1e-6)
+
+
+def test_muscles_and_grf(run_and_rrd):
+    res, _, _, temporal, _ = run_and_rrd
+    mus = temporal["/world/muscles"]
+    assert len(mus["LineStrips3D:strips"][0]) == 12
+    assert len(mus["LineStrips3D:colors"][0]) == 12
+    force, point = recording.grf(res, slice(0, len(res.log), 40))
+    # the replayed contact solve carries the robot's weight on average
+    assert abs(np.mean(force[:, :, 2].sum(axis=1)) / (res.robot.mass_kg * 9.81) - 1.0) < 0.1
+    assert np.all(force[:, :, 2] > -1e-6)
+
+
+def test_cylinder_scheme_records(tmp_path):
+    res = walking.walk(RunConfig(gait="walk", actuation="cylinder", duration_s=0.5))
+    path = recording.write_rrd(res, tmp_path / "cyl.rrd")
+    ents = {str(ch.entity_path) for ch in RrdReader(str(path)).store().stream()}
+    assert "/cylinders/knee_r/pressure" in ents and "/world/muscles" not in ents
+    assert not list(tmp_path.glob(".cyl.rrd.*"))  # no temporary left behind
+
+
+def test_snapshot_png(run_and_rrd, tmp_path):
+    res = run_and_rrd[0]
+    p = recording.snapshot_png(res, 1.2, tmp_path / "snap.png")
+    assert p.stat().st_size > 10_000

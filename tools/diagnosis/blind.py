@@ -1,0 +1,119 @@
+"""The blind benchmark: trial sets with each effect on (two magnitudes, several seeds, the
+generator's own "real" model forms), with the rig's fits wrong alone (calibration_only) and
+with nothing; the diagnoser reads each set from disk and is told nothing else.
+
+Every case draws its own rig (alpha0, r0, l0, supply, fiber count, both fits). Effect cases
+also carry a small calibration error of the fits (CAL_ERROR_IN_EFFECT_CASES, random sign) so
+that calibration alone is a real competitor; "none" cases have exact fits.
+"""
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from .effects import CALIBRATION_ONLY, REGISTRY
+
+CLASSES = ("none", CALIBRATION_ONLY) + tuple(REGISTRY)
+MAGS = ("small", "large")
+CAL_ERROR_IN_EFFECT_CASES = 0.03
+
+
+def cases(seeds: int = 3, small: bool = False) -> list:
+    """(class, magnitude, seed) triples; `small`: one seed. 'none' gets 2 x seeds cases like the others."""
+    n = 1 if small else max(int(seeds), 1)
+    out = []
+    for ci, cls in enumerate(CLASSES):
+        for mi, mag in enumerate(MAGS):
+            for s in range(n):
+                out.append((cls, mag if cls != "none" else "-", 7919 * (ci + 1) + 101 * mi + s))
+    return out
+
+
+def run_case(case, root: str | None = None, cal_error: float = CAL_ERROR_IN_EFFECT_CASES) -> dict:
+    from . import synth
+    from .core import diagnose
+    cls, mag, seed = case
+    with tempfile.TemporaryDirectory(dir=root) as tmp:
+        d = Path(tmp) / "set"
+        effect = {"none": None, CALIBRATION_ONLY: "calibration"}.get(cls, cls)
+        truth = synth.make_trial_set(d, effect, mag if cls != "none" else "small", form="real", seed=seed,
+                                     calibration_error=cal_error if cls not in ("none", CALIBRATION_ONLY) else 0.0,
+                                     write_truth=False)
+        t0 = time.perf_counter()
+        res = diagnose(d)
+        elapsed = time.perf_counter() - t0
+    row = next((r for r in res["ranking"] if r["effect"] == res["verdict"]), None)
+    return {"class": cls, "magnitude": mag, "seed": seed, "verdict": res["verdict"],
+            "correct": res["verdict"] == cls,
+            "gap_closed": row["gap_closed"] if row else None,
+            "heldout_nrmse_before": row["heldout_nrmse_before"] if row else None,
+            "heldout_nrmse_after": row["heldout_nrmse_after"] if row else None,
+            "params": row["params"] if row else None,
+            "truth": {k: v for k, v in truth.items() if k in ("effects", "calibration_gains")},
+            "diagnose_s": elapsed}
+
+
+def blind_benchmark(seeds: int = 3, small: bool = False, workers: int = 1, root: str | None = None,
+                    progress=None) -> dict:
+    """Run the benchmark; returns cases, confusion matrix, accuracy, median gap_closed per effect."""
+    todo = cases(seeds, small)
+    t0 = time.perf_counter()
+    results = []
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as ex:
+            for r in ex.map(run_case, todo, [root] * len(todo)):
+                results.append(r)
+                if progress:
+                    progress(r)
+    else:
+        for c in todo:
+            r = run_case(c, root)
+            results.append(r)
+            if progress:
+                progress(r)
+    labels = list(CLASSES) + sorted({r["verdict"] for r in results} - set(CLASSES))
+    confusion = {c: {v: 0 for v in labels} for c in CLASSES}
+    for r in results:
+        confusion[r["class"]][r["verdict"]] += 1
+    correct = [r for r in results if r["correct"]]
+    med = {}
+    for c in CLASSES:
+        if c == "none":
+            continue
+        g = [r["gap_closed"] for r in results if r["class"] == c and r["correct"] and r["gap_closed"] is not None]
+        med[c] = statistics.median(g) if g else None
+    times = [r["diagnose_s"] for r in results]
+    return {"cases": results, "labels": labels, "confusion": confusion,
+            "accuracy": len(correct) / len(results) if results else 0.0,
+            "n_cases": len(results),
+            "median_gap_closed": med,
+            "diagnose_seconds": {"median": statistics.median(times), "max": max(times)},
+            "wall_s": time.perf_counter() - t0,
+            "settings": {"seeds": 1 if small else seeds, "small": small, "form": "real",
+                         "calibration_error_in_effect_cases": CAL_ERROR_IN_EFFECT_CASES}}
+
+
+_SHORT = {"none": "none", CALIBRATION_ONLY: "calib", "braid_friction": "fric", "viscous_damping": "damp",
+          "bladder_elasticity": "elast", "fluid_compressibility": "compr", "sensor_delay": "delay",
+          "valve_dynamics": "valve"}
+
+
+def format_benchmark(res: dict) -> str:
+    labels = res["labels"]
+    short = [_SHORT.get(v, v[:6]) for v in labels]
+    w = max(len(c) for c in CLASSES) + 1
+    lines = ["Confusion matrix (rows: truth, columns: verdict)",
+             " " * w + " ".join(f"{s:>6s}" for s in short)]
+    for c in CLASSES:
+        lines.append(f"{c:<{w}s}" + " ".join(f"{res['confusion'][c][v]:6d}" for v in labels))
+    lines.append(f"accuracy: {res['accuracy']:.3f} over {res['n_cases']} cases")
+    lines.append("median held-out gap_closed where the verdict is right:")
+    for c, g in res["median_gap_closed"].items():
+        lines.append(f"  {c:<{w}s} {'-' if g is None else f'{g:.3f}'}")
+    t = res["diagnose_seconds"]
+    lines.append(f"diagnosis time per 9-trial set: median {t['median']:.2f} s, max {t['max']:.2f} s "
+                 f"(benchmark wall {res['wall_s']:.1f} s)")
+    return "\n".join(lines)
