@@ -68,6 +68,8 @@
             <geom name="foot_r_geom" class="foot" type="box" pos="0.06 0 -0.045" size="0.11 0.05 0.015"/>
             <site name="foot_r_heel" pos="-0.04 0 -0.03"/>
             <site name="foot_r_toe" pos="0.12 0 -0.03"/>
+            <!-- touch zone around the sole: its sensor is the foot's normal ground force -->
+            <site name="foot_r_sole" type="box" pos="0.06 0 -0.045" size="0.12 0.06 0.03" rgba="0 0 0 0"/>
           </body>
         </body>
       </body>
@@ -95,6 +97,8 @@
             <geom name="foot_l_geom" class="foot" type="box" pos="0.06 0 -0.045" size="0.11 0.05 0.015"/>
             <site name="foot_l_heel" pos="-0.04 0 -0.03"/>
             <site name="foot_l_toe" pos="0.12 0 -0.03"/>
+            <!-- touch zone around the sole: its sensor is the foot's normal ground force -->
+            <site name="foot_l_sole" type="box" pos="0.06 0 -0.045" size="0.12 0.06 0.03" rgba="0 0 0 0"/>
           </body>
         </body>
       </body>
@@ -148,7 +152,10 @@
   </actuator>
 
   <sensor>
-    <touch name="foot_r_touch" site="foot_r_heel"/>
+    <!-- Normal ground force on each foot (N), logged by the control step for the
+         recordings; the step sees the previous step's value (1 ms old). -->
+    <touch name="foot_r_touch" site="foot_r_sole"/>
+    <touch name="foot_l_touch" site="foot_l_sole"/>
   </sensor>
 
   <!-- Actuation design values, read by name in robot/model.py.

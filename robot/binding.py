@@ -46,6 +46,7 @@ def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
     a_qpos, a_qvel, a_act = d.qpos.ctypes.data, d.qvel.ctypes.data, d.act.ctypes.data
     a_alen, a_avel = d.actuator_length.ctypes.data, d.actuator_velocity.ctypes.data
     a_bias, a_xpos = d.qfrc_bias.ctypes.data, d.xpos.ctypes.data
+    a_xquat, a_sens, ns = d.xquat.ctypes.data, d.sensordata.ctypes.data, max(m.nsensordata, 1)
     a_P, a_JP, a_MP, a_T = buf.P.ctypes.data, buf.JP.ctypes.data, buf.MP.ctypes.data, buf.T.ctypes.data
     a_S, a_ACC, a_F, a_AD = buf.S.ctypes.data, buf.ACC.ctypes.data, buf.FOUT.ctypes.data, buf.ADOT.ctypes.data
     a_LOG = buf.LOG.ctypes.data
@@ -58,7 +59,8 @@ def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
         control_step(carray(_f64ptr(a_qpos), (nq,)), carray(_f64ptr(a_qvel), (nv,)),
                      carray(_f64ptr(a_act), (na,)), carray(_f64ptr(a_alen), (nu,)),
                      carray(_f64ptr(a_avel), (nu,)), carray(_f64ptr(a_bias), (nv,)),
-                     carray(_f64ptr(a_xpos), (nb, 3)), carray(_f64ptr(a_P), sP),
+                     carray(_f64ptr(a_xpos), (nb, 3)), carray(_f64ptr(a_xquat), (nb, 4)),
+                     carray(_f64ptr(a_sens), (ns,)), carray(_f64ptr(a_P), sP),
                      carray(_f64ptr(a_JP), sJP), carray(_f64ptr(a_MP), sMP), carray(_f64ptr(a_T), sT),
                      carray(_f64ptr(a_S), sS), carray(_f64ptr(a_ACC), sACC), carray(_f64ptr(a_F), (nu,)),
                      carray(_f64ptr(a_AD), (nu,)), carray(_f64ptr(a_LOG), sLOG))
@@ -83,6 +85,7 @@ def _python(d: mujoco.MjData, buf: L.Buffers):
 
     def control(m, dd):
         step(dd.qpos, dd.qvel, dd.act, dd.actuator_length, dd.actuator_velocity, dd.qfrc_bias, dd.xpos,
+             dd.xquat, dd.sensordata,
              buf.P, buf.JP, buf.MP, buf.T, buf.S, buf.ACC, buf.FOUT, buf.ADOT, buf.LOG)
 
     return {"control": control,

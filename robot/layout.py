@@ -11,7 +11,9 @@ import numpy as np
 # Scalars in P
 DT, P_SUPPLY, P_TANK, SCHEME, N_FIBERS, BAND, TAU_VALVE, TABLE_N, RATE, PHASE0, USE_BIAS, NU = range(12)
 LEG_BODY0 = 12   # 6 slots: body ids whose origin heights are logged (fall check)
-P_SIZE = 18
+TOUCH_ADR0 = 18  # 2 slots: sensordata address of the right and left foot touch sensors
+NBODY = 20       # model.nbody: the poses of bodies 1 .. nbody-1 are logged (world excluded)
+P_SIZE = 21
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
 # Per joint (6 rows) in JP
@@ -50,18 +52,31 @@ LA_NAMES = ("pressure_Pa", "active_fibers", "flow_m3_s", "supply_power_W", "thro
             "delivered_power_W", "returned_power_W", "mechanical_power_W", "tension_N")
 
 
-def log_cols(nu: int) -> int:
-    return L_ACT0 + nu * L_ACT_STRIDE + 6  # + z of the 6 leg-body origins (fall check)
+POSE_STRIDE = 7   # per body: xpos (3), xquat (4, wxyz as MuJoCo gives it)
+
+
+def log_cols(nu: int, nbody: int) -> int:
+    # actuators, z of the 6 leg-body origins (fall check), 2 foot forces, body poses
+    return L_ACT0 + nu * L_ACT_STRIDE + 6 + 2 + (nbody - 1) * POSE_STRIDE
 
 
 def l_legz(nu: int) -> int:
     return L_ACT0 + nu * L_ACT_STRIDE
 
 
+def l_touch(nu: int) -> int:
+    return l_legz(nu) + 6
+
+
+def l_pose(nu: int) -> int:
+    """First column of body 1's pose; body b starts at l_pose + (b - 1) * POSE_STRIDE."""
+    return l_touch(nu) + 2
+
+
 class Buffers:
     """The arrays one binding writes and reads; allocated once, refilled per run."""
 
-    def __init__(self, nu: int, table_n: int = 400, log_cap: int = 2000):
+    def __init__(self, nu: int, nbody: int, table_n: int = 400, log_cap: int = 2000):
         self.P = np.zeros(P_SIZE)
         self.JP = np.zeros((6, JP_COLS))
         self.MP = np.zeros((12, MP_COLS))
@@ -70,7 +85,8 @@ class Buffers:
         self.ACC = np.zeros((nu, ACC_COLS))
         self.FOUT = np.zeros(nu)
         self.ADOT = np.zeros(nu)
-        self.LOG = np.zeros((log_cap, log_cols(nu)))
+        self.LOG = np.zeros((log_cap, log_cols(nu, nbody)))
         self.S[S_LOG_CAP] = log_cap
         self.P[TABLE_N] = table_n
         self.P[NU] = nu
+        self.P[NBODY] = nbody

@@ -60,6 +60,7 @@ class RobotModel:
     torso_body: int = 0
     foot_geoms: tuple = ()
     leg_bodies: np.ndarray = None  # (6,) thigh/shank bodies whose origins mark hips and knees
+    touch_adr: tuple = ()          # sensordata address of the right and left foot touch sensors
 
     def cylinder_area(self) -> np.ndarray:
         """Piston areas: design supply x area = margin x sizing force (actuators/cylinder.py)."""
@@ -140,6 +141,10 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
         foot_geoms=tuple(_id(m, mujoco.mjtObj.mjOBJ_GEOM, f"foot_{s}_geom", "geom", path) for s in "rl"),
         leg_bodies=np.array([_id(m, mujoco.mjtObj.mjOBJ_BODY, f"{b}_{s}", "body", path)
                              for s in "rl" for b in ("thigh", "shank", "foot")]))
+    robot.touch_adr = tuple(int(m.sensor_adr[_id(m, mujoco.mjtObj.mjOBJ_SENSOR, f"foot_{s}_touch", "sensor", path)])
+                            for s in "rl")
+    if m.nbody > 20:
+        raise InputError("bodies", m.nbody, "<= 20 (the log holds 19 body poses)", path)
     robot.muscles = design_muscles(robot, window, supply_Pa, margin)
     return robot
 

@@ -93,6 +93,7 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     P[L.TAU_VALVE] = cfg.valve_tau_s
     for b in range(6):
         P[L.LEG_BODY0 + b] = robot.leg_bodies[b]
+    P[L.TOUCH_ADR0], P[L.TOUCH_ADR0 + 1] = robot.touch_adr
     tab_n = buf.T.shape[0]
     ff = feedforward.table(robot.path, cycle, tab_n, cfg.speed_scale, hip_height)
     P[L.RATE] = 1.0 / ff["period_s"]
@@ -161,7 +162,7 @@ class Runner:
     def __init__(self, robot: RobotModel, compiled: bool = True, log_cap: int = CHUNK_STEPS):
         self.robot = robot
         self.d = mujoco.MjData(robot.model)
-        self.buf = L.Buffers(robot.model.nu, log_cap=log_cap)
+        self.buf = L.Buffers(robot.model.nu, robot.model.nbody, log_cap=log_cap)
         self.binding = Binding(robot.model, self.d, self.buf, compiled=compiled)
 
     def run(self, cycle: GaitCycle, cfg: RunConfig, progress: bool = False) -> RunResult:

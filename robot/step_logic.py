@@ -26,7 +26,7 @@ def _table(T, n, phase, col):
 
 
 @jit
-def control_step(qpos, qvel, act, alen, avel, qbias, xpos, P, JP, MP, T, S, ACC, FOUT, ADOT, LOG):
+def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, MP, T, S, ACC, FOUT, ADOT, LOG):
     dt = P[L.DT]
     ps = P[L.P_SUPPLY]
     pt = P[L.P_TANK]
@@ -119,6 +119,15 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, P, JP, MP, T, S, ACC,
         base = L.L_ACT0 + nu * L.L_ACT_STRIDE
         for b in range(6):
             LOG[row, base + b] = xpos[int(P[L.LEG_BODY0 + b]), 2]
+        for f in range(2):
+            LOG[row, base + 6 + f] = sdata[int(P[L.TOUCH_ADR0 + f])]
+        c = base + 8
+        for b in range(1, int(P[L.NBODY])):
+            for i in range(3):
+                LOG[row, c + i] = xpos[b, i]
+            for i in range(4):
+                LOG[row, c + 3 + i] = xquat[b, i]
+            c += L.POSE_STRIDE
     S[L.S_STEP] = step + 1.0
 
 

@@ -4,11 +4,11 @@
 
 * world/robot/<body>/<geom>: every body's geoms from the compiled model, static, in body
   coordinates; world/robot/<body> carries the body's pose (Transform3D) per 3D frame.
-  Poses come from replaying the logged qpos through `mj_kinematics` (fk()).
+  Poses are the body poses the control step logged as MuJoCo computed them (fk()).
 * world/muscles: one segment per muscle between two attachment points (muscle_path();
   a drawing only: the model's tendons are fixed tendons), coloured by pressure from 0
   (blue) to the supply pressure (red).
-* world/grf: ground reaction force arrows from a replayed contact solve (grf()).
+* world/grf: ground reaction force arrows from the feet's logged touch sensors (grf()).
 * time series, related ones sharing an entity: joints/<joint> (angle, reference),
   muscles/<joint>/pressure and /active_fibers (flexor, extensor) or
   cylinders/<joint>/pressure, power/<joint> (supply, throttling, mechanical),
@@ -21,7 +21,6 @@ The file is written atomically.
 """
 from __future__ import annotations
 
-import copy
 import time
 from pathlib import Path
 
@@ -38,7 +37,7 @@ APP_ID = "mckibben-biped"
 TIMELINE = "sim_time"
 FRAME_HZ = 100.0       # 3D poses, muscles
 SCALAR_HZ = 200.0      # time series
-GRF_HZ = 25.0          # replayed contact solve (the costliest part of a recording)
+GRF_HZ = 25.0          # ground reaction arrows
 GRF_SCALE_M_PER_N = 0.0005   # arrow length: 0.5 m per kN
 COT_MIN_DISTANCE_M = 0.5
 G = results.G
@@ -80,86 +79,56 @@ def qpos_from_log(res: RunResult, rows=slice(None)) -> np.ndarray:
 
 
 def fk(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Body xpos (F, nbody, 3), xquat wxyz (F, nbody, 4), xmat (F, nbody, 3, 3) at log rows."""
+    """Body xpos (F, nbody, 3), xquat wxyz (F, nbody, 4), xmat (F, nbody, 3, 3) at log rows.
+
+    The control step logs every body's pose as MuJoCo computed it (robot/layout.l_pose), so
+    nothing is replayed; the world body (0) is the identity.
+    """
     m = res.robot.model
-    d = mujoco.MjData(m)
-    q = qpos_from_log(res, rows)
-    n = len(q)
-    xpos = np.empty((n, m.nbody, 3))
-    xquat = np.empty((n, m.nbody, 4))
-    xmat = np.empty((n, m.nbody, 9))
-    for k in range(n):
-        d.qpos[:] = q[k]
-        mujoco.mj_kinematics(m, d)
-        xpos[k] = d.xpos
-        xquat[k] = d.xquat
-        xmat[k] = d.xmat
-    return xpos, xquat, xmat.reshape(n, m.nbody, 3, 3)
+    lg = res.log[rows]
+    n = len(lg)
+    c0 = L.l_pose(m.nu)
+    poses = lg[:, c0:c0 + (m.nbody - 1) * L.POSE_STRIDE].reshape(n, m.nbody - 1, L.POSE_STRIDE)
+    xpos = np.zeros((n, m.nbody, 3))
+    xquat = np.zeros((n, m.nbody, 4))
+    xquat[:, 0, 0] = 1.0
+    xpos[:, 1:] = poses[:, :, :3]
+    xquat[:, 1:] = poses[:, :, 3:]
+    return xpos, xquat, _quat_to_mat(xquat)
+
+
+def _quat_to_mat(q):
+    """Rotation matrices from unit quaternions wxyz, vectorised."""
+    w, x, y, z = (q[..., i] for i in range(4))
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
-    """Ground reaction force on each foot (F, 2, 3) N and its centre of pressure (F, 2, 3),
-    feet r, l; the centre is NaN while the foot carries under 1 N.
+    """Ground reaction force on each foot (F, 2, 3) N and where it is drawn (F, 2, 3), feet r, l.
 
-    The run's contact forces are not logged, so the contact solve is replayed: qpos and the
-    joint velocities from the log, the root velocity by central differences of the logged
-    x and z, the logged actuator joint torques as qfrc_applied (actuation disabled on a copy
-    of the model, so no callback is needed), then mj_forward + mj_rnePostConstraint; the
-    foot body's cfrc_ext is the total contact wrench on it, and the centre of pressure is
-    where that wrench's line of action meets the floor (z = 0). It is the same soft-contact
-    problem the step solved, up to the solver's warm start and the finite-difference root
-    velocity: over a walk the mean total vertical force is m g within about 1 %.
+    The force is the feet's touch sensors as the simulation computed them (the normal
+    contact force summed over each sole, logged by the control step one step late): the
+    vertical component only, since a touch sensor does not see friction. It is drawn from
+    the sole's centre on the floor; NaN while the foot carries under 1 N.
     """
-    m = copy.copy(res.robot.model)
-    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
-    d = mujoco.MjData(m)
-    lg = res.log
-    t = lg[:, L.L_TIME]
-    q = qpos_from_log(res, rows)
-    idx = np.arange(len(lg))[rows]
-    n = len(idx)
-    v = np.zeros((n, m.nv))
-    if len(lg) > 1:
-        v[:, 0] = np.gradient(lg[:, L.L_X], t)[idx]
-        v[:, 1] = np.gradient(lg[:, L.L_Z], t)[idx]
-    dof = res.robot.joint_dofadr
-    v[:, dof] = lg[idx, L.L_QD:L.L_QD + 6]
-    fa = np.zeros((n, m.nv))
-    fa[:, dof] = lg[idx, L.L_TAU:L.L_TAU + 6]
-    feet = np.array([m.geom_bodyid[g] for g in res.robot.foot_geoms])
-    root = m.body_rootid[feet[0]]
-    ext = np.empty((n, m.nbody, 6))
-    sub = np.empty((n, m.nbody, 3))
-    qpos, qvel, qfrc, cfrc, scom = d.qpos, d.qvel, d.qfrc_applied, d.cfrc_ext, d.subtree_com
-    fwd, post = mujoco.mj_forward, mujoco.mj_rnePostConstraint
-    for k in range(n):
-        qpos[:] = q[k]
-        qvel[:] = v[k]
-        qfrc[:] = fa[k]
-        fwd(m, d)
-        post(m, d)
-        ext[k] = cfrc
-        sub[k] = scom
-    wrench = ext[:, feet]
-    com = sub[:, root]
-    fy = np.broadcast_to(_feet_y(res, feet), (n, 2))
-    force = wrench[:, :, 3:]
-    torque = wrench[:, :, :3]
-    fz = force[:, :, 2]
-    loaded = fz > 1.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        px = com[:, None, 0] + (-com[:, None, 2] * force[:, :, 0] - torque[:, :, 1]) / fz
-    point = np.stack([px, fy, np.zeros_like(px)], axis=-1)
-    point[~loaded] = np.nan
-    return force, point
-
-
-def _feet_y(res: RunResult, feet) -> np.ndarray:
-    """The feet's (constant: the model is planar) lateral position."""
     m = res.robot.model
-    d = mujoco.MjData(m)
-    mujoco.mj_kinematics(m, d)
-    return d.xpos[feet, 1].copy()
+    lg = res.log[rows]
+    n = len(lg)
+    c = L.l_touch(m.nu)
+    fz = lg[:, c:c + 2]
+    force = np.zeros((n, 2, 3))
+    force[:, :, 2] = fz
+    xpos, _, xmat = fk(res, rows)
+    point = np.empty((n, 2, 3))
+    for k, g in enumerate(res.robot.foot_geoms):
+        b = int(m.geom_bodyid[g])
+        point[:, k] = xpos[:, b] + np.einsum("fij,j->fi", xmat[:, b], m.geom_pos[g])
+    point[:, :, 2] = 0.0
+    point[fz <= 1.0] = np.nan
+    return force, point
 
 
 # ---------------------------------------------------------------------------------------

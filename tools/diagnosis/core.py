@@ -59,7 +59,7 @@ def analyse(ds):
         m = inp_all.mask(s)
         r = np.where(m, inp_all.meas[s] - nom_all[s], np.nan)
         resid_all[s] = r
-        nf = W.noise_floor(inp_all, np.nan_to_num(r), s)
+        nf = W.noise_floor(inp_all, np.nan_to_num(r), s, W.noise_sources(inp_all, s))
         floor[s] = nf["sigma"]
         norm[s] = float(np.std(inp_all.meas[s][m])) or 1.0
         gap[s] = bool(nf["lf_ratio"] > W.LF_RATIO_MIN)
@@ -67,6 +67,7 @@ def analyse(ds):
         rho, nho, _ = F.nominal_rss(s, inp_ho)
         nominal_stats[s] = (rtr, ntr, rho, nho)
         noise[s] = {"sigma": nf["sigma"], "unit": M.UNITS[s], "nrmse": nf["sigma"] / norm[s],
+                    "sigma_sensor": nf["sigma_sensor"],
                     "sigma_differencing": nf["sigma_differencing"], "lf_excess_ratio": nf["lf_ratio"],
                     "channel_sigma": W.channel_noise(inp_all, inp_all.meas[s], s),
                     "method": nf["method"]}
@@ -79,6 +80,7 @@ def analyse(ds):
                 fits[s][eid] = F.fit(eid, s, inp_tr, inp_ho, floor[s])
     ranking = F.score(fits, nominal_stats, floor, norm, gap)
     verdict = F.verdict(ranking, gap)
+    per_signal = {s: F.verdict([r for r in ranking if r["signal"] == s], gap) for s in signals}
 
     # signatures on the calibration-only residual (all trials), the report's tie of effect to evidence
     cal_resid = {}
@@ -111,6 +113,7 @@ def analyse(ds):
         "dataset": str(ds.path),
         "verdict": verdict,
         "verdict_signal": best["signal"] if best else None,
+        "verdict_by_signal": per_signal,
         "gap": {s: gap[s] for s in signals},
         "ranking": ranking,
         "where": where,

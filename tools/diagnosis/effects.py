@@ -104,7 +104,8 @@ def register(effect: Effect) -> Effect:
 register(Effect(
     "braid_friction", "force",
     (Param("mu", "1", 0.0, 0.5, 0.02, "friction force per unit pressure x pi r0^2"),
-     Param("strain_rate_scale_per_s", "1/s", 1e-3, 1.0, 0.02, "tanh transition strain rate",
+     Param("strain_rate_scale_per_s", "1/s", 1e-3, 0.3, 0.02, "tanh transition strain rate (Coulomb-like: "
+           "saturated well inside the stroke rates, so at most 0.3 /s)",
            log=True, grid=(0.005, 0.02, 0.08))),
     "a hysteresis loop (force lower when shortening than when lengthening) whose width grows "
     "in proportion to pressure, with a step at each stroke reversal",

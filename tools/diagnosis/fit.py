@@ -154,7 +154,7 @@ def score(fits: dict, nominal: dict, floor: dict, norm: dict, gap: dict) -> list
                 vs_cal = bool(bb - bic_cal < -SIG["dbic"]
                               and (c * c - a * a) > max(SIG["calibration_fraction"] * excess_c, SIG["abs"] * fl * fl))
                 significant = vs_nom and vs_cal
-            gc = (b - a) / (b - fl) if b - fl > 1e-12 else None
+            gc = (b - a) / (b - fl) if gap[sig] and b - fl > 1e-12 else None  # undefined at the floor
             rows.append({
                 "effect": eid, "signal": sig,
                 "params": {k_: float(v) for k_, v in fr.params.items()},

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-from scipy.signal import savgol_filter
+from scipy.signal import savgol_coeffs, savgol_filter
 
 from actuators import kernels as K
 
@@ -110,6 +110,15 @@ def smooth(x, t, seconds: float) -> np.ndarray:
     return savgol_filter(x, w, 3, mode="interp") if w >= 7 and w <= x.size else np.asarray(x, float)
 
 
+def filter_coeffs(dt_med: float, n: int, kind: str) -> np.ndarray:
+    """FIR coefficients of the input filters above ("smooth" or "rate"), for noise propagation."""
+    if kind == "smooth":
+        w = _window(dt_med, INPUT_SMOOTH_S, n)
+        return savgol_coeffs(w, 3) if 7 <= w <= n else np.ones(1)
+    w = _window(dt_med, STRAIN_RATE_WINDOW_S, n)
+    return savgol_coeffs(w, 3, deriv=1, delta=dt_med)
+
+
 # The model's inputs (measured strain and pressure) are lightly smoothed (cubic over ~16 ms: a
 # 40 ms pressure step keeps its shape to < 1 %) so that their sensor noise is not carried into the
 # prediction; the measured channels the model is compared with are left as logged.
@@ -135,6 +144,7 @@ class Inputs:
     names: list
     segs: list                # slices, one per trial
     meas: dict = field(default_factory=dict)   # signal -> array, NaN where not measured
+    eps_raw: np.ndarray | None = None            # strain as logged (before smoothing)
 
     @property
     def size(self) -> int:
@@ -153,7 +163,7 @@ class Inputs:
 def build_inputs(rig: Rig, trials: list) -> Inputs:
     """trials: dicts with name, time_s, contraction_m, force_N, pressure_Pa, active_fibers and
     optional flow_m3_s, pressure_command_Pa (arrays)."""
-    parts = {k: [] for k in ("t", "dt", "eps", "epsdot", "p", "pdot", "pcmd", "n", "trial",
+    parts = {k: [] for k in ("t", "dt", "eps", "eps_raw", "epsdot", "p", "pdot", "pcmd", "n", "trial",
                              "force", "flow", "pressure")}
     segs, names, start = [], [], 0
     for i, tr in enumerate(trials):
@@ -168,6 +178,7 @@ def build_inputs(rig: Rig, trials: list) -> Inputs:
         parts["t"].append(t)
         parts["dt"].append(dt)
         parts["eps"].append(eps)
+        parts["eps_raw"].append(eps_raw)
         parts["epsdot"].append(derivative(eps_raw, t, STRAIN_RATE_WINDOW_S))
         parts["p"].append(p)
         parts["pdot"].append(derivative(p_raw, t, PRESSURE_RATE_WINDOW_S))
@@ -185,7 +196,8 @@ def build_inputs(rig: Rig, trials: list) -> Inputs:
     return Inputs(rig=rig, t=cat["t"], dt=cat["dt"], eps=cat["eps"], epsdot=cat["epsdot"],
                   p=cat["p"], pdot=cat["pdot"], pcmd=cat["pcmd"], n=cat["n"],
                   trial=cat["trial"].astype(int), names=names, segs=segs,
-                  meas={"force": cat["force"], "flow": cat["flow"], "pressure": cat["pressure"]})
+                  meas={"force": cat["force"], "flow": cat["flow"], "pressure": cat["pressure"]},
+                  eps_raw=cat["eps_raw"])
 
 
 CAL_DEFAULT = {"g_blocked_force": 1.0, "g_free_strain": 1.0, "g_volume": 1.0, "g_pressure": 1.0}

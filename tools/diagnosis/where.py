@@ -31,6 +31,17 @@ def _psd(r, fs):
     return f, p, w                               # sum(w p) = sum(r^2)
 
 
+def _hf_white(r, fs):
+    """White-noise variance from the Hann-windowed periodogram above fs/4 (median / ln 2): the
+    window keeps the leakage of large low-frequency content out of the high band."""
+    x = r - np.mean(r)
+    w = np.hanning(x.size)
+    R = np.fft.rfft(x * w)
+    p = (R.real ** 2 + R.imag ** 2) / float(np.sum(w * w))
+    f = np.fft.rfftfreq(x.size, 1.0 / fs)
+    return f, p
+
+
 def _segments(inp: M.Inputs, r: np.ndarray, signal: str):
     m = inp.mask(signal)
     for s in inp.segs:
@@ -40,35 +51,72 @@ def _segments(inp: M.Inputs, r: np.ndarray, signal: str):
             yield s, r[s], 1.0 / dt
 
 
-def noise_floor(inp: M.Inputs, r: np.ndarray, signal: str) -> dict:
-    """sigma of the white part of residual r, and the low-frequency excess ratio."""
-    num = den = 0.0
-    lf_obs = lf_exp_unit = 0.0
+def noise_sources(inp: M.Inputs, signal: str) -> list:
+    """Input-noise paths into the nominal prediction of `signal`: (sensitivity, input sigma, filter).
+
+    force: pressure and strain noise, through the input smoother, times dF/dP and dF/deps;
+    flow: strain noise through the strain-rate filter, times n dV/deps; pressure: none (the
+    command is noise-free)."""
+    r = inp.rig
+    fc = lambda dt, n: M.filter_coeffs(dt, n, "smooth")  # noqa: E731
+    sig_e = channel_noise(inp, inp.eps_raw, signal) if inp.eps_raw is not None else 0.0
+    if signal == "force":
+        dp = 1e-4 * r.supply_Pa
+        de = 1e-5
+        fv = lambda p, e: M.force_vec(p, e, inp.n, r.r0_m, r.alpha0, r.fcoef, r.ecoef)  # noqa: E731
+        s_p = (fv(inp.p + dp, inp.eps) - fv(inp.p - dp, inp.eps)) / (2 * dp)
+        s_e = (fv(inp.p, inp.eps + de) - fv(inp.p, inp.eps - de)) / (2 * de)
+        sig_p = channel_noise(inp, inp.meas["pressure"], signal)
+        return [(s_p, sig_p, fc), (s_e, sig_e, fc)]
+    if signal == "flow":
+        s = inp.n * M.dvde_vec(inp.eps, r.r0_m, r.l0_m, r.alpha0)
+        return [(s, sig_e, lambda dt, n: M.filter_coeffs(dt, n, "rate"))]
+    return []
+
+
+def noise_floor(inp: M.Inputs, r: np.ndarray, signal: str, sources=()) -> dict:
+    """Noise floor of residual r: its white sensor part (median periodogram above fs/4, less what
+    the input-noise paths put there) plus the input noise carried through the model, with the
+    spectrum each path has. sigma = RMS residual a perfect model would leave. lf_ratio = observed
+    residual energy below LF_CUTOFF_HZ over the energy that floor puts there."""
+    n_tot = 0
+    w_acc = f_acc = lf_obs = lf_exp = 0.0
     dsig = []
-    for _, rr, fs in _segments(inp, r, signal):
+    for s, rr, fs in _segments(inp, r, signal):
         f, p, w = _psd(rr, fs)
-        hf = f >= fs / 4.0
-        s2 = float(np.median(p[hf])) / np.log(2.0)
-        num += s2 * rr.size
-        den += rr.size
+        prop = np.zeros(f.size)
+        for sens, sig_in, cfn in sources:
+            if not sig_in or not np.isfinite(sig_in):
+                continue
+            h = np.fft.rfft(cfn(1.0 / fs, rr.size), n=rr.size)
+            prop += float(np.mean(sens[s] ** 2)) * sig_in ** 2 * np.abs(h) ** 2
+        fw, pw = _hf_white(rr, fs)
+        hf = fw >= fs / 4.0
+        s_w2 = max(float(np.median(pw[hf])) / np.log(2.0) - float(np.median(prop[hf])), 0.0)
+        n = rr.size
+        w_acc += s_w2 * n
+        f_acc += s_w2 * n + float(np.sum(w * prop))
         lf = f <= min(LF_CUTOFF_HZ, fs / 10.0)
         lf_obs += float(np.sum(w[lf] * p[lf]))
-        lf_exp_unit += float(np.sum(w[lf]))
+        lf_exp += float(np.sum(w[lf] * (s_w2 + prop[lf])))
+        n_tot += n
         d2 = np.diff(rr, 2)
         dsig.append(1.4826 * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0))
-    if den == 0:
-        return {"sigma": float("nan"), "lf_ratio": float("nan"), "sigma_differencing": float("nan")}
-    sigma2 = num / den
-    return {"sigma": float(np.sqrt(sigma2)),
+    if n_tot == 0:
+        return {"sigma": float("nan"), "sigma_sensor": float("nan"), "lf_ratio": float("nan"),
+                "sigma_differencing": float("nan"), "method": ""}
+    return {"sigma": float(np.sqrt(f_acc / n_tot)),
+            "sigma_sensor": float(np.sqrt(w_acc / n_tot)),
             "sigma_differencing": float(np.median(dsig)),
-            "lf_ratio": float(lf_obs / (sigma2 * lf_exp_unit)) if sigma2 > 0 else float("inf"),
-            "method": "median periodogram above fs/4 of the nominal residual (white-noise level)"}
+            "lf_ratio": float(lf_obs / lf_exp) if lf_exp > 0 else float("inf"),
+            "method": "white level of the nominal residual above fs/4, plus input noise propagated "
+                      "through the model's input filters"}
 
 
 def channel_noise(inp: M.Inputs, x: np.ndarray, signal: str) -> float:
     vals = []
     for _, xx, fs in _segments(inp, x, signal):
-        f, p, _ = _psd(xx - xx.mean(), fs)
+        f, p = _hf_white(xx, fs)
         vals.append(float(np.median(p[f >= fs / 4.0])) / np.log(2.0))
     return float(np.sqrt(np.mean(vals))) if vals else float("nan")
 
