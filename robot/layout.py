@@ -13,7 +13,9 @@ DT, P_SUPPLY, P_TANK, SCHEME, N_FIBERS, BAND, TAU_VALVE, TABLE_N, RATE, PHASE0, 
 LEG_BODY0 = 12   # 6 slots: body ids whose origin heights are logged (fall check)
 TOUCH_ADR0 = 18  # 2 slots: sensordata address of the right and left foot touch sensors
 NBODY = 20       # model.nbody: the poses of bodies 1 .. nbody-1 are logged (world excluded)
-P_SIZE = 21
+DROOP = 21       # supply pressure droop, Pa per m^3/s of total supply flow (0: ideal supply)
+LINE_C = 22      # hydraulic line compliance per muscle, m^3/Pa (0: rigid lines)
+P_SIZE = 23
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
 # Per joint (6 rows) in JP
@@ -34,6 +36,7 @@ T_COLS = 18
 # State S
 S_STEP, S_LOG_BASE, S_LOG_CAP = 0, 1, 2
 S_NACT = 3        # 12 slots
+S_QSUP = 15       # total supply flow of the previous step (m^3/s), for the droop
 S_SIZE = 16
 
 # Ledger accumulators ACC (nu rows)

@@ -23,6 +23,9 @@ def timeseries(res: RunResult) -> dict:
     """Columns named <thing>.<signal>_<unit> (CONVENTIONS.md), one row per step."""
     lg = res.log
     cols = {"time_s": lg[:, L.L_TIME], "torso.x_m": lg[:, L.L_X], "torso.z_m": lg[:, L.L_Z] + 0.90}
+    c = L.l_touch(res.robot.model.nu)
+    cols["foot_r.normal_force_N"] = lg[:, c]
+    cols["foot_l.normal_force_N"] = lg[:, c + 1]
     labels = actuator_labels(res)
     for j, jn in enumerate(JOINTS):
         cols[f"{jn}.angle_rad"] = lg[:, L.L_Q + j]

@@ -47,6 +47,9 @@ class RunConfig:
     model: str | None = None
     seed: int = 0
     compiled: bool = True
+    # Effects for making "real" data (tools/diagnosis); 0 is the nominal, ideal hydraulics.
+    supply_droop_Pa_s_m3: float = 0.0
+    line_compliance_m3_Pa: float = 0.0
 
     def validate(self):
         if self.actuation not in SCHEMES:
@@ -59,6 +62,10 @@ class RunConfig:
             raise InputError("--duration", self.duration_s, "(0, 600] s")
         if self.speed_scale is not None and not (0.25 <= self.speed_scale <= 4.0):
             raise InputError("--speed-scale", self.speed_scale, "[0.25, 4]")
+        if not (0.0 <= self.supply_droop_Pa_s_m3 <= 1e12):
+            raise InputError("supply_droop_Pa_s_m3", self.supply_droop_Pa_s_m3, "[0, 1e12] Pa s/m^3")
+        if not (0.0 <= self.line_compliance_m3_Pa <= 1e-9):
+            raise InputError("line_compliance_m3_Pa", self.line_compliance_m3_Pa, "[0, 1e-9] m^3/Pa")
         if not (0.0 <= self.hysteresis_band < 0.9):
             raise InputError("hysteresis_band", self.hysteresis_band, "[0, 0.9)")
         return self
@@ -94,6 +101,8 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     for b in range(6):
         P[L.LEG_BODY0 + b] = robot.leg_bodies[b]
     P[L.TOUCH_ADR0], P[L.TOUCH_ADR0 + 1] = robot.touch_adr
+    P[L.DROOP] = cfg.supply_droop_Pa_s_m3
+    P[L.LINE_C] = cfg.line_compliance_m3_Pa
     tab_n = buf.T.shape[0]
     ff = feedforward.table(robot.path, cycle, tab_n, cfg.speed_scale, hip_height)
     P[L.RATE] = 1.0 / ff["period_s"]

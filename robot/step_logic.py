@@ -28,7 +28,13 @@ def _table(T, n, phase, col):
 @jit
 def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, MP, T, S, ACC, FOUT, ADOT, LOG):
     dt = P[L.DT]
-    ps = P[L.P_SUPPLY]
+    # A drooping supply (an effect the diagnosis looks for) loses pressure with the flow it
+    # delivered on the previous step; an ideal supply has DROOP = 0.
+    ps = P[L.P_SUPPLY] - P[L.DROOP] * S[L.S_QSUP]
+    if ps < 0.1 * P[L.P_SUPPLY]:
+        ps = 0.1 * P[L.P_SUPPLY]
+    c_line = P[L.LINE_C]
+    q_supply = 0.0
     pt = P[L.P_TANK]
     tau_v = P[L.TAU_VALVE]
     nu = int(P[L.NU])
@@ -82,6 +88,9 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, 
                 FOUT[a] = -tension   # a tendon actuator pulls with negative force
                 q = n * K.dvolume_deps(eps, MP[k, L.M_R0], MP[k, L.M_L0], MP[k, L.M_ALPHA0]) \
                     * v_short / MP[k, L.M_L0]
+                q += c_line * ADOT[a]   # a compliant line takes in C dp/dt besides the fibers' dV/dt
+                if q > 0.0:
+                    q_supply += q
                 sw, tw, dw, rw = K.valve_powers(ps, pt, p, q)
                 mech = tension * v_short
                 tau_out += (r if s == 0 else -r) * tension
@@ -101,6 +110,7 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, 
             FOUT[a] = force
             v = avel[a]
             p_in, p_out, q = K.cylinder_meter_in(force, v, area)
+            q_supply += q
             s1, t1, d1, r1 = K.valve_powers(ps, pt, p_in, q)
             s2, t2, d2, r2 = K.valve_powers(ps, pt, p_out, -q)
             mech = force * v
@@ -128,6 +138,7 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, 
             for i in range(4):
                 LOG[row, c + 3 + i] = xquat[b, i]
             c += L.POSE_STRIDE
+    S[L.S_QSUP] = q_supply
     S[L.S_STEP] = step + 1.0
 
 
