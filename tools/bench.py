@@ -91,8 +91,8 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
         out.update(_diagnosis_time())
     if include_sweep:
         try:
-            from tools import sweep
-            out["sweep"] = sweep.scaling_benchmark()
+            from tools import sweep_engine
+            out["sweep"] = sweep_engine.scaling_benchmark()
         except (ImportError, AttributeError) as e:
             out["sweep"] = {"note": f"not measured: {e}"}
     return out
