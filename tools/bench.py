@@ -99,11 +99,21 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
 
 
 def _diagnosis_time() -> dict:
-    try:
-        from tools.diagnosis import bench_hook
-    except ImportError as e:
-        return {"diagnosis_9trial_s": None, "diagnosis_note": f"not measured: {e}"}
-    return {"diagnosis_9trial_s": bench_hook.time_nine_trial_set()}
+    """Wall time of `diagnose` on a 9-trial dynamometer set with braid friction (best of 3)."""
+    import tempfile
+    from pathlib import Path
+
+    from tools.diagnosis import diagnose, make_trial_set
+
+    with tempfile.TemporaryDirectory() as d:
+        make_trial_set(Path(d) / "set", effect="braid_friction", magnitude="small", form="real", seed=1)
+
+        def once():
+            t0 = time.perf_counter()
+            diagnose(Path(d) / "set")
+            return time.perf_counter() - t0
+        once()  # warm: numba compiles the effect loops once per process
+        return {"diagnosis_9trial_s": _best(once)}
 
 
 def register(sub):

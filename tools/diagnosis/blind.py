@@ -32,21 +32,27 @@ def cases(seeds: int = 3, small: bool = False) -> list:
     return out
 
 
-def run_case(case, root: str | None = None, cal_error: float = CAL_ERROR_IN_EFFECT_CASES) -> dict:
+def run_case(case, root: str | None = None, cal_error: float = CAL_ERROR_IN_EFFECT_CASES, scale: float = 1.0) -> dict:
     from . import synth
     from .core import diagnose
     cls, mag, seed = case
     with tempfile.TemporaryDirectory(dir=root) as tmp:
         d = Path(tmp) / "set"
         effect = {"none": None, CALIBRATION_ONLY: "calibration"}.get(cls, cls)
-        truth = synth.make_trial_set(d, effect, mag if cls != "none" else "small", form="real", seed=seed,
+        knob = "small"
+        if cls != "none":
+            knob = synth.MAGNITUDES["calibration" if cls == CALIBRATION_ONLY else cls][mag] * scale
+        truth = synth.make_trial_set(d, effect, knob, form="real", seed=seed,
                                      calibration_error=cal_error if cls not in ("none", CALIBRATION_ONLY) else 0.0,
                                      write_truth=False)
         t0 = time.perf_counter()
         res = diagnose(d)
         elapsed = time.perf_counter() - t0
     row = next((r for r in res["ranking"] if r["effect"] == res["verdict"]), None)
+    tsig = "force" if cls in ("none", CALIBRATION_ONLY) else REGISTRY[cls].signal
+    w = next(x for x in res["where"] if x["signal"] == tsig)
     return {"class": cls, "magnitude": mag, "seed": seed, "verdict": res["verdict"],
+            "before_over_floor": w["nrmse"]["heldout"] / w["floor_nrmse"],
             "correct": res["verdict"] == cls,
             "gap_closed": row["gap_closed"] if row else None,
             "heldout_nrmse_before": row["heldout_nrmse_before"] if row else None,
@@ -57,20 +63,22 @@ def run_case(case, root: str | None = None, cal_error: float = CAL_ERROR_IN_EFFE
 
 
 def blind_benchmark(seeds: int = 3, small: bool = False, workers: int = 1, root: str | None = None,
-                    progress=None) -> dict:
-    """Run the benchmark; returns cases, confusion matrix, accuracy, median gap_closed per effect."""
+                    progress=None, scale: float = 1.0) -> dict:
+    """Run the benchmark; returns cases, confusion matrix, accuracy, median gap_closed per effect.
+    `scale` multiplies every magnitude (a sensitivity study; the benchmark proper uses 1)."""
     todo = cases(seeds, small)
     t0 = time.perf_counter()
     results = []
     if workers > 1:
         with ProcessPoolExecutor(workers) as ex:
-            for r in ex.map(run_case, todo, [root] * len(todo)):
+            n = len(todo)
+            for r in ex.map(run_case, todo, [root] * n, [CAL_ERROR_IN_EFFECT_CASES] * n, [scale] * n):
                 results.append(r)
                 if progress:
                     progress(r)
     else:
         for c in todo:
-            r = run_case(c, root)
+            r = run_case(c, root, scale=scale)
             results.append(r)
             if progress:
                 progress(r)
@@ -92,8 +100,17 @@ def blind_benchmark(seeds: int = 3, small: bool = False, workers: int = 1, root:
             "median_gap_closed": med,
             "diagnose_seconds": {"median": statistics.median(times), "max": max(times)},
             "wall_s": time.perf_counter() - t0,
-            "settings": {"seeds": 1 if small else seeds, "small": small, "form": "real",
+            "median_before_over_floor": _snr_table(results),
+            "settings": {"seeds": 1 if small else seeds, "small": small, "form": "real", "scale": scale,
                          "calibration_error_in_effect_cases": CAL_ERROR_IN_EFFECT_CASES}}
+
+
+def _snr_table(results) -> dict:
+    """Median held-out NRMSE before / floor on the truth's signal, per class and magnitude."""
+    out = {}
+    for r in results:
+        out.setdefault(r["class"], {}).setdefault(r["magnitude"], []).append(r["before_over_floor"])
+    return {c: {m: statistics.median(v) for m, v in d.items()} for c, d in out.items()}
 
 
 _SHORT = {"none": "none", CALIBRATION_ONLY: "calib", "braid_friction": "fric", "viscous_damping": "damp",
@@ -110,6 +127,9 @@ def format_benchmark(res: dict) -> str:
     for c in CLASSES:
         lines.append(f"{c:<{w}s}" + " ".join(f"{res['confusion'][c][v]:6d}" for v in labels))
     lines.append(f"accuracy: {res['accuracy']:.3f} over {res['n_cases']} cases")
+    lines.append("median held-out NRMSE before / noise floor on the truth's signal (small, large):")
+    for c, d in res["median_before_over_floor"].items():
+        lines.append(f"  {c:<{w}s} " + ", ".join(f"{m} {v:.2f}" for m, v in d.items()))
     lines.append("median held-out gap_closed where the verdict is right:")
     for c, g in res["median_gap_closed"].items():
         lines.append(f"  {c:<{w}s} {'-' if g is None else f'{g:.3f}'}")

@@ -235,7 +235,7 @@ def _markdown(res, figs) -> str:
               "| regime | bin | samples | energy share | excess share |", "|---|---|---|---|---|"]
         for dim, bins in w["regimes"].items():
             for b in bins:
-                L.append(f"| {dim} | {b['label']} | {b['sample_share']:.2f} | {b['energy_share']:.2f} | "
+                L.append(f"| {dim} | {b['label'].replace('|', chr(92) + '|')} | {b['sample_share']:.2f} | {b['energy_share']:.2f} | "
                          f"{b['excess_share']:.2f} |")
         L += ["", "| frequency band | energy share | excess share |", "|---|---|---|"]
         for b in w["frequency"]["bands"]:

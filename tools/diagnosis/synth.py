@@ -14,8 +14,8 @@ held-out), pressure commands a level (0.25, 0.55, 0.85 x supply for train; 0.40,
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
 from pathlib import Path
-from dataclasses import dataclass, field, replace
 
 import numpy as np
 

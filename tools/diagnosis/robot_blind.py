@@ -1,0 +1,207 @@
+"""Blind benchmark for the robot diagnosis: "real" runs with a withheld effect, diagnosed blind.
+
+The generator has model forms of its own: it writes a modified MJCF with MjSpec
+(joint frictionloss / damping, body masses, foot contact solref / friction) and passes it
+as RunConfig.model, or sets RunConfig's actuator effect fields (supply droop, line
+compliance) or the supply pressure. It then adds sensor noise to the log itself (not to
+the simulation): encoders 1e-4 rad, joint rates 1e-2 rad/s, pressures 0.5 % of the supply,
+flows 1e-6 m^3/s, supply power p_s * 1.4e-6 W per joint, foot forces 5 N, torso x 1 mm.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tempfile
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from actuators.units import psi_to_Pa
+from gaits import JOINTS
+
+NOISE = {"angle_rad": 1e-4, "velocity_rad_s": 1e-2, "pressure_frac_supply": 0.005, "flow_m3_s": 1e-6,
+         "force_N": 5.0, "x_m": 1e-3}
+
+
+def _mjcf(base, out, joint=None, friction=None, damping=None, body=None, mass_scale=None, solref=None, mu=None):
+    """The generator's own MjSpec edit (not the diagnosis' Effect.apply)."""
+    spec = mujoco.MjSpec.from_file(str(base))
+    if joint is not None:
+        j = spec.joint(joint)
+        if friction is not None:
+            j.frictionloss = friction
+        if damping is not None:
+            j.damping = [damping, 0.0, 0.0]
+    if body is not None:
+        b = spec.body(body)
+        b.mass = b.mass * mass_scale
+        b.inertia = np.asarray(b.inertia) * mass_scale
+    if solref is not None or mu is not None:
+        for g in ("foot_r_geom", "foot_l_geom", "floor"):
+            gg = spec.geom(g)
+            if solref is not None and g != "floor":
+                gg.solref = [solref, gg.solref[1]]
+            if mu is not None:
+                gg.friction = [mu, gg.friction[1], gg.friction[2]]
+    Path(out).write_text(spec.to_xml())
+    return str(out)
+
+
+def add_noise(cols: dict, supply_Pa: float, rng) -> dict:
+    out = {}
+    for k, v in cols.items():
+        v = np.asarray(v, dtype=float)
+        if k.endswith(".angle_rad"):
+            s = NOISE["angle_rad"]
+        elif k.endswith("velocity_rad_s"):
+            s = NOISE["velocity_rad_s"]
+        elif k.endswith(".pressure_Pa"):
+            s = NOISE["pressure_frac_supply"] * supply_Pa
+        elif k.endswith(".flow_m3_s"):
+            s = NOISE["flow_m3_s"]
+        elif k.endswith("supply_power_W"):
+            s = supply_Pa * NOISE["flow_m3_s"] * math.sqrt(2.0)
+        elif k.endswith("normal_force_N"):
+            s = NOISE["force_N"]
+        elif k == "torso.x_m":
+            s = NOISE["x_m"]
+        else:
+            s = 0.0
+        out[k] = v + rng.normal(0.0, s, v.size) if s > 0 else v.copy()
+    return out
+
+
+def cases(small: bool, seeds: int = 1) -> list:
+    """(truth, generator kwargs) for each blind case."""
+    small_set = [
+        ({"effect": "none", "joint": None}, {}),
+        ({"effect": "joint_friction", "joint": "knee_r"}, {"joint": "knee_r", "friction": 3.0, "damping": 2.0}),
+        ({"effect": "joint_friction", "joint": "ankle_l"}, {"joint": "ankle_l", "friction": 1.5}),
+        ({"effect": "mass_error", "joint": None, "segment": "shank_l"}, {"body": "shank_l", "mass_scale": 1.4}),
+        ({"effect": "ground_compliance", "joint": None}, {"solref": 0.02, "mu": 0.6}),
+        ({"effect": "supply_pressure_droop", "joint": None}, {"droop": 4e9}),
+        ({"effect": "line_compliance", "joint": None}, {"line_c": 2e-11}),
+    ]
+    if small:
+        return small_set
+    rng = np.random.default_rng(7)
+    out = []
+    for s in range(seeds):
+        out.append(({"effect": "none", "joint": None}, {"noise_seed": 100 + s}))
+        for jn in JOINTS:
+            out.append(({"effect": "joint_friction", "joint": jn},
+                        {"joint": jn, "friction": float(rng.uniform(1.0, 4.0)), "damping": float(rng.uniform(0.5, 3.0))}))
+        for seg in ("thigh_r", "shank_l", "torso"):
+            out.append(({"effect": "mass_error", "joint": None, "segment": seg},
+                        {"body": seg, "mass_scale": float(rng.choice([0.75, 1.35]))}))
+        out.append(({"effect": "ground_compliance", "joint": None},
+                    {"solref": float(rng.uniform(0.012, 0.03)), "mu": float(rng.uniform(0.5, 0.8))}))
+        out.append(({"effect": "supply_pressure_droop", "joint": None}, {"droop": float(rng.uniform(2e9, 8e9))}))
+        out.append(({"effect": "line_compliance", "joint": None}, {"line_c": float(rng.uniform(1e-11, 4e-11))}))
+        out.append(({"effect": "calibration_only", "joint": None}, {"supply_scale": float(rng.choice([0.92, 1.08]))}))
+    return out
+
+
+def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 0, base_cfg=None) -> Path:
+    """Generate one "real" run folder: modified model or effect fields, then a noisy log."""
+    from robot import model as robot_model
+    from robot.run import RunConfig
+    from tools import run_io, walking
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cfg = base_cfg or RunConfig(duration_s=duration_s)
+    kw = dict(truth_kw)
+    kw.pop("noise_seed", None)
+    model = None
+    if any(k in kw for k in ("joint", "body", "solref", "mu")):
+        model = _mjcf(robot_model.default_model_path(), out_dir / "modified.xml",
+                      **{k: kw[k] for k in ("joint", "friction", "damping", "body", "mass_scale", "solref", "mu")
+                         if k in kw})
+    cfg = dataclasses.replace(cfg, model=model, supply_droop_Pa_s_m3=kw.get("droop", 0.0),
+                              line_compliance_m3_Pa=kw.get("line_c", 0.0),
+                              supply_psi=cfg.supply_psi * kw.get("supply_scale", 1.0))
+    # a fresh Runner for a modified file: the walking cache is keyed by path and reused otherwise
+    res = walking.walk(cfg)
+    run_io.write_run(res, out_dir)
+    if model is not None:
+        walking._RUNNERS.pop((str(model), cfg.compiled), None)
+    # add the sensor noise to the log itself
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from tools.fileio import atomic_path
+    cols = run_io.read_run(out_dir)[1]
+    noisy = add_noise(cols, psi_to_Pa(RunConfig().supply_psi), np.random.default_rng(truth_kw.get("noise_seed", noise_seed)))
+    with atomic_path(out_dir / "timeseries.parquet") as tmp:
+        pq.write_table(pa.table({k: pa.array(v) for k, v in noisy.items()}), tmp)
+    return out_dir
+
+
+def _match(truth, verdict) -> tuple:
+    got = verdict if isinstance(verdict, dict) else {"effect": "none", "joint": None}
+    eff_ok = got["effect"] == truth["effect"]
+    loc_ok = None
+    if truth.get("joint"):
+        loc_ok = eff_ok and got.get("joint") == truth["joint"]
+    elif truth.get("segment"):
+        loc_ok = eff_ok and got.get("segment") == truth["segment"]
+    return eff_ok, loc_ok
+
+
+def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float | None = None,
+                          root=None, progress=None) -> dict:
+    """Diagnose every blind case; confusion matrix, effect and joint accuracy, gap closed."""
+    from .robot_core import diagnose_run
+    cs = cases(small, seeds)
+    dur = duration_s or (6 * 1.125 if small else 9.0)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="robot_blind_", dir=root) as tmp:
+        for i, (truth, kw) in enumerate(cs):
+            d = make_real_run(Path(tmp) / f"case{i:02d}", kw, dur, noise_seed=1000 + i)
+            r = diagnose_run(d, max_cycles=8)
+            eff_ok, loc_ok = _match(truth, r["verdict"])
+            v = r["verdict"]
+            top = r["ranking"][0] if v != "none" else None
+            row = {"truth": truth, "generator": kw, "verdict": v, "effect_ok": eff_ok, "location_ok": loc_ok,
+                   "gap_closed_angle": top["gap_closed_angle"] if top else None,
+                   "gap_closed_energy": top["gap_closed_energy"] if top else None,
+                   "gap_closed": top["gap_closed"] if top else None,
+                   "nominal_gap_over_floor": r["noise_floor"]["nominal_gap_over_floor"],
+                   "wall_s": r["wall_s"]}
+            rows.append(row)
+            if progress:
+                progress(row)
+    labels = sorted({r["truth"]["effect"] for r in rows} | {
+        (r["verdict"]["effect"] if isinstance(r["verdict"], dict) else "none") for r in rows})
+    conf = {t: {p: 0 for p in labels} for t in labels}
+    for r in rows:
+        conf[r["truth"]["effect"]][r["verdict"]["effect"] if isinstance(r["verdict"], dict) else "none"] += 1
+    loc = [r["location_ok"] for r in rows if r["location_ok"] is not None]
+    joint = [r["location_ok"] for r in rows if r["truth"].get("joint")]
+    gca = [r["gap_closed_angle"] for r in rows if r["effect_ok"] and r["gap_closed_angle"] is not None]
+    gce = [r["gap_closed_energy"] for r in rows if r["effect_ok"] and r["gap_closed_energy"] is not None]
+    return {"cases": rows, "labels": labels, "confusion": conf,
+            "effect_accuracy": float(np.mean([r["effect_ok"] for r in rows])),
+            "joint_accuracy": float(np.mean(joint)) if joint else None,
+            "location_accuracy": float(np.mean(loc)) if loc else None,
+            "median_gap_closed_angle": float(np.median(gca)) if gca else None,
+            "median_gap_closed_energy": float(np.median(gce)) if gce else None,
+            "goals": {"effect_accuracy": 0.9, "joint_accuracy": 0.9},
+            "duration_s": dur, "n_cases": len(rows)}
+
+
+def format_benchmark(b: dict) -> str:
+    short = {"none": "none", "joint_friction": "fric", "mass_error": "mass", "ground_compliance": "ground",
+             "supply_pressure_droop": "droop", "line_compliance": "line", "calibration_only": "calib"}
+    labs = b["labels"]
+    lines = ["confusion (rows: truth, columns: verdict)",
+             f"{'':8s}" + "".join(f"{short.get(l, l)[:7]:>8s}" for l in labs)]
+    for t in labs:
+        lines.append(f"{short.get(t, t)[:7]:8s}" + "".join(f"{b['confusion'][t][p]:8d}" for p in labs))
+    f = lambda x: "n/a" if x is None else f"{x:.2f}"
+    lines.append(f"effect accuracy {f(b['effect_accuracy'])} (goal 0.90), joint accuracy {f(b['joint_accuracy'])} "
+                 f"(goal 0.90), joint or segment {f(b['location_accuracy'])}; cases {b['n_cases']}")
+    lines.append(f"median gap closed on held-out cycles (correct verdicts): angle {f(b['median_gap_closed_angle'])}, "
+                 f"supply energy {f(b['median_gap_closed_energy'])}")
+    return "\n".join(lines)

@@ -1,0 +1,51 @@
+"""CLI hook for the robot diagnosis: `mckibben diagnose RUN_DIR` and `--blind-benchmark robot`.
+
+`run_cli(args)` takes an argparse namespace with dataset, json, report, nominal_model,
+blind_benchmark and seeds; it prints and returns the exit status (2 on bad input).
+"""
+from __future__ import annotations
+
+import sys
+
+
+def format_result(r: dict) -> str:
+    v = r["verdict"]
+    lines = [f"verdict: {v if v == 'none' else v['effect'] + (' at ' + (v.get('joint') or v.get('segment')) if (v.get('joint') or v.get('segment')) else '')}"]
+    nf = r["noise_floor"]
+    lines.append(f"nominal held-out gap {nf['nominal_heldout_gap']:.3g} = {nf['nominal_gap_over_floor']:.1f}x the noise floor"
+                 if nf["nominal_gap_over_floor"] is not None else "noise floor is zero")
+    for e in r["ranking"][:5]:
+        f = lambda x: "n/a" if x is None else f"{x:.2f}"
+        lines.append(f"  {e['effect']:22s} {(e['joint'] or e['segment'] or '-'):8s} closed {f(e['gap_closed'])} "
+                     f"angle {f(e['gap_closed_angle'])} energy {f(e['gap_closed_energy'])} dBIC {e['delta_bic']:.1f}"
+                     f"{' *' if e['significant'] else ''}")
+    en = r["energy"]
+    lines.append(f"supply energy log {en['log_supply_J']:.1f} J vs sim {en['sim_supply_J']:.1f} J over {en['window_s']:.2f} s")
+    return "\n".join(lines)
+
+
+def run_cli(args) -> int:
+    from actuators.errors import InputError
+    from tools.fileio import write_json
+    try:
+        if getattr(args, "blind_benchmark", None):
+            from .robot_blind import blind_benchmark_robot, format_benchmark
+            seeds = getattr(args, "seeds", None) or 1
+            small = getattr(args, "small", False)
+            b = blind_benchmark_robot(small=small, seeds=int(seeds))
+            print(format_benchmark(b))
+            if getattr(args, "json", None):
+                write_json(args.json, b)
+            return 0
+        from .robot_core import diagnose_run
+        from .robot_report import write_report
+        r = diagnose_run(args.dataset, nominal_model=getattr(args, "nominal_model", None))
+        print(format_result(r))
+        if getattr(args, "json", None):
+            write_json(args.json, r)
+        if getattr(args, "report", None):
+            write_report(r, args.report)
+        return 0
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
