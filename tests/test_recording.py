@@ -38,6 +38,9 @@ def run_and_rrd(tmp_path_factory):
     return res, path, reader, temporal, static
 
 
+LEGS = ("right", "left")
+
+
 def _at(temporal, ent, comp, t):
     e = temporal[ent]
     i = int(np.argmin(np.abs(e["t"] - t)))
@@ -49,14 +52,14 @@ def test_entity_paths(run_and_rrd):
     res, _, _, temporal, static = run_and_rrd
     want = [f"/world/robot/{b}" for b in ("torso", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foot_l")]
     want += ["/world/muscles", "/world/grf", "/ledger", "/cot/so_far", "/grf/vertical"]
-    want += [f"/joints/{jn}" for jn in JOINTS] + [f"/power/{jn}" for jn in JOINTS]
-    want += [f"/muscles/{jn}/{s}" for jn in JOINTS for s in ("pressure", "active_fibers")]
+    want += [f"/joints/{leg}" for leg in LEGS] + [f"/power/{leg}" for leg in LEGS]
+    want += [f"/muscles/{leg}/{s}" for leg in LEGS for s in ("pressure", "active_fibers")]
     for ent in want:
         assert ent in temporal, ent
     for g in ("torso_box", "thigh_r_geom", "foot_l_geom"):
         assert any(e.endswith("/" + g) for e in static), g
     assert "/world/floor" in static
-    assert static["/muscles/knee_r/active_fibers"]["SeriesLines:interpolation_mode"]
+    assert static["/muscles/right/active_fibers"]["SeriesLines:interpolation_mode"]
 
 
 def test_blueprint_present(run_and_rrd):
@@ -71,16 +74,20 @@ def test_series_equal_timeseries(run_and_rrd):
     t = cols["time_s"]
     led = recording.ledger_series(res)
     for k in (0, 137 * 5, len(t) // 2 // 5 * 5, (len(t) - 1) // 5 * 5):
-        for jn in JOINTS:
-            np.testing.assert_allclose(_at(temporal, f"/joints/{jn}", "Scalars:scalars", t[k]),
-                                       [cols[f"{jn}.angle_rad"][k], cols[f"{jn}.ref_angle_rad"][k]])
-            np.testing.assert_allclose(_at(temporal, f"/muscles/{jn}/pressure", "Scalars:scalars", t[k]),
-                                       [cols[f"{jn}.flexor.pressure_Pa"][k], cols[f"{jn}.extensor.pressure_Pa"][k]])
-            np.testing.assert_allclose(_at(temporal, f"/muscles/{jn}/active_fibers", "Scalars:scalars", t[k]),
-                                       [cols[f"{jn}.flexor.active_fibers"][k], cols[f"{jn}.extensor.active_fibers"][k]])
-            np.testing.assert_allclose(_at(temporal, f"/power/{jn}", "Scalars:scalars", t[k]),
-                                       [cols[f"{jn}.supply_power_W"][k], cols[f"{jn}.throttling_power_W"][k],
-                                        cols[f"{jn}.mechanical_power_W"][k]], rtol=1e-12, atol=1e-9)
+        for leg in LEGS:
+            leg_joints = [jn for jn in JOINTS if jn.endswith("_" + leg[0])]   # hip, knee, ankle
+            for i, jn in enumerate(leg_joints):
+                two, three = slice(2 * i, 2 * i + 2), slice(3 * i, 3 * i + 3)
+                np.testing.assert_allclose(_at(temporal, f"/joints/{leg}", "Scalars:scalars", t[k])[two],
+                                           [cols[f"{jn}.angle_rad"][k], cols[f"{jn}.ref_angle_rad"][k]])
+                np.testing.assert_allclose(_at(temporal, f"/muscles/{leg}/pressure", "Scalars:scalars", t[k])[two],
+                                           [cols[f"{jn}.flexor.pressure_Pa"][k], cols[f"{jn}.extensor.pressure_Pa"][k]])
+                np.testing.assert_allclose(
+                    _at(temporal, f"/muscles/{leg}/active_fibers", "Scalars:scalars", t[k])[two],
+                    [cols[f"{jn}.flexor.active_fibers"][k], cols[f"{jn}.extensor.active_fibers"][k]])
+                np.testing.assert_allclose(_at(temporal, f"/power/{leg}", "Scalars:scalars", t[k])[three],
+                                           [cols[f"{jn}.supply_power_W"][k], cols[f"{jn}.throttling_power_W"][k],
+                                            cols[f"{jn}.mechanical_power_W"][k]], rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(_at(temporal, "/ledger", "Scalars:scalars", t[k]),
                                    [led[n][k] for n in ("supply", "throttling", "delivered", "mechanical_positive")])
 
@@ -135,7 +142,7 @@ def test_cylinder_scheme_records(tmp_path):
     res = walking.walk(RunConfig(gait="walk", actuation="cylinder", duration_s=0.5))
     path = recording.write_rrd(res, tmp_path / "cyl.rrd")
     ents = {str(ch.entity_path) for ch in RrdReader(str(path)).store().stream()}
-    assert "/cylinders/knee_r/pressure" in ents and "/world/muscles" not in ents
+    assert "/cylinders/right/pressure" in ents and "/world/muscles" not in ents
     assert not list(tmp_path.glob(".cyl.rrd.*"))  # no temporary left behind
 
 

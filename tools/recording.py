@@ -9,14 +9,14 @@
   a drawing only: the model's tendons are fixed tendons), coloured by pressure from 0
   (blue) to the supply pressure (red).
 * world/grf: ground reaction force arrows from the feet's logged touch sensors (grf()).
-* time series, related ones sharing an entity: joints/<joint> (angle, reference),
-  muscles/<joint>/pressure and /active_fibers (flexor, extensor) or
-  cylinders/<joint>/pressure, power/<joint> (supply, throttling, mechanical),
-  ledger (cumulative J), cot/so_far, grf/vertical.
+* time series, one entity per leg and quantity (series named "<joint> <signal>"):
+  joints/<leg> (angle, reference), muscles/<leg>/pressure and /active_fibers (flexor,
+  extensor) or cylinders/<leg>/pressure, power/<leg> (supply, throttling, mechanical);
+  and ledger (cumulative J), cot/so_far, grf/vertical. <leg> is right or left.
 * a default blueprint: the 3D view beside tabs of time-series panels.
 
-Everything goes through `send_columns` with numpy arrays; a 10 s recording still adds about
-a third to the walk's wall time (overhead_ratio(); docs/recording.md has the breakdown).
+Everything goes through `send_columns` with numpy arrays; a 10 s recording adds about a
+fifth to the walk's wall time (overhead_ratio(); docs/recording.md has the breakdown).
 The file is written atomically.
 """
 from __future__ import annotations
@@ -250,31 +250,43 @@ def _static_geometry(rec, rr, m):
                                           fill_mode="solid"), static=True)
 
 
+LEGS = (("right", "_r"), ("left", "_l"))
+
+
 def series_groups(res: RunResult, rows=slice(None)) -> dict:
     """{entity path: (series names, values (samples, k), step plot?)} at log rows `rows`.
 
     The values are robot.results.timeseries() columns (tests/test_recording.py checks it),
-    read straight from the log. Related series share one entity (one Scalars column of
-    width k, one chunk), which keeps a recording cheap: rerun's cost is mostly per chunk.
+    read straight from the log. One entity per leg and quantity, its series named
+    `<joint> <signal>`: rerun's cost is mostly per entity (~0.4 ms each), so grouping the
+    six joints' series into two legs keeps a recording cheap.
     """
     lg = res.log[rows]
     out = {}
-    for j, jn in enumerate(JOINTS):
-        out[f"joints/{jn}"] = (["angle", "reference"], lg[:, [L.L_Q + j, L.L_QREF + j]], False)
     labels = dict((name, a) for a, name in results.actuator_labels(res))
-    c = L.L_ACT0 + L.L_ACT_STRIDE * np.array([[labels[f"{jn}.{side}"] for side in ("flexor", "extensor")]
-                                               for jn in JOINTS] if res.config.actuation != "cylinder" else
-                                              [[labels[f"{jn}.cylinder"]] for jn in JOINTS])
-    for j, jn in enumerate(JOINTS):
-        if res.config.actuation == "cylinder":
-            out[f"cylinders/{jn}/pressure"] = (["pressure"], lg[:, c[j] + L.LA_PRESSURE], False)
+    cyl = res.config.actuation == "cylinder"
+    sides = ("cylinder",) if cyl else ("flexor", "extensor")
+    for leg, suffix in LEGS:
+        joints = [(j, jn) for j, jn in enumerate(JOINTS) if jn.endswith(suffix)]
+        names, cols = [], []
+        for j, jn in joints:
+            names += [f"{jn} angle", f"{jn} reference"]
+            cols += [L.L_Q + j, L.L_QREF + j]
+        out[f"joints/{leg}"] = (names, lg[:, cols], False)
+        act = [(jn, side, L.L_ACT0 + L.L_ACT_STRIDE * labels[f"{jn}.{side}"]) for _, jn in joints for side in sides]
+        names = [f"{jn} {side}" for jn, side, _ in act]
+        if cyl:
+            out[f"cylinders/{leg}/pressure"] = (names, lg[:, [c + L.LA_PRESSURE for *_, c in act]], False)
         else:
-            out[f"muscles/{jn}/pressure"] = (["flexor", "extensor"], lg[:, c[j] + L.LA_PRESSURE], False)
-            out[f"muscles/{jn}/active_fibers"] = (["flexor", "extensor"], lg[:, c[j] + L.LA_NACT], True)
-    fields = [L.LA_SUPPLY, L.LA_THROTTLING, L.LA_MECH]
-    for j, jn in enumerate(JOINTS):
-        v = lg[:, (c[j][:, None] + np.array(fields)[None, :]).ravel()].reshape(len(lg), len(c[j]), 3)
-        out[f"power/{jn}"] = (list(POWER_SERIES), v.sum(axis=1), False)
+            out[f"muscles/{leg}/pressure"] = (names, lg[:, [c + L.LA_PRESSURE for *_, c in act]], False)
+            out[f"muscles/{leg}/active_fibers"] = (names, lg[:, [c + L.LA_NACT for *_, c in act]], True)
+        names, vals = [], []
+        for _, jn in joints:
+            mine = [c for j2, side, c in act if j2 == jn]
+            for sig, f in zip(POWER_SERIES, (L.LA_SUPPLY, L.LA_THROTTLING, L.LA_MECH)):
+                names.append(f"{jn} {sig}")
+                vals.append(lg[:, [c + f for c in mine]].sum(axis=1))
+        out[f"power/{leg}"] = (names, np.column_stack(vals), False)
     led = ledger_series(res)
     cot = cot_so_far(res, led["supply"])
     out["ledger"] = (list(led), np.column_stack(list(led.values()))[rows], False)
@@ -286,13 +298,11 @@ POWER_SERIES = ("supply", "throttling", "mechanical")
 
 
 def blueprint(res: RunResult):
-    """The 3D view beside tabs of time series; each tab a right-leg and a left-leg panel
-    (a panel per joint reads better but triples the blueprint's cost, see docs/recording.md)."""
+    """The 3D view beside tabs of time series; each tab a right-leg and a left-leg panel."""
     import rerun.blueprint as rrb
 
     def legs(title, path, unit):
-        return [rrb.TimeSeriesView(origin="/", contents=[f"+ {path.format(jn)}/**" for jn in JOINTS if jn.endswith(s)],
-                                   name=f"{title} {leg} ({unit})") for s, leg in (("_r", "right"), ("_l", "left"))]
+        return [rrb.TimeSeriesView(origin=path.format(leg), name=f"{title} {leg} ({unit})") for leg, _ in LEGS]
 
     if res.config.actuation == "cylinder":
         pressure = [rrb.Vertical(*legs("cylinder pressure", "cylinders/{}/pressure", "Pa"), name="pressure")]
@@ -371,7 +381,7 @@ def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: in
                 rec.log(ent, rr.SeriesLines(names=names, interpolation_mode="StepAfter" if step else "Linear"),
                         static=True)
                 rec.send_columns(ent, indexes=idxs, columns=rr.Scalars.columns(scalars=v))
-            rec.flush()
+            # disconnect() below flushes the file sink; a separate flush() would block twice
         finally:
             rec.disconnect()
     return path
