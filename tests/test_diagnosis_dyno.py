@@ -214,17 +214,16 @@ def test_extra_column_gives_notice(clean_set, tmp_path):
     assert any("temp_C" in n for n in res["notices"])
 
 
-def test_robot_run_and_robot_benchmark_not_available(tmp_path):
+def test_run_folder_goes_to_the_robot_diagnosis(tmp_path):
+    """A folder with run.json is a robot run: the dyno library refuses it, the CLI dispatches it."""
     (tmp_path / "run.json").write_text("{}")
-    with pytest.raises(InputError, match="robot-run diagnosis is not available yet"):
+    with pytest.raises(InputError, match="rig.json"):
         diagnose(tmp_path)
-    from tools.diagnosis import cli
-    import argparse
-    p = argparse.ArgumentParser()
-    cli.register(p.add_subparsers(dest="command"))
-    args = p.parse_args(["diagnose", "--blind-benchmark", "robot"])
-    with pytest.raises(InputError, match="not available yet"):
-        args.func(args)
+    r = subprocess.run([sys.executable, "-m", "tools.cli", "diagnose", str(tmp_path)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and str(tmp_path) in err[0] and "timeseries" in err[0], err
 
 
 def test_cli_exit_2_one_line(tmp_path):

@@ -19,15 +19,20 @@ from actuators.errors import InputError
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "diagnose", help="diagnose the sim-to-real gap of a dynamometer trial set",
-        description="Where the nominal fiber model misses a dynamometer trial set, which candidate effect "
-                    "explains it and how far it closes the gap; or run the blind benchmark.")
-    p.add_argument("dataset", metavar="DATASET", nargs="?", help="folder with rig.json and the trial CSVs")
+        "diagnose", help="sim-to-real gap of a dynamometer trial set or of a walking-robot run folder",
+        description="Where the nominal model misses a dynamometer trial set (rig.json) or a robot run folder "
+                    "(run.json + time series), which candidate effect explains it and how far it closes the "
+                    "gap; or run a blind benchmark.")
+    p.add_argument("dataset", metavar="DATASET", nargs="?",
+                   help="folder with rig.json and trial CSVs, or a run folder with run.json")
+    p.add_argument("--nominal-model", metavar="FILE", default=None,
+                   help="robot runs: the MJCF to replay as the nominal (default: the built-in robot)")
     p.add_argument("--json", metavar="OUT", help="write the full result as JSON")
     p.add_argument("--report", metavar="DIR", help="write report.md and PNG figures into DIR")
     p.add_argument("--blind-benchmark", nargs="?", const="dyno", metavar="KIND",
-                   help="run the blind benchmark instead (KIND: dyno; robot is reserved)")
-    p.add_argument("--seeds", type=int, default=3, help="blind benchmark: seeds per class and magnitude (3)")
+                   help="run the blind benchmark instead (KIND: dyno or robot)")
+    p.add_argument("--seeds", type=int, default=None,
+                   help="blind benchmark: seeds per class and magnitude (dyno 3, robot 1)")
     p.add_argument("--small", action="store_true", help="blind benchmark: one seed per class and magnitude")
     p.add_argument("--workers", type=int, default=1, help="blind benchmark: worker processes (1)")
     p.set_defaults(func=run, diagnosis_command="diagnose")
@@ -56,12 +61,19 @@ def run(args) -> int:
     kind = getattr(args, "blind_benchmark", None)
     if kind is not None:
         if kind == "robot":
-            raise InputError("--blind-benchmark", kind, "dyno", None, "the robot-log benchmark is not available yet")
+            from .robot_cli import run_cli
+            return run_cli(args)
         if kind != "dyno":
-            raise InputError("--blind-benchmark", kind, "dyno (robot is reserved for a later benchmark)")
+            raise InputError("--blind-benchmark", kind, "dyno | robot")
+        if args.seeds is None:
+            args.seeds = 3
         return _run_blind(args)
     if not args.dataset:
-        raise InputError("DATASET", None, "a trial-set folder (rig.json + CSVs), or --blind-benchmark")
+        raise InputError("DATASET", None, "a trial-set folder (rig.json + CSVs), a run folder (run.json), "
+                         "or --blind-benchmark")
+    if (Path(args.dataset) / "run.json").is_file() and not (Path(args.dataset) / "rig.json").is_file():
+        from .robot_cli import run_cli
+        return run_cli(args)
     from .core import diagnose
     res = diagnose(Path(args.dataset), json_out=args.json, report_dir=args.report)
     for n in res["notices"]:

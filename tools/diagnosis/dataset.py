@@ -63,9 +63,6 @@ def load_rig(folder: Path):
     if not folder.is_dir():
         raise InputError("DATASET", str(folder), "a folder holding rig.json and trial CSVs", str(folder))
     if not rig_path.is_file():
-        if (folder / "run.json").is_file():
-            raise InputError("DATASET", str(folder), "a dynamometer trial set (rig.json)", str(folder / "run.json"),
-                             "robot-run diagnosis is not available yet")
         raise InputError("rig.json", "missing", "a rig.json file in the trial-set folder", str(folder))
     src = str(rig_path)
     try:

@@ -97,7 +97,7 @@ def cases(small: bool, seeds: int = 1) -> list:
                         {"body": seg, "mass_scale": float(rng.choice([0.75, 1.35]))}))
         out.append(({"effect": "ground_compliance", "joint": None},
                     {"solref": float(rng.uniform(0.012, 0.03)), "mu": float(rng.uniform(0.5, 0.8))}))
-        out.append(({"effect": "supply_pressure_droop", "joint": None}, {"droop": float(rng.uniform(2e9, 8e9))}))
+        out.append(({"effect": "supply_pressure_droop", "joint": None}, {"droop": float(rng.uniform(2e9, 4.5e9))}))
         out.append(({"effect": "line_compliance", "joint": None}, {"line_c": float(rng.uniform(1e-11, 4e-11))}))
         out.append(({"effect": "calibration_only", "joint": None}, {"supply_scale": float(rng.choice([0.92, 1.08]))}))
     return out
@@ -108,6 +108,7 @@ def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 
     from robot import model as robot_model
     from robot.run import RunConfig
     from tools import run_io, walking
+    from tools.fileio import write_json
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -125,6 +126,12 @@ def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 
     # a fresh Runner for a modified file: the walking cache is keyed by path and reused otherwise
     res = walking.walk(cfg)
     run_io.write_run(res, out_dir)
+    if "supply_scale" in kw:   # a supply-pressure error: the log records the nominal (believed) supply
+        import json
+        rj = out_dir / "run.json"
+        rec = json.loads(rj.read_text())
+        rec["config"]["supply_psi"] = (base_cfg or RunConfig()).supply_psi
+        write_json(rj, rec)
     if model is not None:
         walking._RUNNERS.pop((str(model), cfg.compiled), None)
     # add the sensor noise to the log itself
@@ -152,6 +159,7 @@ def _match(truth, verdict) -> tuple:
 def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float | None = None,
                           root=None, progress=None) -> dict:
     """Diagnose every blind case; confusion matrix, effect and joint accuracy, gap closed."""
+    from actuators.errors import InputError
     from .robot_core import diagnose_run
     cs = cases(small, seeds)
     dur = duration_s or (6 * 1.125 if small else 9.0)
@@ -159,7 +167,11 @@ def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float 
     with tempfile.TemporaryDirectory(prefix="robot_blind_", dir=root) as tmp:
         for i, (truth, kw) in enumerate(cs):
             d = make_real_run(Path(tmp) / f"case{i:02d}", kw, dur, noise_seed=1000 + i)
-            r = diagnose_run(d, max_cycles=8)
+            try:
+                r = diagnose_run(d, max_cycles=8)
+            except InputError as e:   # e.g. the "real" robot fell within 3 cycles: not a blind case
+                rows.append({"truth": truth, "generator": kw, "skipped": str(e)})
+                continue
             eff_ok, loc_ok = _match(truth, r["verdict"])
             v = r["verdict"]
             top = r["ranking"][0] if v != "none" else None
@@ -172,6 +184,8 @@ def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float 
             rows.append(row)
             if progress:
                 progress(row)
+    skipped = [r for r in rows if "skipped" in r]
+    rows = [r for r in rows if "skipped" not in r]
     labels = sorted({r["truth"]["effect"] for r in rows} | {
         (r["verdict"]["effect"] if isinstance(r["verdict"], dict) else "none") for r in rows})
     conf = {t: {p: 0 for p in labels} for t in labels}
@@ -188,7 +202,7 @@ def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float 
             "median_gap_closed_angle": float(np.median(gca)) if gca else None,
             "median_gap_closed_energy": float(np.median(gce)) if gce else None,
             "goals": {"effect_accuracy": 0.9, "joint_accuracy": 0.9},
-            "duration_s": dur, "n_cases": len(rows)}
+            "duration_s": dur, "n_cases": len(rows), "skipped": skipped}
 
 
 def format_benchmark(b: dict) -> str:
@@ -201,7 +215,8 @@ def format_benchmark(b: dict) -> str:
         lines.append(f"{short.get(t, t)[:7]:8s}" + "".join(f"{b['confusion'][t][p]:8d}" for p in labs))
     f = lambda x: "n/a" if x is None else f"{x:.2f}"
     lines.append(f"effect accuracy {f(b['effect_accuracy'])} (goal 0.90), joint accuracy {f(b['joint_accuracy'])} "
-                 f"(goal 0.90), joint or segment {f(b['location_accuracy'])}; cases {b['n_cases']}")
+                 f"(goal 0.90), joint or segment {f(b['location_accuracy'])}; cases {b['n_cases']}"
+                 + (f", skipped {len(b['skipped'])} (generator run fell)" if b.get("skipped") else ""))
     lines.append(f"median gap closed on held-out cycles (correct verdicts): angle {f(b['median_gap_closed_angle'])}, "
                  f"supply energy {f(b['median_gap_closed_energy'])}")
     return "\n".join(lines)

@@ -1,11 +1,9 @@
 """CLI hook for the robot diagnosis: `mckibben diagnose RUN_DIR` and `--blind-benchmark robot`.
 
 `run_cli(args)` takes an argparse namespace with dataset, json, report, nominal_model,
-blind_benchmark and seeds; it prints and returns the exit status (2 on bad input).
+blind_benchmark and seeds; it prints and returns the exit status.
 """
 from __future__ import annotations
-
-import sys
 
 
 def format_result(r: dict) -> str:
@@ -25,27 +23,25 @@ def format_result(r: dict) -> str:
 
 
 def run_cli(args) -> int:
-    from actuators.errors import InputError
+    """Bad input raises InputError; the CLI prints it as one line and exits with status 2."""
     from tools.fileio import write_json
-    try:
-        if getattr(args, "blind_benchmark", None):
-            from .robot_blind import blind_benchmark_robot, format_benchmark
-            seeds = getattr(args, "seeds", None) or 1
-            small = getattr(args, "small", False)
-            b = blind_benchmark_robot(small=small, seeds=int(seeds))
-            print(format_benchmark(b))
-            if getattr(args, "json", None):
-                write_json(args.json, b)
-            return 0
-        from .robot_core import diagnose_run
-        from .robot_report import write_report
-        r = diagnose_run(args.dataset, nominal_model=getattr(args, "nominal_model", None))
-        print(format_result(r))
+    if getattr(args, "blind_benchmark", None):
+        from .robot_blind import blind_benchmark_robot, format_benchmark
+        seeds = getattr(args, "seeds", None) or 1
+        b = blind_benchmark_robot(small=getattr(args, "small", False), seeds=int(seeds))
+        print(format_benchmark(b))
         if getattr(args, "json", None):
-            write_json(args.json, r)
-        if getattr(args, "report", None):
-            write_report(r, args.report)
+            write_json(args.json, b)
+            print(f"wrote {args.json}")
         return 0
-    except InputError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    from .robot_core import diagnose_run
+    from .robot_report import write_report
+    r = diagnose_run(args.dataset, nominal_model=getattr(args, "nominal_model", None))
+    print(format_result(r))
+    if getattr(args, "json", None):
+        write_json(args.json, r)
+        print(f"wrote {args.json}")
+    if getattr(args, "report", None):
+        write_report(r, args.report)
+        print(f"wrote {args.report}")
+    return 0

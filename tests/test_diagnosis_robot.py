@@ -1,0 +1,150 @@
+"""Robot sim-to-real diagnosis (tools/diagnosis/robot_*): blind goals, self-diagnosis, bad input.
+
+Runs are 6 gait cycles (6.75 s) of the default walk: each simulation costs ~0.1 s, a
+diagnosis ~6 s, the small blind benchmark (7 cases) ~50 s on 2 cores.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from actuators.errors import InputError
+from robot.run import RunConfig
+from tools import run_io, walking
+from tools.diagnosis import robot_blind, robot_core
+from tools.diagnosis.robot_effects import Edit, write_modified_mjcf
+
+DUR = 6 * 1.125
+
+
+@pytest.fixture(scope="module")
+def nominal_run(tmp_path_factory):
+    """A nominal run with sensor noise in the log (robot_blind.add_noise)."""
+    d = tmp_path_factory.mktemp("nominal")
+    robot_blind.make_real_run(d, {}, DUR, noise_seed=3)
+    return d
+
+
+@pytest.fixture(scope="module")
+def self_result(nominal_run):
+    return robot_core.diagnose_run(nominal_run)
+
+
+def test_self_diagnosis_is_none_at_noise_floor(self_result, tmp_path):
+    r = self_result
+    assert r["verdict"] == "none"
+    # the nominal replay differs from its own noisy log by the noise only: the gap sits at
+    # the floor estimated from the log (measured 0.8x; 1.5x is the significance threshold)
+    assert r["noise_floor"]["nominal_gap_over_floor"] < robot_core.SIG_ABOVE_FLOOR
+    assert not any(e["significant"] for e in r["ranking"])
+    # the floor estimate recovers the injected encoder noise (1e-4 rad) within 30 %
+    assert r["noise_floor"]["per_kind_sigma"]["angle"] == pytest.approx(1e-4, rel=0.3)
+    from tools.diagnosis.robot_report import write_report
+    paths = write_report(r, tmp_path / "rep")
+    assert all(p.is_file() for p in paths)
+    assert "Verdict" in (tmp_path / "rep" / "report.md").read_text()
+    json.loads((tmp_path / "rep" / "result.json").read_text())
+
+
+def test_done_when_modified_model_names_effect_and_joint(tmp_path):
+    """`mckibben walk --model modified.xml --out real/` then diagnose real/ (through the library)."""
+    from robot import model as robot_model
+    xml = write_modified_mjcf(robot_model.default_model_path(),
+                              [Edit("joint", "knee_l", "frictionloss", 3.0)], tmp_path / "modified.xml")
+    res = walking.walk(RunConfig(duration_s=DUR, model=xml))
+    run_io.write_run(res, tmp_path / "real")
+    r = robot_core.diagnose_run(tmp_path / "real")
+    assert r["verdict"] != "none"
+    assert (r["verdict"]["effect"], r["verdict"]["joint"]) == ("joint_friction", "knee_l")
+    top = r["ranking"][0]
+    assert top["gap_closed_angle"] > 0.5
+
+
+def test_small_blind_benchmark_meets_goals():
+    b = robot_blind.blind_benchmark_robot(small=True)
+    print(robot_blind.format_benchmark(b))
+    assert b["effect_accuracy"] >= 0.9
+    assert b["joint_accuracy"] >= 0.9
+    assert b["location_accuracy"] >= 0.9
+
+
+def _copy(src, dst):
+    shutil.copytree(src, dst)
+    return dst
+
+
+def _edit_table(d, fn):
+    t = pq.read_table(d / "timeseries.parquet")
+    cols = {k: v.to_numpy() for k, v in zip(t.column_names, t.columns)}
+    cols = fn(cols)
+    pq.write_table(pa.table({k: pa.array(v) for k, v in cols.items()}), d / "timeseries.parquet")
+
+
+def _edit_json(d, fn):
+    rec = json.loads((d / "run.json").read_text())
+    fn(rec)
+    (d / "run.json").write_text(json.dumps(rec))
+
+
+def test_missing_column(nominal_run, tmp_path):
+    d = _copy(nominal_run, tmp_path / "r")
+    _edit_table(d, lambda c: {k: v for k, v in c.items() if k != "knee_r.flexor.pressure_Pa"})
+    with pytest.raises(InputError) as e:
+        robot_core.diagnose_run(d)
+    assert e.value.value == "knee_r.flexor.pressure_Pa" and e.value.source.endswith("timeseries.parquet")
+
+
+def test_duration_inconsistent(nominal_run, tmp_path):
+    d = _copy(nominal_run, tmp_path / "r")
+    _edit_json(d, lambda r: r["config"].update(duration_s=20.0))
+    with pytest.raises(InputError) as e:
+        robot_core.diagnose_run(d)
+    assert e.value.field == "config.duration_s" and e.value.source.endswith("run.json")
+
+
+def test_actuation_inconsistent(nominal_run, tmp_path):
+    d = _copy(nominal_run, tmp_path / "r")
+    _edit_json(d, lambda r: r["config"].update(actuation="cylinder"))
+    with pytest.raises(InputError) as e:
+        robot_core.diagnose_run(d)
+    assert e.value.field == "config.actuation" and e.value.source.endswith("run.json")
+
+
+def test_fibers_inconsistent(nominal_run, tmp_path):
+    d = _copy(nominal_run, tmp_path / "r")
+    _edit_json(d, lambda r: r["config"].update(fibers=1))   # the log recruits up to 4... or at least 2
+    with pytest.raises(InputError) as e:
+        robot_core.diagnose_run(d)
+    assert e.value.field == "config.fibers"
+
+
+def test_unknown_joint(nominal_run, tmp_path):
+    d = _copy(nominal_run, tmp_path / "r")
+    _edit_table(d, lambda c: {**c, "knee_x.angle_rad": c["knee_r.angle_rad"]})
+    with pytest.raises(InputError) as e:
+        robot_core.diagnose_run(d)
+    assert "knee_x" in e.value.field and e.value.source.endswith("timeseries.parquet")
+
+
+def test_cli_bad_input_exit_2(nominal_run, tmp_path, capsys):
+    from tools.diagnosis.robot_cli import run_cli
+    d = _copy(nominal_run, tmp_path / "r")
+    (d / "run.json").unlink()
+    ns = argparse.Namespace(dataset=str(d), json=None, report=None, nominal_model=None, blind_benchmark=None, seeds=None)
+    assert run_cli(ns) == 2
+    err = capsys.readouterr().err
+    assert "run.json" in err and len(err.strip().splitlines()) == 1
+
+
+def test_replay_ignores_model_and_effect_fields(nominal_run, tmp_path):
+    d = _copy(nominal_run, tmp_path / "r")
+    _edit_json(d, lambda r: r["config"].update(model="/nonexistent.xml", supply_droop_Pa_s_m3=5e9))
+    from tools.diagnosis.robot_data import load_log
+    log = load_log(d)
+    assert log.cfg.model is None and log.cfg.supply_droop_Pa_s_m3 == 0.0
