@@ -133,13 +133,16 @@ def test_unknown_joint(nominal_run, tmp_path):
 
 
 def test_cli_bad_input_exit_2(nominal_run, tmp_path, capsys):
-    from tools.diagnosis.robot_cli import run_cli
+    """Through `mckibben diagnose RUN_DIR`: a run folder whose time series lacks a column."""
+    import pyarrow.parquet as pq
+
+    from tools.cli import main
     d = _copy(nominal_run, tmp_path / "r")
-    (d / "run.json").unlink()
-    ns = argparse.Namespace(dataset=str(d), json=None, report=None, nominal_model=None, blind_benchmark=None, seeds=None)
-    assert run_cli(ns) == 2
+    t = pq.read_table(d / "timeseries.parquet")
+    pq.write_table(t.drop(["knee_l.angle_rad"]), d / "timeseries.parquet")
+    assert main(["diagnose", str(d)]) == 2
     err = capsys.readouterr().err
-    assert "run.json" in err and len(err.strip().splitlines()) == 1
+    assert "knee_l.angle_rad" in err and len(err.strip().splitlines()) == 1
 
 
 def test_replay_ignores_model_and_effect_fields(nominal_run, tmp_path):
