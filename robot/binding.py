@@ -12,11 +12,9 @@ Install only after the model is compiled (robot/model.py compiles with none inst
 """
 from __future__ import annotations
 
-import ctypes
 
 import mujoco
 import numba
-import numpy as np
 from numba import types
 from numba.extending import intrinsic
 

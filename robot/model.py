@@ -7,7 +7,6 @@ or actuator is refused with one clear line naming the file and the element.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -19,7 +18,6 @@ from actuators import kernels as K
 from actuators.cylinder import DEFAULT_MARGIN, size_area
 from actuators.errors import InputError
 from actuators.fiber import FiberParams, validate_fiber
-from actuators.params import PolyFit
 from gaits import JOINTS
 
 SIDES = ("flexor", "extensor")
@@ -71,7 +69,7 @@ class RobotModel:
 def _id(m, objtype, name, what, path):
     i = mujoco.mj_name2id(m, objtype, name)
     if i < 0:
-        raise InputError(what, name, f"an element of that name in the MJCF", path, "the model lacks it")
+        raise InputError(what, name, "an element of that name in the MJCF", path, "the model lacks it")
     return i
 
 
@@ -156,14 +154,11 @@ def _check_user(m, a, name, path):
                          'gaintype="user" biastype="user" dyntype="user"', path)
 
 
-# The equivalent muscle's fiber family: the paper's fiber (actuators/presets.py) with
-# its area scaled per joint. kF and the free-strain fit carry over unchanged.
-ALPHA0_DEG = 25.0
-KAPPA_F = None  # taken from the paper fiber's fit (0.85 at 100 psi)
-
-
 def design_muscles(robot: RobotModel, window, supply_Pa: float, margin: float) -> list:
     """Size each joint's equivalent muscle from its sizing torque and strain window.
+
+    The fiber family is the paper's (actuators/presets.py) with its area scaled per joint:
+    kF and the free-strain fit carry over unchanged.
 
     Length: the strain window spans the joint's range: l0 = r (q_hi - q_lo) / (e_hi - e_lo).
     Area: the muscle's capacity at supply pressure and mid-window strain meets

@@ -20,7 +20,7 @@ from actuators.bundle import DEFAULT_BAND
 from actuators.errors import InputError
 from actuators.ledger import closure_rel
 from actuators.units import psi_to_Pa
-from gaits import JOINTS, GaitCycle, LegGeometry
+from gaits import JOINTS, GaitCycle
 from robot import feedforward, layout as L
 from robot.binding import Binding
 from robot.model import RobotModel

@@ -1,7 +1,6 @@
 """Recruitment, the orifice, the cylinder's analytic supply energy and the ledger balance."""
 import math
 
-import numpy as np
 import pytest
 
 from actuators import kernels as K

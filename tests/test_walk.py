@@ -5,8 +5,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from robot import layout as L, results
-from robot.binding import Binding, BindingError
+from robot import results
+from robot.binding import BindingError
 from robot.run import RunConfig
 from tools import walking
 
@@ -107,6 +107,7 @@ def test_log_columns_hold_what_the_issue_names(walk_compare):
 
 
 def _debug_diff(a, b):
+    """(first differing row, its first differing columns, worst relative error), for the message."""
     scale = np.maximum(np.abs(a).max(axis=0), 1.0)
     err = np.abs(a - b) / scale
     row = int(np.argmax(err.max(axis=1) > 1e-12))

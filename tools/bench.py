@@ -6,12 +6,10 @@ The JSON is versioned so that figures can be compared over time.
 """
 from __future__ import annotations
 
-import dataclasses
 import platform
 import time
 
 import mujoco
-import numpy as np
 
 import gaits
 from robot import native
