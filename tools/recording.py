@@ -35,8 +35,8 @@ from robot.run import RunResult
 
 APP_ID = "mckibben-biped"
 TIMELINE = "sim_time"
-FRAME_HZ = 100.0       # 3D poses, muscles
-SCALAR_HZ = 200.0      # time series
+FRAME_HZ = 50.0        # 3D poses, muscles: a frame per 20 ms is smooth at walking speeds
+SCALAR_HZ = 100.0      # time series: 10 ms, the valve's time constant (the log itself is 1 kHz)
 GRF_HZ = 25.0          # ground reaction arrows
 GRF_SCALE_M_PER_N = 0.0005   # arrow length: 0.5 m per kN
 COT_MIN_DISTANCE_M = 0.5
@@ -322,8 +322,8 @@ def blueprint(res: RunResult):
 def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None) -> Path:
     """Write the run as a rerun recording at `path` (atomically).
 
-    every_n: log steps per 3D frame (default: 100 Hz); scalar_every: per time-series sample
-    (default: 200 Hz). Returns the path.
+    every_n: log steps per 3D frame (default: FRAME_HZ); scalar_every: per time-series sample
+    (default: SCALAR_HZ). Returns the path.
     """
     import rerun as rr
 
