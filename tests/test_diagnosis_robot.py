@@ -1,15 +1,13 @@
 """Robot sim-to-real diagnosis (tools/diagnosis/robot_*): blind goals, self-diagnosis, bad input.
 
 Runs are 6 gait cycles (6.75 s) of the default walk: each simulation costs ~0.1 s, a
-diagnosis ~6 s, the small blind benchmark (7 cases) ~50 s on 2 cores.
+diagnosis ~8 s, the small blind benchmark (7 cases) ~60 s on 2 cores.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 
-import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
@@ -151,3 +149,23 @@ def test_replay_ignores_model_and_effect_fields(nominal_run, tmp_path):
     from tools.diagnosis.robot_data import load_log
     log = load_log(d)
     assert log.cfg.model is None and log.cfg.supply_droop_Pa_s_m3 == 0.0
+
+
+def test_screen_is_two_sided_where_bounds_allow():
+    """A mass or supply error may go either way and the response is not odd (recruitment steps):
+    the screen simulates both directions there; friction, droop, line compliance start at 0."""
+    from tools.diagnosis.robot_effects import REGISTRY
+    sides = {eid: robot_core._sides(e) for eid, e in REGISTRY.items()}
+    assert sides["mass_error"] == [(1.0, -1.0)] and sides["calibration_only"] == [(1.0, -1.0)]
+    assert sides["joint_friction"] == [(1.0,), (1.0,)]
+    assert sides["supply_pressure_droop"] == [(1.0,)] and sides["line_compliance"] == [(1.0,)]
+
+
+def test_low_supply_is_calibration_not_droop(tmp_path):
+    """A supply 8 % below the believed one (the full benchmark's case that was named
+    supply_pressure_droop with a one-sided screen): named calibration_only, offset near -0.08."""
+    d = robot_blind.make_real_run(tmp_path / "real", {"supply_scale": 0.92}, DUR, noise_seed=11)
+    r = robot_core.diagnose_run(d)
+    assert r["verdict"] != "none" and r["verdict"]["effect"] == "calibration_only"
+    # fitted on 4 noisy train cycles with a non-smooth objective (recruitment steps): 0.02 tolerance
+    assert r["verdict"]["params"]["supply_offset_frac"] == pytest.approx(-0.08, abs=0.02)

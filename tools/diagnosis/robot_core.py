@@ -12,12 +12,14 @@ Method (docs/diagnosis_robot.md):
    the channel's 1-99 % range, RES = 0.5 % a resolution floor so that a noise-free log
    still gives finite weights and no signal kind swamps the others.
 3. Train = the first 60 % of the cycles, held out = the rest.
-4. Screen: each candidate simulated once per parameter at a reference magnitude; the train
-   residual is projected on the changes it produces (bounded linear least squares) = a
-   signature match with a linear parameter estimate.
+4. Screen: each candidate simulated once per parameter at a reference magnitude, and at its
+   mirror (-ref) where the bounds allow an error either way (mass, supply offset, ground
+   friction); the train residual is projected on the changes it produces (bounded linear
+   least squares, one linear piece per side) = a signature match with a linear estimate.
 5. Fit: the best TOP_K of the screen are re-fitted on train with a bounded optimiser on
-   re-simulations (minimize_scalar for 1 parameter, least_squares for 2). Every other
-   candidate is simulated once at its screened estimate.
+   re-simulations (a scan along the screen estimate, then minimize_scalar for 1 parameter,
+   least_squares for 2). Every other candidate is scored at its screened estimate from the
+   linear prediction.
 6. Score on held-out cycles: BIC-equivalent n ln(RSS/n) + k ln(n) with n the number of
    held-out (cycle, bin) pairs (the channels of one bin are strongly correlated, so a bin
    counts as one observation). Significant: dBIC > 10 vs the nominal, combined gap closed
@@ -32,7 +34,7 @@ import numpy as np
 
 from gaits import JOINTS
 from . import robot_data as D
-from .robot_effects import REGISTRY, SEGMENTS, Setup, Simulator
+from .robot_effects import REGISTRY, Setup, Simulator
 
 RES = 0.005
 TRAIN_FRACTION = 0.6
@@ -135,28 +137,47 @@ def _ubounds(effect):
     return np.array(lo), np.array(hi)
 
 
+def _sides(eff):
+    """Per parameter, the signs of u screened: +1 always, -1 too where the bounds leave at least
+    half the reference step below the nominal (a mass or supply error may go either way, and
+    the response is not odd: recruitment steps and saturation make +ref a poor mirror of -ref)."""
+    lo, _ = _ubounds(eff)
+    return [(1.0, -1.0) if lo[i] <= -0.5 else (1.0,) for i in range(len(eff.params))]
+
+
 def screen(pb: Problem, Ynom):
-    """Signature match: one simulation per parameter at its reference magnitude."""
+    """Signature match: one simulation per parameter and direction at its reference magnitude."""
+    import itertools
     from scipy.optimize import lsq_linear
     r0 = pb.resid(Ynom, "train").ravel()
     rss0 = float(r0 @ r0)
     out = []
     for eid, eff in REGISTRY.items():
+        sides = _sides(eff)
+        lo, hi = _ubounds(eff)
         for tgt in eff.targets():
-            cols = []
+            sig = {}
             for i, p in enumerate(eff.params):
-                u = np.zeros(len(eff.params)); u[i] = 1.0
-                Y, _, _ = pb.features(eff.apply(Setup(), tgt, _vals(eff, u)))
-                # residual = log - sim; the change the effect makes at u = 1
-                cols.append((Y - Ynom) / pb.scale)
-            full = np.stack(cols, axis=-1)                    # (C, B, K, n_params)
-            A = full[: pb.n_train].reshape(-1, len(eff.params))
-            lo, hi = _ubounds(eff)
-            sol = lsq_linear(A, r0, bounds=(lo, hi))
-            rr = r0 - A @ sol.x
-            corr = float(np.max(np.abs(A.T @ r0) / (np.linalg.norm(A, axis=0) * math.sqrt(rss0) + 1e-300)))
-            out.append({"effect": eid, "target": tgt, "u": sol.x, "screen_rss_fraction": float(rr @ rr) / max(rss0, 1e-300),
-                        "signature_match": corr, "signature": full})
+                for sgn in sides[i]:
+                    u = np.zeros(len(eff.params)); u[i] = sgn
+                    Y, _, _ = pb.features(eff.apply(Setup(), tgt, _vals(eff, u)))
+                    # residual = log - sim; the change the effect makes per unit u on that side
+                    sig[i, sgn] = (Y - Ynom) / pb.scale * sgn
+            best = None
+            for combo in itertools.product(*sides):      # one linear piece per side combination
+                full = np.stack([sig[i, sgn] for i, sgn in enumerate(combo)], axis=-1)   # (C, B, K, n)
+                A = full[: pb.n_train].reshape(-1, len(eff.params))
+                # a one-sided parameter keeps its full bounds; a two-sided one is split at u = 0
+                blo = np.array([lo[i] if len(sides[i]) == 1 or sg < 0 else 0.0 for i, sg in enumerate(combo)])
+                bhi = np.array([hi[i] if len(sides[i]) == 1 or sg > 0 else 0.0 for i, sg in enumerate(combo)])
+                sol = lsq_linear(A, r0, bounds=(blo, bhi))
+                rr = r0 - A @ sol.x
+                frac = float(rr @ rr) / max(rss0, 1e-300)
+                if best is None or frac < best[0]:
+                    corr = float(np.max(np.abs(A.T @ r0) / (np.linalg.norm(A, axis=0) * math.sqrt(rss0) + 1e-300)))
+                    best = (frac, sol.x, corr, full)
+            out.append({"effect": eid, "target": tgt, "u": best[1], "screen_rss_fraction": best[0],
+                        "signature_match": best[2], "signature": best[3]})
     out.sort(key=lambda s: s["screen_rss_fraction"])
     return out
 
@@ -174,7 +195,8 @@ def fit(pb: Problem, eff, tgt, u0):
         # the objective is not smooth (recruitment steps) and the screen's linear estimate is biased
         # for saturating effects: scan multiples of it first, then Brent around the best point
         base = u0[0] if abs(u0[0]) > 0.05 else 0.25
-        pts = sorted({float(np.clip(base * k, lo[0], hi[0])) for k in (0.5, 1.0, 1.5, 2.0, 3.0)})
+        ks = (0.5, 1.0, 1.5, 2.0, 3.0) + ((-1.0,) if len(_sides(eff)[0]) > 1 else ())   # and the mirror
+        pts = sorted({float(np.clip(base * k, lo[0], hi[0])) for k in ks})
         vals = [(f(x), x) for x in pts]
         fb, xb = min(vals)
         a, b = sorted((xb / 1.5, xb * 1.5))
@@ -182,9 +204,31 @@ def fit(pb: Problem, eff, tgt, u0):
         r = minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 0.01 * (b - a), "maxiter": 10})
         best = min([(r.fun, r.x), (fb, xb)])
         return np.array([best[1]])
-    res = least_squares(lambda u: pb.resid(Yof(u), "train").ravel(), np.clip(u0, lo, hi), bounds=(lo, hi),
-                        diff_step=0.05, x_scale=1.0, max_nfev=5, method="trf")
-    return res.x if pb.rss(Yof(res.x), "train") <= pb.rss(Yof(u0), "train") else np.asarray(u0)
+    # 2 parameters: the same scan along the screen's direction (its linear estimate is often short,
+    # e.g. for contact), a scan of each parameter alone, then trf from the best point; every point
+    # evaluated on the way (scans, Jacobian steps, iterates) is a candidate, and the one with the
+    # lowest train RSS is returned (the contact objective is rough: trf alone stalls near its start)
+    seen = []
+
+    def r_of(u):
+        u = np.clip(np.asarray(u, dtype=float), lo, hi)
+        r = pb.resid(Yof(u), "train").ravel()
+        seen.append((float(r @ r), tuple(u)))
+        return r
+
+    u0 = np.clip(np.asarray(u0, dtype=float), lo, hi)
+    base = u0 if np.max(np.abs(u0)) > 0.05 else np.full(len(u0), 0.25)
+    for k in (0.5, 1.0, 1.5, 2.0, 3.0):
+        r_of(base * k)
+    xb = np.array(min(seen)[1])
+    for i in range(len(xb)):        # then each parameter alone from the best scan point
+        for k in (0.5, 1.5, 2.0):
+            x = xb.copy()
+            x[i] = x[i] * k if abs(x[i]) > 0.05 else 0.25 * k
+            r_of(x)
+    least_squares(r_of, np.array(min(seen)[1]), bounds=(lo, hi), diff_step=0.05, x_scale=1.0, max_nfev=5,
+                  method="trf")
+    return np.array(min(seen)[1])
 
 
 def _bic(rss, n, k):

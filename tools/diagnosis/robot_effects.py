@@ -204,8 +204,7 @@ class Simulator:
 
     def run(self, setup: Setup):
         """(RunResult, timeseries columns) of the modified simulation."""
-        from robot import model as robot_model, results
-        from robot.run import Runner
+        from robot import results
         self.n_sims += 1
         cfg = self._cfg(setup)
         robot = self.runner.robot
@@ -243,18 +242,4 @@ class Simulator:
             if tmp is not None:
                 mujoco.mj_setConst(m, self.runner.d)
                 os.unlink(tmp)
-        return res, results.timeseries(res)
-        m = self.runner.robot.model
-        saved = (m.dof_frictionloss.copy(), m.dof_damping.copy(), m.geom_solref.copy(), m.geom_friction.copy())
-        try:
-            for e in setup.edits:
-                if e.kind == "joint":
-                    dof = m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, e.name)]
-                    getattr(m, "dof_" + e.field)[dof] = e.value
-                else:
-                    g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, e.name)
-                    (m.geom_solref if e.field == "solref0" else m.geom_friction)[g, 0] = e.value
-            res = self.runner.run(self.cycle, cfg)
-        finally:
-            m.dof_frictionloss[:], m.dof_damping[:], m.geom_solref[:], m.geom_friction[:] = saved
         return res, results.timeseries(res)
