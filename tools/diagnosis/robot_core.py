@@ -329,7 +329,6 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
     pb = Problem(log, nominal_model, max_cycles)
     Ynom, res_nom, cols_nom = pb.features(Setup())
     n_ho = (pb.n_cycles - pb.n_train) * D.N_BINS
-    n_tr = pb.n_train * D.N_BINS
     rss_nom = pb.rss(Ynom, "heldout")
     floor_ho = pb.floor_rss("heldout")
     bic_nom = _bic(rss_nom, n_ho, 0)
