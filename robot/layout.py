@@ -58,9 +58,12 @@ LA_NAMES = ("pressure_Pa", "active_fibers", "flow_m3_s", "supply_power_W", "thro
 POSE_STRIDE = 7   # per body: xpos (3), xquat (4, wxyz as MuJoCo gives it)
 
 
+LEDGER_COLS = 4   # running totals (J) of supply, throttling, delivered, mechanical_positive
+
+
 def log_cols(nu: int, nbody: int) -> int:
-    # actuators, z of the 6 leg-body origins (fall check), 2 foot forces, body poses
-    return L_ACT0 + nu * L_ACT_STRIDE + 6 + 2 + (nbody - 1) * POSE_STRIDE
+    # actuators, z of the 6 leg-body origins (fall check), 2 foot forces, body poses, ledger
+    return L_ACT0 + nu * L_ACT_STRIDE + 6 + 2 + (nbody - 1) * POSE_STRIDE + LEDGER_COLS
 
 
 def l_legz(nu: int) -> int:
@@ -74,6 +77,11 @@ def l_touch(nu: int) -> int:
 def l_pose(nu: int) -> int:
     """First column of body 1's pose; body b starts at l_pose + (b - 1) * POSE_STRIDE."""
     return l_touch(nu) + 2
+
+
+def l_ledger(nu: int, nbody: int) -> int:
+    """First of the LEDGER_COLS running ledger totals over all actuators (the other scheme's are 0)."""
+    return l_pose(nu) + (nbody - 1) * POSE_STRIDE
 
 
 class Buffers:

@@ -138,6 +138,12 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, 
             for i in range(4):
                 LOG[row, c + 3 + i] = xquat[b, i]
             c += L.POSE_STRIDE
+        # the ledger so far, summed over actuators (those of the scheme not in use hold 0)
+        for i, col in enumerate((L.A_SUPPLY, L.A_THROTTLING, L.A_DELIVERED, L.A_MECH_POS)):
+            tot = 0.0
+            for a in range(nu):
+                tot += ACC[a, col]
+            LOG[row, c + i] = tot
     S[L.S_QSUP] = q_supply
     S[L.S_STEP] = step + 1.0
 

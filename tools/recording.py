@@ -136,21 +136,15 @@ def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
 
 
 def ledger_series(res: RunResult) -> dict:
-    """Cumulative J per step over the actuators in use: supply, throttling, delivered,
-    mechanical_positive (positive mechanical work summed per actuator, as the ledger does)."""
-    lg = res.log
-    nu = res.robot.model.nu
-    # (steps, actuator, field) as a view of the log; the scheme's actuators as a slice when
-    # they are contiguous (they are in the built-in model), so nothing large is copied.
-    blk = lg[:, L.L_ACT0:L.L_ACT0 + nu * L.L_ACT_STRIDE].reshape(len(lg), nu, L.L_ACT_STRIDE)
-    act = np.asarray(res.active)
-    sel = slice(int(act[0]), int(act[-1]) + 1) if np.all(np.diff(act) == 1) else act
-    mine = blk[:, sel]
-    out = {}
-    for name, f in (("supply", L.LA_SUPPLY), ("throttling", L.LA_THROTTLING), ("delivered", L.LA_DELIVERED)):
-        out[name] = np.cumsum(mine[:, :, f].sum(axis=1)) * res.dt
-    out["mechanical_positive"] = np.cumsum(np.clip(mine[:, :, L.LA_MECH], 0.0, None).sum(axis=1)) * res.dt
-    return out
+    """The ledger so far (J) at every step: supply, throttling, delivered, mechanical_positive.
+
+    Read from the running totals the control step logs (robot/layout.l_ledger), which are the
+    same accumulators the run's totals come from.
+    """
+    m = res.robot.model
+    c = L.l_ledger(m.nu, m.nbody)
+    names = ("supply", "throttling", "delivered", "mechanical_positive")
+    return {n: res.log[:, c + i] for i, n in enumerate(names)}
 
 
 def cot_so_far(res: RunResult, supply_cum: np.ndarray | None = None) -> np.ndarray:
