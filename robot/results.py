@@ -12,8 +12,12 @@ G = 9.81
 
 def actuator_labels(res: RunResult) -> list[tuple[int, str]]:
     """(actuator id, '<joint>.<flexor|extensor|cylinder>') for the scheme in use."""
-    r = res.robot
-    if res.config.actuation == "cylinder":
+    return labels_for(res.robot, res.config.actuation)
+
+
+def labels_for(r, actuation: str) -> list[tuple[int, str]]:
+    """actuator_labels before a run exists: from the robot model and the scheme."""
+    if actuation == "cylinder":
         return [(int(r.cylinder_act[j]), f"{jn}.cylinder") for j, jn in enumerate(JOINTS)]
     return [(int(r.muscle_act[j, s]), f"{jn}.{side}") for j, jn in enumerate(JOINTS)
             for s, side in enumerate(("flexor", "extensor"))]

@@ -152,3 +152,17 @@ def test_snapshot_png(run_and_rrd, tmp_path):
     res = run_and_rrd[0]
     p = recording.snapshot_png(res, 1.2, tmp_path / "snap.png")
     assert p.stat().st_size > 10_000
+
+
+def test_overlapped_recording_and_abort(tmp_path):
+    """The way `walk --rerun` records: prelude during the run, then finish; abort leaves nothing."""
+    from robot.run import RunConfig
+    from rerun.chunk import RrdReader
+    cfg = RunConfig(gait="walk", actuation="single", duration_s=1.0)
+    res = recording.walk_recorded(cfg, tmp_path / "w.rrd")
+    assert res.config.actuation == "single"
+    assert len(RrdReader(str(tmp_path / "w.rrd")).blueprints()) == 1
+    from tools import walking
+    rec = recording.Recording(tmp_path / "gone.rrd", walking.runner(None).robot, "bundle")
+    rec.abort()
+    assert list(tmp_path.iterdir()) == [tmp_path / "w.rrd"]

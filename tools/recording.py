@@ -253,40 +253,54 @@ def _static_geometry(rec, rr, m):
 LEGS = (("right", "_r"), ("left", "_l"))
 
 
+def series_layout(robot, actuation: str) -> dict:
+    """{entity path: (series names, log columns, step plot?)}: what needs no run data.
+
+    One entity per leg and quantity, its series named `<joint> <signal>`: rerun's cost is
+    mostly per entity (~0.4 ms each), so grouping the six joints into two legs keeps a
+    recording cheap. Log columns are a list (one per series) or, for power, a list of lists
+    summed per series; `ledger` and `cot/so_far` are derived (None).
+    """
+    labels = dict((name, a) for a, name in results.labels_for(robot, actuation))
+    cyl = actuation == "cylinder"
+    sides = ("cylinder",) if cyl else ("flexor", "extensor")
+    out = {}
+    for leg, suffix in LEGS:
+        joints = [(j, jn) for j, jn in enumerate(JOINTS) if jn.endswith(suffix)]
+        out[f"joints/{leg}"] = ([f"{jn} {w}" for _, jn in joints for w in ("angle", "reference")],
+                                [c for j, _ in joints for c in (L.L_Q + j, L.L_QREF + j)], False)
+        act = [(jn, side, L.L_ACT0 + L.L_ACT_STRIDE * labels[f"{jn}.{side}"]) for _, jn in joints for side in sides]
+        names = [f"{jn} {side}" for jn, side, _ in act]
+        pressure = [c + L.LA_PRESSURE for *_, c in act]
+        if cyl:
+            out[f"cylinders/{leg}/pressure"] = (names, pressure, False)
+        else:
+            out[f"muscles/{leg}/pressure"] = (names, pressure, False)
+            out[f"muscles/{leg}/active_fibers"] = (names, [c + L.LA_NACT for *_, c in act], True)
+        out[f"power/{leg}"] = ([f"{jn} {sig}" for _, jn in joints for sig in POWER_SERIES],
+                               [[c + f for j2, _, c in act if j2 == jn]
+                                for _, jn in joints for f in (L.LA_SUPPLY, L.LA_THROTTLING, L.LA_MECH)], False)
+    out["ledger"] = (["supply", "throttling", "delivered", "mechanical_positive"], None, False)
+    out["cot/so_far"] = (["COT so far"], None, False)
+    return out
+
+
 def series_groups(res: RunResult, rows=slice(None)) -> dict:
     """{entity path: (series names, values (samples, k), step plot?)} at log rows `rows`.
 
     The values are robot.results.timeseries() columns (tests/test_recording.py checks it),
-    read straight from the log. One entity per leg and quantity, its series named
-    `<joint> <signal>`: rerun's cost is mostly per entity (~0.4 ms each), so grouping the
-    six joints' series into two legs keeps a recording cheap.
+    read straight from the log.
     """
     lg = res.log[rows]
     out = {}
-    labels = dict((name, a) for a, name in results.actuator_labels(res))
-    cyl = res.config.actuation == "cylinder"
-    sides = ("cylinder",) if cyl else ("flexor", "extensor")
-    for leg, suffix in LEGS:
-        joints = [(j, jn) for j, jn in enumerate(JOINTS) if jn.endswith(suffix)]
-        names, cols = [], []
-        for j, jn in joints:
-            names += [f"{jn} angle", f"{jn} reference"]
-            cols += [L.L_Q + j, L.L_QREF + j]
-        out[f"joints/{leg}"] = (names, lg[:, cols], False)
-        act = [(jn, side, L.L_ACT0 + L.L_ACT_STRIDE * labels[f"{jn}.{side}"]) for _, jn in joints for side in sides]
-        names = [f"{jn} {side}" for jn, side, _ in act]
-        if cyl:
-            out[f"cylinders/{leg}/pressure"] = (names, lg[:, [c + L.LA_PRESSURE for *_, c in act]], False)
+    for ent, (names, cols, step) in series_layout(res.robot, res.config.actuation).items():
+        if cols is None:
+            continue
+        if isinstance(cols[0], list):
+            v = np.column_stack([lg[:, c].sum(axis=1) for c in cols])
         else:
-            out[f"muscles/{leg}/pressure"] = (names, lg[:, [c + L.LA_PRESSURE for *_, c in act]], False)
-            out[f"muscles/{leg}/active_fibers"] = (names, lg[:, [c + L.LA_NACT for *_, c in act]], True)
-        names, vals = [], []
-        for _, jn in joints:
-            mine = [c for j2, side, c in act if j2 == jn]
-            for sig, f in zip(POWER_SERIES, (L.LA_SUPPLY, L.LA_THROTTLING, L.LA_MECH)):
-                names.append(f"{jn} {sig}")
-                vals.append(lg[:, [c + f for c in mine]].sum(axis=1))
-        out[f"power/{leg}"] = (names, np.column_stack(vals), False)
+            v = lg[:, cols]
+        out[ent] = (names, v, step)
     led = ledger_series(res)
     cot = cot_so_far(res, led["supply"])
     out["ledger"] = (list(led), np.column_stack(list(led.values()))[rows], False)
@@ -297,14 +311,14 @@ def series_groups(res: RunResult, rows=slice(None)) -> dict:
 POWER_SERIES = ("supply", "throttling", "mechanical")
 
 
-def blueprint(res: RunResult):
+def blueprint(actuation: str):
     """The 3D view beside tabs of time series; each tab a right-leg and a left-leg panel."""
     import rerun.blueprint as rrb
 
     def legs(title, path, unit):
         return [rrb.TimeSeriesView(origin=path.format(leg), name=f"{title} {leg} ({unit})") for leg, _ in LEGS]
 
-    if res.config.actuation == "cylinder":
+    if actuation == "cylinder":
         pressure = [rrb.Vertical(*legs("cylinder pressure", "cylinders/{}/pressure", "Pa"), name="pressure")]
     else:
         pressure = [rrb.Vertical(*legs("muscle pressure", "muscles/{}/pressure", "Pa"), name="pressure"),
@@ -319,19 +333,92 @@ def blueprint(res: RunResult):
         collapse_panels=True)
 
 
-def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None) -> Path:
-    """Write the run as a rerun recording at `path` (atomically).
+class Recording:
+    """A recording being written: the part that needs no run data first, the run after.
 
-    every_n: log steps per 3D frame (default: FRAME_HZ); scalar_every: per time-series sample
-    (default: SCALAR_HZ). Returns the path.
+    `Recording(path, robot, actuation)` opens the file (a temporary name beside `path`) and,
+    in a background thread, writes the blueprint, the static geometry and every entity's
+    names and styles. MuJoCo releases the GIL while it steps, so started before a run this
+    overlaps the simulation on another core. `finish(res)` then sends the run's columns and
+    renames the file into place; `abort()` removes it. `write_rrd` does both in sequence.
     """
-    import rerun as rr
 
-    from tools.fileio import atomic_path
+    def __init__(self, path, robot, actuation: str):
+        import threading
 
-    path = Path(path)
-    every_n = every_n or _stride(res, FRAME_HZ)
-    scalar_every = scalar_every or _stride(res, SCALAR_HZ)
+        from tools.fileio import atomic_path
+
+        self.path = Path(path)
+        self.robot, self.actuation = robot, actuation
+        self._ctx = atomic_path(self.path, ".rrd")
+        self._tmp = self._ctx.__enter__()
+        self._rec = None
+        self._error = None
+        self._thread = threading.Thread(target=self._prelude, name="rrd-prelude", daemon=True)
+        self._thread.start()
+
+    def _prelude(self):
+        import rerun as rr
+        try:
+            rec = rr.RecordingStream(APP_ID, send_properties=False)
+            rec.save(self._tmp, default_blueprint=blueprint(self.actuation))
+            self._rec = rec
+            m = self.robot.model
+            rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            _static_geometry(rec, rr, m)
+            if self.actuation != "cylinder":
+                rec.log("world/muscles", rr.LineStrips3D.from_fields(
+                    radii=[0.012], labels=[n for _, n in results.labels_for(self.robot, self.actuation)],
+                    show_labels=False), static=True)
+            rec.log("world/grf", rr.Arrows3D.from_fields(colors=[[20, 160, 60]], radii=[0.01],
+                                                          labels=["foot_r", "foot_l"], show_labels=False),
+                    static=True)
+            rec.log("grf/vertical", rr.SeriesLines(names=["foot_r", "foot_l"]), static=True)
+            for ent, (names, _, step) in series_layout(self.robot, self.actuation).items():
+                rec.log(ent, rr.SeriesLines(names=names, interpolation_mode="StepAfter" if step else "Linear"),
+                        static=True)
+        except BaseException as e:   # re-raised in finish(), in the caller's thread
+            self._error = e
+
+    def _join(self):
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+
+    def finish(self, res: RunResult, every_n: int | None = None, scalar_every: int | None = None) -> Path:
+        """Send the run's columns and put the file in place. every_n: log steps per 3D frame
+        (default: FRAME_HZ); scalar_every: per time-series sample (default: SCALAR_HZ)."""
+        import rerun as rr
+        try:
+            self._join()
+            if res.config.actuation != self.actuation or res.robot is not self.robot:
+                raise ValueError("Recording.finish: the run is not the one the recording was opened for")
+            _send_run(self._rec, rr, res, every_n or _stride(res, FRAME_HZ), scalar_every or _stride(res, SCALAR_HZ))
+            # disconnect() flushes the file sink; a separate flush() would block twice
+            self._rec.disconnect()
+        except BaseException as e:
+            self._close(e)
+            raise
+        self._ctx.__exit__(None, None, None)
+        return self.path
+
+    def abort(self):
+        """Drop the recording: no file is left behind."""
+        try:
+            self._thread.join()
+        finally:
+            self._close(RuntimeError("recording aborted"))
+
+    def _close(self, exc):
+        if self._rec is not None:
+            self._rec.disconnect()
+        try:
+            self._ctx.__exit__(type(exc), exc, None)
+        except BaseException:
+            pass
+
+
+def _send_run(rec, rr, res: RunResult, every_n: int, scalar_every: int):
     m = res.robot.model
     lg = res.log
     t = lg[:, L.L_TIME]
@@ -340,60 +427,59 @@ def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: in
     rowsg = slice(0, len(lg), max(every_n, _stride(res, GRF_HZ)))
     t3, ts, tg = t[rows3], t[rowss], t[rowsg]
     p_max = psi_to_Pa(res.config.supply_psi)
+    xpos, xquat, xmat = fk(res, rows3)
+    idx3 = [rr.TimeColumn(TIMELINE, duration=t3)]
+    for b in range(1, m.nbody):
+        bname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+        rec.send_columns(f"world/robot/{bname}", indexes=idx3,
+                         columns=rr.Transform3D.columns(translation=xpos[:, b], quaternion=_xyzw(xquat[:, b])))
+    if res.config.actuation != "cylinder":
+        pts = muscle_points(res, xpos, xmat)
+        labels = results.actuator_labels(res)
+        strips = np.stack([pts[name] for _, name in labels], axis=1)          # (F, 12, 2, 3)
+        p = lg[rows3][:, [L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE for a, _ in labels]]
+        nf, nm = p.shape
+        rec.send_columns("world/muscles", indexes=idx3, columns=rr.LineStrips3D.columns(
+            strips=_segments(rr, strips.reshape(nf * nm, 2, 3)),
+            colors=_packed(pressure_colors(p.reshape(-1), p_max))).partition([nm] * nf))
+    force, point = grf(res, rowsg)
+    idxg = [rr.TimeColumn(TIMELINE, duration=tg)]
+    origin = np.where(np.isnan(point), 0.0, point)
+    vec = np.where(np.isnan(point), 0.0, force * GRF_SCALE_M_PER_N)
+    rec.send_columns("world/grf", indexes=idxg, columns=rr.Arrows3D.columns(
+        vectors=vec.reshape(-1, 3), origins=origin.reshape(-1, 3)).partition([2] * len(tg)))
+    rec.send_columns("grf/vertical", indexes=idxg, columns=rr.Scalars.columns(scalars=force[:, :, 2]))
+    idxs = [rr.TimeColumn(TIMELINE, duration=ts)]
+    for ent, (_, v, _) in series_groups(res, rowss).items():
+        rec.send_columns(ent, indexes=idxs, columns=rr.Scalars.columns(scalars=v))
 
-    with atomic_path(path, ".rrd") as tmp:
-        rec = rr.RecordingStream(APP_ID, send_properties=False)
-        rec.save(tmp, default_blueprint=blueprint(res))
-        try:
-            rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-            _static_geometry(rec, rr, m)
-            xpos, xquat, xmat = fk(res, rows3)
-            idx3 = [rr.TimeColumn(TIMELINE, duration=t3)]
-            for b in range(1, m.nbody):
-                bname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
-                rec.send_columns(f"world/robot/{bname}", indexes=idx3,
-                                 columns=rr.Transform3D.columns(translation=xpos[:, b],
-                                                                quaternion=_xyzw(xquat[:, b])))
-            if res.config.actuation != "cylinder":
-                pts = muscle_points(res, xpos, xmat)
-                labels = results.actuator_labels(res)
-                strips = np.stack([pts[name] for _, name in labels], axis=1)          # (F, 12, 2, 3)
-                p = lg[rows3][:, [L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE for a, _ in labels]]
-                nf, nm = p.shape
-                rec.log("world/muscles", rr.LineStrips3D.from_fields(
-                    radii=[0.012], labels=[name for _, name in labels], show_labels=False), static=True)
-                rec.send_columns("world/muscles", indexes=idx3, columns=rr.LineStrips3D.columns(
-                    strips=_segments(rr, strips.reshape(nf * nm, 2, 3)),
-                    colors=_packed(pressure_colors(p.reshape(-1), p_max))).partition([nm] * nf))
-            force, point = grf(res, rowsg)
-            idxg = [rr.TimeColumn(TIMELINE, duration=tg)]
-            origin = np.where(np.isnan(point), 0.0, point)
-            vec = np.where(np.isnan(point), 0.0, force * GRF_SCALE_M_PER_N)
-            rec.log("world/grf", rr.Arrows3D.from_fields(colors=[[20, 160, 60]], radii=[0.01],
-                                                          labels=["foot_r", "foot_l"], show_labels=False),
-                    static=True)
-            rec.send_columns("world/grf", indexes=idxg, columns=rr.Arrows3D.columns(
-                vectors=vec.reshape(-1, 3), origins=origin.reshape(-1, 3)).partition([2] * len(tg)))
-            rec.log("grf/vertical", rr.SeriesLines(names=["foot_r", "foot_l"]), static=True)
-            rec.send_columns("grf/vertical", indexes=idxg, columns=rr.Scalars.columns(scalars=force[:, :, 2]))
-            idxs = [rr.TimeColumn(TIMELINE, duration=ts)]
-            for ent, (names, v, step) in series_groups(res, rowss).items():
-                rec.log(ent, rr.SeriesLines(names=names, interpolation_mode="StepAfter" if step else "Linear"),
-                        static=True)
-                rec.send_columns(ent, indexes=idxs, columns=rr.Scalars.columns(scalars=v))
-            # disconnect() below flushes the file sink; a separate flush() would block twice
-        finally:
-            rec.disconnect()
-    return path
+
+def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None) -> Path:
+    """Write a finished run as a rerun recording at `path` (atomically). Returns the path."""
+    return Recording(path, res.robot, res.config.actuation).finish(res, every_n, scalar_every)
 
 
 # ---------------------------------------------------------------------------------------
 # measurement and a static rendering
 
 
+def walk_recorded(cfg, path):
+    """A walk with its recording, the way `mckibben walk --rerun` runs it (tools/walk_cmd.py):
+    the recording's prelude overlaps the simulation. Returns the RunResult."""
+    from tools import walking
+    rec = Recording(path, walking.runner(cfg.model, cfg.compiled).robot, cfg.actuation)
+    try:
+        res = walking.walk(cfg)
+    except BaseException:
+        rec.abort()
+        raise
+    rec.finish(res)
+    return res
+
+
 def overhead_ratio(duration_s: float = 10.0, repeats: int = 3, gait: str = "walk",
                    actuation: str = "bundle") -> float:
-    """(walk + write_rrd) / walk wall time, best of `repeats` each, in one process."""
+    """(walk with recording) / walk wall time, best of `repeats` each, in one process."""
     import tempfile
 
     from robot.run import RunConfig
@@ -409,8 +495,7 @@ def overhead_ratio(duration_s: float = 10.0, repeats: int = 3, gait: str = "walk
             walking.walk(cfg)
             walk_t.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
-            r = walking.walk(cfg)
-            write_rrd(r, out)
+            walk_recorded(cfg, out)
             both_t.append(time.perf_counter() - t0)
     return min(both_t) / min(walk_t)
 

@@ -52,7 +52,18 @@ def _record(res, path):
 def run_walk(args) -> int:
     from robot import results
     from tools import run_io
-    res = walking.walk(_cfg(args, args.actuation), progress=True)
+    cfg = _cfg(args, args.actuation)
+    if args.rerun:
+        from tools import recording
+        # the recording's prelude (file, blueprint, geometry) overlaps the simulation
+        rec = recording.Recording(args.rerun, walking.runner(cfg.model, cfg.compiled).robot, cfg.actuation)
+        try:
+            res = walking.walk(cfg, progress=True)
+        except BaseException:
+            rec.abort()
+            raise
+    else:
+        res = walking.walk(cfg, progress=True)
     s = results.summary(res)
     print(f"{args.actuation}: {s['distance_m']:.2f} m in {s['duration_s']:.1f} s, fell={s['fell']}, "
           f"supply {s['supply_J']:.0f} J, COT {s['cot']:.3f}, closure {s['ledger_closure_rel']:.1e}, "
@@ -60,7 +71,7 @@ def run_walk(args) -> int:
     if args.out:
         print(f"wrote {run_io.write_run(res, args.out)}")
     if args.rerun:
-        _record(res, args.rerun)
+        print(f"wrote {rec.finish(res)}")
     return 0
 
 
