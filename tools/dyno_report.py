@@ -128,7 +128,6 @@ def plot(out: dict, prefix) -> list[Path]:
     fig.suptitle("Spring pulled A->C at 100 psi: tension and fluid energy (cf. paper Fig. 7)")
     p = prefix.with_name(prefix.name + "_fig7.png")
     save_figure(fig, p)
-    plt.close(fig)
     paths.append(p)
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for k, style in (("single", "-"), ("bundle", "--")):
@@ -144,6 +143,5 @@ def plot(out: dict, prefix) -> list[Path]:
     ax.set_title("Efficiency vs stroke (cf. paper Fig. 8)")
     p = prefix.with_name(prefix.name + "_fig8.png")
     save_figure(fig, p)
-    plt.close(fig)
     paths.append(p)
     return paths

@@ -186,11 +186,7 @@ def write_plot(path: str, report: dict, setup: E.Setup):
     bx.legend(fontsize=7)
     bx.grid(alpha=0.3, axis="y")
     fig.tight_layout()
-
-    try:
-        save_figure(fig, path)
-    finally:
-        plt.close(fig)
+    save_figure(fig, path)
 
 
 def format_table(report: dict) -> str:

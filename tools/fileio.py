@@ -49,5 +49,10 @@ def write_json(path, obj):
 
 
 def save_figure(fig, path):
-    with atomic_path(path, ".png") as tmp:
-        fig.savefig(tmp, dpi=120, bbox_inches="tight", format="png")
+    """Write a matplotlib figure as PNG (atomically) and close it: every caller is done with it."""
+    import matplotlib.pyplot as plt
+    try:
+        with atomic_path(path, ".png") as tmp:
+            fig.savefig(tmp, dpi=120, bbox_inches="tight", format="png")
+    finally:
+        plt.close(fig)

@@ -576,5 +576,4 @@ def snapshot_png(res: RunResult, t_s: float, path) -> Path:
         a.axvline(lg[k, L.L_TIME], color="k", lw=0.8)
         a.legend(fontsize=7, loc="upper left", ncol=3)
     save_figure(fig, path)
-    plt.close(fig)
     return Path(path)

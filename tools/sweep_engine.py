@@ -381,7 +381,6 @@ def plot_results(table: pa.Table, out_dir) -> list[Path]:
         ax.legend(fontsize=8)
     p = out_dir / "cot_vs_fibers.png"
     save_figure(fig, p)
-    plt.close(fig)
     paths.append(p)
     # Pareto front: COT against mean tracking error, fallen runs marked and excluded from the front
     fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -403,7 +402,6 @@ def plot_results(table: pa.Table, out_dir) -> list[Path]:
         ax.legend(fontsize=8)
     p = out_dir / "pareto.png"
     save_figure(fig, p)
-    plt.close(fig)
     paths.append(p)
     return paths
 

@@ -90,7 +90,6 @@ def plots(runs: dict, out: dict, prefix) -> list:
     ax.legend()
     p = prefix.with_name(prefix.name + "_energy.png")
     save_figure(fig, p)
-    plt.close(fig)
     paths.append(p)
     fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
     for s, r in runs.items():
@@ -112,6 +111,5 @@ def plots(runs: dict, out: dict, prefix) -> list:
     fig.suptitle("Mean supply power per joint over the gait cycle")
     p = prefix.with_name(prefix.name + "_joint_power.png")
     save_figure(fig, p)
-    plt.close(fig)
     paths.append(p)
     return paths

@@ -28,7 +28,6 @@ def heatmaps(result: dict, out: Path) -> Path:
     fig.colorbar(im, ax=axes, label="mean squared normalised residual")
     p = out / "gap_heatmap.png"
     save_figure(fig, p)
-    plt.close(fig)
     return p
 
 
@@ -54,7 +53,6 @@ def phase_bars(result: dict, out: Path) -> Path:
     ax.legend(fontsize=7, ncol=2)
     p = out / "gap_phase.png"
     save_figure(fig, p)
-    plt.close(fig)
     return p
 
 
