@@ -15,7 +15,8 @@ TOUCH_ADR0 = 18  # 2 slots: sensordata address of the right and left foot touch 
 NBODY = 20       # model.nbody: the poses of bodies 1 .. nbody-1 are logged (world excluded)
 DROOP = 21       # supply pressure droop, Pa per m^3/s of total supply flow (0: ideal supply)
 LINE_C = 22      # hydraulic line compliance per muscle, m^3/Pa (0: rigid lines)
-P_SIZE = 23
+BACKLASH0 = 23   # 6 slots: play between each joint and its encoder, rad (0: none)
+P_SIZE = 29
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
 # Per joint (6 rows) in JP
@@ -37,7 +38,8 @@ T_COLS = 18
 S_STEP, S_LOG_BASE, S_LOG_CAP = 0, 1, 2
 S_NACT = 3        # 12 slots
 S_QSUP = 15       # total supply flow of the previous step (m^3/s), for the droop
-S_SIZE = 16
+S_QENC = 16       # 6 slots: encoder-side angle of each joint behind its backlash
+S_SIZE = 22
 
 # Ledger accumulators ACC (nu rows)
 A_SUPPLY, A_THROTTLING, A_DELIVERED, A_MECH_POS, A_MECH_NEG, A_RETURNED = range(6)

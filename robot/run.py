@@ -50,6 +50,7 @@ class RunConfig:
     # Effects for making "real" data (tools/diagnosis); 0 is the nominal, ideal hydraulics.
     supply_droop_Pa_s_m3: float = 0.0
     line_compliance_m3_Pa: float = 0.0
+    joint_backlash_rad: tuple = (0.0,) * 6   # per joint (JOINTS order): play before its encoder
 
     def validate(self):
         if self.actuation not in SCHEMES:
@@ -64,6 +65,8 @@ class RunConfig:
             raise InputError("--speed-scale", self.speed_scale, "[0.25, 4]")
         if not (0.0 <= self.supply_droop_Pa_s_m3 <= 1e12):
             raise InputError("supply_droop_Pa_s_m3", self.supply_droop_Pa_s_m3, "[0, 1e12] Pa s/m^3")
+        if len(self.joint_backlash_rad) != 6 or not all(0.0 <= float(b) <= 0.2 for b in self.joint_backlash_rad):
+            raise InputError("joint_backlash_rad", self.joint_backlash_rad, "6 values in [0, 0.2] rad")
         if not (0.0 <= self.line_compliance_m3_Pa <= 1e-9):
             raise InputError("line_compliance_m3_Pa", self.line_compliance_m3_Pa, "[0, 1e-9] m^3/Pa")
         if not (0.0 <= self.hysteresis_band < 0.9):
@@ -103,6 +106,7 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     P[L.TOUCH_ADR0], P[L.TOUCH_ADR0 + 1] = robot.touch_adr
     P[L.DROOP] = cfg.supply_droop_Pa_s_m3
     P[L.LINE_C] = cfg.line_compliance_m3_Pa
+    P[L.BACKLASH0:L.BACKLASH0 + 6] = cfg.joint_backlash_rad
     tab_n = buf.T.shape[0]
     ff = feedforward.table(robot.path, cycle, tab_n, cfg.speed_scale, hip_height)
     P[L.RATE] = 1.0 / ff["period_s"]

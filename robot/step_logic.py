@@ -60,7 +60,21 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, 
         da = int(JP[j, L.J_DOFADR])
         q_ref = _table(T, n_tab, phase, L.T_Q + j)
         qd_ref = _table(T, n_tab, phase, L.T_QD + j) * P[L.RATE]
-        tau = JP[j, L.J_KP] * (q_ref - qpos[qa]) + JP[j, L.J_KD] * (qd_ref - qvel[da]) \
+        # What the controller (and the log) sees: the joint, or with backlash the encoder side of
+        # a play of width b, which moves only when the joint pushes it (a play operator).
+        q_meas, qd_meas = qpos[qa], qvel[da]
+        b = P[L.BACKLASH0 + j]
+        if b > 0.0:
+            qe = q_meas if step == 0.0 else S[L.S_QENC + j]
+            qe_new = qe
+            if q_meas - qe > 0.5 * b:
+                qe_new = q_meas - 0.5 * b
+            elif qe - q_meas > 0.5 * b:
+                qe_new = q_meas + 0.5 * b
+            S[L.S_QENC + j] = qe_new
+            qd_meas = (qe_new - qe) / dt if step > 0.0 else qd_meas
+            q_meas = qe_new
+        tau = JP[j, L.J_KP] * (q_ref - q_meas) + JP[j, L.J_KD] * (qd_ref - qd_meas) \
             + _table(T, n_tab, phase, L.T_FF + j)
         if P[L.USE_BIAS] != 0.0:
             tau += qbias[da]
@@ -119,9 +133,9 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, 
             if log:
                 _log_act(LOG, row, a, act[a], 1.0, q, s1 + s2, t1 + t2, d1 + d2, r1 + r2, mech, force)
         if log:
-            LOG[row, L.L_Q + j] = qpos[qa]
+            LOG[row, L.L_Q + j] = q_meas
             LOG[row, L.L_QREF + j] = q_ref
-            LOG[row, L.L_QD + j] = qvel[da]
+            LOG[row, L.L_QD + j] = qd_meas
             LOG[row, L.L_QDREF + j] = qd_ref
             LOG[row, L.L_TAU_DEM + j] = tau
             LOG[row, L.L_TAU + j] = tau_out

@@ -2,8 +2,8 @@
 
 The generator has model forms of its own: it writes a modified MJCF with MjSpec
 (joint frictionloss / damping, body masses, foot contact solref / friction) and passes it
-as RunConfig.model, or sets RunConfig's actuator effect fields (supply droop, line
-compliance) or the supply pressure. It then adds sensor noise to the log itself (not to
+as RunConfig.model, or sets RunConfig's effect fields (supply droop, line
+compliance, a joint's encoder backlash) or the supply pressure. It then adds sensor noise to the log itself (not to
 the simulation): encoders 1e-4 rad, joint rates 1e-2 rad/s, pressures 0.5 % of the supply,
 flows 1e-6 m^3/s, supply power p_s * 1.4e-6 W per joint, foot forces 5 N, torso x 1 mm.
 """
@@ -82,6 +82,7 @@ def cases(small: bool, seeds: int = 1) -> list:
         ({"effect": "ground_compliance", "joint": None}, {"solref": 0.02, "mu": 0.6}),
         ({"effect": "supply_pressure_droop", "joint": None}, {"droop": 4e9}),
         ({"effect": "line_compliance", "joint": None}, {"line_c": 2e-11}),
+        ({"effect": "joint_backlash", "joint": "hip_l"}, {"backlash": ("hip_l", 0.03)}),
     ]
     if small:
         return small_set
@@ -100,6 +101,9 @@ def cases(small: bool, seeds: int = 1) -> list:
         out.append(({"effect": "supply_pressure_droop", "joint": None}, {"droop": float(rng.uniform(2e9, 4.5e9))}))
         out.append(({"effect": "line_compliance", "joint": None}, {"line_c": float(rng.uniform(1e-11, 4e-11))}))
         out.append(({"effect": "calibration_only", "joint": None}, {"supply_scale": float(rng.choice([0.92, 1.08]))}))
+        for jn in rng.choice(JOINTS, 2, replace=False):
+            out.append(({"effect": "joint_backlash", "joint": str(jn)},
+                        {"backlash": (str(jn), float(rng.uniform(0.015, 0.04)))}))
     return out
 
 
@@ -120,8 +124,11 @@ def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 
         model = _mjcf(robot_model.default_model_path(), out_dir / "modified.xml",
                       **{k: kw[k] for k in ("joint", "friction", "damping", "body", "mass_scale", "solref", "mu")
                          if k in kw})
+    backlash = [0.0] * len(JOINTS)
+    if "backlash" in kw:
+        backlash[JOINTS.index(kw["backlash"][0])] = kw["backlash"][1]
     cfg = dataclasses.replace(cfg, model=model, supply_droop_Pa_s_m3=kw.get("droop", 0.0),
-                              line_compliance_m3_Pa=kw.get("line_c", 0.0),
+                              line_compliance_m3_Pa=kw.get("line_c", 0.0), joint_backlash_rad=tuple(backlash),
                               supply_psi=cfg.supply_psi * kw.get("supply_scale", 1.0))
     # a fresh Runner for a modified file: the walking cache is keyed by path and reused otherwise
     res = walking.walk(cfg)

@@ -102,6 +102,12 @@ def _ground(setup, _t, v):
     return setup.plus(e)
 
 
+def _backlash(setup, joint, v):
+    b = list(setup.cfg.get("joint_backlash_rad", (0.0,) * len(JOINTS)))
+    b[JOINTS.index(joint)] = v["backlash_rad"]
+    return setup.plus(cfg={"joint_backlash_rad": tuple(b)})
+
+
 def _droop(setup, _t, v):
     return setup.plus(cfg={"supply_droop_Pa_s_m3": v["droop_Pa_s_m3"]})
 
@@ -126,6 +132,10 @@ register(Effect("joint_friction", "joint",
                 (Param("frictionloss_Nm", 0.0, 10.0, 0.0, 1.5), Param("damping_Nms", 0.0, 10.0, 0.5, 2.5)),
                 "the joint's own tracking lag and its muscles' pressure and supply power rise; "
                 "Coulomb part at velocity reversals, viscous part at peak speed", _friction))
+register(Effect("joint_backlash", "joint", (Param("backlash_rad", 0.0, 0.1, 0.0, 0.02),),
+                "play between the joint and its encoder (RunConfig.joint_backlash_rad): the logged angle "
+                "stalls for b/q' after each velocity reversal of that joint, then the controller catches "
+                "up; a tracking error at reversals without the pressure rise friction needs", _backlash))
 register(Effect("mass_error", "segment", (Param("mass_scale", 0.6, 1.6, 1.0, 1.25),),
                 "gravity and inertia load (and the feed-forward) of the segment's joints; stance-phase "
                 "pressure level and foot force", _mass))
@@ -191,7 +201,8 @@ class Simulator:
         from robot.run import Runner
         self.model_path = str(model_path or robot_model.default_model_path())
         self.cfg = dataclasses.replace(cfg, duration_s=float(duration_s), model=None,
-                                       supply_droop_Pa_s_m3=0.0, line_compliance_m3_Pa=0.0)
+                                       supply_droop_Pa_s_m3=0.0, line_compliance_m3_Pa=0.0,
+                                       joint_backlash_rad=(0.0,) * len(JOINTS))
         self.cycle = cycle
         self.runner = Runner(robot_model.load(self.model_path), compiled=cfg.compiled)
         self.n_sims = 0
