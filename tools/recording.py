@@ -463,13 +463,13 @@ def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: in
 # measurement and a static rendering
 
 
-def walk_recorded(cfg, path):
-    """A walk with its recording, the way `mckibben walk --rerun` runs it (tools/walk_cmd.py):
-    the recording's prelude overlaps the simulation. Returns the RunResult."""
+def walk_recorded(cfg, path, progress: bool = False):
+    """A walk with its recording (`mckibben walk --rerun`): the recording's prelude overlaps
+    the simulation. Returns the RunResult; on an error no file is left behind."""
     from tools import walking
     rec = Recording(path, walking.runner(cfg.model, cfg.compiled).robot, cfg.actuation)
     try:
-        res = walking.walk(cfg)
+        res = walking.walk(cfg, progress=progress)
     except BaseException:
         rec.abort()
         raise

@@ -55,13 +55,7 @@ def run_walk(args) -> int:
     cfg = _cfg(args, args.actuation)
     if args.rerun:
         from tools import recording
-        # the recording's prelude (file, blueprint, geometry) overlaps the simulation
-        rec = recording.Recording(args.rerun, walking.runner(cfg.model, cfg.compiled).robot, cfg.actuation)
-        try:
-            res = walking.walk(cfg, progress=True)
-        except BaseException:
-            rec.abort()
-            raise
+        res = recording.walk_recorded(cfg, args.rerun, progress=True)
     else:
         res = walking.walk(cfg, progress=True)
     s = results.summary(res)
@@ -71,7 +65,7 @@ def run_walk(args) -> int:
     if args.out:
         print(f"wrote {run_io.write_run(res, args.out)}")
     if args.rerun:
-        print(f"wrote {rec.finish(res)}")
+        print(f"wrote {args.rerun}")
     return 0
 
 
