@@ -65,6 +65,3 @@ class Bundle:
         f = self.fiber
         return n_active * K.tuned_force(p, eps, f.p.r0_m, f.alpha0, f.fcoef, f.ecoef)
 
-    def active_volume(self, n_active, eps):
-        f = self.fiber
-        return n_active * K.volume(eps, f.p.r0_m, f.p.l0_m, f.alpha0)

@@ -20,7 +20,7 @@ from . import kernels as K
 from .bundle import Bundle
 from .errors import InputError
 from .fiber import check_inputs
-from .ledger import closure_rel
+from .ledger import closure_rel, integrate
 from .valve import SupplyParams
 
 
@@ -88,21 +88,9 @@ def run_profile(bundle: Bundle, stroke_m, force_N, time_s, supply: SupplyParams,
         for k, val in zip(out, row):
             out[k][i] = val
     out["dt_s"] = np.diff(t)
-    totals = _totals(out)
+    totals = integrate(out["dt_s"], out["supply_W"], out["throttling_W"], out["delivered_W"],
+                       out["returned_W"], out["mechanical_W"])
     return DynoResult(out, totals, switches)
-
-
-def _totals(s):
-    dt = s["dt_s"]
-    mech = s["mechanical_W"]
-    return {
-        "supply": float(np.sum(s["supply_W"] * dt)),
-        "throttling": float(np.sum(s["throttling_W"] * dt)),
-        "delivered": float(np.sum(s["delivered_W"] * dt)),
-        "mechanical_positive": float(np.sum(np.maximum(mech, 0) * dt)),
-        "mechanical_negative": float(np.sum(np.minimum(mech, 0) * dt)),
-        "returned": float(np.sum(s["returned_W"] * dt)),
-    }
 
 
 def cumulative(series: dict, name: str) -> np.ndarray:

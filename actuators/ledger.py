@@ -15,12 +15,6 @@ from . import kernels as K
 TERMS = ("supply", "throttling", "delivered", "mechanical_positive", "mechanical_negative", "returned")
 
 
-def port_powers(p_supply, p_tank, p, q):
-    """Vectorised kernels.valve_powers: arrays (supply, throttling, delivered, returned) in W."""
-    f = np.vectorize(K.valve_powers, otypes=[float] * 4)
-    return f(p_supply, p_tank, p, q)
-
-
 @dataclass
 class Ledger:
     """Running totals in J. `add` takes powers over one interval of length dt."""

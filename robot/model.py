@@ -187,7 +187,3 @@ def design_muscles(robot: RobotModel, window, supply_Pa: float, margin: float) -
         out.append(MuscleDesign(fiber, eps0_ext, r))
     return out
 
-
-def strain(design: MuscleDesign, tendon_length):
-    """eps = eps0 - L / l0: the tendon length is the change in muscle length from q = 0."""
-    return design.eps0 - np.asarray(tendon_length) / design.fiber.l0_m

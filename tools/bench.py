@@ -48,12 +48,10 @@ def step_rate_scheme(runner: Runner, actuation: str, steps: int) -> float:
     cyc = gaits.load_gait("walk")
     cfg = RunConfig(actuation=actuation, duration_s=steps * runner.robot.model.opt.timestep, speed_scale=1.0,
                     compiled=runner.binding.compiled)
-    fill_buffers(runner.buf, runner.robot, cyc, cfg, 0.84)
 
     def once():
+        fill_buffers(runner.buf, runner.robot, cyc, cfg, 0.84)   # state, ledger and log reset as for a run
         initial_state(runner.robot, runner.d, cyc, cfg, 0.84)
-        runner.buf.S[:] = 0.0
-        runner.buf.S[2] = runner.buf.LOG.shape[0]
         with runner.binding:
             t0 = time.perf_counter()
             mujoco.mj_step(runner.robot.model, runner.d, nstep=steps)
