@@ -178,7 +178,11 @@ class Runner:
         self.buf = L.Buffers(robot.model.nu, robot.model.nbody, log_cap=log_cap)
         self.binding = Binding(robot.model, self.d, self.buf, compiled=compiled)
 
-    def run(self, cycle: GaitCycle, cfg: RunConfig, progress: bool = False) -> RunResult:
+    def run(self, cycle: GaitCycle, cfg: RunConfig, progress: bool = False, on_chunk=None) -> RunResult:
+        """Play `cycle` under `cfg`. on_chunk(log_so_far), if given, is called in this thread
+        as the stepping starts (no rows yet) and after every chunk, with the log's final rows
+        so far (a view; those rows never change afterwards): a recording writes while the
+        next chunk steps (tools/recording). It must return at once: the next chunk waits."""
         cfg.validate()
         if cfg.speed_scale is None:
             cfg = dataclasses.replace(cfg, speed_scale=float(cycle.meta.get("default_speed_scale", 1.0)))
@@ -200,6 +204,8 @@ class Runner:
         t0 = _time.perf_counter()
         done = 0
         with self.binding:
+            if on_chunk is not None:
+                on_chunk(log[:0])   # the stepping starts now
             while done < steps:
                 k = min(chunk, steps - done)
                 buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
@@ -216,6 +222,9 @@ class Runner:
                     i = int(np.argmax(bad))
                     t_fall = float(seg[i, L.L_TIME])
                     log = log[:done - k + i + 1]
+                if on_chunk is not None:
+                    on_chunk(log[:done])   # after a fall, log ends at the fall
+                if fell:
                     break
         wall = _time.perf_counter() - t0
         if bar:

@@ -11,17 +11,13 @@ from rerun.chunk import RrdReader  # noqa: E402
 from gaits import JOINTS  # noqa: E402
 from robot import layout as L, results  # noqa: E402
 from robot.run import RunConfig  # noqa: E402
-from tools import recording, walking  # noqa: E402
+from tools import recording, recording_data, recording_snapshot, walking  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def run_and_rrd(tmp_path_factory):
-    res = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=2.0))
-    path = tmp_path_factory.mktemp("rrd") / "walk.rrd"
-    recording.write_rrd(res, path)
-    reader = RrdReader(str(path))
+def _read(path):
+    """({entity: {component: values in time order, 't': seconds}}, {entity: static components})."""
     temporal, static = {}, {}
-    for ch in reader.store().stream():
+    for ch in RrdReader(str(path)).store().stream():
         rb = ch.to_record_batch()
         ent = str(ch.entity_path)
         cols = {n: (rb.column(n).cast("int64").to_pylist() if n == "sim_time" else rb.column(n).to_pylist())
@@ -35,7 +31,16 @@ def run_and_rrd(tmp_path_factory):
         order = np.argsort(t, kind="stable")
         temporal[ent] = {n: [v[i] for i in order] for n, v in cols.items()}
         temporal[ent]["t"] = t[order]
-    return res, path, reader, temporal, static
+    return temporal, static
+
+
+@pytest.fixture(scope="module")
+def run_and_rrd(tmp_path_factory):
+    res = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=2.0))
+    path = tmp_path_factory.mktemp("rrd") / "walk.rrd"
+    recording.write_rrd(res, path)
+    temporal, static = _read(path)
+    return res, path, RrdReader(str(path)), temporal, static
 
 
 LEGS = ("right", "left")
@@ -72,7 +77,7 @@ def test_series_equal_timeseries(run_and_rrd):
     res, _, _, temporal, _ = run_and_rrd
     cols = results.timeseries(res)
     t = cols["time_s"]
-    led = recording.ledger_series(res)
+    led = recording_data.ledger_series(res)
     n = recording._stride(res, recording.SCALAR_HZ)   # log steps per recorded sample
     for k in (0, 137 * n, len(t) // 2 // n * n, (len(t) - 1) // n * n):
         for leg in LEGS:
@@ -95,12 +100,12 @@ def test_series_equal_timeseries(run_and_rrd):
 
 def test_ledger_ends_at_the_run_totals(run_and_rrd):
     res = run_and_rrd[0]
-    led = recording.ledger_series(res)
+    led = recording_data.ledger_series(res)
     acc = res.acc[res.active]
     for n, c in (("supply", L.A_SUPPLY), ("throttling", L.A_THROTTLING), ("delivered", L.A_DELIVERED),
                  ("mechanical_positive", L.A_MECH_POS)):
         np.testing.assert_allclose(led[n][-1], acc[:, c].sum(), rtol=1e-9, atol=1e-9)
-    cot = recording.cot_so_far(res)
+    cot = recording_data.cot_so_far(res)
     dist = res.log[:, L.L_X] - res.log[0, L.L_X]
     assert np.all(np.isnan(cot[dist < 0.5]))
 
@@ -134,7 +139,7 @@ def test_muscles_and_grf(run_and_rrd):
     mus = temporal["/world/muscles"]
     assert len(mus["LineStrips3D:strips"][0]) == 12
     assert len(mus["LineStrips3D:colors"][0]) == 12
-    force, point = recording.grf(res, slice(0, len(res.log), 40))
+    force, point = recording_data.grf(res, slice(0, len(res.log), 40))
     # the replayed contact solve carries the robot's weight on average
     assert abs(np.mean(force[:, :, 2].sum(axis=1)) / (res.robot.mass_kg * 9.81) - 1.0) < 0.1
     assert np.all(force[:, :, 2] > -1e-6)
@@ -150,19 +155,67 @@ def test_cylinder_scheme_records(tmp_path):
 
 def test_snapshot_png(run_and_rrd, tmp_path):
     res = run_and_rrd[0]
-    p = recording.snapshot_png(res, 1.2, tmp_path / "snap.png")
+    p = recording_snapshot.snapshot_png(res, 1.2, tmp_path / "snap.png")
     assert p.stat().st_size > 10_000
 
 
-def test_overlapped_recording_and_abort(tmp_path):
-    """The way `walk --rerun` records: prelude during the run, then finish; abort leaves nothing."""
-    from robot.run import RunConfig
-    from rerun.chunk import RrdReader
-    cfg = RunConfig(gait="walk", actuation="single", duration_s=1.0)
-    res = recording.walk_recorded(cfg, tmp_path / "w.rrd")
+def _same_content(a, b):
+    (ta, sa), (tb, sb) = _read(a), _read(b)
+    assert set(ta) == set(tb) and set(sa) == set(sb)
+    for ent, cols in tb.items():
+        assert set(ta[ent]) == set(cols), ent
+        for comp, v in cols.items():
+            if comp != "sim_time":   # NaN (COT before 0.5 m) counts as equal
+                np.testing.assert_array_equal(np.asarray(ta[ent][comp], dtype=float),
+                                              np.asarray(v, dtype=float), err_msg=f"{ent} {comp}")
+    return ta
+
+
+def test_rows_sent_in_pieces_equal_rows_sent_at_once(run_and_rrd, tmp_path):
+    res = run_and_rrd[0]
+    n = len(res.log)
+    for name, edges in (("whole", [0, n]), ("pieces", [0, 3, 777, 1000, 1001, n])):
+        rec = rr.RecordingStream(recording.APP_ID)
+        rec.save(tmp_path / f"{name}.rrd")
+        for a, b in zip(edges[:-1], edges[1:]):
+            recording._send_rows(rec, rr, res, a, b, 20, 10)
+        rec.disconnect()
+    got = _same_content(tmp_path / "pieces.rrd", tmp_path / "whole.rrd")
+    assert len(got["/world/robot/foot_r"]["t"]) == n // 20
+
+
+def test_recorded_during_the_run_equals_recorded_after(tmp_path):
+    """`walk --rerun` sends the rows in pieces while the run goes on; the file holds exactly
+    what one write of the finished run holds (same entities, times and values)."""
+    cfg = RunConfig(gait="walk", actuation="single", duration_s=4.7)   # pieces of 2 s and a rest
+    res = recording.walk_recorded(cfg, tmp_path / "during.rrd")
     assert res.config.actuation == "single"
-    assert len(RrdReader(str(tmp_path / "w.rrd")).blueprints()) == 1
-    from tools import walking
-    rec = recording.Recording(tmp_path / "gone.rrd", walking.runner(None).robot, "bundle")
+    recording.write_rrd(res, tmp_path / "after.rrd")
+    during = _same_content(tmp_path / "during.rrd", tmp_path / "after.rrd")
+    assert len(RrdReader(str(tmp_path / "during.rrd")).blueprints()) == 1
+    assert len(during["/joints/right"]["t"]) == round(4.7 * recording.SCALAR_HZ)
+
+
+def test_rows_of_pieces_are_the_rows_of_the_whole():
+    for stride in (1, 7, 10, 20):
+        whole = list(range(10_000))[recording._rows(0, 10_000, stride)]
+        edges = [0, 3, 500, 1999, 2000, 6001, 10_000]
+        pieces = [i for a, b in zip(edges[:-1], edges[1:]) for i in range(10_000)[recording._rows(a, b, stride)]]
+        assert pieces == whole
+
+
+def test_abort_leaves_nothing(tmp_path):
+    cfg = RunConfig(gait="walk", actuation="bundle", duration_s=1.0)
+    rec = recording.Recording(tmp_path / "gone.rrd", walking.runner(None).robot, cfg)
+    rec.feed(np.zeros((0, 1)))
     rec.abort()
-    assert list(tmp_path.iterdir()) == [tmp_path / "w.rrd"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_error_in_the_run_leaves_no_file(tmp_path, monkeypatch):
+    def boom(*a, **k):
+        raise RuntimeError("the run failed")
+    monkeypatch.setattr(walking, "walk", boom)
+    with pytest.raises(RuntimeError, match="the run failed"):
+        recording.walk_recorded(RunConfig(gait="walk", actuation="bundle", duration_s=1.0), tmp_path / "x.rrd")
+    assert list(tmp_path.iterdir()) == []

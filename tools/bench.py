@@ -79,7 +79,7 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
     out["realtime_factor_walk"] = 10.0 / min(walls)
     try:
         from tools import recording
-        out["rerun_overhead_ratio"] = recording.overhead_ratio(10.0)
+        out["rerun_overhead_ratio"] = recording.overhead_ratio(10.0, repeats=5)
     except (ImportError, AttributeError) as e:
         out["rerun_overhead_ratio"] = None
         out["rerun_overhead_note"] = f"not measured: {e}"

@@ -1,26 +1,28 @@
-"""Rerun recordings (.rrd) of one walk, written from a finished RunResult.
+"""Rerun recordings (.rrd) of a walk: `mckibben walk --rerun`, `mckibben compare --rerun`.
 
-`write_rrd(res, path)` writes, on the `sim_time` timeline:
+On the `sim_time` timeline a recording holds:
 
 * world/robot/<body>/<geom>: every body's geoms from the compiled model, static, in body
-  coordinates; world/robot/<body> carries the body's pose (Transform3D) per 3D frame.
-  Poses are the body poses the control step logged as MuJoCo computed them (fk()).
-* world/muscles: one segment per muscle between two attachment points (muscle_path();
-  a drawing only: the model's tendons are fixed tendons), coloured by pressure from 0
-  (blue) to the supply pressure (red).
-* world/grf: ground reaction force arrows from the feet's logged touch sensors (grf()).
+  coordinates; world/robot/<body> carries the body's pose (Transform3D) per 3D frame, as
+  MuJoCo computed it (recording_data.fk; wxyz turned into rerun's xyzw here).
+* world/muscles: one segment per muscle between two attachment points, coloured by pressure
+  from 0 (blue) to the supply pressure (red); world/grf: ground reaction force arrows.
 * time series, one entity per leg and quantity (series named "<joint> <signal>"):
   joints/<leg> (angle, reference), muscles/<leg>/pressure and /active_fibers (flexor,
   extensor) or cylinders/<leg>/pressure, power/<leg> (supply, throttling, mechanical);
   and ledger (cumulative J), cot/so_far, grf/vertical. <leg> is right or left.
 * a default blueprint: the 3D view beside tabs of time-series panels.
 
-Everything goes through `send_columns` with numpy arrays; a 10 s recording adds about a
-fifth to the walk's wall time (overhead_ratio(); docs/recording.md has the breakdown).
-The file is written atomically.
+What is drawn is computed in tools/recording_data.py; this module only writes it, all
+through `send_columns` over numpy arrays. A `Recording` opened before a run writes the
+static part and then the run's rows while the run goes on (MuJoCo releases the GIL while it
+steps, so this runs on the second core); only the last chunk, the file's footer and the
+rename are left when the run ends (docs/recording.md has the figures). The file is written
+atomically.
 """
 from __future__ import annotations
 
+import threading
 import time
 from pathlib import Path
 
@@ -28,147 +30,16 @@ import mujoco
 import numpy as np
 
 from actuators.units import psi_to_Pa
-from gaits import JOINTS
 from robot import layout as L
 from robot import results
 from robot.run import RunResult
+from tools import recording_data as D
 
 APP_ID = "mckibben-biped"
 TIMELINE = "sim_time"
 FRAME_HZ = 50.0        # 3D poses, muscles: a frame per 20 ms is smooth at walking speeds
 SCALAR_HZ = 100.0      # time series: 10 ms, the valve's time constant (the log itself is 1 kHz)
 GRF_HZ = 25.0          # ground reaction arrows
-GRF_SCALE_M_PER_N = 0.0005   # arrow length: 0.5 m per kN
-COT_MIN_DISTANCE_M = 0.5
-G = results.G
-
-# Muscle drawing: (origin, insertion), each (body, local point) or a site name.
-# Torso points are not sites (the torso has only torso_site): they sit 0.09 m in front of
-# / behind the hip axis, 0.12 m up. Knee muscles are long (hip to upper shank, like
-# quadriceps / hamstrings); ankle muscles run from the upper shank to toe / heel.
-_TORSO_FRONT, _TORSO_BACK = (0.09, 0.12), (-0.09, 0.12)
-
-
-def muscle_path(joint: str, side: str):
-    """(origin, insertion) of the drawn muscle: each a site name or ("torso", (x, y, z))."""
-    s = joint.split("_")[1]
-    y = -0.09 if s == "r" else 0.09
-    kind = joint.split("_")[0]
-    front = side == "flexor"
-    if kind == "hip":
-        tx, tz = _TORSO_FRONT if front else _TORSO_BACK
-        return ("torso", (tx, y, tz)), f"thigh_{s}_{'front' if front else 'back'}"
-    if kind == "knee":   # knee flexor behind (hamstring), extensor in front (quadriceps)
-        return (f"hip_{s}_back", f"shank_{s}_back") if front else (f"hip_{s}_front", f"shank_{s}_front")
-    # ankle: flexor = dorsiflexor in front (tibialis), extensor behind (calf)
-    return (f"shank_{s}_front", f"foot_{s}_toe") if front else (f"shank_{s}_back", f"foot_{s}_heel")
-
-
-# ---------------------------------------------------------------------------------------
-# replay
-
-
-def qpos_from_log(res: RunResult, rows=slice(None)) -> np.ndarray:
-    lg = res.log[rows]
-    m = res.robot.model
-    q = np.zeros((len(lg), m.nq))
-    q[:, 0] = lg[:, L.L_X]
-    q[:, 1] = lg[:, L.L_Z]
-    q[:, res.robot.joint_qadr] = lg[:, L.L_Q:L.L_Q + 6]
-    return q
-
-
-def fk(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Body xpos (F, nbody, 3), xquat wxyz (F, nbody, 4), xmat (F, nbody, 3, 3) at log rows.
-
-    The control step logs every body's pose as MuJoCo computed it (robot/layout.l_pose), so
-    nothing is replayed; the world body (0) is the identity.
-    """
-    m = res.robot.model
-    lg = res.log[rows]
-    n = len(lg)
-    c0 = L.l_pose(m.nu)
-    poses = lg[:, c0:c0 + (m.nbody - 1) * L.POSE_STRIDE].reshape(n, m.nbody - 1, L.POSE_STRIDE)
-    xpos = np.zeros((n, m.nbody, 3))
-    xquat = np.zeros((n, m.nbody, 4))
-    xquat[:, 0, 0] = 1.0
-    xpos[:, 1:] = poses[:, :, :3]
-    xquat[:, 1:] = poses[:, :, 3:]
-    return xpos, xquat, _quat_to_mat(xquat)
-
-
-def _quat_to_mat(q):
-    """Rotation matrices from unit quaternions wxyz, vectorised."""
-    w, x, y, z = (q[..., i] for i in range(4))
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
-
-
-def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
-    """Ground reaction force on each foot (F, 2, 3) N and where it is drawn (F, 2, 3), feet r, l.
-
-    The force is the feet's touch sensors as the simulation computed them (the normal
-    contact force summed over each sole, logged by the control step one step late): the
-    vertical component only, since a touch sensor does not see friction. It is drawn from
-    the sole's centre on the floor; NaN while the foot carries under 1 N.
-    """
-    m = res.robot.model
-    lg = res.log[rows]
-    n = len(lg)
-    c = L.l_touch(m.nu)
-    fz = lg[:, c:c + 2]
-    force = np.zeros((n, 2, 3))
-    force[:, :, 2] = fz
-    xpos, _, xmat = fk(res, rows)
-    point = np.empty((n, 2, 3))
-    for k, g in enumerate(res.robot.foot_geoms):
-        b = int(m.geom_bodyid[g])
-        point[:, k] = xpos[:, b] + np.einsum("fij,j->fi", xmat[:, b], m.geom_pos[g])
-    point[:, :, 2] = 0.0
-    point[fz <= 1.0] = np.nan
-    return force, point
-
-
-# ---------------------------------------------------------------------------------------
-# derived series
-
-
-def ledger_series(res: RunResult) -> dict:
-    """The ledger so far (J) at every step: supply, throttling, delivered, mechanical_positive.
-
-    Read from the running totals the control step logs (robot/layout.l_ledger), which are the
-    same accumulators the run's totals come from.
-    """
-    m = res.robot.model
-    c = L.l_ledger(m.nu, m.nbody)
-    names = ("supply", "throttling", "delivered", "mechanical_positive")
-    return {n: res.log[:, c + i] for i, n in enumerate(names)}
-
-
-def cot_so_far(res: RunResult, supply_cum: np.ndarray | None = None) -> np.ndarray:
-    """Cumulative supply / (m g distance so far); NaN until 0.5 m travelled."""
-    if supply_cum is None:
-        supply_cum = ledger_series(res)["supply"]
-    dist = res.log[:, L.L_X] - res.log[0, L.L_X]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cot = supply_cum / (res.robot.mass_kg * G * dist)
-    cot[dist < COT_MIN_DISTANCE_M] = np.nan
-    return cot
-
-
-def pressure_colors(p: np.ndarray, p_max: float) -> np.ndarray:
-    """RGBA uint8: 0 Pa blue, half supply yellow, supply red (linear between)."""
-    stops = np.array([[40, 80, 220], [240, 220, 40], [220, 30, 30]], dtype=float)
-    x = np.clip(np.asarray(p, float) / p_max, 0.0, 1.0) * 2.0
-    i = np.minimum(x.astype(int), 1)
-    f = (x - i)[..., None]
-    rgb = stops[i] * (1 - f) + stops[i + 1] * f
-    out = np.empty(rgb.shape[:-1] + (4,), dtype=np.uint8)
-    out[..., :3] = rgb.round()
-    out[..., 3] = 255
-    return out
 
 
 def _packed(rgba: np.ndarray) -> np.ndarray:
@@ -187,30 +58,16 @@ def _segments(rr, seg: np.ndarray):
                                     type=dt)
 
 
-def _stride(res: RunResult, hz: float) -> int:
-    return max(1, int(round(1.0 / (hz * res.dt))))
+def _stride(res, hz: float) -> int:
+    """Log steps per recorded sample at `hz`."""
+    return max(1, int(round(1.0 / (hz * res.robot.model.opt.timestep))))
 
 
-def muscle_points(res: RunResult, xpos, xmat) -> dict:
-    """{'<joint>.<side>': (F, 2, 3)} world end points of each drawn muscle."""
-    m = res.robot.model
-    out = {}
-    for jn in JOINTS:
-        for side in ("flexor", "extensor"):
-            ends = []
-            for a in muscle_path(jn, side):
-                if isinstance(a, tuple):
-                    b, local = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, a[0]), np.array(a[1])
-                else:
-                    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, a)
-                    b, local = int(m.site_bodyid[sid]), m.site_pos[sid]
-                ends.append(xpos[:, b] + np.einsum("fij,j->fi", xmat[:, b], local))
-            out[f"{jn}.{side}"] = np.stack(ends, axis=1)
-    return out
+def _rows(lo: int, hi: int, stride: int) -> slice:
+    """The rows in [lo, hi) on the run-wide grid 0, stride, 2 stride, ...: a recording sent
+    in pieces samples the same rows as one sent at once."""
+    return slice(-(-lo // stride) * stride, hi, stride)
 
-
-# ---------------------------------------------------------------------------------------
-# writing
 
 
 def _xyzw(wxyz):
@@ -250,73 +107,12 @@ def _static_geometry(rec, rr, m):
                                           fill_mode="solid"), static=True)
 
 
-LEGS = (("right", "_r"), ("left", "_l"))
-
-
-def series_layout(robot, actuation: str) -> dict:
-    """{entity path: (series names, log columns, step plot?)}: what needs no run data.
-
-    One entity per leg and quantity, its series named `<joint> <signal>`: rerun's cost is
-    mostly per entity (~0.4 ms each), so grouping the six joints into two legs keeps a
-    recording cheap. Log columns are a list (one per series) or, for power, a list of lists
-    summed per series; `ledger` and `cot/so_far` are derived (None).
-    """
-    labels = dict((name, a) for a, name in results.labels_for(robot, actuation))
-    cyl = actuation == "cylinder"
-    sides = ("cylinder",) if cyl else ("flexor", "extensor")
-    out = {}
-    for leg, suffix in LEGS:
-        joints = [(j, jn) for j, jn in enumerate(JOINTS) if jn.endswith(suffix)]
-        out[f"joints/{leg}"] = ([f"{jn} {w}" for _, jn in joints for w in ("angle", "reference")],
-                                [c for j, _ in joints for c in (L.L_Q + j, L.L_QREF + j)], False)
-        act = [(jn, side, L.L_ACT0 + L.L_ACT_STRIDE * labels[f"{jn}.{side}"]) for _, jn in joints for side in sides]
-        names = [f"{jn} {side}" for jn, side, _ in act]
-        pressure = [c + L.LA_PRESSURE for *_, c in act]
-        if cyl:
-            out[f"cylinders/{leg}/pressure"] = (names, pressure, False)
-        else:
-            out[f"muscles/{leg}/pressure"] = (names, pressure, False)
-            out[f"muscles/{leg}/active_fibers"] = (names, [c + L.LA_NACT for *_, c in act], True)
-        out[f"power/{leg}"] = ([f"{jn} {sig}" for _, jn in joints for sig in POWER_SERIES],
-                               [[c + f for j2, _, c in act if j2 == jn]
-                                for _, jn in joints for f in (L.LA_SUPPLY, L.LA_THROTTLING, L.LA_MECH)], False)
-    out["ledger"] = (["supply", "throttling", "delivered", "mechanical_positive"], None, False)
-    out["cot/so_far"] = (["COT so far"], None, False)
-    return out
-
-
-def series_groups(res: RunResult, rows=slice(None)) -> dict:
-    """{entity path: (series names, values (samples, k), step plot?)} at log rows `rows`.
-
-    The values are robot.results.timeseries() columns (tests/test_recording.py checks it),
-    read straight from the log.
-    """
-    lg = res.log[rows]
-    out = {}
-    for ent, (names, cols, step) in series_layout(res.robot, res.config.actuation).items():
-        if cols is None:
-            continue
-        if isinstance(cols[0], list):
-            v = np.column_stack([lg[:, c].sum(axis=1) for c in cols])
-        else:
-            v = lg[:, cols]
-        out[ent] = (names, v, step)
-    led = ledger_series(res)
-    cot = cot_so_far(res, led["supply"])
-    out["ledger"] = (list(led), np.column_stack(list(led.values()))[rows], False)
-    out["cot/so_far"] = (["COT so far"], cot[rows][:, None], False)
-    return out
-
-
-POWER_SERIES = ("supply", "throttling", "mechanical")
-
-
 def blueprint(actuation: str):
     """The 3D view beside tabs of time series; each tab a right-leg and a left-leg panel."""
     import rerun.blueprint as rrb
 
     def legs(title, path, unit):
-        return [rrb.TimeSeriesView(origin=path.format(leg), name=f"{title} {leg} ({unit})") for leg, _ in LEGS]
+        return [rrb.TimeSeriesView(origin=path.format(leg), name=f"{title} {leg} ({unit})") for leg, _ in D.LEGS]
 
     if actuation == "cylinder":
         pressure = [rrb.Vertical(*legs("cylinder pressure", "cylinders/{}/pressure", "Pa"), name="pressure")]
@@ -333,67 +129,107 @@ def blueprint(actuation: str):
         collapse_panels=True)
 
 
-class Recording:
-    """A recording being written: the part that needs no run data first, the run after.
+BATCH_S = 2.0   # while the run goes on, rows are sent in pieces of at least this much sim time
 
-    `Recording(path, robot, actuation)` opens the file (a temporary name beside `path`) and,
-    in a background thread, writes the blueprint, the static geometry and every entity's
-    names and styles. MuJoCo releases the GIL while it steps, so started before a run this
-    overlaps the simulation on another core. `finish(res)` then sends the run's columns and
-    renames the file into place; `abort()` removes it. `write_rrd` does both in sequence.
+
+class Recording:
+    """A recording written while its run goes on.
+
+    `Recording(path, robot, config)` opens the file (a temporary name beside `path`) and
+    starts a writer thread. Pass `feed` as the run's `on_chunk` (robot.run.Runner.run).
+    `finish(res)` sends what is left, closes the file and renames it into place; `abort()`
+    removes it. `write_rrd` opens and finishes at once, for a run that is already over.
+
+    Why the writer works the way it does: MuJoCo releases the GIL while it steps a chunk
+    (~6 ms for 0.5 s of sim on the development machine), so Python on the second core is
+    free then, but when the chunk ends the run's thread needs the GIL back at once, and a
+    thread holding it gives it up only every few ms (sys.getswitchinterval()). So the writer
+    does one short piece of work per chunk, started by feed() just as the next chunk begins:
+    a part of the static content (blueprint, geometry, styles), or the rows logged so far once
+    there are BATCH_S of them. When the run ends only the rows since the last piece, the
+    file's footer and the rename are left.
     """
 
-    def __init__(self, path, robot, actuation: str):
-        import threading
-
+    def __init__(self, path, robot, config, every_n: int | None = None, scalar_every: int | None = None):
         from tools.fileio import atomic_path
 
         self.path = Path(path)
-        self.robot, self.actuation = robot, actuation
+        self.robot, self.config = robot, config
+        probe = D.LogView(robot, config, np.empty((0, 0)))
+        self.every_n = every_n or _stride(probe, FRAME_HZ)
+        self.scalar_every = scalar_every or _stride(probe, SCALAR_HZ)
+        self.batch_rows = max(1, round(BATCH_S / robot.model.opt.timestep))
         self._ctx = atomic_path(self.path, ".rrd")
         self._tmp = self._ctx.__enter__()
         self._rec = None
         self._error = None
-        self._thread = threading.Thread(target=self._prelude, name="rrd-prelude", daemon=True)
+        self._fed = None          # the run's log so far (rows final), set by feed()
+        self._final = None        # the finished run, set by finish()
+        self._stop = False        # set by abort()
+        self._sent = 0            # log rows sent so far
+        self._wake = threading.Event()
+        self._thread = threading.Thread(target=self._write, name="rrd-writer", daemon=True)
         self._thread.start()
 
-    def _prelude(self):
+    def feed(self, log_so_far: np.ndarray):
+        """The run's log so far (called in the run's thread; it only hands the rows over)."""
+        self._fed = log_so_far
+        self._wake.set()
+
+    def _write(self):
         import rerun as rr
         try:
-            rec = rr.RecordingStream(APP_ID, send_properties=False)
-            rec.save(self._tmp, default_blueprint=blueprint(self.actuation))
-            self._rec = rec
-            m = self.robot.model
-            rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-            _static_geometry(rec, rr, m)
-            if self.actuation != "cylinder":
-                rec.log("world/muscles", rr.LineStrips3D.from_fields(
-                    radii=[0.012], labels=[n for _, n in results.labels_for(self.robot, self.actuation)],
-                    show_labels=False), static=True)
-            rec.log("world/grf", rr.Arrows3D.from_fields(colors=[[20, 160, 60]], radii=[0.01],
-                                                          labels=["foot_r", "foot_l"], show_labels=False),
-                    static=True)
-            rec.log("grf/vertical", rr.SeriesLines(names=["foot_r", "foot_l"]), static=True)
-            for ent, (names, _, step) in series_layout(self.robot, self.actuation).items():
-                rec.log(ent, rr.SeriesLines(names=names, interpolation_mode="StepAfter" if step else "Linear"),
-                        static=True)
+            opening = self._opening(rr)
+            while True:
+                self._wake.wait()
+                self._wake.clear()
+                if self._stop:
+                    return
+                final = self._final
+                if final is not None:
+                    for _ in opening:
+                        pass
+                    self._send(rr, final.log)
+                    return
+                if next(opening, None) is not None:
+                    continue          # one piece per chunk: this one was part of the opening
+                log = self._fed
+                if log is not None and len(log) - self._sent >= self.batch_rows:
+                    self._send(rr, log)
         except BaseException as e:   # re-raised in finish(), in the caller's thread
             self._error = e
 
-    def _join(self):
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
+    def _opening(self, rr):
+        """The static content in three pieces (each a few ms): stream and blueprint, geometry,
+        series names and styles."""
+        rec = rr.RecordingStream(APP_ID, send_properties=False)
+        rec.save(self._tmp, default_blueprint=blueprint(self.config.actuation))
+        self._rec = rec
+        yield
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        _static_geometry(rec, rr, self.robot.model)
+        yield
+        _static_styles(rec, rr, self.robot, self.config.actuation)
+        rec.flush()   # rows logged with log() wait in rerun's batcher; out of it now, not at the end
+        yield
 
-    def finish(self, res: RunResult, every_n: int | None = None, scalar_every: int | None = None) -> Path:
-        """Send the run's columns and put the file in place. every_n: log steps per 3D frame
-        (default: FRAME_HZ); scalar_every: per time-series sample (default: SCALAR_HZ)."""
-        import rerun as rr
+    def _send(self, rr, log):
+        if len(log) > self._sent:
+            view = D.LogView(self.robot, self.config, log)
+            _send_rows(self._rec, rr, view, self._sent, len(log), self.every_n, self.scalar_every)
+            self._sent = len(log)
+
+    def finish(self, res: RunResult) -> Path:
+        """Send the rest of the run, close the file and put it in place. Returns the path."""
         try:
-            self._join()
-            if res.config.actuation != self.actuation or res.robot is not self.robot:
+            if (res.robot is not self.robot or res.config.actuation != self.config.actuation
+                    or res.config.supply_psi != self.config.supply_psi):
                 raise ValueError("Recording.finish: the run is not the one the recording was opened for")
-            _send_run(self._rec, rr, res, every_n or _stride(res, FRAME_HZ), scalar_every or _stride(res, SCALAR_HZ))
+            self._final = res
+            self._wake.set()
+            self._thread.join()
+            if self._error is not None:
+                raise self._error
             # disconnect() flushes the file sink; a separate flush() would block twice
             self._rec.disconnect()
         except BaseException as e:
@@ -404,12 +240,12 @@ class Recording:
 
     def abort(self):
         """Drop the recording: no file is left behind."""
-        try:
-            self._thread.join()
-        finally:
-            self._close(RuntimeError("recording aborted"))
+        self._close(RuntimeError("recording aborted"))
 
     def _close(self, exc):
+        self._stop = True
+        self._wake.set()
+        self._thread.join()
         if self._rec is not None:
             self._rec.disconnect()
         try:
@@ -418,58 +254,87 @@ class Recording:
             pass
 
 
-def _send_run(rec, rr, res: RunResult, every_n: int, scalar_every: int):
+def _static_styles(rec, rr, robot, actuation: str):
+    """Names, colours and plot styles of every temporal entity, logged once as static."""
+    if actuation != "cylinder":
+        rec.log("world/muscles", rr.LineStrips3D.from_fields(
+            radii=[0.012], labels=[n for _, n in results.labels_for(robot, actuation)], show_labels=False),
+            static=True)
+    rec.log("world/grf", rr.Arrows3D.from_fields(colors=[[20, 160, 60]], radii=[0.01],
+                                                  labels=["foot_r", "foot_l"], show_labels=False), static=True)
+    rec.log("grf/vertical", rr.SeriesLines(names=["foot_r", "foot_l"]), static=True)
+    for ent, (names, _, step) in D.series_layout(robot, actuation).items():
+        rec.log(ent, rr.SeriesLines(names=names, interpolation_mode="StepAfter" if step else "Linear"), static=True)
+
+
+def _send_rows(rec, rr, res, lo: int, hi: int, every_n: int, scalar_every: int):
+    """Send log rows [lo, hi) of `res` (a RunResult or recording_data.LogView)."""
     m = res.robot.model
     lg = res.log
     t = lg[:, L.L_TIME]
-    rows3 = slice(0, len(lg), every_n)
-    rowss = slice(0, len(lg), scalar_every)
-    rowsg = slice(0, len(lg), max(every_n, _stride(res, GRF_HZ)))
+    rows3 = _rows(lo, hi, every_n)
+    rowss = _rows(lo, hi, scalar_every)
+    rowsg = _rows(lo, hi, max(every_n, _stride(res, GRF_HZ)))
     t3, ts, tg = t[rows3], t[rowss], t[rowsg]
-    p_max = psi_to_Pa(res.config.supply_psi)
-    xpos, xquat, xmat = fk(res, rows3)
-    idx3 = [rr.TimeColumn(TIMELINE, duration=t3)]
-    for b in range(1, m.nbody):
-        bname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
-        rec.send_columns(f"world/robot/{bname}", indexes=idx3,
-                         columns=rr.Transform3D.columns(translation=xpos[:, b], quaternion=_xyzw(xquat[:, b])))
-    if res.config.actuation != "cylinder":
-        pts = muscle_points(res, xpos, xmat)
-        labels = results.actuator_labels(res)
-        strips = np.stack([pts[name] for _, name in labels], axis=1)          # (F, 12, 2, 3)
-        p = lg[rows3][:, [L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE for a, _ in labels]]
-        nf, nm = p.shape
-        rec.send_columns("world/muscles", indexes=idx3, columns=rr.LineStrips3D.columns(
-            strips=_segments(rr, strips.reshape(nf * nm, 2, 3)),
-            colors=_packed(pressure_colors(p.reshape(-1), p_max))).partition([nm] * nf))
-    force, point = grf(res, rowsg)
-    idxg = [rr.TimeColumn(TIMELINE, duration=tg)]
-    origin = np.where(np.isnan(point), 0.0, point)
-    vec = np.where(np.isnan(point), 0.0, force * GRF_SCALE_M_PER_N)
-    rec.send_columns("world/grf", indexes=idxg, columns=rr.Arrows3D.columns(
-        vectors=vec.reshape(-1, 3), origins=origin.reshape(-1, 3)).partition([2] * len(tg)))
-    rec.send_columns("grf/vertical", indexes=idxg, columns=rr.Scalars.columns(scalars=force[:, :, 2]))
-    idxs = [rr.TimeColumn(TIMELINE, duration=ts)]
-    for ent, (_, v, _) in series_groups(res, rowss).items():
-        rec.send_columns(ent, indexes=idxs, columns=rr.Scalars.columns(scalars=v))
+    if len(t3):
+        xpos, xquat, xmat = D.fk(res, rows3)
+        idx3 = [rr.TimeColumn(TIMELINE, duration=t3)]
+        for b in range(1, m.nbody):
+            rec.send_columns(f"world/robot/{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)}", indexes=idx3,
+                             columns=_transform_columns(rr, xpos[:, b], _xyzw(xquat[:, b])))
+        if res.config.actuation != "cylinder":
+            strips = D.muscle_points(res, xpos, xmat)                          # (F, 12, 2, 3)
+            labels = results.labels_for(res.robot, res.config.actuation)
+            p = lg[rows3][:, [L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE for a, _ in labels]]
+            nf, nm = p.shape
+            rec.send_columns("world/muscles", indexes=idx3, columns=rr.LineStrips3D.columns(
+                strips=_segments(rr, strips.reshape(nf * nm, 2, 3)),
+                colors=_packed(D.pressure_colors(p.reshape(-1), psi_to_Pa(res.config.supply_psi)))
+            ).partition([nm] * nf))
+    if len(tg):
+        force, point = D.grf(res, rowsg)
+        idxg = [rr.TimeColumn(TIMELINE, duration=tg)]
+        origin = np.where(np.isnan(point), 0.0, point)
+        vec = np.where(np.isnan(point), 0.0, force * D.GRF_SCALE_M_PER_N)
+        rec.send_columns("world/grf", indexes=idxg, columns=rr.Arrows3D.columns(
+            vectors=vec.reshape(-1, 3), origins=origin.reshape(-1, 3)).partition([2] * len(tg)))
+        rec.send_columns("grf/vertical", indexes=idxg, columns=_scalars_column(rr, force[:, :, 2]))
+    if len(ts):
+        idxs = [rr.TimeColumn(TIMELINE, duration=ts)]
+        for ent, (_, v, _) in D.series_groups(res, rowss).items():
+            rec.send_columns(ent, indexes=idxs, columns=_scalars_column(rr, v))
+
+
+# The archetypes' .columns() validate and convert every field of the archetype, about a third
+# of a send's cost; these build the same columns from the component batches directly.
+
+def _transform_columns(rr, translation: np.ndarray, quaternion_xyzw: np.ndarray) -> list:
+    """Transform3D columns, one pose per row: translation (n, 3), quaternion xyzw (n, 4)."""
+    return [rr.ComponentColumn(rr.Transform3D.descriptor_translation(), rr.components.Translation3DBatch(translation)),
+            rr.ComponentColumn(rr.Transform3D.descriptor_quaternion(), rr.components.RotationQuatBatch(quaternion_xyzw))]
+
+
+def _scalars_column(rr, v: np.ndarray) -> list:
+    """A Scalars column: row i holds the k series values v[i] (v is (n, k))."""
+    n, k = v.shape
+    return [rr.ComponentColumn(rr.Scalars.descriptor_scalars(), rr.components.ScalarBatch(np.ascontiguousarray(v).reshape(-1)),
+                               offsets=np.arange(0, n * k + 1, k, dtype=np.int32))]
 
 
 def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None) -> Path:
-    """Write a finished run as a rerun recording at `path` (atomically). Returns the path."""
-    return Recording(path, res.robot, res.config.actuation).finish(res, every_n, scalar_every)
-
-
-# ---------------------------------------------------------------------------------------
-# measurement and a static rendering
+    """Write a finished run as a rerun recording at `path` (atomically). Returns the path.
+    every_n: log steps per 3D frame (default: FRAME_HZ); scalar_every: per time-series sample
+    (default: SCALAR_HZ)."""
+    return Recording(path, res.robot, res.config, every_n, scalar_every).finish(res)
 
 
 def walk_recorded(cfg, path, progress: bool = False):
-    """A walk with its recording (`mckibben walk --rerun`): the recording's prelude overlaps
-    the simulation. Returns the RunResult; on an error no file is left behind."""
+    """A walk with its recording written as it runs (`mckibben walk --rerun`). Returns the
+    RunResult; on an error no file is left behind."""
     from tools import walking
-    rec = Recording(path, walking.runner(cfg.model, cfg.compiled).robot, cfg.actuation)
+    rec = Recording(path, walking.runner(cfg.model, cfg.compiled).robot, cfg)
     try:
-        res = walking.walk(cfg, progress=progress)
+        res = walking.walk(cfg, progress=progress, on_chunk=rec.feed)
     except BaseException:
         rec.abort()
         raise
@@ -477,9 +342,10 @@ def walk_recorded(cfg, path, progress: bool = False):
     return res
 
 
-def overhead_ratio(duration_s: float = 10.0, repeats: int = 3, gait: str = "walk",
+def overhead_ratio(duration_s: float = 10.0, repeats: int = 5, gait: str = "walk",
                    actuation: str = "bundle") -> float:
-    """(walk with recording) / walk wall time, best of `repeats` each, in one process."""
+    """Wall time of `walk_recorded` (what `mckibben walk --rerun` runs) over `walking.walk`,
+    best of `repeats` each, alternating, in one process."""
     import tempfile
 
     from robot.run import RunConfig
@@ -488,7 +354,7 @@ def overhead_ratio(duration_s: float = 10.0, repeats: int = 3, gait: str = "walk
     cfg = RunConfig(gait=gait, actuation=actuation, duration_s=duration_s)
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "bench.rrd"
-        write_rrd(walking.walk(cfg), out)   # warm: compile callbacks, import rerun
+        walk_recorded(cfg, out)   # warm: compile callbacks, import rerun
         walk_t, both_t = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -498,82 +364,3 @@ def overhead_ratio(duration_s: float = 10.0, repeats: int = 3, gait: str = "walk
             walk_recorded(cfg, out)
             both_t.append(time.perf_counter() - t0)
     return min(both_t) / min(walk_t)
-
-
-def snapshot_png(res: RunResult, t_s: float, path) -> Path:
-    """A matplotlib rendering of the recording's content at t_s (not a viewer screenshot):
-    side view of the robot with muscles coloured by pressure and GRF arrows, plus joint
-    angles, pressures and the cumulative ledger with a cursor at t_s."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from tools.fileio import save_figure
-
-    lg = res.log
-    k = int(np.clip(np.searchsorted(lg[:, L.L_TIME], t_s), 0, len(lg) - 1))
-    rows = slice(k, k + 1)
-    xpos, _, xmat = fk(res, rows)
-    m = res.robot.model
-    p_max = psi_to_Pa(res.config.supply_psi)
-    fig = plt.figure(figsize=(13, 6.5))
-    ax = fig.add_axes([0.03, 0.08, 0.42, 0.85])
-    x0 = xpos[0, 1, 0]
-    ax.fill_between([x0 - 1, x0 + 1], -0.05, 0, color="0.8")
-    for b in range(1, m.nbody):
-        for g in np.where(m.geom_bodyid == b)[0]:
-            R, c = xmat[0, b], xpos[0, b]
-            col = m.geom_rgba[g][:3] * (0.75 if mujoco.mj_id2name(m, 1, b).endswith("_l") else 1.0)
-            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
-                h = m.geom_size[g]
-                corners = np.array([[-h[0], 0, -h[2]], [h[0], 0, -h[2]], [h[0], 0, h[2]], [-h[0], 0, h[2]]])
-                gm = np.empty(9)
-                mujoco.mju_quat2Mat(gm, m.geom_quat[g])
-                w = c + (m.geom_pos[g] + corners @ gm.reshape(3, 3).T) @ R.T
-                ax.fill(w[:, 0], w[:, 2], color=col, alpha=0.6, zorder=2)
-            elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
-                gm = np.empty(9)
-                mujoco.mju_quat2Mat(gm, m.geom_quat[g])
-                axis = gm.reshape(3, 3)[:, 2] * m.geom_size[g][1]
-                e = np.array([m.geom_pos[g] - axis, m.geom_pos[g] + axis]) @ R.T + c
-                ax.plot(e[:, 0], e[:, 2], color=col, lw=m.geom_size[g][0] * 400, solid_capstyle="round",
-                        alpha=0.7, zorder=2)
-    if res.config.actuation != "cylinder":
-        pts = muscle_points(res, xpos, xmat)
-        for a, name in results.actuator_labels(res):
-            p = lg[k, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE]
-            c = pressure_colors(np.array([p]), p_max)[0, :3] / 255
-            e = pts[name][0]
-            ax.plot(e[:, 0], e[:, 2], color=c, lw=3, zorder=3)
-    force, point = grf(res, rows)
-    for i in range(2):
-        if np.isfinite(point[0, i, 0]):
-            f = force[0, i] * GRF_SCALE_M_PER_N
-            ax.arrow(point[0, i, 0], point[0, i, 2], f[0], f[2], color="tab:green", width=0.008, zorder=4)
-    ax.set_aspect("equal")
-    ax.set_xlim(x0 - 0.6, x0 + 0.6)
-    ax.set_ylim(-0.1, 1.4)
-    ax.set_title(f"world (side view) at t = {lg[k, L.L_TIME]:.2f} s; muscles 0 (blue) to "
-                 f"{res.config.supply_psi:.0f} psi (red), GRF green")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("z (m)")
-    cols = results.timeseries(res)
-    tt = cols["time_s"]
-    axes = [fig.add_axes([0.52, 0.70 - 0.31 * i, 0.45, 0.25]) for i in range(3)]
-    for jn in ("hip_r", "knee_r", "ankle_r"):
-        ln, = axes[0].plot(tt, cols[f"{jn}.angle_rad"], label=jn)
-        axes[0].plot(tt, cols[f"{jn}.ref_angle_rad"], "--", color=ln.get_color(), lw=0.8)
-    axes[0].set_ylabel("joints/*/angle (rad)")
-    labels = results.actuator_labels(res)
-    for a, name in labels[:6]:
-        axes[1].plot(tt, lg[:, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE] / 1e6, label=name, lw=0.8)
-    axes[1].set_ylabel("pressure (MPa)")
-    for kk, v in ledger_series(res).items():
-        axes[2].plot(tt, v, label=kk)
-    axes[2].set_ylabel("ledger (J)")
-    axes[2].set_xlabel("sim_time (s)")
-    for a in axes:
-        a.axvline(lg[k, L.L_TIME], color="k", lw=0.8)
-        a.legend(fontsize=7, loc="upper left", ncol=3)
-    save_figure(fig, path)
-    return Path(path)

@@ -32,12 +32,13 @@ def default_duration(cycle: gaits.GaitCycle, speed_scale: float | None) -> float
     return float(min(120.0, max(5.0, math.ceil(1.25 * TARGET_DISTANCE_M / (0.85 * v)))))
 
 
-def walk(cfg: RunConfig, progress: bool = False) -> RunResult:
+def walk(cfg: RunConfig, progress: bool = False, on_chunk=None) -> RunResult:
+    """One run of cfg (defaults filled in); on_chunk: see robot.run.Runner.run."""
     cycle = gaits.load_gait(cfg.gait)
     if cfg.duration_s is None:
         cfg = dataclasses.replace(cfg, duration_s=default_duration(cycle, cfg.speed_scale))
     cfg.validate()
-    return runner(cfg.model, cfg.compiled).run(cycle, cfg, progress=progress)
+    return runner(cfg.model, cfg.compiled).run(cycle, cfg, progress=progress, on_chunk=on_chunk)
 
 
 def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:

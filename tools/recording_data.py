@@ -1,0 +1,244 @@
+"""What a recording shows, computed from a run's log: no rerun here (tools/recording writes it).
+
+Every function reads `res.robot`, `res.config` and `res.log` only, so it takes a finished
+RunResult or, while a run is being recorded, a LogView of the rows logged so far; `rows`
+selects log rows (a slice).
+
+* fk(): body poses as the control step logged them (MuJoCo's xpos/xquat; nothing replayed);
+* grf(): ground reaction forces from the feet's touch sensors, and where to draw them;
+* muscle_path()/muscle_points(): the drawn muscle segments between attachment points;
+* ledger_series(), cot_so_far(): the running ledger and COT;
+* series_layout()/series_groups(): the time series, one entity per leg and quantity.
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from gaits import JOINTS
+from robot import layout as L
+from robot import results
+from robot.model import RobotModel
+from robot.run import RunConfig, RunResult
+
+GRF_SCALE_M_PER_N = 0.0005   # arrow length: 0.5 m per kN
+COT_MIN_DISTANCE_M = 0.5
+G = results.G
+
+
+@dataclass(frozen=True)
+class LogView:
+    """The part of a run these functions read: a RunResult has it, and so does a run's log so
+    far (a recording in progress sends rows while the run goes on)."""
+    robot: RobotModel
+    config: RunConfig
+    log: np.ndarray
+
+
+# Muscle drawing: (origin, insertion), each (body, local point) or a site name.
+# Torso points are not sites (the torso has only torso_site): they sit 0.09 m in front of
+# / behind the hip axis, 0.12 m up. Knee muscles are long (hip to upper shank, like
+# quadriceps / hamstrings); ankle muscles run from the upper shank to toe / heel.
+_TORSO_FRONT, _TORSO_BACK = (0.09, 0.12), (-0.09, 0.12)
+
+
+def muscle_path(joint: str, side: str):
+    """(origin, insertion) of the drawn muscle: each a site name or ("torso", (x, y, z))."""
+    s = joint.split("_")[1]
+    y = -0.09 if s == "r" else 0.09
+    kind = joint.split("_")[0]
+    front = side == "flexor"
+    if kind == "hip":
+        tx, tz = _TORSO_FRONT if front else _TORSO_BACK
+        return ("torso", (tx, y, tz)), f"thigh_{s}_{'front' if front else 'back'}"
+    if kind == "knee":   # knee flexor behind (hamstring), extensor in front (quadriceps)
+        return (f"hip_{s}_back", f"shank_{s}_back") if front else (f"hip_{s}_front", f"shank_{s}_front")
+    # ankle: flexor = dorsiflexor in front (tibialis), extensor behind (calf)
+    return (f"shank_{s}_front", f"foot_{s}_toe") if front else (f"shank_{s}_back", f"foot_{s}_heel")
+
+
+# ---------------------------------------------------------------------------------------
+# replay
+
+
+def fk(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Body xpos (F, nbody, 3), xquat wxyz (F, nbody, 4), xmat (F, nbody, 3, 3) at log rows.
+
+    The control step logs every body's pose as MuJoCo computed it (robot/layout.l_pose), so
+    nothing is replayed; the world body (0) is the identity.
+    """
+    m = res.robot.model
+    lg = res.log[rows]
+    n = len(lg)
+    c0 = L.l_pose(m.nu)
+    poses = lg[:, c0:c0 + (m.nbody - 1) * L.POSE_STRIDE].reshape(n, m.nbody - 1, L.POSE_STRIDE)
+    xpos = np.zeros((n, m.nbody, 3))
+    xquat = np.zeros((n, m.nbody, 4))
+    xquat[:, 0, 0] = 1.0
+    xpos[:, 1:] = poses[:, :, :3]
+    xquat[:, 1:] = poses[:, :, 3:]
+    return xpos, xquat, _quat_to_mat(xquat)
+
+
+def _quat_to_mat(q):
+    """Rotation matrices from unit quaternions wxyz, vectorised."""
+    w, x, y, z = (q[..., i] for i in range(4))
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+
+
+def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
+    """Ground reaction force on each foot (F, 2, 3) N and where it is drawn (F, 2, 3), feet r, l.
+
+    The force is the feet's touch sensors as the simulation computed them (the normal
+    contact force summed over each sole, logged by the control step one step late): the
+    vertical component only, since a touch sensor does not see friction. It is drawn from
+    the sole's centre on the floor; NaN while the foot carries under 1 N.
+    """
+    m = res.robot.model
+    lg = res.log[rows]
+    n = len(lg)
+    c = L.l_touch(m.nu)
+    fz = lg[:, c:c + 2]
+    force = np.zeros((n, 2, 3))
+    force[:, :, 2] = fz
+    xpos, _, xmat = fk(res, rows)
+    point = np.empty((n, 2, 3))
+    for k, g in enumerate(res.robot.foot_geoms):
+        b = int(m.geom_bodyid[g])
+        point[:, k] = xpos[:, b] + np.einsum("fij,j->fi", xmat[:, b], m.geom_pos[g])
+    point[:, :, 2] = 0.0
+    point[fz <= 1.0] = np.nan
+    return force, point
+
+
+# ---------------------------------------------------------------------------------------
+# series
+
+
+def ledger_series(res: RunResult) -> dict:
+    """The ledger so far (J) at every step: supply, throttling, delivered, mechanical_positive.
+
+    Read from the running totals the control step logs (robot/layout.l_ledger), which are the
+    same accumulators the run's totals come from.
+    """
+    m = res.robot.model
+    c = L.l_ledger(m.nu, m.nbody)
+    names = ("supply", "throttling", "delivered", "mechanical_positive")
+    return {n: res.log[:, c + i] for i, n in enumerate(names)}
+
+
+def cot_so_far(res: RunResult, rows=slice(None)) -> np.ndarray:
+    """Cumulative supply / (m g distance so far) at log rows `rows`; NaN until 0.5 m travelled."""
+    supply_cum = ledger_series(res)["supply"][rows]
+    dist = res.log[rows, L.L_X] - res.log[0, L.L_X]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cot = supply_cum / (res.robot.mass_kg * G * dist)
+    cot[dist < COT_MIN_DISTANCE_M] = np.nan
+    return cot
+
+
+def pressure_colors(p: np.ndarray, p_max: float) -> np.ndarray:
+    """RGBA uint8: 0 Pa blue, half supply yellow, supply red (linear between)."""
+    stops = np.array([[40, 80, 220], [240, 220, 40], [220, 30, 30]], dtype=float)
+    x = np.clip(np.asarray(p, float) / p_max, 0.0, 1.0) * 2.0
+    i = np.minimum(x.astype(int), 1)
+    f = (x - i)[..., None]
+    rgb = stops[i] * (1 - f) + stops[i + 1] * f
+    out = np.empty(rgb.shape[:-1] + (4,), dtype=np.uint8)
+    out[..., :3] = rgb.round()
+    out[..., 3] = 255
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _muscle_ends(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """Body id (M, 2) and body-frame point (M, 2, 3) of each drawn muscle's two ends, muscles
+    in robot.results.labels_for order (joint, then flexor, extensor)."""
+    bodies, points = [], []
+    for jn in JOINTS:
+        for side in ("flexor", "extensor"):
+            for a in muscle_path(jn, side):
+                if isinstance(a, tuple):
+                    bodies.append(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, a[0]))
+                    points.append(a[1])
+                else:
+                    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, a)
+                    bodies.append(int(m.site_bodyid[sid]))
+                    points.append(m.site_pos[sid].copy())
+    n = len(bodies) // 2
+    return np.array(bodies).reshape(n, 2), np.array(points, dtype=float).reshape(n, 2, 3)
+
+
+def muscle_points(res: RunResult, xpos, xmat) -> np.ndarray:
+    """World end points (F, M, 2, 3) of each drawn muscle at the frames of fk()'s xpos, xmat;
+    muscles in robot.results.labels_for order."""
+    b, p = _muscle_ends(res.robot.model)
+    return xpos[:, b] + np.einsum("fmkij,mkj->fmki", xmat[:, b], p)
+
+
+LEGS = (("right", "_r"), ("left", "_l"))
+
+
+def series_layout(robot, actuation: str) -> dict:
+    """{entity path: (series names, log columns, step plot?)}: what needs no run data.
+
+    One entity per leg and quantity, its series named `<joint> <signal>`: rerun's cost is
+    mostly per entity (~0.4 ms each), so grouping the six joints into two legs keeps a
+    recording cheap. Log columns are a list (one per series) or, for power, a list of lists
+    summed per series; `ledger` and `cot/so_far` are derived (None).
+    """
+    labels = dict((name, a) for a, name in results.labels_for(robot, actuation))
+    cyl = actuation == "cylinder"
+    sides = ("cylinder",) if cyl else ("flexor", "extensor")
+    out = {}
+    for leg, suffix in LEGS:
+        joints = [(j, jn) for j, jn in enumerate(JOINTS) if jn.endswith(suffix)]
+        out[f"joints/{leg}"] = ([f"{jn} {w}" for _, jn in joints for w in ("angle", "reference")],
+                                [c for j, _ in joints for c in (L.L_Q + j, L.L_QREF + j)], False)
+        act = [(jn, side, L.L_ACT0 + L.L_ACT_STRIDE * labels[f"{jn}.{side}"]) for _, jn in joints for side in sides]
+        names = [f"{jn} {side}" for jn, side, _ in act]
+        pressure = [c + L.LA_PRESSURE for *_, c in act]
+        if cyl:
+            out[f"cylinders/{leg}/pressure"] = (names, pressure, False)
+        else:
+            out[f"muscles/{leg}/pressure"] = (names, pressure, False)
+            out[f"muscles/{leg}/active_fibers"] = (names, [c + L.LA_NACT for *_, c in act], True)
+        out[f"power/{leg}"] = ([f"{jn} {sig}" for _, jn in joints for sig in POWER_SERIES],
+                               [[c + f for j2, _, c in act if j2 == jn]
+                                for _, jn in joints for f in (L.LA_SUPPLY, L.LA_THROTTLING, L.LA_MECH)], False)
+    out["ledger"] = (["supply", "throttling", "delivered", "mechanical_positive"], None, False)
+    out["cot/so_far"] = (["COT so far"], None, False)
+    return out
+
+
+def series_groups(res: RunResult, rows=slice(None)) -> dict:
+    """{entity path: (series names, values (samples, k), step plot?)} at log rows `rows`.
+
+    The values are robot.results.timeseries() columns (tests/test_recording.py checks it),
+    read straight from the log.
+    """
+    lg = res.log[rows]
+    out = {}
+    for ent, (names, cols, step) in series_layout(res.robot, res.config.actuation).items():
+        if cols is None:
+            continue
+        if isinstance(cols[0], list):
+            v = np.column_stack([lg[:, c].sum(axis=1) for c in cols])
+        else:
+            v = lg[:, cols]
+        out[ent] = (names, v, step)
+    led = ledger_series(res)
+    out["ledger"] = (list(led), np.column_stack([v[rows] for v in led.values()]), False)
+    out["cot/so_far"] = (["COT so far"], cot_so_far(res, rows)[:, None], False)
+    return out
+
+
+POWER_SERIES = ("supply", "throttling", "mechanical")
+
+
