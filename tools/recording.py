@@ -16,8 +16,8 @@ On the `sim_time` timeline a recording holds:
 What is drawn is computed in tools/recording_data.py; this module only writes it, all
 through `send_columns` over numpy arrays. A `Recording` opened before a run writes the
 static part and then the run's rows while the run goes on (MuJoCo releases the GIL while it
-steps, so this runs on the second core); only the last chunk, the file's footer and the
-rename are left when the run ends (docs/recording.md has the figures). The file is written
+steps, so this runs on the second core); only the rows since the last piece, the file's
+footer and the rename are left when the run ends (docs/recording.md has the figures). The file is written
 atomically.
 """
 from __future__ import annotations
@@ -191,7 +191,7 @@ class Recording:
                         pass
                     self._send(rr, final.log)
                     return
-                if next(opening, None) is not None:
+                if next(opening, False):
                     continue          # one piece per chunk: this one was part of the opening
                 log = self._fed
                 if log is not None and len(log) - self._sent >= self.batch_rows:
@@ -205,13 +205,13 @@ class Recording:
         rec = rr.RecordingStream(APP_ID, send_properties=False)
         rec.save(self._tmp, default_blueprint=blueprint(self.config.actuation))
         self._rec = rec
-        yield
+        yield True
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         _static_geometry(rec, rr, self.robot.model)
-        yield
+        yield True
         _static_styles(rec, rr, self.robot, self.config.actuation)
         rec.flush()   # rows logged with log() wait in rerun's batcher; out of it now, not at the end
-        yield
+        yield True
 
     def _send(self, rr, log):
         if len(log) > self._sent:
