@@ -64,6 +64,19 @@ from .units import in_to_m
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
 
 
+def _bisect(below, lo: float, hi: float) -> tuple[float, float]:
+    """The bracket (lo, hi) around the point where `below(x)` turns from True to False, after
+    80 halvings (2^-80 of the interval: exact to rounding). The bladder's curves are clipped
+    (zero force below a threshold), so there is no sign change for a root finder to use."""
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if below(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, hi
+
+
 @K.jit
 def braid_radius(eps, r0, alpha0):
     """Pantograph braid radius r = r0 sin(alpha)/sin(alpha0), cos(alpha) = (1-eps) cos(alpha0)."""
@@ -246,13 +259,7 @@ class BladderModel:
     def partial_inflation(self, p: float):
         """Below contact: (outer radius, stored energy, cavity volume) of the tube held at p."""
         r_t, t, _ = self.tube
-        lo, hi = r_t, self.r0
-        for _ in range(80):
-            mid = 0.5 * (lo + hi)
-            if self.inflation_pressure(mid) < p:
-                lo = mid
-            else:
-                hi = mid
+        lo, hi = _bisect(lambda r: self.inflation_pressure(r) < p, r_t, self.r0)
         r = 0.5 * (lo + hi)
         u = self._tube(r, 1.0)[0]
         v = math.pi * self.l0 * (r * r - r_t * r_t + (r_t - t) ** 2)
@@ -280,27 +287,14 @@ class BladderModel:
             return 0.0
         if self.tube is None:
             return self.eps_ideal
-        lo, hi = 0.0, self.eps_ideal
-        for _ in range(80):  # 2^-80 of the stroke: exact to rounding
-            mid = 0.5 * (lo + hi)
-            if self.net_force(p, mid) > 0.0:
-                lo = mid
-            else:
-                hi = mid
+        lo, hi = _bisect(lambda e: self.net_force(p, e) > 0.0, 0.0, self.eps_ideal)
         return 0.5 * (lo + hi)
 
     def activation_pressure(self, strain: float = 0.01, p_max: float = 2e6) -> float:
         """Lowest pressure at which the unloaded muscle contracts by `strain`, Pa."""
         if self.free_strain(p_max) < strain:
             return math.inf
-        lo, hi = 0.0, p_max
-        for _ in range(80):
-            mid = 0.5 * (lo + hi)
-            if self.free_strain(mid) < strain:
-                lo = mid
-            else:
-                hi = mid
-        return hi
+        return _bisect(lambda q: self.free_strain(q) < strain, 0.0, p_max)[1]
 
 
 __all__ = ["LdpeBladder", "LatexBladder", "BladderModel", "braid_radius", "braid_radius_deps",
