@@ -61,7 +61,7 @@ def muscle_path(joint: str, side: str):
 
 
 # ---------------------------------------------------------------------------------------
-# replay
+# poses and forces (as logged by the control step)
 
 
 def fk(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -118,29 +118,7 @@ def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ---------------------------------------------------------------------------------------
-# series
-
-
-def ledger_series(res: RunResult) -> dict:
-    """The ledger so far (J) at every step: supply, throttling, delivered, mechanical_positive.
-
-    Read from the running totals the control step logs (robot/layout.l_ledger), which are the
-    same accumulators the run's totals come from.
-    """
-    m = res.robot.model
-    c = L.l_ledger(m.nu, m.nbody)
-    names = ("supply", "throttling", "delivered", "mechanical_positive")
-    return {n: res.log[:, c + i] for i, n in enumerate(names)}
-
-
-def cot_so_far(res: RunResult, rows=slice(None)) -> np.ndarray:
-    """Cumulative supply / (m g distance so far) at log rows `rows`; NaN until 0.5 m travelled."""
-    supply_cum = ledger_series(res)["supply"][rows]
-    dist = res.log[rows, L.L_X] - res.log[0, L.L_X]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cot = supply_cum / (res.robot.mass_kg * G * dist)
-    cot[dist < COT_MIN_DISTANCE_M] = np.nan
-    return cot
+# drawing
 
 
 def pressure_colors(p: np.ndarray, p_max: float) -> np.ndarray:
@@ -182,7 +160,34 @@ def muscle_points(res: RunResult, xpos, xmat) -> np.ndarray:
     return xpos[:, b] + np.einsum("fmkij,mkj->fmki", xmat[:, b], p)
 
 
+# ---------------------------------------------------------------------------------------
+# series
+
+
+def ledger_series(res: RunResult) -> dict:
+    """The ledger so far (J) at every step: supply, throttling, delivered, mechanical_positive.
+
+    Read from the running totals the control step logs (robot/layout.l_ledger), which are the
+    same accumulators the run's totals come from.
+    """
+    m = res.robot.model
+    c = L.l_ledger(m.nu, m.nbody)
+    names = ("supply", "throttling", "delivered", "mechanical_positive")
+    return {n: res.log[:, c + i] for i, n in enumerate(names)}
+
+
+def cot_so_far(res: RunResult, rows=slice(None)) -> np.ndarray:
+    """Cumulative supply / (m g distance so far) at log rows `rows`; NaN until 0.5 m travelled."""
+    supply_cum = ledger_series(res)["supply"][rows]
+    dist = res.log[rows, L.L_X] - res.log[0, L.L_X]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cot = supply_cum / (res.robot.mass_kg * G * dist)
+    cot[dist < COT_MIN_DISTANCE_M] = np.nan
+    return cot
+
+
 LEGS = (("right", "_r"), ("left", "_l"))
+POWER_SERIES = ("supply", "throttling", "mechanical")
 
 
 def series_layout(robot, actuation: str) -> dict:
@@ -237,8 +242,3 @@ def series_groups(res: RunResult, rows=slice(None)) -> dict:
     out["ledger"] = (list(led), np.column_stack([v[rows] for v in led.values()]), False)
     out["cot/so_far"] = (["COT so far"], cot_so_far(res, rows)[:, None], False)
     return out
-
-
-POWER_SERIES = ("supply", "throttling", "mechanical")
-
-
