@@ -78,7 +78,7 @@ def test_series_equal_timeseries(run_and_rrd):
     cols = results.timeseries(res)
     t = cols["time_s"]
     led = recording_data.ledger_series(res)
-    n = recording._stride(res, recording.SCALAR_HZ)   # log steps per recorded sample
+    n = recording._stride(res.dt, recording.SCALAR_HZ)   # log steps per recorded sample
     for k in (0, 137 * n, len(t) // 2 // n * n, (len(t) - 1) // n * n):
         for leg in LEGS:
             leg_joints = [jn for jn in JOINTS if jn.endswith("_" + leg[0])]   # hip, knee, ankle
@@ -114,7 +114,7 @@ def test_foot_transform_equals_mujoco(run_and_rrd):
     res, _, _, temporal, _ = run_and_rrd
     m = res.robot.model
     d = mujoco.MjData(m)
-    n = recording._stride(res, recording.FRAME_HZ)     # log steps per 3D frame
+    n = recording._stride(res.dt, recording.FRAME_HZ)     # log steps per 3D frame
     for k in (0, 37 * n, 88 * n):
         row = res.log[k]
         d.qpos[:] = 0.0

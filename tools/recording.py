@@ -58,9 +58,9 @@ def _segments(rr, seg: np.ndarray):
                                     type=dt)
 
 
-def _stride(res, hz: float) -> int:
-    """Log steps per recorded sample at `hz`."""
-    return max(1, int(round(1.0 / (hz * res.robot.model.opt.timestep))))
+def _stride(timestep: float, hz: float) -> int:
+    """Log steps (of `timestep` s) per recorded sample at `hz`."""
+    return max(1, int(round(1.0 / (hz * timestep))))
 
 
 def _rows(lo: int, hi: int, stride: int) -> slice:
@@ -155,10 +155,10 @@ class Recording:
 
         self.path = Path(path)
         self.robot, self.config = robot, config
-        probe = D.LogView(robot, config, np.empty((0, 0)))
-        self.every_n = every_n or _stride(probe, FRAME_HZ)
-        self.scalar_every = scalar_every or _stride(probe, SCALAR_HZ)
-        self.batch_rows = max(1, round(BATCH_S / robot.model.opt.timestep))
+        dt = robot.model.opt.timestep
+        self.every_n = every_n or _stride(dt, FRAME_HZ)
+        self.scalar_every = scalar_every or _stride(dt, SCALAR_HZ)
+        self.batch_rows = max(1, round(BATCH_S / dt))
         self._ctx = atomic_path(self.path, ".rrd")
         self._tmp = self._ctx.__enter__()
         self._rec = None
@@ -274,7 +274,7 @@ def _send_rows(rec, rr, res, lo: int, hi: int, every_n: int, scalar_every: int):
     t = lg[:, L.L_TIME]
     rows3 = _rows(lo, hi, every_n)
     rowss = _rows(lo, hi, scalar_every)
-    rowsg = _rows(lo, hi, max(every_n, _stride(res, GRF_HZ)))
+    rowsg = _rows(lo, hi, max(every_n, _stride(m.opt.timestep, GRF_HZ)))
     t3, ts, tg = t[rows3], t[rowss], t[rowsg]
     if len(t3):
         xpos, xquat, xmat = D.fk(res, rows3)
