@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from actuators.errors import InputError
+from mckibben_biped.actuators.errors import InputError
 from .csv_format import read_gait_csv, write_gait_csv
 from .generator import PRESETS, LegGeometry, generate, preset
 from .opensim import default_trial_dir, load_default_trial, load_opensim, load_opensim_moments

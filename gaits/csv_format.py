@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from actuators.errors import InputError
+from mckibben_biped.actuators.errors import InputError
 from .reference import JOINTS, GaitCycle
 
 CLOSED_TOL_RAD = 1e-5

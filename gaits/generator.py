@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from actuators.errors import InputError
+from mckibben_biped.actuators.errors import InputError
 from .reference import GaitCycle
 
 

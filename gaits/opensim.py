@@ -28,12 +28,13 @@ from __future__ import annotations
 
 import math
 import os
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from actuators.errors import InputError
+from mckibben_biped.actuators.errors import InputError
 from .reference import JOINTS, GaitCycle
 
 TRIAL_NAME = "opensim-walk-subject01"
@@ -257,11 +258,10 @@ def load_opensim_moments(path, body_mass_kg=None):
 
 
 def default_trial_dir() -> Path:
-    """The shared subject01 trial folder.
+    """The subject01 trial folder (CC BY 3.0, credit the OpenSim project).
 
-    Looks in $MCKIBBEN_DATA (a folder containing opensim-walk-subject01/),
-    then ../shared/data from the current directory, then shared/data beside
-    the repository (from this file's location).
+    $MCKIBBEN_DATA (a folder containing opensim-walk-subject01/) overrides the
+    copy that ships inside the package (gaits/data/, with its attribution).
     """
     env = os.environ.get("MCKIBBEN_DATA")
     if env:
@@ -270,13 +270,7 @@ def default_trial_dir() -> Path:
             return d
         # An explicit setting that is wrong should not silently fall back.
         raise InputError("MCKIBBEN_DATA", env, f"a folder containing {TRIAL_NAME}/{IK_FILE}", source=str(d))
-    tried = [Path.cwd() / ".." / "shared" / "data" / TRIAL_NAME,
-             Path(__file__).resolve().parents[2] / "shared" / "data" / TRIAL_NAME]
-    for d in tried:
-        if (d / IK_FILE).is_file():
-            return d.resolve()
-    raise InputError("opensim data", "not found", f"{TRIAL_NAME}/{IK_FILE} under $MCKIBBEN_DATA or one of: "
-                     + ", ".join(str(d) for d in tried), hint="set MCKIBBEN_DATA to the folder holding it")
+    return Path(str(resources.files("mckibben_biped.gaits").joinpath("data", TRIAL_NAME)))
 
 
 # Playback of the human trial on the robot (measured with every actuation scheme):

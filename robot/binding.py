@@ -18,8 +18,8 @@ import numba
 from numba import types
 from numba.extending import intrinsic
 
-from robot import layout as L
-from robot.step_logic import control_step
+from mckibben_biped.robot import layout as L
+from mckibben_biped.robot.step_logic import control_step
 
 _SETTERS = ("control", "act_dyn", "act_gain", "act_bias")
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from gaits import JOINTS, GaitCycle
+from mckibben_biped.gaits import JOINTS, GaitCycle
 
 COP_AHEAD_OF_ANKLE_M = 0.03   # centre of pressure: a little ahead of the ankle, mid-heel
 SOLE_BELOW_ANKLE_M = 0.06

@@ -14,11 +14,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from actuators import kernels as K
-from actuators.cylinder import DEFAULT_MARGIN, size_area
-from actuators.errors import InputError
-from actuators.fiber import FiberParams, validate_fiber
-from gaits import JOINTS
+from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators.cylinder import DEFAULT_MARGIN, size_area
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.fiber import FiberParams, validate_fiber
+from mckibben_biped.gaits import JOINTS
 
 SIDES = ("flexor", "extensor")
 KINDS = ("hip", "knee", "ankle")
@@ -27,7 +27,7 @@ DESIGN_SUPPLY_PA = 2.0684271879505082e6  # 300 psi: the supply the actuators are
 
 
 def default_model_path() -> Path:
-    return Path(str(resources.files("mjcf").joinpath("biped.xml")))
+    return Path(str(resources.files("mckibben_biped.mjcf").joinpath("biped.xml")))
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from gaits import JOINTS
-from robot.run import GAINS
+from mckibben_biped.gaits import JOINTS
+from mckibben_biped.robot.run import GAINS
 
 
 def native_model(path: str) -> mujoco.MjModel:

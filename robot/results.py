@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from gaits import JOINTS
-from robot import layout as L
-from robot.run import RunResult, totals
+from mckibben_biped.gaits import JOINTS
+from mckibben_biped.robot import layout as L
+from mckibben_biped.robot.run import RunResult, totals
 
 G = 9.81
 

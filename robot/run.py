@@ -15,15 +15,15 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from actuators import kernels as K
-from actuators.bundle import DEFAULT_BAND
-from actuators.errors import InputError
-from actuators.ledger import closure_rel
-from actuators.units import psi_to_Pa
-from gaits import JOINTS, GaitCycle
-from robot import feedforward, layout as L
-from robot.binding import Binding
-from robot.model import RobotModel
+from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators.bundle import DEFAULT_BAND
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.ledger import closure_rel
+from mckibben_biped.actuators.units import psi_to_Pa
+from mckibben_biped.gaits import JOINTS, GaitCycle
+from mckibben_biped.robot import feedforward, layout as L
+from mckibben_biped.robot.binding import Binding
+from mckibben_biped.robot.model import RobotModel
 
 SCHEMES = ("cylinder", "single", "bundle")
 FALL_TORSO_Z_M = 0.55        # torso origin (hip level) below this: fallen

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 
-from actuators import kernels as K
-from actuators.kernels import jit
-from robot import layout as L
+from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators.kernels import jit
+from mckibben_biped.robot import layout as L
 
 
 @jit

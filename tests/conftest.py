@@ -7,7 +7,7 @@ import pytest
 @pytest.fixture(scope="session")
 def walk_compare():
     """The three schemes on the default gait at its default duration (long enough for 10 m)."""
-    from robot.run import RunConfig
-    from tools import walking
+    from mckibben_biped.robot.run import RunConfig
+    from mckibben_biped.tools import walking
     runs, out = walking.compare(RunConfig(gait="walk"))
     return runs, out

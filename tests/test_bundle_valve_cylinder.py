@@ -3,10 +3,10 @@ import math
 
 import pytest
 
-from actuators import kernels as K
-from actuators.cylinder import Cylinder, CylinderParams, size_area
-from actuators.ledger import Ledger, closure_rel
-from actuators.valve import ValveParams
+from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators.cylinder import Cylinder, CylinderParams, size_area
+from mckibben_biped.actuators.ledger import Ledger, closure_rel
+from mckibben_biped.actuators.valve import ValveParams
 
 
 def test_recruit_fewest_fibers_and_hysteresis():

@@ -12,11 +12,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from actuators.errors import InputError
-from robot.run import RunConfig
-from tools import run_io, walking
-from tools.diagnosis import robot_blind, robot_core
-from tools.diagnosis.robot_effects import Edit, write_modified_mjcf
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.robot.run import RunConfig
+from mckibben_biped.tools import run_io, walking
+from mckibben_biped.tools.diagnosis import robot_blind, robot_core
+from mckibben_biped.tools.diagnosis.robot_effects import Edit, write_modified_mjcf
 
 DUR = 6 * 1.125
 
@@ -43,7 +43,7 @@ def test_self_diagnosis_is_none_at_noise_floor(self_result, tmp_path):
     assert not any(e["significant"] for e in r["ranking"])
     # the floor estimate recovers the injected encoder noise (1e-4 rad) within 30 %
     assert r["noise_floor"]["per_kind_sigma"]["angle"] == pytest.approx(1e-4, rel=0.3)
-    from tools.diagnosis.robot_report import write_report
+    from mckibben_biped.tools.diagnosis.robot_report import write_report
     paths = write_report(r, tmp_path / "rep")
     assert all(p.is_file() for p in paths)
     assert "Verdict" in (tmp_path / "rep" / "report.md").read_text()
@@ -52,7 +52,7 @@ def test_self_diagnosis_is_none_at_noise_floor(self_result, tmp_path):
 
 def test_done_when_modified_model_names_effect_and_joint(tmp_path):
     """`mckibben walk --model modified.xml --out real/` then diagnose real/ (through the library)."""
-    from robot import model as robot_model
+    from mckibben_biped.robot import model as robot_model
     xml = write_modified_mjcf(robot_model.default_model_path(),
                               [Edit("joint", "knee_l", "frictionloss", 3.0)], tmp_path / "modified.xml")
     res = walking.walk(RunConfig(duration_s=DUR, model=xml))
@@ -134,7 +134,7 @@ def test_cli_bad_input_exit_2(nominal_run, tmp_path, capsys):
     """Through `mckibben diagnose RUN_DIR`: a run folder whose time series lacks a column."""
     import pyarrow.parquet as pq
 
-    from tools.cli import main
+    from mckibben_biped.tools.cli import main
     d = _copy(nominal_run, tmp_path / "r")
     t = pq.read_table(d / "timeseries.parquet")
     pq.write_table(t.drop(["knee_l.angle_rad"]), d / "timeseries.parquet")
@@ -146,7 +146,7 @@ def test_cli_bad_input_exit_2(nominal_run, tmp_path, capsys):
 def test_replay_ignores_model_and_effect_fields(nominal_run, tmp_path):
     d = _copy(nominal_run, tmp_path / "r")
     _edit_json(d, lambda r: r["config"].update(model="/nonexistent.xml", supply_droop_Pa_s_m3=5e9))
-    from tools.diagnosis.robot_data import load_log
+    from mckibben_biped.tools.diagnosis.robot_data import load_log
     log = load_log(d)
     assert log.cfg.model is None and log.cfg.supply_droop_Pa_s_m3 == 0.0
 
@@ -154,7 +154,7 @@ def test_replay_ignores_model_and_effect_fields(nominal_run, tmp_path):
 def test_screen_is_two_sided_where_bounds_allow():
     """A mass or supply error may go either way and the response is not odd (recruitment steps):
     the screen simulates both directions there; friction, droop, line compliance start at 0."""
-    from tools.diagnosis.robot_effects import REGISTRY
+    from mckibben_biped.tools.diagnosis.robot_effects import REGISTRY
     sides = {eid: robot_core._sides(e) for eid, e in REGISTRY.items()}
     assert sides["mass_error"] == [(1.0, -1.0)] and sides["calibration_only"] == [(1.0, -1.0)]
     assert sides["joint_friction"] == [(1.0,), (1.0,)]

@@ -4,8 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from tools import dyno_report
-from tools.cli import main
+from mckibben_biped.tools import dyno_report
+from mckibben_biped.tools.cli import main
 
 
 @pytest.fixture(scope="module")

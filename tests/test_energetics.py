@@ -12,16 +12,16 @@ import math
 import numpy as np
 import pytest
 
-from actuators import kernels as K
-from actuators.bladder import (LatexBladder, LdpeBladder, _GL_W, _GL_X, braid_radius, braid_radius_deps,
+from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators.bladder import (LatexBladder, LdpeBladder, _GL_W, _GL_X, braid_radius, braid_radius_deps,
                                neo_hookean_tube)
-from actuators.energetics import (COMPARE_PA, DEFAULT_PRESSURES_PA, PAPER_75PSI, Setup, comparison,
+from mckibben_biped.actuators.energetics import (COMPARE_PA, DEFAULT_PRESSURES_PA, PAPER_75PSI, Setup, comparison,
                                   contraction_cycle, sweep, thresholds)
-from actuators.errors import InputError
-from actuators.fiber import FiberParams
-from actuators.fluid import (HydraulicFluid, PneumaticFluid, gas_charge_energy_adiabatic,
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.fiber import FiberParams
+from mckibben_biped.actuators.fluid import (HydraulicFluid, PneumaticFluid, gas_charge_energy_adiabatic,
                              gas_charge_energy_isothermal, liquid_charge_energy)
-from actuators.units import psi_to_Pa
+from mckibben_biped.actuators.units import psi_to_Pa
 
 FIBER = FiberParams()
 TERMS = ("pdv_J", "inflation_J", "charge_J", "fluid_in_J", "mechanical_J", "elastic_J", "friction_J", "fold_J")
@@ -233,7 +233,7 @@ def test_bad_inputs_raise_input_error_naming_field(make, field):
 # -- the command ---------------------------------------------------------------
 
 def _parse(argv):
-    import tools.energetics as cmd
+    import mckibben_biped.tools.energetics as cmd
     p = argparse.ArgumentParser()
     s = p.add_subparsers()
     cmd.register(s)

@@ -3,7 +3,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from robot.model import default_model_path
+from mckibben_biped.robot.model import default_model_path
 
 
 def test_pin_rnea_matches_mj_inverse():

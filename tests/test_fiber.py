@@ -4,11 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from actuators import kernels as K
-from actuators.errors import InputError
-from actuators.fiber import Fiber, FiberParams, validate_fiber
-from actuators.params import PolyFit
-from actuators.units import PSI_PA, in_to_m, lbf_to_N, psi_to_Pa
+from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.fiber import Fiber, FiberParams, validate_fiber
+from mckibben_biped.actuators.params import PolyFit
+from mckibben_biped.actuators.units import PSI_PA, in_to_m, lbf_to_N, psi_to_Pa
 
 A0 = math.radians(25.0)
 

@@ -8,25 +8,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-# The project is not installed in the test venv; make the repository importable.
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from actuators.errors import InputError  # noqa: E402
-from gaits import (GAIT_NAMES, JOINTS, PRESETS, GaitCycle, LegGeometry, default_trial_dir,  # noqa: E402
+from mckibben_biped.actuators.errors import InputError  # noqa: E402
+from mckibben_biped.gaits import (GAIT_NAMES, JOINTS, PRESETS, GaitCycle, LegGeometry, default_trial_dir,  # noqa: E402
                    generate, load_gait, load_opensim, load_opensim_moments, preset, read_gait_csv,
                    write_gait_csv)
-from gaits import opensim as osim  # noqa: E402
-from gaits.generator import leg_fk  # noqa: E402
+from mckibben_biped.gaits import opensim as osim  # noqa: E402
+from mckibben_biped.gaits.generator import leg_fk  # noqa: E402
 
 DEG = math.pi / 180
 
 
 @pytest.fixture(scope="module")
 def trial_dir():
-    try:
-        return default_trial_dir()
-    except InputError as e:
-        pytest.skip(f"shared OpenSim data not available: {e}")
+    # The trial ships inside the package: no skip, a missing copy is a failure.
+    return default_trial_dir()
 
 
 @pytest.fixture(scope="module")
@@ -164,6 +160,17 @@ def test_default_trial_dir_env(monkeypatch, tmp_path, trial_dir):
     monkeypatch.setenv("MCKIBBEN_DATA", str(tmp_path / "nowhere"))
     with pytest.raises(InputError, match="MCKIBBEN_DATA"):
         default_trial_dir()
+
+
+def test_trial_ships_inside_the_package(monkeypatch):
+    # A fresh clone without ../shared must still find the trial, with its attribution beside it.
+    import mckibben_biped.gaits as g
+    monkeypatch.delenv("MCKIBBEN_DATA", raising=False)
+    d = default_trial_dir()
+    assert Path(g.__file__).parent in d.parents
+    for name in (osim.IK_FILE, osim.GRF_FILE, "README.md"):
+        assert (d / name).is_file(), name
+    assert "CC BY 3.0" in (d / "README.md").read_text()
 
 
 # -------------------------------------------------------------- generator --

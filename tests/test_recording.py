@@ -8,10 +8,10 @@ import pytest
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
-from gaits import JOINTS  # noqa: E402
-from robot import layout as L, results  # noqa: E402
-from robot.run import RunConfig  # noqa: E402
-from tools import recording, recording_data, recording_snapshot, walking  # noqa: E402
+from mckibben_biped.gaits import JOINTS  # noqa: E402
+from mckibben_biped.robot import layout as L, results  # noqa: E402
+from mckibben_biped.robot.run import RunConfig  # noqa: E402
+from mckibben_biped.tools import recording, recording_data, recording_snapshot, walking  # noqa: E402
 
 
 def _read(path):

@@ -4,8 +4,8 @@ from __future__ import annotations
 import pyarrow.parquet as pq
 import pytest
 
-from actuators.errors import InputError
-from tools import cli, sweep_engine as E
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.tools import cli, sweep_engine as E
 
 SPEC6 = """
 [grid]

@@ -5,10 +5,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from robot import results
-from robot.binding import BindingError
-from robot.run import RunConfig
-from tools import walking
+from mckibben_biped.robot import results
+from mckibben_biped.robot.binding import BindingError
+from mckibben_biped.robot.run import RunConfig
+from mckibben_biped.tools import walking
 
 GAITS = ("walk", "walk-slow", "walk-fast", "opensim")
 

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from gaits import JOINTS
-from robot.model import default_model_path
-from tools.cli import main
+from mckibben_biped.gaits import JOINTS
+from mckibben_biped.robot.model import default_model_path
+from mckibben_biped.tools.cli import main
 
 
 def _gait_csv(path, q=None, t=None):

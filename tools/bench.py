@@ -11,11 +11,11 @@ import time
 
 import mujoco
 
-import gaits
-from robot import native
-from robot.run import RunConfig, Runner, fill_buffers, initial_state
-from tools import walking
-from tools.fileio import write_json
+import mckibben_biped.gaits as gaits
+from mckibben_biped.robot import native
+from mckibben_biped.robot.run import RunConfig, Runner, fill_buffers, initial_state
+from mckibben_biped.tools import walking
+from mckibben_biped.tools.fileio import write_json
 
 BENCH_VERSION = 1
 
@@ -78,7 +78,7 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
                             for _ in range(2)]
     out["realtime_factor_walk"] = 10.0 / min(walls)
     try:
-        from tools import recording
+        from mckibben_biped.tools import recording
         out["rerun_overhead_ratio"] = recording.overhead_ratio(10.0, repeats=5)
     except (ImportError, AttributeError) as e:
         out["rerun_overhead_ratio"] = None
@@ -87,7 +87,7 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
         out.update(_diagnosis_time())
     if include_sweep:
         try:
-            from tools import sweep_engine
+            from mckibben_biped.tools import sweep_engine
             out["sweep"] = sweep_engine.scaling_benchmark()
         except (ImportError, AttributeError) as e:
             out["sweep"] = {"note": f"not measured: {e}"}
@@ -99,7 +99,7 @@ def _diagnosis_time() -> dict:
     import tempfile
     from pathlib import Path
 
-    from tools.diagnosis import diagnose, make_trial_set
+    from mckibben_biped.tools.diagnosis import diagnose, make_trial_set
 
     with tempfile.TemporaryDirectory() as d:
         make_trial_set(Path(d) / "set", effect="braid_friction", magnitude="small", form="real", seed=1)

@@ -10,16 +10,16 @@ import argparse
 import importlib
 import sys
 
-from actuators.errors import InputError
+from mckibben_biped.actuators.errors import InputError
 
 # Subcommand modules, in the order `mckibben --help` lists them.
 COMMANDS = (
-    "tools.dyno_cmd",
-    "tools.walk_cmd",
-    "tools.bench",
-    "tools.energetics",
-    "tools.diagnosis.cli",
-    "tools.sweep",
+    "mckibben_biped.tools.dyno_cmd",
+    "mckibben_biped.tools.walk_cmd",
+    "mckibben_biped.tools.bench",
+    "mckibben_biped.tools.energetics",
+    "mckibben_biped.tools.diagnosis.cli",
+    "mckibben_biped.tools.sweep",
 )
 
 

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from tools import dyno_report
-from tools.fileio import write_json
+from mckibben_biped.tools import dyno_report
+from mckibben_biped.tools.fileio import write_json
 
 
 def register(sub):

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from actuators import dyno, presets
-from actuators.bundle import Bundle
-from actuators.errors import InputError
-from actuators.ledger import closure_rel
-from actuators.units import N_to_lbf, m_to_in
+from mckibben_biped.actuators import dyno, presets
+from mckibben_biped.actuators.bundle import Bundle
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.ledger import closure_rel
+from mckibben_biped.actuators.units import N_to_lbf, m_to_in
 
 
 def _result_dict(r: dyno.DynoResult) -> dict:
@@ -104,7 +104,7 @@ def plot(out: dict, prefix) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from tools.fileio import save_figure
+    from mckibben_biped.tools.fileio import save_figure
 
     prefix = Path(prefix)
     pts = out["points_m"]

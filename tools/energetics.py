@@ -12,12 +12,12 @@ import math
 import sys
 from dataclasses import asdict
 
-from actuators import energetics as E
-from actuators.bladder import LatexBladder, LdpeBladder
-from actuators.errors import InputError
-from actuators.fluid import HydraulicFluid, PneumaticFluid
-from actuators.units import Pa_to_psi, psi_to_Pa
-from tools.fileio import save_figure, write_json
+from mckibben_biped.actuators import energetics as E
+from mckibben_biped.actuators.bladder import LatexBladder, LdpeBladder
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.fluid import HydraulicFluid, PneumaticFluid
+from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
+from mckibben_biped.tools.fileio import save_figure, write_json
 
 # SI prefixes for the what-if options (psi goes through actuators.units).
 _MM, _UM, _MPA, _GPA = 1e-3, 1e-6, 1e6, 1e9

@@ -29,11 +29,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from actuators.units import psi_to_Pa
-from robot import layout as L
-from robot import results
-from robot.run import RunResult
-from tools import recording_data as D
+from mckibben_biped.actuators.units import psi_to_Pa
+from mckibben_biped.robot import layout as L
+from mckibben_biped.robot import results
+from mckibben_biped.robot.run import RunResult
+from mckibben_biped.tools import recording_data as D
 
 APP_ID = "mckibben-biped"
 TIMELINE = "sim_time"
@@ -151,7 +151,7 @@ class Recording:
     """
 
     def __init__(self, path, robot, config, every_n: int | None = None, scalar_every: int | None = None):
-        from tools.fileio import atomic_path
+        from mckibben_biped.tools.fileio import atomic_path
 
         self.path = Path(path)
         self.robot, self.config = robot, config
@@ -331,7 +331,7 @@ def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: in
 def walk_recorded(cfg, path, progress: bool = False):
     """A walk with its recording written as it runs (`mckibben walk --rerun`). Returns the
     RunResult; on an error no file is left behind."""
-    from tools import walking
+    from mckibben_biped.tools import walking
     rec = Recording(path, walking.runner(cfg.model, cfg.compiled).robot, cfg)
     try:
         res = walking.walk(cfg, progress=progress, on_chunk=rec.feed)
@@ -348,8 +348,8 @@ def overhead_ratio(duration_s: float = 10.0, repeats: int = 5, gait: str = "walk
     best of `repeats` each, alternating, in one process."""
     import tempfile
 
-    from robot.run import RunConfig
-    from tools import walking
+    from mckibben_biped.robot.run import RunConfig
+    from mckibben_biped.tools import walking
 
     cfg = RunConfig(gait=gait, actuation=actuation, duration_s=duration_s)
     with tempfile.TemporaryDirectory() as d:

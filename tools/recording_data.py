@@ -18,11 +18,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from gaits import JOINTS
-from robot import layout as L
-from robot import results
-from robot.model import RobotModel
-from robot.run import RunConfig, RunResult
+from mckibben_biped.gaits import JOINTS
+from mckibben_biped.robot import layout as L
+from mckibben_biped.robot import results
+from mckibben_biped.robot.model import RobotModel
+from mckibben_biped.robot.run import RunConfig, RunResult
 
 GRF_SCALE_M_PER_N = 0.0005   # arrow length: 0.5 m per kN
 COT_MIN_DISTANCE_M = 0.5

@@ -8,11 +8,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from actuators.units import psi_to_Pa
-from robot import layout as L
-from robot import results
-from robot.run import RunResult
-from tools import recording_data as D
+from mckibben_biped.actuators.units import psi_to_Pa
+from mckibben_biped.robot import layout as L
+from mckibben_biped.robot import results
+from mckibben_biped.robot.run import RunResult
+from mckibben_biped.tools import recording_data as D
 
 
 def snapshot_png(res: RunResult, t_s: float, path) -> Path:
@@ -23,7 +23,7 @@ def snapshot_png(res: RunResult, t_s: float, path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from tools.fileio import save_figure
+    from mckibben_biped.tools.fileio import save_figure
 
     lg = res.log
     k = int(np.clip(np.searchsorted(lg[:, L.L_TIME], t_s), 0, len(lg) - 1))

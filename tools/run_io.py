@@ -15,10 +15,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from actuators.errors import InputError
-from robot import results
-from robot.run import RunResult
-from tools.fileio import atomic_path, write_json
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.robot import results
+from mckibben_biped.robot.run import RunResult
+from mckibben_biped.tools.fileio import atomic_path, write_json
 
 FORMAT_VERSION = 1
 

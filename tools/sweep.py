@@ -25,8 +25,8 @@ def register(sub):
 
 
 def run(args) -> int:
-    from actuators.errors import InputError
-    from tools import sweep_engine as E
+    from mckibben_biped.actuators.errors import InputError
+    from mckibben_biped.tools import sweep_engine as E
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", args.workers, "an integer >= 1")
     out = Path(args.out) if args.out else default_out(args.spec)

@@ -23,9 +23,9 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from actuators.errors import InputError
-from robot.run import RunConfig
-from tools.fileio import atomic_path, save_figure
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.robot.run import RunConfig
+from mckibben_biped.tools.fileio import atomic_path, save_figure
 
 # spec key -> (RunConfig field, accepted python types, default)
 KEYS = {
@@ -182,8 +182,8 @@ def _blank(point: dict, error: str = "") -> dict:
 
 def run_point(point: dict) -> dict:
     """Run one point and return its flat row; any exception becomes the row's `error`."""
-    from robot import results
-    from tools import walking
+    from mckibben_biped.robot import results
+    from mckibben_biped.tools import walking
     row = _blank(point)
     t0 = time.perf_counter()
     try:

@@ -4,9 +4,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from robot.run import DEFAULT_SUPPLY_PSI, SCHEMES, RunConfig
-from tools import walking
-from tools.fileio import write_json
+from mckibben_biped.robot.run import DEFAULT_SUPPLY_PSI, SCHEMES, RunConfig
+from mckibben_biped.tools import walking
+from mckibben_biped.tools.fileio import write_json
 
 
 def _common(p):
@@ -44,17 +44,17 @@ def register(sub):
 
 
 def _record(res, path):
-    from tools import recording
+    from mckibben_biped.tools import recording
     recording.write_rrd(res, path)
     print(f"wrote {path}")
 
 
 def run_walk(args) -> int:
-    from robot import results
-    from tools import run_io
+    from mckibben_biped.robot import results
+    from mckibben_biped.tools import run_io
     cfg = _cfg(args, args.actuation)
     if args.rerun:
-        from tools import recording
+        from mckibben_biped.tools import recording
         res = recording.walk_recorded(cfg, args.rerun, progress=True)
     else:
         res = walking.walk(cfg, progress=True)
@@ -80,7 +80,7 @@ def run_compare(args) -> int:
         for p in walking.plots(runs, out, args.plots):
             print(f"wrote {p}")
     if args.out:
-        from tools import run_io
+        from mckibben_biped.tools import run_io
         for s, r in runs.items():
             run_io.write_run(r, Path(args.out) / s)
         print(f"wrote {args.out}/{{{','.join(runs)}}}")

@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 
-import gaits
-from robot import model as robot_model, results
-from robot.run import SCHEMES, RunConfig, RunResult, Runner
+import mckibben_biped.gaits as gaits
+from mckibben_biped.robot import model as robot_model, results
+from mckibben_biped.robot.run import SCHEMES, RunConfig, RunResult, Runner
 
 _RUNNERS: dict = {}
 TARGET_DISTANCE_M = 10.0
@@ -75,7 +75,7 @@ def plots(runs: dict, out: dict, prefix) -> list:
     import matplotlib.pyplot as plt
     from pathlib import Path
 
-    from tools.fileio import save_figure
+    from mckibben_biped.tools.fileio import save_figure
 
     prefix = Path(prefix)
     paths = []

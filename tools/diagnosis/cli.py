@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from actuators.errors import InputError
+from mckibben_biped.actuators.errors import InputError
 
 
 def register(subparsers):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from actuators.errors import InputError
+from mckibben_biped.actuators.errors import InputError
 
 from . import fit as F
 from . import model as M

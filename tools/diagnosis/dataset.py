@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from actuators.errors import InputError
-from actuators.fiber import FiberParams, validate_fiber
-from actuators.params import PolyFit
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.fiber import FiberParams, validate_fiber
+from mckibben_biped.actuators.params import PolyFit
 
 from .model import Rig
 

@@ -21,7 +21,7 @@ import numba
 import numpy as np
 from scipy.signal import savgol_coeffs, savgol_filter
 
-from actuators import kernels as K
+from mckibben_biped.actuators import kernels as K
 
 SIGNALS = ("force", "flow", "pressure")
 UNITS = {"force": "N", "flow": "m^3/s", "pressure": "Pa"}

@@ -17,8 +17,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from actuators.units import psi_to_Pa
-from gaits import JOINTS
+from mckibben_biped.actuators.units import psi_to_Pa
+from mckibben_biped.gaits import JOINTS
 
 NOISE = {"angle_rad": 1e-4, "velocity_rad_s": 1e-2, "pressure_frac_supply": 0.005, "flow_m3_s": 1e-6,
          "force_N": 5.0, "x_m": 1e-3}
@@ -109,10 +109,10 @@ def cases(small: bool, seeds: int = 1) -> list:
 
 def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 0, base_cfg=None) -> Path:
     """Generate one "real" run folder: modified model or effect fields, then a noisy log."""
-    from robot import model as robot_model
-    from robot.run import RunConfig
-    from tools import run_io, walking
-    from tools.fileio import write_json
+    from mckibben_biped.robot import model as robot_model
+    from mckibben_biped.robot.run import RunConfig
+    from mckibben_biped.tools import run_io, walking
+    from mckibben_biped.tools.fileio import write_json
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -144,7 +144,7 @@ def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 
     # add the sensor noise to the log itself
     import pyarrow as pa
     import pyarrow.parquet as pq
-    from tools.fileio import atomic_path
+    from mckibben_biped.tools.fileio import atomic_path
     cols = run_io.read_run(out_dir)[1]
     noisy = add_noise(cols, psi_to_Pa(RunConfig().supply_psi), np.random.default_rng(truth_kw.get("noise_seed", noise_seed)))
     with atomic_path(out_dir / "timeseries.parquet") as tmp:
@@ -166,7 +166,7 @@ def _match(truth, verdict) -> tuple:
 def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float | None = None,
                           root=None, progress=None) -> dict:
     """Diagnose every blind case; confusion matrix, effect and joint accuracy, gap closed."""
-    from actuators.errors import InputError
+    from mckibben_biped.actuators.errors import InputError
     from .robot_core import diagnose_run
     cs = cases(small, seeds)
     dur = duration_s or (6 * 1.125 if small else 9.0)

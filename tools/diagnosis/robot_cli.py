@@ -24,7 +24,7 @@ def format_result(r: dict) -> str:
 
 def run_cli(args) -> int:
     """Bad input raises InputError; the CLI prints it as one line and exits with status 2."""
-    from tools.fileio import write_json
+    from mckibben_biped.tools.fileio import write_json
     if getattr(args, "blind_benchmark", None):
         from .robot_blind import blind_benchmark_robot, format_benchmark
         seeds = getattr(args, "seeds", None) or 1

@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from gaits import JOINTS
+from mckibben_biped.gaits import JOINTS
 from . import robot_data as D
 from .robot_effects import REGISTRY, Setup, Simulator
 
@@ -50,7 +50,7 @@ class Problem:
     """Everything fixed for one diagnosis: the log's features, scales, the simulator."""
 
     def __init__(self, log: D.RobotLog, nominal_model=None, max_cycles: int = MAX_CYCLES):
-        import gaits
+        import mckibben_biped.gaits as gaits
         self.log = log
         self.cycle = gaits.load_gait(log.cfg.gait)
         n_log = int(math.floor((log.cols["time_s"][-1] + log.dt) / log.period_s + 1e-6))
@@ -298,7 +298,7 @@ def stance_bins(pb: Problem) -> dict:
 
 
 def energy_block(pb: Problem, res_nom, cols_nom) -> dict:
-    from robot import results
+    from mckibben_biped.robot import results
     log = pb.log
     n = int(round(pb.duration / log.dt))
     e_log = {jn: float(np.sum(D.supply_power(log.cols, jn, log.muscles, log.supply_Pa)[:n]) * log.dt) for jn in JOINTS}

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from actuators.errors import InputError
-from actuators.units import psi_to_Pa
-from gaits import JOINTS
-from robot.run import RunConfig, SCHEMES
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.units import psi_to_Pa
+from mckibben_biped.gaits import JOINTS
+from mckibben_biped.robot.run import RunConfig, SCHEMES
 
 REPLAY_FIELDS = ("gait", "actuation", "fibers", "supply_psi", "duration_s", "speed_scale",
                  "hysteresis_band", "seed")
@@ -68,7 +68,7 @@ def _ts_name(folder: Path) -> Path:
 
 def load_log(run_dir) -> RobotLog:
     """Read and check a run folder; every refusal names the file and the field."""
-    from tools.run_io import read_run
+    from mckibben_biped.tools.run_io import read_run
 
     folder = Path(run_dir)
     if not folder.is_dir():
@@ -179,7 +179,7 @@ def load_log(run_dir) -> RobotLog:
     except InputError as e:
         raise InputError(f"config.{_cfg_field(e.field)}", e.value, e.accepted, rj) from None
     # the gait and its period
-    import gaits
+    import mckibben_biped.gaits as gaits
     try:
         cycle = gaits.load_gait(cfg.gait)
     except InputError as e:

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from gaits import JOINTS
+from mckibben_biped.gaits import JOINTS
 
 SEGMENTS = ("torso", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foot_l")
 FOOT_GEOMS = ("foot_r_geom", "foot_l_geom")
@@ -197,8 +197,8 @@ class Simulator:
     """Replays the run's config on the nominal model with a Setup applied."""
 
     def __init__(self, model_path, cfg, cycle, duration_s: float):
-        from robot import model as robot_model
-        from robot.run import Runner
+        from mckibben_biped.robot import model as robot_model
+        from mckibben_biped.robot.run import Runner
         self.model_path = str(model_path or robot_model.default_model_path())
         self.cfg = dataclasses.replace(cfg, duration_s=float(duration_s), model=None,
                                        supply_droop_Pa_s_m3=0.0, line_compliance_m3_Pa=0.0,
@@ -215,7 +215,7 @@ class Simulator:
 
     def run(self, setup: Setup):
         """(RunResult, timeseries columns) of the modified simulation."""
-        from robot import results
+        from mckibben_biped.robot import results
         self.n_sims += 1
         cfg = self._cfg(setup)
         robot = self.runner.robot

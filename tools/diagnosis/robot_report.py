@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.fileio import atomic_path, save_figure, write_json
+from mckibben_biped.tools.fileio import atomic_path, save_figure, write_json
 
 
 def _f(x, fmt="{:.3g}"):

@@ -19,13 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from actuators import kernels as K
-from actuators.bundle import Bundle, BundleParams
-from actuators.dyno import run_profile
-from actuators.errors import InputError
-from actuators.fiber import FiberParams, validate_fiber
-from actuators.params import PolyFit
-from actuators.valve import SupplyParams
+from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators.bundle import Bundle, BundleParams
+from mckibben_biped.actuators.dyno import run_profile
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.fiber import FiberParams, validate_fiber
+from mckibben_biped.actuators.params import PolyFit
+from mckibben_biped.actuators.valve import SupplyParams
 
 from . import model as M
 from . import truth

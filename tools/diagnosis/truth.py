@@ -26,7 +26,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.signal import lsim
 
-from actuators import kernels as K
+from mckibben_biped.actuators import kernels as K
 
 from . import model as M
 
