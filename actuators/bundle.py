@@ -1,67 +1,271 @@
 """A variable-recruitment bundle of N identical fibers in parallel, all at one strain.
 
-The controller recruits the fewest fibers whose force at supply pressure meets the
-demand (`kernels.recruit`, with a hysteresis band) and throttles only those; the
-rest are vented to tank. A single equivalent muscle is the N = 1 bundle of the
-same total area, which must throttle over its whole range.
+Component form: `BundleParams` (declared with `param`), the state record `BS_*` and the
+compiled `step_bundle`, which the robot's step (robot/step_logic.py), the dynamometer
+(actuators/dyno.py) and the tests all run. Its parameters travel as one float row laid
+out by `BP_*`, filled by `bundle_row` from the parameter records, so the rig and the
+robot cannot disagree on a setting.
+
+The circuit of one bundle (README "Bundle manifold", "Recruitment"):
+- one proportional valve feeds a manifold from the supply or drains it to the return;
+  its pressure follows the command with the valve's time constant;
+- each fiber has an on/off valve that connects it to the manifold (recruited) or to the
+  return line (idle). A valve takes `switch_time_s` to complete a switch after it is
+  commanded, and the controller holds each command for at least `min_dwell_s`
+  (>= the switching time), so the recruitment level cannot chatter faster than the
+  valves can move;
+- an idle fiber sits at the return pressure p_t. With p_t = 0 (vented) it cannot draw
+  oil: when the bundle shortens it goes slack and keeps its oil volume (state per fiber);
+  when recruited again it first pays its fill, p_s times the missing volume (`refill`).
+  With a charged return (p_t > 0) it stays taut, draws oil from the return and pulls
+  with the p_t tension;
+- a recruited fiber's oil must be compressed to the manifold pressure: the supply pays
+  p_s V (p - p_t) / beta, of which V (p^2 - p_t^2) / (2 beta) is stored and the rest
+  throttled in the on/off valve (`switching_loss`); a fiber leaving the manifold vents its
+  stored compression energy (also `switching_loss`).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import kernels as K
+from . import ledger as LG
 from .errors import InputError
 from .fiber import Fiber, FiberParams
+from .kernels import jit
 from .params import check, param
+from .valve import LineParams, SupplyParams, ValveParams
 
-DEFAULT_BAND = 0.10  # drop a level only with 10 % of its capacity to spare (see README)
+DEFAULT_BAND = 0.10   # drop a level only with 10 % of its capacity to spare (see README)
+MAX_FIBERS = 16       # the one declaration of the fiber count's range (state rows hold this many)
+FIT_SLOTS = 4         # cubic fits at most
 
 
 @dataclass(frozen=True)
 class BundleParams:
-    """A bundle: the equivalent single muscle split into `n_fibers` of equal area."""
+    """A bundle: the equivalent single muscle split into `n_fibers` of equal area.
+
+    switch_time_s: 10 ms, a fast direct-acting 2/2 solenoid cartridge valve (response
+    5-15 ms in catalogues); min_dwell_s: 30 ms, three switching times, so that a valve
+    always finishes a switch and settles before the next command.
+    """
 
     equivalent: FiberParams = field(default_factory=FiberParams)
-    n_fibers: int = param(4, "fibers", 1, 64, "fibers in parallel")
-    hysteresis_band: float = param(DEFAULT_BAND, "1", 0.0, 0.9, "fraction of a level's capacity kept spare before de-recruiting")
+    n_fibers: int = param(4, "fibers", 1, MAX_FIBERS, "fibers in parallel")
+    hysteresis_band: float = param(DEFAULT_BAND, "1", 0.0, 0.9,
+                                   "fraction of a level's capacity kept spare before de-recruiting", hi_open=True)
+    switch_time_s: float = param(0.010, "s", 0.0, 0.2, "on/off fiber valve switching time")
+    min_dwell_s: float = param(0.030, "s", 0.0, 1.0, "least time a recruitment command is held")
+    demand_filter_s: float = param(0.030, "s", 0.0, 1.0,
+                                   "time constant of the low-pass demand that recruitment decides on")
 
 
-@dataclass
-class BundleState:
-    n_active: int = 0
-    pressure_Pa: float = 0.0
+def check_bundle(b: BundleParams, source: str | None = None) -> BundleParams:
+    check(b, source)
+    if not isinstance(b.n_fibers, (int, np.integer)):
+        raise InputError("n_fibers", b.n_fibers, f"an integer in [1, {MAX_FIBERS}]", source)
+    if b.min_dwell_s < b.switch_time_s:
+        raise InputError("min_dwell_s", b.min_dwell_s, f">= switch_time_s = {b.switch_time_s:g} s", source,
+                         "a valve must finish one switch before the next")
+    return b
+
+
+# Parameter row of one bundle (floats), shared by rig and robot.
+(BP_A, BP_B, BP_EIDEAL, BP_R0, BP_L0, BP_ALPHA0, BP_N, BP_BAND, BP_T_SW, BP_DWELL, BP_KOIL, BP_P_TANK,
+ BP_TAU, BP_V_SLIP, BP_T_FILT) = range(15)
+BP_FCOEF = 15
+BP_ECOEF = BP_FCOEF + FIT_SLOTS
+BP_SIZE = BP_ECOEF + FIT_SLOTS
+
+# State row of one bundle.
+BS_INIT, BS_N_CMD, BS_N_ACT, BS_T_CMD, BS_T_LAST, BS_MIN_DWELL, BS_SWITCHES, BS_DEMAND_F = range(8)
+BS_EPS0 = 8           # MAX_FIBERS slots: each fiber's own strain (its oil volume V(eps_k))
+BS_SIZE = BS_EPS0 + MAX_FIBERS
+
+
+def bundle_row(fiber: FiberParams, b: BundleParams, supply: SupplyParams, valve: ValveParams,
+               line: LineParams, out=None) -> np.ndarray:
+    """The parameter row of a bundle of `b.n_fibers` fibers, each `fiber` (already 1/N of the area)."""
+    row = np.zeros(BP_SIZE) if out is None else out
+    row[:] = 0.0
+    al = fiber.alpha0_rad
+    a, bb = K.fiber_ab(al)
+    row[[BP_A, BP_B, BP_EIDEAL, BP_R0, BP_L0, BP_ALPHA0]] = (a, bb, K.ideal_free_strain(al), fiber.r0_m,
+                                                            fiber.l0_m, al)
+    row[BP_N] = b.n_fibers
+    row[BP_BAND] = b.hysteresis_band
+    row[BP_T_SW] = b.switch_time_s
+    row[BP_DWELL] = b.min_dwell_s
+    row[BP_KOIL] = 0.0 if math.isinf(line.bulk_modulus_Pa) else 1.0 / line.bulk_modulus_Pa
+    row[BP_P_TANK] = supply.tank_Pa
+    row[BP_TAU] = valve.tau_s
+    row[BP_V_SLIP] = fiber.friction_slip_m_s
+    row[BP_T_FILT] = b.demand_filter_s
+    fc, ec = fiber.blocked_force_fit.as_array(), fiber.free_strain_fit.as_array()
+    if fc.size > FIT_SLOTS or ec.size > FIT_SLOTS:
+        raise InputError("fit coefficients", max(fc.size, ec.size), f"<= {FIT_SLOTS} (cubic)")
+    row[BP_FCOEF:BP_FCOEF + fc.size] = fc
+    row[BP_ECOEF:BP_ECOEF + ec.size] = ec
+    return row
+
+
+def new_state(out=None) -> np.ndarray:
+    st = np.zeros(BS_SIZE) if out is None else out
+    st[:] = 0.0
+    return st
+
+
+@jit
+def _recruit_command(prm, st, demand, cap, t, dt):
+    """Recruitment command with hysteresis (kernels.recruit) held for at least the dwell.
+
+    It decides on a low-pass copy of the demand: the PD term rings at every foot contact,
+    and a valve that followed it would chatter. The pressure command still follows the
+    demand itself, so a fast rise is met by pressure (up to the supply) until the next
+    fiber is in."""
+    tf = prm[BP_T_FILT]
+    if tf > 0.0:
+        st[BS_DEMAND_F] += (demand - st[BS_DEMAND_F]) * (dt / (tf + dt))
+    else:
+        st[BS_DEMAND_F] = demand
+    n_cmd = int(st[BS_N_CMD])
+    n_des = K.recruit(st[BS_DEMAND_F], cap, n_cmd, int(prm[BP_N]), prm[BP_BAND])
+    if n_des != n_cmd and t - st[BS_T_CMD] >= prm[BP_DWELL] - 1e-9:
+        st[BS_N_CMD] = n_des
+        st[BS_T_CMD] = t
+
+
+@jit
+def _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt):
+    """Complete a commanded switch once the valves have had their switching time.
+
+    Books the recruited fibers' fill and compression and the vented compression of the
+    fibers that leave, as energy over this step (W = J / dt)."""
+    n_act, n_cmd = int(st[BS_N_ACT]), int(st[BS_N_CMD])
+    if n_act == n_cmd or t - st[BS_T_CMD] < prm[BP_T_SW] - 1e-9:
+        return
+    pt, koil = prm[BP_P_TANK], prm[BP_KOIL]
+    r0, l0, al = prm[BP_R0], prm[BP_L0], prm[BP_ALPHA0]
+    pc = p if p > pt else pt
+    store = 0.5 * vol * (pc * pc - pt * pt) * koil   # compression energy of one fiber at p
+    if n_cmd > n_act:
+        for k in range(n_act, n_cmd):
+            dv_fill = vol - K.volume(st[BS_EPS0 + k], r0, l0, al)
+            if dv_fill < 0.0:
+                dv_fill = 0.0
+            dv_comp = vol * (pc - pt) * koil
+            pw[LG.W_SUPPLY] += ps * (dv_fill + dv_comp) / dt
+            pw[LG.W_REFILL] += ps * dv_fill / dt
+            pw[LG.W_SWITCHING] += (ps * dv_comp - store) / dt
+            pw[LG.W_COMPRESSION] += store / dt
+            st[BS_EPS0 + k] = eps
+    else:
+        for k in range(n_cmd, n_act):
+            pw[LG.W_SWITCHING] += store / dt
+            pw[LG.W_COMPRESSION] -= store / dt
+            st[BS_EPS0 + k] = eps
+    last = st[BS_T_LAST]
+    if st[BS_SWITCHES] > 0.0 and t - last < st[BS_MIN_DWELL]:
+        st[BS_MIN_DWELL] = t - last
+    st[BS_T_LAST] = t
+    st[BS_SWITCHES] += 1.0
+    st[BS_N_ACT] = n_cmd
+
+
+@jit
+def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
+    """One step of a bundle at strain eps, shortening speed v_short (m/s), manifold pressure p.
+
+    demand: the tension wanted (N); ps: the supply pressure now; c_line: line compliance.
+    Writes this step's powers into pw (ledger.W_*); returns (tension N, dp/dt Pa/s) for the
+    pressure state, which the caller integrates (MuJoCo's act, or the rig's Euler step).
+    """
+    nmax = int(prm[BP_N])
+    a, b, me = prm[BP_A], prm[BP_B], prm[BP_EIDEAL]
+    r0, l0, al = prm[BP_R0], prm[BP_L0], prm[BP_ALPHA0]
+    pt, vs = prm[BP_P_TANK], prm[BP_V_SLIP]
+    fc = prm[BP_FCOEF:BP_FCOEF + FIT_SLOTS]
+    ec = prm[BP_ECOEF:BP_ECOEF + FIT_SLOTS]
+    LG.clear_powers(pw)
+    if st[BS_INIT] == 0.0:   # all fibers start idle and taut at this strain
+        st[BS_INIT] = 1.0
+        st[BS_T_CMD] = -1e300
+        st[BS_MIN_DWELL] = 1e300
+        st[BS_DEMAND_F] = demand
+        for k in range(nmax):
+            st[BS_EPS0 + k] = eps
+    vol = K.volume(eps, r0, l0, al)
+    # a pending switch completes before a new command is taken (dwell >= switching time
+    # means it always has); with a zero switching time the new command switches at once
+    _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt)
+    cap = K.tuned_force_ab(ps, eps, a, b, me, fc, ec)
+    _recruit_command(prm, st, demand, cap, t, dt)
+    _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt)
+    n = int(st[BS_N_ACT])
+    deps_dt = v_short / l0
+    dvde = K.dvolume_deps(eps, r0, l0, al)
+    # idle fibers: slack ones keep their oil; taut ones follow the bundle at p_t, drawing
+    # oil from the charged return (booked as charge) or sending it there (returned)
+    taut = 0
+    for k in range(n, nmax):
+        if pt > 0.0 or eps <= st[BS_EPS0 + k]:
+            st[BS_EPS0 + k] = eps
+            taut += 1
+    t_idle, loss_idle, d_idle, ret_idle, chg = 0.0, 0.0, 0.0, 0.0, 0.0
+    if pt > 0.0 and taut > 0:
+        ft, losst = K.hysteretic_tension(pt, eps, v_short, r0, al, a, b, me, fc, ec, vs)
+        t_idle, loss_idle = taut * ft, taut * losst
+        qi = taut * dvde * deps_dt
+        d_idle = pt * qi
+        if qi > 0.0:
+            chg = pt * qi
+        else:
+            ret_idle = -pt * qi
+    # the recruited fibers carry what the idle ones do not
+    p_cmd = pt
+    if n > 0:
+        p_cmd = K.pressure_for_tension((demand - t_idle) / n, eps, v_short, r0, al, a, b, me, fc, ec, vs, ps)
+        if p_cmd < pt:
+            p_cmd = pt
+    p_dot = (p_cmd - p) / prm[BP_TAU]
+    f1, loss1 = K.hysteretic_tension(p, eps, v_short, r0, al, a, b, me, fc, ec, vs)
+    tension = n * f1 + t_idle
+    loss = n * loss1 + loss_idle
+    q_dv = n * dvde * deps_dt
+    q_comp = (n * vol * prm[BP_KOIL] + c_line) * p_dot
+    q = q_dv + q_comp
+    s_w, mi, mo, ret = K.valve_split(ps, pt, p, q)
+    delivered = p * q_dv + d_idle
+    ret += ret_idle
+    pw[LG.W_CHARGE] += chg
+    s_w += chg
+    pw[LG.W_SUPPLY] += s_w
+    pw[LG.W_METER_IN] += mi
+    pw[LG.W_METER_OUT] += mo
+    pw[LG.W_RETURNED] += ret
+    pw[LG.W_DELIVERED] += delivered
+    pw[LG.W_COMPRESSION] += p * q_comp
+    pw[LG.W_FIBER_LOSS] += loss
+    pw[LG.W_MECH] = tension * v_short
+    pw[LG.W_FLOW] = q
+    return tension, p_dot
 
 
 class Bundle:
-    """Recruitment and throttling of a bundle; each fiber has 1/N of the equivalent area."""
+    """A validated bundle with its fiber (1/N of the equivalent area); numpy-side helpers."""
 
     def __init__(self, params: BundleParams, source: str | None = None):
-        check(params, source)
-        if not isinstance(params.n_fibers, (int, np.integer)):
-            raise InputError("n_fibers", params.n_fibers, "an integer in [1, 64]", source)
+        check_bundle(params, source)
         self.p = params
         self.n = int(params.n_fibers)
         self.fiber = Fiber(params.equivalent.scaled(1.0 / self.n), source)
-        self.state = BundleState()
+
+    def row(self, supply: SupplyParams, valve: ValveParams = ValveParams(), line: LineParams = LineParams()):
+        return bundle_row(self.fiber.p, self.p, supply, valve, line)
 
     def capacity_per_fiber(self, eps, p_supply):
         f = self.fiber
         return K.tuned_force(p_supply, eps, f.p.r0_m, f.alpha0, f.fcoef, f.ecoef)
-
-    def step(self, demand_N, eps, p_supply):
-        """Recruit for this demand and strain; return (n_active, pressure command in Pa)."""
-        f = self.fiber
-        cap = self.capacity_per_fiber(eps, p_supply)
-        n = K.recruit(demand_N, cap, self.state.n_active, self.n, self.p.hysteresis_band)
-        p = 0.0
-        if n > 0:
-            p = K.pressure_for_force(demand_N / n, eps, f.p.r0_m, f.alpha0, f.fcoef, f.ecoef, p_supply)
-        self.state = BundleState(n, p)
-        return n, p
-
-    def force(self, n_active, p, eps):
-        f = self.fiber
-        return n_active * K.tuned_force(p, eps, f.p.r0_m, f.alpha0, f.fcoef, f.ecoef)
-

@@ -1,14 +1,17 @@
 """The simulated linear dynamometer: a prescribed force-stroke profile on a bundle.
 
-Like the paper's rig it prescribes stroke and the load's force, and logs force,
-position, pressure and flow. Quasi-static: the valve throttles the supply to the
-pressure that makes the recruited fibers carry the demand (fluid incompressible,
-so flow is the kinematic dV/dt of the active fibers; vented fibers exchange fluid
-with the tank at 0 gauge and cost nothing).
+Like the paper's rig it prescribes stroke and the load's force demand, and logs force,
+position, pressure and flow. It runs the same component step as the walking robot,
+`bundle.step_bundle`, with the same parameter row (`bundle.bundle_row`: fibers,
+recruitment band, on/off valve switching time and dwell, return pressure, oil
+stiffness, valve time constant), integrated the same way: each sample interval is one
+step, states at its start, the stroke rate over it, and the manifold pressure advanced
+by an explicit Euler step as MuJoCo advances the robot's act. So a muscle's stroke and
+demand replayed here give the robot's ledger for that muscle.
 
-Each interval between samples is one ledger step: states at the interval midpoint,
-volume change exact from the pantograph volume, so the ledger is a Riemann sum of
-the same power split for every term and closes to rounding.
+`mechanical_applied` is the rig's own measurement: load cell (the tension) times the
+stroke rate. It shares the tension with the fluid side, so on the rig the mechanical
+closure checks only that p dV (the volume kernel) and the friction law agree.
 """
 from __future__ import annotations
 
@@ -16,18 +19,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels as K
-from .bundle import Bundle
+from . import ledger as LG
+from .bundle import BS_SWITCHES, BS_N_ACT, Bundle, new_state, step_bundle
 from .errors import InputError
 from .fiber import check_inputs
-from .ledger import closure_rel, integrate
-from .valve import SupplyParams
+from .kernels import jit
+from .ledger import closure_rel
+from .valve import LineParams, SupplyParams, ValveParams
+
+SERIES = ("time_s", "stroke_m", "demand_N", "force_N", "pressure_Pa", "active_fibers", "flow_m3_s",
+          "supply_W", "throttling_W", "meter_in_W", "meter_out_W", "delivered_W", "fiber_loss_W",
+          "switching_W", "refill_W", "returned_W", "mechanical_W")
 
 
 @dataclass
 class DynoResult:
     series: dict   # per interval: arrays of equal length
-    totals: dict   # ledger terms in J
+    totals: dict   # ledger terms in J (actuators/ledger.TERMS)
     switches: int  # changes of recruitment level after the first recruitment
 
     def efficiency(self):
@@ -49,8 +57,30 @@ def check_profile(stroke_m, force_N, time_s, source=None):
         raise InputError("force_N", float(np.min(force_N)), ">= 0 N (a muscle only pulls)", source)
 
 
-def run_profile(bundle: Bundle, stroke_m, force_N, time_s, supply: SupplyParams, source=None) -> DynoResult:
-    """Drive `bundle` along the prescribed (stroke, force) samples; returns series and ledger."""
+@jit
+def _replay(prm, st, pw, acc, t, x, F, l0, ps, pt, c_line, out):
+    p = pt
+    for i in range(t.shape[0] - 1):
+        dt = t[i + 1] - t[i]
+        v = (x[i + 1] - x[i]) / dt
+        tension, pdot = step_bundle(prm, st, pw, F[i], x[i] / l0, v, p, t[i], dt, ps, c_line)
+        LG.book(acc, pw, dt)
+        acc[LG.A_MECH_MJ] += tension * v * dt   # the rig's load cell x stroke rate
+        row = (t[i], x[i], F[i], tension, p, st[BS_N_ACT], pw[LG.W_FLOW], pw[LG.W_SUPPLY],
+               pw[LG.W_METER_IN] + pw[LG.W_METER_OUT], pw[LG.W_METER_IN], pw[LG.W_METER_OUT],
+               pw[LG.W_DELIVERED], pw[LG.W_FIBER_LOSS], pw[LG.W_SWITCHING], pw[LG.W_REFILL],
+               pw[LG.W_RETURNED], pw[LG.W_MECH])
+        for k in range(len(row)):
+            out[k, i] = row[k]
+        p += dt * pdot
+
+
+def run_profile(bundle: Bundle, stroke_m, force_N, time_s, supply: SupplyParams, source=None,
+                valve: ValveParams = ValveParams(), line: LineParams = LineParams()) -> DynoResult:
+    """Drive `bundle` along the prescribed (stroke, force) samples; returns series and ledger.
+
+    stroke_m is the contraction (positive shortening) from the fiber's rest length.
+    """
     x = np.asarray(stroke_m, dtype=float)
     F = np.asarray(force_N, dtype=float)
     t = np.asarray(time_s, dtype=float)
@@ -60,37 +90,17 @@ def run_profile(bundle: Bundle, stroke_m, force_N, time_s, supply: SupplyParams,
     eps = x / l0
     if eps.max() >= 1.0 or eps.min() <= -0.5:
         raise InputError("stroke_m", float(x.max()), f"within (-0.5, 1) * l0 = {l0:g} m", source)
-    ps, pt = supply.supply_Pa, supply.tank_Pa
-    check_inputs(ps, eps, f.p.rating_Pa, source)
-    m = x.size - 1
-    out = {k: np.zeros(m) for k in (
-        "time_s", "stroke_m", "demand_N", "force_N", "pressure_Pa", "active_fibers", "flow_m3_s",
-        "supply_W", "throttling_W", "delivered_W", "returned_W", "mechanical_W")}
-    bundle.state.n_active = 0
-    switches, first = 0, True
-    vol = np.array([K.volume(e, f.p.r0_m, l0, f.alpha0) for e in eps])
-    for i in range(m):
-        dt = t[i + 1] - t[i]
-        em = 0.5 * (eps[i] + eps[i + 1])
-        dm = 0.5 * (F[i] + F[i + 1])
-        n_prev = bundle.state.n_active
-        n, p = bundle.step(dm, em, ps)
-        if n != n_prev:
-            if not first:
-                switches += 1
-            first = first and n == 0
-        force = bundle.force(n, p, em)
-        q = n * (vol[i + 1] - vol[i]) / dt
-        s_w, th_w, d_w, r_w = K.valve_powers(ps, pt, p, q)
-        v = (x[i + 1] - x[i]) / dt
-        row = (0.5 * (t[i] + t[i + 1]), 0.5 * (x[i] + x[i + 1]), dm, force, p, n, q,
-               s_w, th_w, d_w, r_w, force * v)
-        for k, val in zip(out, row):
-            out[k][i] = val
-    out["dt_s"] = np.diff(t)
-    totals = integrate(out["dt_s"], out["supply_W"], out["throttling_W"], out["delivered_W"],
-                       out["returned_W"], out["mechanical_W"])
-    return DynoResult(out, totals, switches)
+    check_inputs(supply.supply_Pa, eps, f.p.rating_Pa, source)
+    prm = bundle.row(supply, valve, line)
+    st = new_state()
+    pw = np.zeros(LG.W_SIZE)
+    acc = np.zeros(LG.ACC_COLS)
+    out = np.zeros((len(SERIES), x.size - 1))
+    _replay(prm, st, pw, acc, t, x, F, l0, supply.supply_Pa, supply.tank_Pa, line.compliance_m3_Pa, out)
+    series = {k: out[i] for i, k in enumerate(SERIES)}
+    series["dt_s"] = np.diff(t)
+    n_sw = int(st[BS_SWITCHES])
+    return DynoResult(series, LG.as_dict(acc), max(n_sw - 1, 0))
 
 
 def cumulative(series: dict, name: str) -> np.ndarray:

@@ -39,6 +39,11 @@ class FiberParams:
     rating_Pa: float = param(psi_to_Pa(400.0), "Pa", 0.0, None,
                              "working pressure rating (paper: 550 psi unloaded, 400 psi at 800 lbf)",
                              lo_open=True)
+    # Braid friction (kernels.hysteretic_tension): the Coulomb sign is smoothed as
+    # tanh(v / v_slip). 20 mm/s is below a tenth of the joints' working tendon speeds
+    # (0.04 m arm x 2-6 rad/s), and keeps the friction's slope, a damping of
+    # F_fr / v_slip, stable in MuJoCo's explicit 1 ms step; 0 is the Coulomb limit.
+    friction_slip_m_s: float = param(0.02, "m/s", 0.0, 1.0, "speed over which braid friction builds up")
 
     @property
     def alpha0_rad(self) -> float:
@@ -53,7 +58,8 @@ class FiberParams:
         f = FiberParams(
             r0_m=self.r0_m * math.sqrt(area_factor), l0_m=self.l0_m, alpha0_deg=self.alpha0_deg,
             blocked_force_fit=PolyFit(tuple(c * area_factor for c in self.blocked_force_fit.coef), "N"),
-            free_strain_fit=self.free_strain_fit, fit_min_Pa=self.fit_min_Pa, rating_Pa=self.rating_Pa)
+            free_strain_fit=self.free_strain_fit, fit_min_Pa=self.fit_min_Pa, rating_Pa=self.rating_Pa,
+            friction_slip_m_s=self.friction_slip_m_s)
         return f
 
 
@@ -118,8 +124,16 @@ class Fiber:
         check_inputs(p_Pa, eps, self.p.rating_Pa)
         return _vec(K.ideal_force)(p_Pa, eps, self.p.r0_m, self.alpha0)
 
+    def tension(self, p_Pa, eps, v_short_m_s):
+        """Hysteretic tension (kernels.hysteretic_tension) and its friction power, (N, W)."""
+        check_inputs(p_Pa, eps, self.p.rating_Pa)
+        f = np.vectorize(lambda pp, ee, vv: K.hysteretic_tension(
+            pp, ee, vv, self.p.r0_m, self.alpha0, self.a, self.b, self.eps_ideal, self.fcoef, self.ecoef,
+            self.p.friction_slip_m_s))
+        return f(p_Pa, eps, v_short_m_s)
+
     def force(self, p_Pa, eps):
-        """Tuned force (Eqs. 6-7), N."""
+        """Tuned force (Eqs. 6-7): the shortening branch, N."""
         check_inputs(p_Pa, eps, self.p.rating_Pa)
         f = np.vectorize(lambda pp, ee: K.tuned_force(pp, ee, self.p.r0_m, self.alpha0, self.fcoef, self.ecoef))
         return f(p_Pa, eps)

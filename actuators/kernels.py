@@ -44,13 +44,20 @@ def ideal_free_strain(alpha0):
 
 
 @jit
-def ideal_force(p, eps, r0, alpha0):
-    """Seed Eq. 4: F = pi r0^2 P [a(1-eps)^2 - b]; no tension at P<=0, never compression."""
-    if p <= 0.0 or eps >= ideal_free_strain(alpha0):
+def ideal_force_ab(p, eps, r0, a, b):
+    """Seed Eq. 4: F = pi r0^2 P [a(1-eps)^2 - b] = p dV/dL, the virtual-work (frictionless)
+    force of the pantograph volume; no tension at P<=0, never compression."""
+    if p <= 0.0:
         return 0.0
-    a, b = fiber_ab(alpha0)
     f = math.pi * r0 * r0 * p * (a * (1.0 - eps) ** 2 - b)
     return f if f > 0.0 else 0.0
+
+
+@jit
+def ideal_force(p, eps, r0, alpha0):
+    """ideal_force_ab from the braid angle (zero beyond the ideal free strain)."""
+    a, b = fiber_ab(alpha0)
+    return ideal_force_ab(p, eps, r0, a, b)
 
 
 @jit
@@ -99,16 +106,18 @@ def dvolume_deps(eps, r0, l0, alpha0):
 
 
 @jit
-def pressure_for_force_ab(force, eps, a, b, eps_ideal, fmax_coef, emax_coef, p_max):
-    """Smallest pressure in [0, p_max] whose tuned force meets `force`.
+def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef, v_slip, p_max):
+    """Smallest pressure in [0, p_max] whose tension at this strain and speed meets `force`.
 
-    Illinois regula falsi on a bracket: converges in a few iterations for the smooth,
-    monotone force-pressure curves that pass fiber validation, and never leaves the
-    bracket. Returns p_max when even p_max falls short (the caller sees the shortfall).
+    The branch follows the motion (hysteretic_tension): a fiber being stretched pulls
+    harder at the same pressure, so it needs less. Illinois regula falsi on a bracket:
+    a few iterations for the smooth, monotone force-pressure curves that pass fiber
+    validation; never leaves the bracket. Returns p_max when even p_max falls short.
     """
     if force <= 0.0:
         return 0.0
-    f_hi = tuned_force_ab(p_max, eps, a, b, eps_ideal, fmax_coef, emax_coef) - force
+    f_hi = hysteretic_tension(p_max, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef,
+                              v_slip)[0] - force
     if f_hi <= 0.0:
         return p_max
     lo, hi = 0.0, p_max
@@ -116,7 +125,8 @@ def pressure_for_force_ab(force, eps, a, b, eps_ideal, fmax_coef, emax_coef, p_m
     side = 0
     for _ in range(100):
         p = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-        fp = tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef) - force
+        fp = hysteretic_tension(p, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef,
+                                v_slip)[0] - force
         if abs(fp) <= 1e-12 * force or hi - lo <= 1e-12 * p_max:
             return p
         if fp > 0.0:
@@ -134,8 +144,11 @@ def pressure_for_force_ab(force, eps, a, b, eps_ideal, fmax_coef, emax_coef, p_m
 
 @jit
 def pressure_for_force(force, eps, r0, alpha0, fmax_coef, emax_coef, p_max):
+    """Pressure for the tuned (shortening) branch: pressure_for_tension while shortening in
+    the Coulomb limit (v_slip = 0), where the tension is exactly the tuned force."""
     a, b = fiber_ab(alpha0)
-    return pressure_for_force_ab(force, eps, a, b, ideal_free_strain(alpha0), fmax_coef, emax_coef, p_max)
+    return pressure_for_tension(force, eps, 1.0, r0, alpha0, a, b, ideal_free_strain(alpha0),
+                                fmax_coef, emax_coef, 0.0, p_max)
 
 
 @jit
@@ -144,15 +157,19 @@ def recruit(demand, capacity_per_fiber, n_prev, n_max, band):
 
     Recruit the fewest fibers whose force at supply pressure meets the demand. Drop a
     level only when the lower level would meet the demand with `band` (a fraction of
-    its capacity) to spare, so the count does not chatter at a boundary.
+    its capacity) to spare, so the count does not chatter at a boundary. The last fiber
+    is released only once the demand has turned against the muscle by `band` of one
+    fiber's capacity: at a torque reversal the PD term crosses zero many times.
     """
-    if demand <= 0.0 or capacity_per_fiber <= 0.0:
+    if capacity_per_fiber <= 0.0:
         return 0
-    need = int(math.ceil(demand / capacity_per_fiber - 1e-12))
+    need = int(math.ceil(demand / capacity_per_fiber - 1e-12)) if demand > 0.0 else 0
     if need > n_max:
         need = n_max
     if need >= n_prev:
         return need
+    if need == 0:
+        return 0 if demand <= -band * capacity_per_fiber else 1
     keep = int(math.ceil(demand / (capacity_per_fiber * (1.0 - band)) - 1e-12))
     if keep > n_max:
         keep = n_max
@@ -181,17 +198,52 @@ def orifice_area(q, dp, cd, rho):
 
 
 @jit
-def valve_powers(p_supply, p_tank, p, q):
-    """Hydraulic power split for a meter-in / meter-out throttling valve.
+def valve_split(p_supply, p_tank, p, q):
+    """Hydraulic power through one throttling valve between supply, tank and a chamber at p.
 
-    Flow into the actuator (q > 0) comes from the supply through the valve; flow out
-    goes through the valve to tank. Returns (supply, throttling, delivered, returned),
-    in W; supply = throttling + delivered holds by construction of each branch.
+    q > 0: flow from the supply into the chamber (meter-in); q < 0: flow from the chamber
+    to the tank (meter-out). Each term is its own pressure drop times its own flow:
+    supply = p_s q_in, meter-in throttling = (p_s - p) q_in, meter-out throttling =
+    (p - p_t) q_out, returned = p_t q_out (the energy the return line carries away).
+    The fluid work on the chamber, p q, is the fiber's or piston's own term, not this
+    valve's. Returns (supply, meter_in, meter_out, returned) in W.
     """
     if q >= 0.0:
-        return p_supply * q, (p_supply - p) * q, p * q, 0.0
+        return p_supply * q, (p_supply - p) * q, 0.0, 0.0
     qo = -q
-    return p_tank * qo, (p - p_tank) * qo, p * q, p * qo
+    return 0.0, 0.0, (p - p_tank) * qo, p_tank * qo
+
+
+@jit
+def hysteretic_tension(p, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef, v_slip):
+    """Tension of a pressurised fiber with dry braid friction; returns (tension, friction power).
+
+    Tondu & Lopez (2000), "Modeling and control of McKibben artificial muscle robot
+    actuators", IEEE Control Systems Magazine 20(2):15-38: braid-on-bladder and
+    thread-on-thread contact adds a Coulomb friction force that opposes the motion, so
+    the contraction curve lies below and the stretch curve above the frictionless
+    (virtual-work) curve p dV/dL. Here the frictionless curve is the pantograph virtual
+    work, the contraction branch is the tuned fit (Seed Eqs. 6-7), and the friction
+    magnitude is their gap, F_fr = p dV/dL - F_tuned >= 0 (fiber validation keeps the
+    fit below virtual work). The stretch branch is then p dV/dL + F_fr (symmetric dry
+    friction, as in Tondu & Lopez's model). The sign function is regularised as
+    tanh(v / v_slip) so the force is continuous through v = 0 for the explicit step.
+    Friction power F_fr tanh(v/v_slip) v >= 0 at every speed: no cycle can return more
+    fluid energy than the work put in.
+    """
+    if p <= 0.0:
+        return 0.0, 0.0
+    f_vw = ideal_force_ab(p, eps, r0, a, b)
+    f_t = tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef)
+    gap = f_vw - f_t
+    if gap < 0.0:
+        gap = 0.0
+    if v_slip > 0.0:
+        s = math.tanh(v_short / v_slip)
+    else:   # the rate-independent (Coulomb) limit
+        s = 1.0 if v_short > 0.0 else (-1.0 if v_short < 0.0 else 0.0)
+    tension = f_vw - gap * s
+    return tension, gap * s * v_short
 
 
 @jit
@@ -201,18 +253,38 @@ def cylinder_force(p_a, p_b, area_a, area_b):
 
 
 @jit
-def cylinder_meter_in(force, v, area):
-    """Chamber pressures (gauge over tank) and supply flow of a symmetric double-acting
-    cylinder on a 4-way valve fed from a constant-pressure supply.
+def cylinder_servo4(force, v, area, p_supply, p_tank):
+    """Symmetric double-rod cylinder on a critically centred 4-way servo valve.
 
-    The chamber that grows with the motion is always filled from supply (else it would
-    cavitate), so q_in = area |v| is drawn at supply pressure whatever the load. When the
-    load is driven (F v >= 0) that chamber carries |F|/area; when the load drives the
-    piston (F v < 0) the shrinking chamber carries it and the meter-out orifice
-    throttles it to tank. Returns (p_in, p_out, q): mechanical power F v = (p_in - p_out) q.
+    The P->A and B->T orifices open together by the same amount, so their pressure drops
+    are equal: p_s - p_in = p_out - p_t, and p_in - p_out = F_m / area with F_m = F sign(v)
+    the force along the motion. The expanding chamber is always fed from the supply:
+    q = area |v| at p_s whatever the load (a load that drives the motion still draws
+    supply flow). Returns (supply, meter_in, meter_out, returned, charge = 0) in W; their balance
+    with the mechanical power F v is checked by the tests, not built in.
     """
-    p = abs(force) / area
     q = area * abs(v)
-    if force * v >= 0.0:
-        return p, 0.0, q
-    return 0.0, p, q
+    fm = force if v >= 0.0 else -force
+    p_in = 0.5 * (p_supply + p_tank + fm / area)
+    p_out = 0.5 * (p_supply + p_tank - fm / area)
+    return p_supply * q, (p_supply - p_in) * q, (p_out - p_tank) * q, p_tank * q, 0.0
+
+
+@jit
+def cylinder_independent(force, v, area, p_supply, p_tank):
+    """Independent meter-in / meter-out valves with anti-cavitation refill from the tank.
+
+    Resistive load (F v >= 0): the meter-out valve opens fully (the leaving chamber sits at
+    p_t) and the meter-in valve throttles the supply down to p_t + F_m / area. Assisting
+    load (F v < 0): the supply valve stays shut; the expanding chamber refills from the tank
+    through its check valve at p_t and the meter-out valve holds back the load, throttling
+    p_t + |F| / area down to p_t. This is the least a throttling-valve circuit can draw for
+    a cylinder. Returns (supply, meter_in, meter_out, returned, charge) in W: the refill is
+    drawn from the return line at p_t (charge, p_t q), the leaving flow goes to it (returned).
+    """
+    q = area * abs(v)
+    fm = force if v >= 0.0 else -force
+    if fm >= 0.0:
+        p_in = p_tank + fm / area
+        return p_supply * q, (p_supply - p_in) * q, 0.0, p_tank * q, 0.0
+    return p_tank * q, 0.0, -fm * abs(v), p_tank * q, p_tank * q

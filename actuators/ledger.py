@@ -1,60 +1,102 @@
 """The energy ledger: an observer that integrates hydraulic and mechanical power.
 
-Names follow ../shared/CONVENTIONS.md. The per-instant split comes from
-`kernels.valve_powers`; this module only integrates and reports. It never feeds
-anything back into the simulation.
+Names follow ../shared/CONVENTIONS.md. Every component step (bundle, cylinder) writes
+its per-step powers into a small array laid out by the W_* slots; `book` integrates
+them into accumulators laid out by the A_* slots, the same rectangle rule for every
+term. The ledger never feeds anything back into the simulation.
+
+Two closures compare independent computations (neither term is defined as the
+difference of the others):
+- mechanical: the fluid side, delivered - fiber_loss (p dV less the friction law's own
+  loss), against the work of the forces MuJoCo applied, actuator_force x
+  actuator_velocity read from MjData (`mechanical_mujoco`);
+- supply: the source's own p_s q against the sum of the terms, each from its own
+  pressure drop times flow (meter-in, meter-out, returned), the fiber losses, the
+  switching and refill costs, the energy stored in compressed oil and the applied
+  mechanical work.
+`mechanical_applied` is the work of the force that actually reached the load, measured
+outside the fluid model: in the robot MuJoCo's actuator_force x actuator_velocity from
+MjData (one step late, as MuJoCo computes it), on the rig the load cell x stroke rate.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
-from . import kernels as K
+from .kernels import jit
 
-TERMS = ("supply", "throttling", "delivered", "mechanical_positive", "mechanical_negative", "returned")
+# Accumulator columns (J). The first six keep their historical places.
+TERMS = ("supply", "throttling", "delivered", "mechanical_positive", "mechanical_negative", "returned",
+         "meter_in_throttling", "meter_out_throttling", "fiber_loss", "switching_loss", "refill",
+         "compression", "mechanical_applied", "lengthening_fluid_out", "lengthening_mechanical_in", "charge")
+(A_SUPPLY, A_THROTTLING, A_DELIVERED, A_MECH_POS, A_MECH_NEG, A_RETURNED, A_METER_IN, A_METER_OUT,
+ A_FIBER_LOSS, A_SWITCHING, A_REFILL, A_COMPRESSION, A_MECH_MJ, A_LEN_FLUID_OUT, A_LEN_MECH_IN,
+ A_CHARGE) = range(16)
+ACC_COLS = len(TERMS)
 
-
-@dataclass
-class Ledger:
-    """Running totals in J. `add` takes powers over one interval of length dt."""
-
-    totals: dict = field(default_factory=lambda: {k: 0.0 for k in TERMS})
-
-    def add_port(self, dt, p_supply, p_tank, p, q):
-        s, t, d, r = K.valve_powers(p_supply, p_tank, p, q)
-        self.totals["supply"] += s * dt
-        self.totals["throttling"] += t * dt
-        self.totals["delivered"] += d * dt
-        self.totals["returned"] += r * dt
-
-    def add_mechanical(self, dt, force, velocity):
-        pw = force * velocity
-        if pw >= 0:
-            self.totals["mechanical_positive"] += pw * dt
-        else:
-            self.totals["mechanical_negative"] += pw * dt
-
-    def closure_rel(self) -> float:
-        return closure_rel(self.totals)
+# Per-step powers (W) a component step writes; impulses (a fill at recruitment) enter as
+# energy / dt, so that integrating the logged power gives the total. W_SUPPLY is all the
+# energy drawn: the main supply at p_s plus the charge pump that keeps the return line at
+# p_t (W_CHARGE, also reported on its own). Every flow into the return line is booked as
+# returned (lost across its back-pressure valve), every flow out of it as charge.
+(W_SUPPLY, W_METER_IN, W_METER_OUT, W_DELIVERED, W_FIBER_LOSS, W_SWITCHING, W_REFILL, W_RETURNED,
+ W_COMPRESSION, W_MECH, W_FLOW, W_CHARGE) = range(12)
+W_SIZE = 12
 
 
-def integrate(dt, supply_W, throttling_W, delivered_W, returned_W, mechanical_W) -> dict:
-    """Totals in J from power series sampled per interval (rectangle rule, same for all terms)."""
-    dt = np.broadcast_to(np.asarray(dt, dtype=float), np.shape(supply_W))
-    mech = np.asarray(mechanical_W, dtype=float)
-    return {
-        "supply": float(np.sum(supply_W * dt)),
-        "throttling": float(np.sum(throttling_W * dt)),
-        "delivered": float(np.sum(delivered_W * dt)),
-        "mechanical_positive": float(np.sum(np.maximum(mech, 0.0) * dt)),
-        "mechanical_negative": float(np.sum(np.minimum(mech, 0.0) * dt)),
-        "returned": float(np.sum(returned_W * dt)),
-    }
+@jit
+def clear_powers(pw):
+    for i in range(pw.shape[0]):
+        pw[i] = 0.0
 
 
-def closure_rel(totals: dict) -> float:
-    """|supply - throttling - delivered| relative to the largest of those three terms."""
-    s, t, d = totals["supply"], totals["throttling"], totals["delivered"]
-    scale = max(abs(s), abs(t), abs(d), 1e-300)
-    return abs(s - t - d) / scale
+@jit
+def book(acc, pw, dt):
+    """Integrate one step's powers into the accumulators (rectangle rule for every term)."""
+    acc[A_SUPPLY] += pw[W_SUPPLY] * dt
+    acc[A_METER_IN] += pw[W_METER_IN] * dt
+    acc[A_METER_OUT] += pw[W_METER_OUT] * dt
+    acc[A_THROTTLING] += (pw[W_METER_IN] + pw[W_METER_OUT]) * dt
+    acc[A_DELIVERED] += pw[W_DELIVERED] * dt
+    acc[A_FIBER_LOSS] += pw[W_FIBER_LOSS] * dt
+    acc[A_SWITCHING] += pw[W_SWITCHING] * dt
+    acc[A_REFILL] += pw[W_REFILL] * dt
+    acc[A_RETURNED] += pw[W_RETURNED] * dt
+    acc[A_COMPRESSION] += pw[W_COMPRESSION] * dt
+    acc[A_CHARGE] += pw[W_CHARGE] * dt
+    mech = pw[W_MECH]
+    if mech >= 0.0:
+        acc[A_MECH_POS] += mech * dt
+    else:
+        acc[A_MECH_NEG] += mech * dt
+        # lengthening: the fluid pushed out (-delivered) and the work put in (-mech)
+        acc[A_LEN_FLUID_OUT] -= pw[W_DELIVERED] * dt
+        acc[A_LEN_MECH_IN] -= mech * dt
+
+
+def as_dict(acc_row) -> dict:
+    return {name: float(acc_row[i]) for i, name in enumerate(TERMS)}
+
+
+def sum_rows(acc, rows) -> dict:
+    a = np.asarray(acc)[list(rows)]
+    return {name: float(a[:, i].sum()) for i, name in enumerate(TERMS)}
+
+
+def mechanical_closure_rel(t: dict, mech_key: str = "mechanical_applied") -> float:
+    """|(delivered - fiber_loss) - W_independent| over the positive mechanical work."""
+    fluid = t["delivered"] - t["fiber_loss"]
+    scale = max(abs(t["mechanical_positive"]), abs(t["mechanical_negative"]), 1e-300)
+    return abs(fluid - t[mech_key]) / scale
+
+
+def supply_terms(t: dict, mech_key: str = "mechanical_applied") -> float:
+    """The supply rebuilt from its terms, each computed from its own drop x flow or law."""
+    return (t["meter_in_throttling"] + t["meter_out_throttling"] + t["returned"] + t["fiber_loss"]
+            + t["switching_loss"] + t["refill"] + t["compression"] + t[mech_key])
+
+
+def closure_rel(t: dict, mech_key: str = "mechanical_applied") -> float:
+    """|supply - sum of its terms| relative to the supply (the ledger's closure)."""
+    s = t["supply"]
+    scale = max(abs(s), abs(t["meter_in_throttling"]) + abs(t["meter_out_throttling"]), 1e-300)
+    return abs(s - supply_terms(t, mech_key)) / scale

@@ -43,24 +43,29 @@ def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
     nq, nv, nu, na, nb = m.nq, m.nv, m.nu, m.na, m.nbody
     a_qpos, a_qvel, a_act = d.qpos.ctypes.data, d.qvel.ctypes.data, d.act.ctypes.data
     a_alen, a_avel = d.actuator_length.ctypes.data, d.actuator_velocity.ctypes.data
+    a_aforce = d.actuator_force.ctypes.data
     a_bias, a_xpos = d.qfrc_bias.ctypes.data, d.xpos.ctypes.data
     a_xquat, a_sens, ns = d.xquat.ctypes.data, d.sensordata.ctypes.data, max(m.nsensordata, 1)
     a_P, a_JP, a_MP, a_T = buf.P.ctypes.data, buf.JP.ctypes.data, buf.MP.ctypes.data, buf.T.ctypes.data
     a_S, a_ACC, a_F, a_AD = buf.S.ctypes.data, buf.ACC.ctypes.data, buf.FOUT.ctypes.data, buf.ADOT.ctypes.data
     a_LOG = buf.LOG.ctypes.data
+    a_SB, a_PW, a_TAU = buf.SB.ctypes.data, buf.PW.ctypes.data, buf.TAU.ctypes.data
     sP, sJP, sMP, sT = buf.P.shape, buf.JP.shape, buf.MP.shape, buf.T.shape
     sS, sACC, sLOG = buf.S.shape, buf.ACC.shape, buf.LOG.shape
+    sSB, sPW, sTAU = buf.SB.shape, buf.PW.shape, buf.TAU.shape
     carray = numba.carray
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr))
     def c_control(m_ptr, d_ptr):
         control_step(carray(_f64ptr(a_qpos), (nq,)), carray(_f64ptr(a_qvel), (nv,)),
                      carray(_f64ptr(a_act), (na,)), carray(_f64ptr(a_alen), (nu,)),
-                     carray(_f64ptr(a_avel), (nu,)), carray(_f64ptr(a_bias), (nv,)),
+                     carray(_f64ptr(a_avel), (nu,)), carray(_f64ptr(a_aforce), (nu,)),
+                     carray(_f64ptr(a_bias), (nv,)),
                      carray(_f64ptr(a_xpos), (nb, 3)), carray(_f64ptr(a_xquat), (nb, 4)),
                      carray(_f64ptr(a_sens), (ns,)), carray(_f64ptr(a_P), sP),
-                     carray(_f64ptr(a_JP), sJP), carray(_f64ptr(a_MP), sMP), carray(_f64ptr(a_T), sT),
-                     carray(_f64ptr(a_S), sS), carray(_f64ptr(a_ACC), sACC), carray(_f64ptr(a_F), (nu,)),
+                     carray(_f64ptr(a_JP), sJP), carray(_f64ptr(a_MP), sMP), carray(_f64ptr(a_SB), sSB),
+                     carray(_f64ptr(a_T), sT), carray(_f64ptr(a_S), sS), carray(_f64ptr(a_PW), sPW),
+                     carray(_f64ptr(a_TAU), sTAU), carray(_f64ptr(a_ACC), sACC), carray(_f64ptr(a_F), (nu,)),
                      carray(_f64ptr(a_AD), (nu,)), carray(_f64ptr(a_LOG), sLOG))
 
     @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32))
@@ -82,9 +87,9 @@ def _python(d: mujoco.MjData, buf: L.Buffers):
     step = control_step.py_func
 
     def control(m, dd):
-        step(dd.qpos, dd.qvel, dd.act, dd.actuator_length, dd.actuator_velocity, dd.qfrc_bias, dd.xpos,
-             dd.xquat, dd.sensordata,
-             buf.P, buf.JP, buf.MP, buf.T, buf.S, buf.ACC, buf.FOUT, buf.ADOT, buf.LOG)
+        step(dd.qpos, dd.qvel, dd.act, dd.actuator_length, dd.actuator_velocity, dd.actuator_force,
+             dd.qfrc_bias, dd.xpos, dd.xquat, dd.sensordata,
+             buf.P, buf.JP, buf.MP, buf.SB, buf.T, buf.S, buf.PW, buf.TAU, buf.ACC, buf.FOUT, buf.ADOT, buf.LOG)
 
     return {"control": control,
             "act_dyn": lambda m, dd, i: float(buf.ADOT[i]),

@@ -8,27 +8,28 @@ from __future__ import annotations
 
 import numpy as np
 
+from mckibben_biped.actuators import ledger as LG
+from mckibben_biped.actuators.bundle import BP_SIZE, BS_SIZE
+
 # Scalars in P
-DT, P_SUPPLY, P_TANK, SCHEME, N_FIBERS, BAND, TAU_VALVE, TABLE_N, RATE, PHASE0, USE_BIAS, NU = range(12)
-LEG_BODY0 = 12   # 6 slots: body ids whose origin heights are logged (fall check)
-TOUCH_ADR0 = 18  # 2 slots: sensordata address of the right and left foot touch sensors
-NBODY = 20       # model.nbody: the poses of bodies 1 .. nbody-1 are logged (world excluded)
-DROOP = 21       # supply pressure droop, Pa per m^3/s of total supply flow (0: ideal supply)
-LINE_C = 22      # hydraulic line compliance per muscle, m^3/Pa (0: rigid lines)
-BACKLASH0 = 23   # 6 slots: play between each joint and its encoder, rad (0: none)
-P_SIZE = 29
+DT, P_SUPPLY, P_TANK, SCHEME, CIRCUIT, TAU_VALVE, TABLE_N, RATE, PHASE0, USE_BIAS, NU = range(11)
+LEG_BODY0 = 11   # 6 slots: body ids whose origin heights are logged (fall check)
+TOUCH_ADR0 = 17  # 2 slots: sensordata address of the right and left foot touch sensors
+NBODY = 19       # model.nbody: the poses of bodies 1 .. nbody-1 are logged (world excluded)
+DROOP = 20       # supply pressure droop, Pa per m^3/s of total supply flow (0: ideal supply)
+LINE_C = 21      # hydraulic line compliance per muscle, m^3/Pa (0: rigid lines)
+BACKLASH0 = 22   # 6 slots: play between each joint and its encoder, rad (0: none)
+P_SIZE = 28
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
 # Per joint (6 rows) in JP
 J_QADR, J_DOFADR, J_KP, J_KD, J_ARM, J_CYL_AREA, J_ACT_FLEX, J_ACT_EXT, J_ACT_CYL = range(9)
 JP_COLS = 9
 
-# Per muscle (12 rows, 2*j + side) in MP: one fiber of the bundle
-M_A, M_B, M_EIDEAL, M_R0, M_L0, M_ALPHA0, M_EPS0 = range(7)
-M_FCOEF = 7       # 4 slots, polynomial in P
-M_ECOEF = 11      # 4 slots
-MP_COLS = 15
-FIT_SLOTS = 4
+# Per muscle (12 rows, 2*j + side) in MP: the bundle's parameter row (actuators/bundle.BP_*),
+# then the muscle's strain at tendon length 0. Its state row in SB (actuators/bundle.BS_*).
+M_EPS0 = BP_SIZE
+MP_COLS = BP_SIZE + 1
 
 # Gait table T (K rows): q_ref, qd_ref, tau_ff per joint
 T_Q, T_QD, T_FF = 0, 6, 12
@@ -36,25 +37,30 @@ T_COLS = 18
 
 # State S
 S_STEP, S_LOG_BASE, S_LOG_CAP = 0, 1, 2
-S_NACT = 3        # 12 slots
-S_QSUP = 15       # total supply flow of the previous step (m^3/s), for the droop
-S_QENC = 16       # 6 slots: encoder-side angle of each joint behind its backlash
-S_SIZE = 22
+S_QSUP = 3        # total supply flow of the previous step (m^3/s), for the droop
+S_QENC = 4        # 6 slots: encoder-side angle of each joint behind its backlash
+S_AVEL0 = 10      # nu slots: actuator_velocity of the previous step (MuJoCo-side work)
 
-# Ledger accumulators ACC (nu rows)
-A_SUPPLY, A_THROTTLING, A_DELIVERED, A_MECH_POS, A_MECH_NEG, A_RETURNED = range(6)
-ACC_COLS = 6
-ACC_NAMES = ("supply", "throttling", "delivered", "mechanical_positive", "mechanical_negative", "returned")
+
+def s_size(nu: int) -> int:
+    return S_AVEL0 + nu
+
+
+# Ledger accumulators ACC (nu rows): actuators/ledger.A_* columns
+A_SUPPLY, A_THROTTLING, A_DELIVERED, A_MECH_POS = LG.A_SUPPLY, LG.A_THROTTLING, LG.A_DELIVERED, LG.A_MECH_POS
+ACC_COLS = LG.ACC_COLS
+ACC_NAMES = LG.TERMS
 
 # Log columns: one row per step
 L_TIME, L_X, L_Z = 0, 1, 2
 L_Q, L_QREF, L_QD, L_QDREF, L_TAU_DEM, L_TAU = 3, 9, 15, 21, 27, 33
 L_ACT0 = 39       # then per actuator a: L_ACT0 + a * L_ACT_STRIDE + field
 (LA_PRESSURE, LA_NACT, LA_FLOW, LA_SUPPLY, LA_THROTTLING, LA_DELIVERED, LA_RETURNED, LA_MECH,
- LA_FORCE) = range(9)
-L_ACT_STRIDE = 9
+ LA_FORCE, LA_METER_IN, LA_METER_OUT, LA_FIBER_LOSS) = range(12)
+L_ACT_STRIDE = 12
 LA_NAMES = ("pressure_Pa", "active_fibers", "flow_m3_s", "supply_power_W", "throttling_power_W",
-            "delivered_power_W", "returned_power_W", "mechanical_power_W", "tension_N")
+            "delivered_power_W", "returned_power_W", "mechanical_power_W", "tension_N",
+            "meter_in_power_W", "meter_out_power_W", "fiber_loss_power_W")
 
 
 POSE_STRIDE = 7   # per body: xpos (3), xquat (4, wxyz as MuJoCo gives it)
@@ -93,8 +99,11 @@ class Buffers:
         self.P = np.zeros(P_SIZE)
         self.JP = np.zeros((6, JP_COLS))
         self.MP = np.zeros((12, MP_COLS))
+        self.SB = np.zeros((12, BS_SIZE))
+        self.PW = np.zeros(LG.W_SIZE)     # one component step's powers (scratch)
+        self.TAU = np.zeros(6)            # the controller's joint torque demand (scratch)
         self.T = np.zeros((table_n, T_COLS))
-        self.S = np.zeros(S_SIZE)
+        self.S = np.zeros(s_size(nu))
         self.ACC = np.zeros((nu, ACC_COLS))
         self.FOUT = np.zeros(nu)
         self.ADOT = np.zeros(nu)

@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from mckibben_biped.actuators import bundle as B
 from mckibben_biped.gaits import JOINTS
 from mckibben_biped.robot import layout as L
-from mckibben_biped.robot.run import RunResult, totals
+from mckibben_biped.robot.run import RunResult, is_cylinder, totals
 
 G = 9.81
 
@@ -17,7 +18,7 @@ def actuator_labels(res: RunResult) -> list[tuple[int, str]]:
 
 def labels_for(r, actuation: str) -> list[tuple[int, str]]:
     """actuator_labels before a run exists: from the robot model and the scheme."""
-    if actuation == "cylinder":
+    if is_cylinder(actuation):
         return [(int(r.cylinder_act[j]), f"{jn}.cylinder") for j, jn in enumerate(JOINTS)]
     return [(int(r.muscle_act[j, s]), f"{jn}.{side}") for j, jn in enumerate(JOINTS)
             for s, side in enumerate(("flexor", "extensor"))]
@@ -40,7 +41,8 @@ def timeseries(res: RunResult) -> dict:
         cols[f"{jn}.torque_Nm"] = lg[:, L.L_TAU + j]
         mine = [a for a, name in labels if name.startswith(jn + ".")]
         for sig, field in (("supply_power_W", L.LA_SUPPLY), ("throttling_power_W", L.LA_THROTTLING),
-                           ("mechanical_power_W", L.LA_MECH)):
+                           ("meter_in_power_W", L.LA_METER_IN), ("meter_out_power_W", L.LA_METER_OUT),
+                           ("fiber_loss_power_W", L.LA_FIBER_LOSS), ("mechanical_power_W", L.LA_MECH)):
             cols[f"{jn}.{sig}"] = sum(lg[:, L.L_ACT0 + a * L.L_ACT_STRIDE + field] for a in mine)
     for a, name in labels:
         for f, sig in enumerate(L.LA_NAMES):
@@ -57,6 +59,46 @@ def tracking_rms(res: RunResult) -> dict:
     return {jn: float(np.sqrt(np.mean(e[:, j] ** 2))) for j, jn in enumerate(JOINTS)}
 
 
+def recruitment(res: RunResult) -> dict:
+    """Valve switching of the bundles: changes of the active-fiber count per second (mean
+    over the 12 muscles, and the largest) and the shortest time between two changes."""
+    if is_cylinder(res.config.actuation):
+        return {"recruitment_switches_per_s": 0.0, "recruitment_switches_per_s_max": 0.0, "min_dwell_s": None,
+                "switch_time_s": None}
+    sb = res.recruitment
+    t = float(res.meta.get("stepped_s", len(res.log) * res.dt))
+    per_s = sb[:, B.BS_SWITCHES] / t if t > 0 else np.zeros(len(sb))
+    two = sb[:, B.BS_SWITCHES] >= 2
+    return {"recruitment_switches_per_s": float(per_s.mean()),
+            "recruitment_switches_per_s_max": float(per_s.max()),
+            "min_dwell_s": float(sb[two, B.BS_MIN_DWELL].min()) if two.any() else None,
+            "switch_time_s": res.config.switch_time_s, "min_dwell_command_s": res.config.min_dwell_s}
+
+
+def mujoco_energy(res: RunResult, o: dict) -> dict:
+    """How the actuators' work (MuJoCo's own actuator_force x velocity) splits into the
+    change of MuJoCo's kinetic + potential energy and what contacts, joint damping and
+    friction dissipated: dissipated = work - delta(kinetic + potential)."""
+    e0, e1 = res.meta["energy_start_J"], res.meta["energy_end_J"]
+    dk, dp = e1["kinetic"] - e0["kinetic"], e1["potential"] - e0["potential"]
+    return {"actuator_work_J": o["mechanical_applied"], "delta_kinetic_J": dk, "delta_potential_J": dp,
+            "dissipated_J": o["mechanical_applied"] - dk - dp}
+
+
+def lengthening(res: RunResult) -> dict:
+    """Per muscle (or cylinder), summed over the lengthening samples: the fluid energy it
+    pushed out and the mechanical work put into it. The second law needs out <= in."""
+    out = {}
+    for a, name in actuator_labels(res):
+        fo, mi = res.acc[a, L.ACC_NAMES.index("lengthening_fluid_out")], res.acc[a, L.ACC_NAMES.index(
+            "lengthening_mechanical_in")]
+        out[name] = {"fluid_out_J": float(fo), "mechanical_in_J": float(mi)}
+    return out
+
+
+LOSS_TERMS = ("meter_in_throttling", "meter_out_throttling", "fiber_loss", "switching_loss", "refill", "returned")
+
+
 def summary(res: RunResult) -> dict:
     """Totals, distance, mass, COT, fall flag: also one scheme's entry in `compare --json`."""
     t = totals(res)
@@ -64,10 +106,11 @@ def summary(res: RunResult) -> dict:
     d = distance(res)
     mgd = res.robot.mass_kg * G * d
     cot = o["supply"] / mgd if d > 0 else float("inf")
-    return {
-        "actuation": res.config.actuation,
-        "fibers": 1 if res.config.actuation == "single" else (None if res.config.actuation == "cylinder"
-                                                              else int(res.config.fibers)),
+    act = res.config.actuation
+    leng = lengthening(res)
+    out = {
+        "actuation": act,
+        "fibers": 1 if act == "single" else (None if is_cylinder(act) else int(res.config.fibers)),
         "distance_m": d,
         "duration_s": float(res.log[-1, L.L_TIME] + res.dt) if len(res.log) else 0.0,
         "fell": bool(res.fell),
@@ -75,17 +118,29 @@ def summary(res: RunResult) -> dict:
         "mass_kg": res.robot.mass_kg,
         "supply_J": o["supply"],
         "throttling_J": o["throttling"],
+        **{f"{k}_J": o[k] for k in LOSS_TERMS},
+        "compression_J": o["compression"],
         "delivered_J": o["delivered"],
         "mechanical_positive_J": o["mechanical_positive"],
         "mechanical_negative_J": o["mechanical_negative"],
-        "returned_J": o["returned"],
+        "mechanical_applied_J": o["mechanical_applied"],
         "throttling_share": o["throttling"] / o["supply"] if o["supply"] > 0 else 0.0,
+        "meter_in_share": o["meter_in_throttling"] / o["supply"] if o["supply"] > 0 else 0.0,
         "cot": cot,
         "mechanical_cot": o["mechanical_positive"] / mgd if d > 0 else float("inf"),
         "ledger_closure_rel": o["ledger_closure_rel"],
-        "per_joint": {jn: {f"{k}_J" if k != "ledger_closure_rel" else k: v for k, v in pj.items()}
+        "mechanical_closure_rel": o["mechanical_closure_rel"],
+        **recruitment(res),
+        "second_law_lengthening_ok": all(v["fluid_out_J"] <= v["mechanical_in_J"] * (1 + 1e-9) + 1e-9
+                                         for v in leng.values()),
+        "lengthening": leng,
+        "mujoco_energy": mujoco_energy(res, o),
+        "circuit": {"supply_Pa": res.config.supply().supply_Pa, "tank_Pa": res.config.tank_Pa,
+                    "bulk_modulus_Pa": res.config.bulk_modulus_Pa, "valve_tau_s": res.config.valve_tau_s},
+        "per_joint": {jn: {f"{k}_J" if not k.endswith("_rel") else k: v for k, v in pj.items()}
                       for jn, pj in t["per_joint"].items()},
         "tracking_rms_rad": tracking_rms(res),
         "wall_s": res.wall_s,
         "realtime_factor": (float(len(res.log) * res.dt) / res.wall_s) if res.wall_s > 0 else None,
     }
+    return out

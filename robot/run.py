@@ -15,17 +15,25 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from mckibben_biped.actuators import kernels as K
-from mckibben_biped.actuators.bundle import DEFAULT_BAND
+from mckibben_biped.actuators import ledger as LG
+from mckibben_biped.actuators.bundle import MAX_FIBERS, BundleParams, bundle_row, check_bundle
+from mckibben_biped.actuators.cylinder import CIRCUIT_INDEPENDENT, CIRCUIT_SERVO4
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.actuators.ledger import closure_rel
+from mckibben_biped.actuators.params import check
 from mckibben_biped.actuators.units import psi_to_Pa
+from mckibben_biped.actuators.valve import LineParams, SupplyParams, ValveParams
 from mckibben_biped.gaits import JOINTS, GaitCycle
 from mckibben_biped.robot import feedforward, layout as L
 from mckibben_biped.robot.binding import Binding
 from mckibben_biped.robot.model import RobotModel
 
-SCHEMES = ("cylinder", "single", "bundle")
+SCHEMES = ("cylinder", "cylinder_independent", "single", "bundle")
+CYLINDER_SCHEMES = ("cylinder", "cylinder_independent")
+
+
+def is_cylinder(actuation: str) -> bool:
+    """Both cylinder baselines drive the same piston actuators; only their valve circuit differs."""
+    return actuation in CYLINDER_SCHEMES
 FALL_TORSO_Z_M = 0.55        # torso origin (hip level) below this: fallen
 CAPSULE_RADIUS_M = 0.04      # a hip or knee origin closer to the floor than this: touching
 DEFAULT_SUPPLY_PSI = 300.0
@@ -42,8 +50,15 @@ class RunConfig:
     supply_psi: float = DEFAULT_SUPPLY_PSI
     duration_s: float | None = None    # None: long enough for 10 m (tools/walking.py)
     speed_scale: float | None = None   # None: the gait's own default (1.0 for most)
-    hysteresis_band: float = DEFAULT_BAND
-    valve_tau_s: float = 0.010
+    hysteresis_band: float = BundleParams.hysteresis_band
+    valve_tau_s: float = ValveParams.tau_s
+    # The circuit (actuators/valve.py, actuators/bundle.py): return-line pressure, oil
+    # stiffness, on/off fiber valve switching time and the least dwell of a command.
+    tank_Pa: float = SupplyParams.tank_Pa
+    bulk_modulus_Pa: float = LineParams.bulk_modulus_Pa
+    switch_time_s: float = BundleParams.switch_time_s
+    min_dwell_s: float = BundleParams.min_dwell_s
+    demand_filter_s: float = BundleParams.demand_filter_s
     model: str | None = None
     seed: int = 0
     compiled: bool = True
@@ -55,8 +70,8 @@ class RunConfig:
     def validate(self):
         if self.actuation not in SCHEMES:
             raise InputError("--actuation", self.actuation, " | ".join(SCHEMES))
-        if not (1 <= int(self.fibers) <= 16):
-            raise InputError("--fibers", self.fibers, "an integer in [1, 16]")
+        if not (1 <= int(self.fibers) <= MAX_FIBERS):
+            raise InputError("--fibers", self.fibers, f"an integer in [1, {MAX_FIBERS}]")
         if not (10.0 <= self.supply_psi <= 400.0):
             raise InputError("--supply-psi", self.supply_psi, "[10, 400] psi (the fibers' rating is 400 psi)")
         if self.duration_s is not None and not (0.0 < self.duration_s <= 600.0):
@@ -69,9 +84,26 @@ class RunConfig:
             raise InputError("joint_backlash_rad", self.joint_backlash_rad, "6 values in [0, 0.2] rad")
         if not (0.0 <= self.line_compliance_m3_Pa <= 1e-9):
             raise InputError("line_compliance_m3_Pa", self.line_compliance_m3_Pa, "[0, 1e-9] m^3/Pa")
-        if not (0.0 <= self.hysteresis_band < 0.9):
-            raise InputError("hysteresis_band", self.hysteresis_band, "[0, 0.9)")
+        check_bundle(self.bundle(), "run config")
+        check(self.supply(), "run config")
+        check(self.line(), "run config")
+        check(ValveParams(tau_s=self.valve_tau_s), "run config")
+        if self.tank_Pa >= psi_to_Pa(self.supply_psi):
+            raise InputError("tank_Pa", self.tank_Pa, f"< the supply, {psi_to_Pa(self.supply_psi):g} Pa", "run config")
         return self
+
+    # The component records this run's circuit is made of (each declared once, in SI).
+    def bundle(self) -> BundleParams:
+        return BundleParams(n_fibers=1 if self.actuation == "single" else int(self.fibers),
+                            hysteresis_band=self.hysteresis_band, switch_time_s=self.switch_time_s,
+                            min_dwell_s=self.min_dwell_s, demand_filter_s=self.demand_filter_s)
+
+    def supply(self) -> SupplyParams:
+        return SupplyParams(supply_Pa=psi_to_Pa(self.supply_psi), tank_Pa=self.tank_Pa,
+                            droop_Pa_s_m3=self.supply_droop_Pa_s_m3)
+
+    def line(self) -> LineParams:
+        return LineParams(bulk_modulus_Pa=self.bulk_modulus_Pa, compliance_m3_Pa=self.line_compliance_m3_Pa)
 
 
 @dataclass
@@ -80,7 +112,8 @@ class RunResult:
     robot: RobotModel
     cycle: GaitCycle
     log: np.ndarray            # (steps, cols), layout.L_*
-    acc: np.ndarray            # (nu, 6) ledger totals per actuator, J
+    acc: np.ndarray            # (nu, ledger.ACC_COLS) ledger totals per actuator, J
+    recruitment: np.ndarray    # (12, bundle.BS_SIZE) final bundle states: switch counts, least dwell
     active: np.ndarray         # actuator ids of the scheme in use
     fell: bool
     fall_time_s: float | None
@@ -91,21 +124,20 @@ class RunResult:
 
 def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfig, hip_height: float):
     m = robot.model
-    supply = psi_to_Pa(cfg.supply_psi)
+    supply, line, bundle = cfg.supply(), cfg.line(), cfg.bundle()
+    valve = ValveParams(tau_s=cfg.valve_tau_s)
     P = buf.P
     P[L.DT] = m.opt.timestep
-    P[L.P_SUPPLY] = supply
-    P[L.P_TANK] = 0.0
-    P[L.SCHEME] = L.SCHEME_CYLINDER if cfg.actuation == "cylinder" else L.SCHEME_MUSCLE
-    n = 1 if cfg.actuation == "single" else int(cfg.fibers)
-    P[L.N_FIBERS] = n
-    P[L.BAND] = cfg.hysteresis_band
-    P[L.TAU_VALVE] = cfg.valve_tau_s
+    P[L.P_SUPPLY] = supply.supply_Pa
+    P[L.P_TANK] = supply.tank_Pa
+    P[L.SCHEME] = L.SCHEME_CYLINDER if is_cylinder(cfg.actuation) else L.SCHEME_MUSCLE
+    P[L.CIRCUIT] = CIRCUIT_INDEPENDENT if cfg.actuation == "cylinder_independent" else CIRCUIT_SERVO4
+    P[L.TAU_VALVE] = valve.tau_s
     for b in range(6):
         P[L.LEG_BODY0 + b] = robot.leg_bodies[b]
     P[L.TOUCH_ADR0], P[L.TOUCH_ADR0 + 1] = robot.touch_adr
-    P[L.DROOP] = cfg.supply_droop_Pa_s_m3
-    P[L.LINE_C] = cfg.line_compliance_m3_Pa
+    P[L.DROOP] = supply.droop_Pa_s_m3
+    P[L.LINE_C] = line.compliance_m3_Pa
     P[L.BACKLASH0:L.BACKLASH0 + 6] = cfg.joint_backlash_rad
     tab_n = buf.T.shape[0]
     ff = feedforward.table(robot.path, cycle, tab_n, cfg.speed_scale, hip_height)
@@ -116,6 +148,7 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.T[:, L.T_QD:L.T_QD + 6] = ff["qd_per_rate"]
     buf.T[:, L.T_FF:L.T_FF + 6] = ff["tau_ff"]
     areas = robot.cylinder_area()
+    n = bundle.n_fibers
     for j, jn in enumerate(JOINTS):
         kp, kd = GAINS[jn.split("_")[0]]
         buf.JP[j] = 0.0
@@ -126,17 +159,9 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
         for s in range(2):
             k = 2 * j + s
             design = robot.muscles[k]
-            fib = design.fiber.scaled(1.0 / n)
-            a, b = K.fiber_ab(fib.alpha0_rad)
-            row = buf.MP[k]
-            row[:] = 0.0
-            row[[L.M_A, L.M_B, L.M_EIDEAL, L.M_R0, L.M_L0, L.M_ALPHA0, L.M_EPS0]] = (
-                a, b, K.ideal_free_strain(fib.alpha0_rad), fib.r0_m, fib.l0_m, fib.alpha0_rad, design.eps0)
-            fc, ec = fib.blocked_force_fit.as_array(), fib.free_strain_fit.as_array()
-            if fc.size > L.FIT_SLOTS or ec.size > L.FIT_SLOTS:
-                raise InputError("fit coefficients", max(fc.size, ec.size), f"<= {L.FIT_SLOTS} (cubic)")
-            row[L.M_FCOEF:L.M_FCOEF + fc.size] = fc
-            row[L.M_ECOEF:L.M_ECOEF + ec.size] = ec
+            bundle_row(design.fiber.scaled(1.0 / n), bundle, supply, valve, line, out=buf.MP[k, :L.M_EPS0])
+            buf.MP[k, L.M_EPS0] = design.eps0
+    buf.SB[:] = 0.0   # bundle states: step_bundle initialises them on its first call
     buf.S[:] = 0.0
     buf.S[L.S_LOG_CAP] = buf.LOG.shape[0]
     buf.ACC[:] = 0.0
@@ -200,6 +225,7 @@ class Runner:
         chunk = buf.LOG.shape[0]
         legz = L.l_legz(m.nu)
         fell, t_fall = False, None
+        energy0 = _mechanical_energy(m, d)
         bar = _progress(steps, progress)
         t0 = _time.perf_counter()
         done = 0
@@ -226,12 +252,31 @@ class Runner:
                     on_chunk(log[:done])   # after a fall, log ends at the fall
                 if fell:
                     break
+            # the last step's applied force and its velocity (the step books each one a step late)
+            buf.ACC[:, LG.A_MECH_MJ] += d.actuator_force * buf.S[L.S_AVEL0:L.S_AVEL0 + m.nu] * dt
         wall = _time.perf_counter() - t0
+        energy1 = _mechanical_energy(m, d)
         if bar:
             bar.close()
-        active = (robot.cylinder_act if cfg.actuation == "cylinder" else robot.muscle_act.ravel()).copy()
-        return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), active, fell, t_fall, wall, dt,
-                         {"hip_height_m": hip_height})
+        active = (robot.cylinder_act if is_cylinder(cfg.actuation) else robot.muscle_act.ravel()).copy()
+        return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), buf.SB.copy(), active, fell, t_fall, wall, dt,
+                         {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt),
+                          "energy_start_J": energy0, "energy_end_J": energy1})
+
+
+def _mechanical_energy(m, d) -> dict:
+    """MuJoCo's own kinetic and potential (gravity, springs) energy of the state in d.
+
+    mj_energyPos / mj_energyVel need the positions' derived quantities (mass matrix,
+    com), which the last step computed for the state before its integration; recompute
+    them for the state in d with the position and velocity stages only, which call no
+    actuator callback.
+    """
+    mujoco.mj_fwdPosition(m, d)
+    mujoco.mj_fwdVelocity(m, d)
+    mujoco.mj_energyPos(m, d)
+    mujoco.mj_energyVel(m, d)
+    return {"potential": float(d.energy[0]), "kinetic": float(d.energy[1])}
 
 
 def _progress(total, enabled):
@@ -241,16 +286,17 @@ def _progress(total, enabled):
     return tqdm(total=total, unit="step", file=sys.stderr, leave=False)
 
 
-def totals(res: RunResult) -> dict:
-    """Ledger totals overall and per joint (J), and the closure of each."""
-    acc = res.acc
+def actuator_ids(res: RunResult, j: int) -> list:
     robot = res.robot
-    per_joint = {}
-    for j, jn in enumerate(JOINTS):
-        ids = [robot.cylinder_act[j]] if res.config.actuation == "cylinder" else list(robot.muscle_act[j])
-        t = {name: float(acc[ids, c].sum()) for c, name in enumerate(L.ACC_NAMES)}
-        t["ledger_closure_rel"] = closure_rel(t)
-        per_joint[jn] = t
-    overall = {name: float(acc[res.active, c].sum()) for c, name in enumerate(L.ACC_NAMES)}
-    overall["ledger_closure_rel"] = closure_rel(overall)
-    return {"overall": overall, "per_joint": per_joint}
+    return [int(robot.cylinder_act[j])] if is_cylinder(res.config.actuation) else [int(a) for a in robot.muscle_act[j]]
+
+
+def totals(res: RunResult) -> dict:
+    """Ledger totals overall and per joint (J), and both closures of each."""
+    def block(ids):
+        t = LG.sum_rows(res.acc, ids)
+        t["ledger_closure_rel"] = LG.closure_rel(t)
+        t["mechanical_closure_rel"] = LG.mechanical_closure_rel(t)
+        return t
+    per_joint = {jn: block(actuator_ids(res, j)) for j, jn in enumerate(JOINTS)}
+    return {"overall": block(res.active), "per_joint": per_joint}

@@ -1,16 +1,27 @@
-"""One control step: playback, PD + feedforward, allocation, recruitment, valve, ledger.
+"""One control step, composed of separable compiled parts over flat arrays (robot/layout.py):
 
-Written once as a numba function over flat arrays (robot/layout.py). The compiled
-mjcb callbacks call it through pointers into MjData; the Python reference path calls
-its interpreted twin `control_step.py_func` with the same arrays, so the two paths
-differ only in how they reach the data. It writes the actuator forces and act
-derivatives that the act_bias / act_dyn callbacks hand back to MuJoCo.
+1. `controller_step`: playback of the gait table, PD + feedforward -> joint torque demand
+   (TAU), and the joint-side log. A balance controller goes here.
+2. `actuator_step`: per joint, allocation (torque / moment arm -> agonist tension demand),
+   then the actuators' own component steps, the same ones the dynamometer runs:
+   `actuators.bundle.step_bundle` (recruitment -> on/off valves -> proportional valve ->
+   fibers) or `actuators.cylinder.step_cylinder` (valve circuit -> piston), each followed
+   by `actuators.ledger.book` (the ledger, an observer).
+3. `mujoco_work`: the work of the forces MuJoCo actually applied, from MjData's own
+   actuator_force and actuator_velocity (one step late, as MuJoCo computes them), for
+   the mechanical closure.
+
+The compiled mjcb callbacks call `control_step` through pointers into MjData; the Python
+reference path calls its interpreted twin `control_step.py_func` with the same arrays.
+It writes the actuator forces and act derivatives that act_bias / act_dyn hand back.
 """
 from __future__ import annotations
 
 import math
 
-from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators import ledger as LG
+from mckibben_biped.actuators.bundle import BP_L0, BS_N_ACT, step_bundle
+from mckibben_biped.actuators.cylinder import step_cylinder
 from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.robot import layout as L
 
@@ -26,35 +37,13 @@ def _table(T, n, phase, col):
 
 
 @jit
-def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, MP, T, S, ACC, FOUT, ADOT, LOG):
+def controller_step(qpos, qvel, qbias, P, JP, T, S, TAU, LOG, row, log):
+    """Playback and PD + feedforward: the torque demand of each joint into TAU."""
     dt = P[L.DT]
-    # A drooping supply (an effect the diagnosis looks for) loses pressure with the flow it
-    # delivered on the previous step; an ideal supply has DROOP = 0.
-    ps = P[L.P_SUPPLY] - P[L.DROOP] * S[L.S_QSUP]
-    if ps < 0.1 * P[L.P_SUPPLY]:
-        ps = 0.1 * P[L.P_SUPPLY]
-    c_line = P[L.LINE_C]
-    q_supply = 0.0
-    pt = P[L.P_TANK]
-    tau_v = P[L.TAU_VALVE]
-    nu = int(P[L.NU])
     step = S[L.S_STEP]
-    t = step * dt
     n_tab = int(P[L.TABLE_N])
-    phase = P[L.PHASE0] + P[L.RATE] * t
+    phase = P[L.PHASE0] + P[L.RATE] * step * dt
     phase -= math.floor(phase)
-    muscle = P[L.SCHEME] == L.SCHEME_MUSCLE
-    nmax = int(P[L.N_FIBERS])
-    band = P[L.BAND]
-    row = int(step - S[L.S_LOG_BASE])
-    log = 0 <= row < int(S[L.S_LOG_CAP])
-    for a in range(nu):
-        FOUT[a] = 0.0
-        ADOT[a] = -act[a] / tau_v   # actuators of the other scheme stay vented
-    if log:
-        LOG[row, L.L_TIME] = t
-        LOG[row, L.L_X] = qpos[0]
-        LOG[row, L.L_Z] = qpos[1]
     for j in range(6):
         qa = int(JP[j, L.J_QADR])
         da = int(JP[j, L.J_DOFADR])
@@ -78,111 +67,140 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, 
             + _table(T, n_tab, phase, L.T_FF + j)
         if P[L.USE_BIAS] != 0.0:
             tau += qbias[da]
-        r = JP[j, L.J_ARM]
-        tau_out = 0.0
-        if muscle:
-            for s in range(2):
-                k = 2 * j + s
-                a = int(JP[j, L.J_ACT_FLEX + s])
-                demand = (tau if s == 0 else -tau) / r
-                eps = MP[k, L.M_EPS0] - alen[a] / MP[k, L.M_L0]
-                v_short = -avel[a]
-                fc = MP[k, L.M_FCOEF:L.M_FCOEF + L.FIT_SLOTS]
-                ec = MP[k, L.M_ECOEF:L.M_ECOEF + L.FIT_SLOTS]
-                ma, mb, me = MP[k, L.M_A], MP[k, L.M_B], MP[k, L.M_EIDEAL]
-                cap = K.tuned_force_ab(ps, eps, ma, mb, me, fc, ec)
-                n = K.recruit(demand, cap, int(S[L.S_NACT + k]), nmax, band)
-                S[L.S_NACT + k] = n
-                p_cmd = 0.0
-                if n > 0:
-                    p_cmd = K.pressure_for_force_ab(demand / n, eps, ma, mb, me, fc, ec, ps)
-                p = act[a]
-                ADOT[a] = (p_cmd - p) / tau_v
-                tension = n * K.tuned_force_ab(p, eps, ma, mb, me, fc, ec)
-                FOUT[a] = -tension   # a tendon actuator pulls with negative force
-                q = n * K.dvolume_deps(eps, MP[k, L.M_R0], MP[k, L.M_L0], MP[k, L.M_ALPHA0]) \
-                    * v_short / MP[k, L.M_L0]
-                q += c_line * ADOT[a]   # a compliant line takes in C dp/dt besides the fibers' dV/dt
-                if q > 0.0:
-                    q_supply += q
-                sw, tw, dw, rw = K.valve_powers(ps, pt, p, q)
-                mech = tension * v_short
-                tau_out += (r if s == 0 else -r) * tension
-                _account(ACC, a, dt, sw, tw, dw, rw, mech)
-                if log:
-                    _log_act(LOG, row, a, p, n, q, sw, tw, dw, rw, mech, tension)
-        else:
-            a = int(JP[j, L.J_ACT_CYL])
-            area = JP[j, L.J_CYL_AREA]
-            dp_cmd = tau / (r * area)
-            if dp_cmd > ps:
-                dp_cmd = ps
-            if dp_cmd < -ps:
-                dp_cmd = -ps
-            ADOT[a] = (dp_cmd - act[a]) / tau_v
-            force = area * act[a]
-            FOUT[a] = force
-            v = avel[a]
-            p_in, p_out, q = K.cylinder_meter_in(force, v, area)
-            q_supply += q
-            s1, t1, d1, r1 = K.valve_powers(ps, pt, p_in, q)
-            s2, t2, d2, r2 = K.valve_powers(ps, pt, p_out, -q)
-            mech = force * v
-            tau_out += r * force
-            _account(ACC, a, dt, s1 + s2, t1 + t2, d1 + d2, r1 + r2, mech)
-            if log:
-                _log_act(LOG, row, a, act[a], 1.0, q, s1 + s2, t1 + t2, d1 + d2, r1 + r2, mech, force)
+        TAU[j] = tau
         if log:
             LOG[row, L.L_Q + j] = q_meas
             LOG[row, L.L_QREF + j] = q_ref
             LOG[row, L.L_QD + j] = qd_meas
             LOG[row, L.L_QDREF + j] = qd_ref
             LOG[row, L.L_TAU_DEM + j] = tau
+
+
+@jit
+def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, LOG, row, log):
+    """Allocation and the actuators' component steps; returns the total supply flow (m^3/s)."""
+    dt = P[L.DT]
+    t = S[L.S_STEP] * dt
+    # A drooping supply (an effect the diagnosis looks for) loses pressure with the flow it
+    # delivered on the previous step; an ideal supply has DROOP = 0.
+    ps = P[L.P_SUPPLY] - P[L.DROOP] * S[L.S_QSUP]
+    if ps < 0.1 * P[L.P_SUPPLY]:
+        ps = 0.1 * P[L.P_SUPPLY]
+    pt = P[L.P_TANK]
+    tau_v = P[L.TAU_VALVE]
+    q_supply = 0.0
+    for a in range(act.shape[0]):
+        FOUT[a] = 0.0
+        ADOT[a] = -act[a] / tau_v   # actuators of the other scheme stay vented
+    muscle = P[L.SCHEME] == L.SCHEME_MUSCLE
+    for j in range(6):
+        r = JP[j, L.J_ARM]
+        tau_out = 0.0
+        if muscle:
+            # Allocation: the agonist carries the torque plus whatever its antagonist pulls
+            # (an idle bundle on a charged return, or fibers still in while its valves
+            # switch), so the antagonist steps first and its actual tension is compensated.
+            ag = 0 if TAU[j] >= 0.0 else 1
+            need = abs(TAU[j]) / r
+            t_ant = 0.0
+            for order in range(2):
+                s = 1 - ag if order == 0 else ag
+                k = 2 * j + s
+                a = int(JP[j, L.J_ACT_FLEX + s])
+                demand = -need if order == 0 else need + t_ant
+                prm = MP[k]
+                eps = prm[L.M_EPS0] - alen[a] / prm[BP_L0]
+                tension, pdot = step_bundle(prm, SB[k], PW, demand, eps, -avel[a], act[a], t, dt, ps,
+                                            P[L.LINE_C])
+                if order == 0:
+                    t_ant = tension
+                ADOT[a] = pdot
+                FOUT[a] = -tension   # a tendon actuator pulls with negative force
+                tau_out += (r if s == 0 else -r) * tension
+                q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, act[a], SB[k, BS_N_ACT], tension)
+        else:
+            a = int(JP[j, L.J_ACT_CYL])
+            area = JP[j, L.J_CYL_AREA]
+            force, dpdot = step_cylinder(area, int(P[L.CIRCUIT]), tau_v, PW, TAU[j] / r, act[a], avel[a], ps, pt)
+            ADOT[a] = dpdot
+            FOUT[a] = force
+            tau_out += r * force
+            q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, act[a], 1.0, force)
+        if log:
             LOG[row, L.L_TAU + j] = tau_out
+    return q_supply
+
+
+@jit
+def _finish(acc, PW, dt, LOG, row, log, a, p, n, force):
+    """Book the step into the ledger, log it; return the supply flow it drew."""
+    LG.book(acc, PW, dt)
     if log:
-        base = L.L_ACT0 + nu * L.L_ACT_STRIDE
-        for b in range(6):
-            LOG[row, base + b] = xpos[int(P[L.LEG_BODY0 + b]), 2]
-        for f in range(2):
-            LOG[row, base + 6 + f] = sdata[int(P[L.TOUCH_ADR0 + f])]
-        c = base + 8
-        for b in range(1, int(P[L.NBODY])):
-            for i in range(3):
-                LOG[row, c + i] = xpos[b, i]
-            for i in range(4):
-                LOG[row, c + 3 + i] = xquat[b, i]
-            c += L.POSE_STRIDE
-        # the ledger so far, summed over actuators (those of the scheme not in use hold 0)
-        for i, col in enumerate((L.A_SUPPLY, L.A_THROTTLING, L.A_DELIVERED, L.A_MECH_POS)):
-            tot = 0.0
-            for a in range(nu):
-                tot += ACC[a, col]
-            LOG[row, c + i] = tot
-    S[L.S_QSUP] = q_supply
+        c = L.L_ACT0 + a * L.L_ACT_STRIDE
+        LOG[row, c + L.LA_PRESSURE] = p
+        LOG[row, c + L.LA_NACT] = n
+        LOG[row, c + L.LA_FLOW] = PW[LG.W_FLOW]
+        LOG[row, c + L.LA_SUPPLY] = PW[LG.W_SUPPLY]
+        LOG[row, c + L.LA_THROTTLING] = PW[LG.W_METER_IN] + PW[LG.W_METER_OUT]
+        LOG[row, c + L.LA_METER_IN] = PW[LG.W_METER_IN]
+        LOG[row, c + L.LA_METER_OUT] = PW[LG.W_METER_OUT]
+        LOG[row, c + L.LA_DELIVERED] = PW[LG.W_DELIVERED]
+        LOG[row, c + L.LA_FIBER_LOSS] = PW[LG.W_FIBER_LOSS]
+        LOG[row, c + L.LA_RETURNED] = PW[LG.W_RETURNED]
+        LOG[row, c + L.LA_MECH] = PW[LG.W_MECH]
+        LOG[row, c + L.LA_FORCE] = force
+    q = PW[LG.W_FLOW]
+    return q if q > 0.0 else 0.0
+
+
+@jit
+def mujoco_work(aforce, avel, P, S, ACC):
+    """Work of the force MuJoCo applied on the previous step: its actuator_force (computed
+    after this callback, so still the last step's) times the velocity it moved at then."""
+    dt = P[L.DT]
+    first = S[L.S_STEP] == 0.0
+    for a in range(aforce.shape[0]):
+        if not first:
+            ACC[a, LG.A_MECH_MJ] += aforce[a] * S[L.S_AVEL0 + a] * dt
+        S[L.S_AVEL0 + a] = avel[a]
+
+
+@jit
+def control_step(qpos, qvel, act, alen, avel, aforce, qbias, xpos, xquat, sdata, P, JP, MP, SB, T, S, PW, TAU,
+                 ACC, FOUT, ADOT, LOG):
+    step = S[L.S_STEP]
+    nu = int(P[L.NU])
+    row = int(step - S[L.S_LOG_BASE])
+    log = 0 <= row < int(S[L.S_LOG_CAP])
+    mujoco_work(aforce, avel, P, S, ACC)
+    if log:
+        LOG[row, L.L_TIME] = step * P[L.DT]
+        LOG[row, L.L_X] = qpos[0]
+        LOG[row, L.L_Z] = qpos[1]
+    controller_step(qpos, qvel, qbias, P, JP, T, S, TAU, LOG, row, log)
+    S[L.S_QSUP] = actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, LOG, row, log)
+    if log:
+        _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nu)
     S[L.S_STEP] = step + 1.0
 
 
 @jit
-def _account(ACC, a, dt, sw, tw, dw, rw, mech):
-    ACC[a, L.A_SUPPLY] += sw * dt
-    ACC[a, L.A_THROTTLING] += tw * dt
-    ACC[a, L.A_DELIVERED] += dw * dt
-    ACC[a, L.A_RETURNED] += rw * dt
-    if mech >= 0.0:
-        ACC[a, L.A_MECH_POS] += mech * dt
-    else:
-        ACC[a, L.A_MECH_NEG] += mech * dt
-
-
-@jit
-def _log_act(LOG, row, a, p, n, q, sw, tw, dw, rw, mech, force):
-    c = L.L_ACT0 + a * L.L_ACT_STRIDE
-    LOG[row, c + L.LA_PRESSURE] = p
-    LOG[row, c + L.LA_NACT] = n
-    LOG[row, c + L.LA_FLOW] = q
-    LOG[row, c + L.LA_SUPPLY] = sw
-    LOG[row, c + L.LA_THROTTLING] = tw
-    LOG[row, c + L.LA_DELIVERED] = dw
-    LOG[row, c + L.LA_RETURNED] = rw
-    LOG[row, c + L.LA_MECH] = mech
-    LOG[row, c + L.LA_FORCE] = force
+def _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nu):
+    base = L.L_ACT0 + nu * L.L_ACT_STRIDE
+    for b in range(6):
+        LOG[row, base + b] = xpos[int(P[L.LEG_BODY0 + b]), 2]
+    for f in range(2):
+        LOG[row, base + 6 + f] = sdata[int(P[L.TOUCH_ADR0 + f])]
+    c = base + 8
+    for b in range(1, int(P[L.NBODY])):
+        for i in range(3):
+            LOG[row, c + i] = xpos[b, i]
+        for i in range(4):
+            LOG[row, c + 3 + i] = xquat[b, i]
+        c += L.POSE_STRIDE
+    # the ledger so far, summed over actuators (those of the scheme not in use hold 0)
+    for i, col in enumerate((L.A_SUPPLY, L.A_THROTTLING, L.A_DELIVERED, L.A_MECH_POS)):
+        tot = 0.0
+        for a in range(nu):
+            tot += ACC[a, col]
+        LOG[row, c + i] = tot

@@ -1,17 +1,21 @@
-"""Recruitment, the orifice, the cylinder's analytic supply energy and the ledger balance."""
+"""Recruitment and switching, the orifice, both cylinder circuits on analytic cases, the
+valve split with a charged return, and the ledger's closures (which must be able to fail)."""
 import math
 
+import numpy as np
 import pytest
 
+from mckibben_biped.actuators import bundle as B
 from mckibben_biped.actuators import kernels as K
-from mckibben_biped.actuators.cylinder import Cylinder, CylinderParams, size_area
-from mckibben_biped.actuators.ledger import Ledger, closure_rel
-from mckibben_biped.actuators.valve import ValveParams
+from mckibben_biped.actuators import ledger as LG
+from mckibben_biped.actuators.cylinder import (CIRCUIT_INDEPENDENT, CIRCUIT_SERVO4, Cylinder, CylinderParams,
+                                               size_area, step_cylinder)
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.valve import LineParams, SupplyParams, ValveParams
 
 
 def test_recruit_fewest_fibers_and_hysteresis():
     cap = 100.0
-    assert K.recruit(0.0, cap, 2, 4, 0.1) == 0
     assert K.recruit(150.0, cap, 0, 4, 0.1) == 2
     assert K.recruit(350.0, cap, 0, 4, 0.1) == 4
     assert K.recruit(950.0, cap, 0, 4, 0.1) == 4          # saturates at N
@@ -19,6 +23,11 @@ def test_recruit_fewest_fibers_and_hysteresis():
     assert K.recruit(195.0, cap, 3, 4, 0.1) == 3
     assert K.recruit(175.0, cap, 3, 4, 0.1) == 2
     assert K.recruit(175.0, cap, 3, 4, 0.0) == 2
+    # the last fiber is released only once the demand has turned by 10 % of a fiber
+    assert K.recruit(0.0, cap, 2, 4, 0.1) == 1
+    assert K.recruit(-5.0, cap, 1, 4, 0.1) == 1
+    assert K.recruit(-10.0, cap, 1, 4, 0.1) == 0
+    assert K.recruit(-10.0, cap, 0, 4, 0.1) == 0
 
 
 def test_orifice_hand_case():
@@ -29,35 +38,152 @@ def test_orifice_hand_case():
     assert v.opening_for(v.flow(3e5, 7e-6), 3e5) == pytest.approx(7e-6, rel=1e-12)
 
 
-def test_cylinder_supply_energy_is_analytic():
+@pytest.mark.parametrize("pt", [0.0, 3e5])
+def test_valve_split_each_branch_from_its_own_drop(pt):
+    ps, p = 2e6, 7e5
+    s, mi, mo, r = K.valve_split(ps, pt, p, 1e-4)           # meter-in
+    assert (s, mi, mo, r) == pytest.approx((ps * 1e-4, (ps - p) * 1e-4, 0.0, 0.0))
+    s, mi, mo, r = K.valve_split(ps, pt, p, -2e-4)          # meter-out: nothing from the supply
+    assert s == 0.0 and mi == 0.0
+    assert mo == pytest.approx((p - pt) * 2e-4) and r == pytest.approx(pt * 2e-4)
+    # what the chamber gave out (p |q|) is what the orifice and the return line took
+    assert mo + r == pytest.approx(p * 2e-4, rel=1e-12)
+
+
+def _cyl_run(circuit, force, v, area=1e-3, ps=2e7, pt=0.0, T=2.0, dt=1e-3):
+    """Hold a constant force at a constant speed for T s through step_cylinder."""
+    acc, pw = np.zeros(LG.ACC_COLS), np.zeros(LG.W_SIZE)
+    dp = force / area   # the pressure state already at the force (the valve has settled)
+    for _ in range(int(round(T / dt))):
+        f, _ = step_cylinder(area, circuit, 0.01, pw, force, dp, v, ps, pt)
+        LG.book(acc, pw, dt)
+        acc[LG.A_MECH_MJ] += f * v * dt
+    return LG.as_dict(acc)
+
+
+@pytest.mark.parametrize("pt", [0.0, 5e5])
+def test_cylinders_resistive_load_analytic(pt):
+    """Constant force 8 kN along the motion at 0.1 m/s for 2 s, area 1e-3 m^2, 20 MPa."""
+    area, ps, F, v, T = 1e-3, 2e7, 8e3, 0.1, 2.0
+    for circuit in (CIRCUIT_SERVO4, CIRCUIT_INDEPENDENT):
+        t = _cyl_run(circuit, F, v, area, ps, pt, T)
+        assert t["supply"] == pytest.approx(ps * area * v * T, rel=1e-9)            # p_s A v T = 4000 J
+        assert t["mechanical_applied"] == pytest.approx(F * v * T, rel=1e-9)
+        assert t["returned"] == pytest.approx(pt * area * v * T, rel=1e-9, abs=1e-9)
+        assert LG.closure_rel(t) < 1e-12
+    ind = _cyl_run(CIRCUIT_INDEPENDENT, F, v, area, ps, pt, T)
+    assert ind["meter_out_throttling"] == 0.0                                      # meter-out wide open
+    assert ind["meter_in_throttling"] == pytest.approx((ps - pt - F / area) * area * v * T, rel=1e-9)
+    srv = _cyl_run(CIRCUIT_SERVO4, F, v, area, ps, pt, T)
+    # symmetric valve: equal drops on both orifices
+    assert srv["meter_in_throttling"] == pytest.approx(srv["meter_out_throttling"], rel=1e-12)
+
+
+@pytest.mark.parametrize("pt", [0.0, 5e5])
+def test_cylinders_assisting_load_analytic(pt):
+    """The load drives the piston: force -8 kN against a motion of 0.1 m/s."""
+    area, ps, F, v, T = 1e-3, 2e7, -8e3, 0.1, 2.0
+    srv = _cyl_run(CIRCUIT_SERVO4, F, v, area, ps, pt, T)
+    assert srv["supply"] == pytest.approx(ps * area * v * T, rel=1e-9)   # the 4-way valve still feeds it
+    assert srv["meter_in_throttling"] + srv["meter_out_throttling"] == pytest.approx(
+        (ps - pt) * area * v * T + abs(F) * v * T, rel=1e-9)
+    ind = _cyl_run(CIRCUIT_INDEPENDENT, F, v, area, ps, pt, T)
+    assert ind["supply"] - ind["charge"] == 0.0                           # nothing from the main supply
+    assert ind["charge"] == pytest.approx(pt * area * v * T, rel=1e-9, abs=1e-12)   # refill from the return
+    assert ind["meter_out_throttling"] == pytest.approx(abs(F) * v * T, rel=1e-9)
+    assert ind["meter_in_throttling"] == 0.0
+    for t in (srv, ind):
+        assert LG.closure_rel(t) < 1e-12
+        assert LG.mechanical_closure_rel(t) < 1e-12
+
+
+def test_cylinder_servo4_supply_is_ps_a_abs_v_under_a_spring_damper():
     """p_s A integral |v| dt for a sinusoidal stroke under a spring-and-damper load."""
     ps, area = 2e6, size_area(2000.0, 2e6)
     assert area == pytest.approx(1.25 * 2000.0 / 2e6)
     cyl = Cylinder(CylinderParams(area_m2=area))
     X, w = 0.03, 2 * math.pi * 1.5
     n = 20000
-    T = 2 * 2 * math.pi / w               # two periods
+    T = 2 * 2 * math.pi / w
     dt = T / n
-    led = Ledger()
+    sup = 0.0
     for i in range(n):
         t = (i + 0.5) * dt
         x, v = X * math.sin(w * t), X * w * math.cos(w * t)
-        force = 30000.0 * x + 800.0 * v     # spring + damper: the load both drives and is driven
-        p_in, p_out, q = cyl.step(force, v)
-        led.add_port(dt, ps, 0.0, p_in, q)
-        led.add_port(dt, ps, 0.0, p_out, -q)
-        led.add_mechanical(dt, force, v)
-    analytic = ps * area * 4 * X * 2        # integral |v| over two periods = 8 X
-    assert led.totals["supply"] == pytest.approx(analytic, rel=1e-6)   # midpoint rule, 1e4 steps/period
-    assert led.closure_rel() < 1e-12
-    net_mech = led.totals["mechanical_positive"] + led.totals["mechanical_negative"]
-    assert led.totals["delivered"] == pytest.approx(net_mech, rel=1e-9, abs=1e-9)
-    assert led.totals["mechanical_positive"] <= led.totals["supply"]
+        sup += cyl.powers(30000.0 * x + 800.0 * v, v, ps)[0] * dt
+    assert sup == pytest.approx(ps * area * 4 * X * 2, rel=1e-6)   # integral |v| over two periods = 8 X
 
 
-def test_valve_power_split_closes_both_ways():
-    for q in (1e-4, -2e-4, 0.0):
-        s, t, d, r = K.valve_powers(2e6, 0.0, 7e5, q)
-        assert s == pytest.approx(t + d, abs=1e-12)
-        assert s >= 0 and t >= 0
-    assert closure_rel({"supply": 10.0, "throttling": 6.0, "delivered": 4.0}) == 0.0
+def test_supply_closure_fails_when_a_term_is_broken():
+    t = _cyl_run(CIRCUIT_INDEPENDENT, -8e3, 0.1, pt=5e5)
+    assert LG.closure_rel(t) < 1e-12
+    broken = dict(t, meter_out_throttling=0.0)          # forget the orifice that held the load back
+    assert LG.closure_rel(broken) > 0.1
+    broken = dict(t, mechanical_applied=-t["mechanical_applied"])
+    assert LG.mechanical_closure_rel(broken) > 1.0
+
+
+def _bundle(n=4, t_sw=0.010, dwell=0.030, pt=0.0, band=0.1, filt=0.0):
+    b = B.Bundle(B.BundleParams(n_fibers=n, switch_time_s=t_sw, min_dwell_s=dwell, hysteresis_band=band,
+                                demand_filter_s=filt))
+    return b.row(SupplyParams(supply_Pa=2e6, tank_Pa=pt), ValveParams(), LineParams())
+
+
+def test_switching_limits_hold_for_a_chattering_demand():
+    """A demand that jumps between two levels every 2 ms: the valves follow at most one
+    change per dwell, each completing one switching time after its command."""
+    prm = _bundle(filt=0.0)
+    st, pw = B.new_state(), np.zeros(LG.W_SIZE)
+    dt, eps, p = 1e-3, 0.1, 1e6
+    cap = K.tuned_force_ab(2e6, eps, prm[B.BP_A], prm[B.BP_B], prm[B.BP_EIDEAL], prm[B.BP_FCOEF:B.BP_FCOEF + 4],
+                           prm[B.BP_ECOEF:B.BP_ECOEF + 4])
+    times, levels, cmds = [], [], []
+    for i in range(2000):
+        t = i * dt
+        demand = (0.5 if (i // 2) % 2 else 2.5) * cap
+        B.step_bundle(prm, st, pw, demand, eps, 0.0, p, t, dt, 2e6, 0.0)
+        levels.append(st[B.BS_N_ACT])
+        cmds.append((st[B.BS_N_CMD], st[B.BS_T_CMD]))
+        times.append(t)
+    levels = np.array(levels)
+    ch = np.flatnonzero(np.diff(levels) != 0) + 1
+    dwell = np.diff(np.array(times)[ch])
+    assert dwell.min() >= 0.030 - 1e-9
+    assert st[B.BS_MIN_DWELL] >= 0.030 - 1e-9
+    assert st[B.BS_SWITCHES] == len(ch)               # the first recruitment from 0 included
+    assert len(ch) / 2.0 <= 1 / 0.030 + 1             # at most one change per dwell
+    # each change lands one switching time after its command
+    first = int(np.argmax(levels > 0))
+    assert times[first] == pytest.approx(0.010, abs=1e-9)
+
+
+def test_dwell_shorter_than_switching_time_refused():
+    with pytest.raises(InputError, match="min_dwell_s"):
+        B.check_bundle(B.BundleParams(switch_time_s=0.02, min_dwell_s=0.01))
+    with pytest.raises(InputError, match="n_fibers"):
+        B.check_bundle(B.BundleParams(n_fibers=17))
+
+
+def test_recruited_slack_fiber_pays_its_fill():
+    """Vented return (p_t = 0): a fiber idle while the bundle shortens goes slack; when
+    recruited it pays p_s times its missing volume (refill), nothing when p_t > 0."""
+    for pt, expect_fill in ((0.0, True), (1e5, False)):
+        prm = _bundle(n=2, t_sw=0.0, dwell=0.0, pt=pt)
+        st, pw = B.new_state(), np.zeros(LG.W_SIZE)
+        acc = np.zeros(LG.ACC_COLS)
+        dt, l0 = 1e-3, prm[B.BP_L0]
+        eps0, eps1 = 0.02, 0.12
+        for i in range(200):   # shorten with one fiber carrying a small load
+            eps = eps0 + (eps1 - eps0) * i / 199
+            B.step_bundle(prm, st, pw, 10.0, eps, (eps1 - eps0) / 199 * l0 / dt, 1e5, i * dt, dt, 2e6, 0.0)
+            LG.book(acc, pw, dt)
+        before = acc[LG.A_REFILL]
+        B.step_bundle(prm, st, pw, 1e9, eps1, 0.0, 1e5, 0.2, dt, 2e6, 0.0)   # call for both fibers
+        LG.book(acc, pw, dt)
+        fill = acc[LG.A_REFILL] - before
+        r0, al = prm[B.BP_R0], prm[B.BP_ALPHA0]
+        missing = K.volume(eps1, r0, l0, al) - K.volume(eps0, r0, l0, al)
+        if expect_fill:
+            assert fill == pytest.approx(2e6 * missing, rel=1e-9)
+        else:
+            assert fill == 0.0

@@ -16,13 +16,16 @@ def spring():
 def test_ab_ratio_doubles(spring):
     # Paper: "the efficiency doubles" from A to B. Issue band 1.6-2.5.
     assert 1.6 <= spring["ab_efficiency_ratio"] <= 2.5
-    # Regression: 2.172 measured with the parameters of actuators/presets.py. Tolerance 1e-3:
-    # the dynamometer is deterministic quasi-static arithmetic, only summation order can move it.
-    assert spring["ab_efficiency_ratio"] == pytest.approx(2.172, abs=1e-3)
+    # Regression: 1.861 measured with the parameters of actuators/presets.py and the shared
+    # circuit defaults (15 psi charged return, hysteretic fiber, 10 ms valves; it was 2.172
+    # with free vented fibers and no braid friction). Tolerance 1e-3: the dynamometer is
+    # deterministic arithmetic, only summation order can move it.
+    assert spring["ab_efficiency_ratio"] == pytest.approx(1.861, abs=1e-3)
 
 
 def test_ledgers_close_and_efficiency_bounded(spring):
     assert spring["ledger_closure_rel"] < 1e-9
+    assert spring["mechanical_closure_rel"] < 1e-9
     assert spring["max_efficiency"] <= 1.0
     for k in ("single", "bundle"):
         t = spring[k]["totals"]
@@ -32,24 +35,29 @@ def test_ledgers_close_and_efficiency_bounded(spring):
 
 def test_same_work_less_supply(spring):
     s, b = spring["single"]["totals"], spring["bundle"]["totals"]
-    assert b["mechanical_positive_J"] == pytest.approx(s["mechanical_positive_J"], rel=1e-9)
+    # the tension follows the demand through the 10 ms pressure lag, so the work differs a little
+    assert b["mechanical_positive_J"] == pytest.approx(s["mechanical_positive_J"], rel=0.01)
     assert b["supply_J"] < s["supply_J"]
-    # Regression (J): single 110.48, bundle 55.82 from this run; same arithmetic tolerance.
-    assert s["supply_J"] == pytest.approx(110.476, rel=1e-4)
-    assert b["supply_J"] == pytest.approx(55.824, rel=1e-4)
+    # Regression (J): single 109.955, bundle 63.206 from this run; same arithmetic tolerance.
+    assert s["supply_J"] == pytest.approx(109.955, rel=1e-4)
+    assert b["supply_J"] == pytest.approx(63.206, rel=1e-4)
 
 
 def test_bundle_efficiency_is_a_sawtooth(spring):
+    """Each recruitment after the first spreads the load over one more fiber, so the
+    pressure, and with it the efficiency, falls (through the 10 ms pressure lag, 20
+    samples); in between it rises with the spring force."""
     eff = np.asarray(spring["bundle"]["series"]["efficiency"])
     n = np.asarray(spring["bundle"]["series"]["active_fibers"])
     switch = np.flatnonzero(np.diff(n) != 0)
-    assert spring["bundle_switches"] == 3 == switch.size
-    for i in switch:                       # a drop of more than 0.1 at each recruitment
-        assert eff[i + 1] < eff[i] - 0.1
-    rising = np.diff(eff)[np.setdiff1d(np.arange(eff.size - 1), switch)]
-    assert np.all(rising > -1e-9)           # and rising in between
+    assert list(n[switch + 1]) == [1, 2, 3, 4]
+    assert spring["bundle_switches"] == 3
+    for i in switch[1:]:                   # a drop of more than 0.1 once the pressure has settled
+        assert eff[i + 60] < eff[i - 1] - 0.1
+    for a, b in zip(switch[1:], list(switch[2:]) + [eff.size - 1]):
+        assert eff[b - 1] > eff[a + 60]    # and rising again before the next
     single = np.asarray(spring["single"]["series"]["efficiency"])
-    assert np.all(np.diff(single) > -1e-9)  # the single muscle's curve has no teeth
+    assert np.all(np.diff(single)[40:] > -1e-9)  # the single muscle's curve has no teeth
 
 
 def test_cli_spring_json(tmp_path):

@@ -16,27 +16,61 @@ GAITS = ("walk", "walk-slow", "walk-fast", "opensim")
 def test_compare_walks_closes_and_bundle_is_cheapest(walk_compare):
     runs, out = walk_compare
     s = out["schemes"]
+    assert set(s) == {"cylinder", "cylinder_independent", "single", "bundle"}
     for name, r in s.items():
         assert not r["fell"], name
         assert r["distance_m"] >= 10.0, name
         assert r["ledger_closure_rel"] < 1e-6, name
+        assert r["mechanical_closure_rel"] <= 1e-6, name
         for jn, pj in r["per_joint"].items():
             assert pj["ledger_closure_rel"] < 1e-6, (name, jn)
-        assert r["supply_J"] >= r["delivered_J"]
+            assert pj["mechanical_closure_rel"] <= 1e-6, (name, jn)
         assert r["supply_J"] >= r["mechanical_positive_J"]
+        # second law, per muscle over the run: no more fluid out while lengthening than work in
+        assert r["second_law_lengthening_ok"], name
+        for m, v in r["lengthening"].items():
+            assert v["fluid_out_J"] <= v["mechanical_in_J"] + 1e-9, (name, m)
+        # every loss term is a loss
+        for k in ("meter_in_throttling_J", "meter_out_throttling_J", "fiber_loss_J", "switching_loss_J",
+                  "refill_J", "returned_J"):
+            assert r[k] >= 0.0, (name, k)
     assert s["bundle"]["supply_J"] < s["single"]["supply_J"] < s["cylinder"]["supply_J"]
+    assert s["cylinder_independent"]["supply_J"] < s["cylinder"]["supply_J"]
+    assert out["best_cylinder"] == "cylinder_independent"
     assert out["bundle_saving_vs_cylinder_pct"] > 50.0
+    assert out["bundle_saving_vs_best_cylinder_pct"] == pytest.approx(
+        100 * (1 - s["bundle"]["supply_J"] / s["cylinder_independent"]["supply_J"]))
+
+
+def test_recruitment_does_not_chatter(walk_compare):
+    """Goal: mean <= 10 changes/s per muscle on the default walk; no dwell below the valve's
+    switching time (the controller holds each command for min_dwell_s >= switching time)."""
+    b = walk_compare[1]["schemes"]["bundle"]
+    assert b["recruitment_switches_per_s"] <= 10.0
+    assert b["min_dwell_s"] >= b["switch_time_s"] - 1e-9
+    assert b["min_dwell_s"] >= b["min_dwell_command_s"] - 1e-9
+
+
+def test_mujoco_energy_split(walk_compare):
+    """The actuators' work (MuJoCo's own force x velocity) = change of MuJoCo's kinetic +
+    potential energy + what contacts, damping and friction took; the last must be >= 0."""
+    for name, r in walk_compare[1]["schemes"].items():
+        e = r["mujoco_energy"]
+        assert e["actuator_work_J"] == pytest.approx(r["mechanical_applied_J"])
+        assert e["dissipated_J"] > 0.0, name
+        assert abs(e["delta_kinetic_J"] + e["delta_potential_J"]) < 0.2 * e["actuator_work_J"], name
 
 
 def test_regression_totals(walk_compare):
-    """Recorded on this project's CI machine (MuJoCo 4.0.1), default gait, 19 s, 300 psi.
+    """Recorded here (MuJoCo 4.1.0, 2-core x86-64), default gait, 19 s, 300 psi, 15 psi return.
 
     Tolerance 3 %: the walk is a contact-rich closed loop, so a last-bit change in
     MuJoCo's solver or in libm moves the trajectory a little; the totals integrate
     19 000 steps and were seen to agree to far better than that between runs here.
     """
     s = walk_compare[1]["schemes"]
-    recorded = {"cylinder": (23335.0, 12.94), "single": (11394.0, 13.00), "bundle": (4697.0, 12.88)}
+    recorded = {"cylinder": (23331.0, 12.94), "cylinder_independent": (10078.0, 12.94),
+                "single": (21571.0, 12.81), "bundle": (9310.0, 12.76)}
     for name, (supply, dist) in recorded.items():
         assert s[name]["supply_J"] == pytest.approx(supply, rel=0.03), name
         assert s[name]["distance_m"] == pytest.approx(dist, rel=0.03), name
@@ -52,12 +86,14 @@ def test_deterministic():
 
 @pytest.mark.parametrize("gait", GAITS[1:])
 def test_every_scheme_walks_ten_metres(gait):
-    for scheme in ("cylinder", "single", "bundle"):
+    for scheme in ("cylinder", "cylinder_independent", "single", "bundle"):
         res = walking.walk(RunConfig(gait=gait, actuation=scheme))
         s = results.summary(res)
         assert not s["fell"], (gait, scheme)
         assert s["distance_m"] >= 10.0, (gait, scheme, s["distance_m"])
         assert s["ledger_closure_rel"] < 1e-6
+        assert s["mechanical_closure_rel"] <= 1e-6
+        assert s["second_law_lengthening_ok"]
         rms = s["tracking_rms_rad"]
         print(gait, scheme, {k: round(float(np.degrees(v)), 2) for k, v in rms.items()})
         assert max(rms.values()) < np.radians(8.0)

@@ -13,7 +13,7 @@ import numpy as np
 from mckibben_biped.actuators import dyno, presets
 from mckibben_biped.actuators.bundle import Bundle
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.actuators.ledger import closure_rel
+from mckibben_biped.actuators.ledger import closure_rel, mechanical_closure_rel
 from mckibben_biped.actuators.units import N_to_lbf, m_to_in
 
 
@@ -28,7 +28,8 @@ def _result_dict(r: dyno.DynoResult) -> dict:
             "efficiency": dyno.instantaneous_efficiency(s),
         },
         "totals": {**{f"{k}_J": v for k, v in r.totals.items()}, "efficiency": r.efficiency(),
-                   "ledger_closure_rel": closure_rel(r.totals), "switches": r.switches},
+                   "ledger_closure_rel": closure_rel(r.totals),
+                   "mechanical_closure_rel": mechanical_closure_rel(r.totals), "switches": r.switches},
     }
 
 
@@ -47,6 +48,7 @@ def run_pair(t, x, F, n_fibers=presets.N_FIBERS, band=None, source=None) -> dict
         "points_m": {"A": float(x[0]), "B": x_b, "C": float(x[-1])},
         "ab_efficiency_ratio": float(ab),
         "ledger_closure_rel": max(closure_rel(single.totals), closure_rel(bundle.totals)),
+        "mechanical_closure_rel": max(mechanical_closure_rel(single.totals), mechanical_closure_rel(bundle.totals)),
         "max_efficiency": float(effs.max()),
         "bundle_switches": int(bundle.switches),
         "supply_Pa": presets.SUPPLY.supply_Pa,
@@ -85,10 +87,13 @@ def read_profile_csv(path) -> tuple:
 
 
 def summary_lines(out: dict) -> list[str]:
-    lines = [f"{'actuator':8s} {'supply J':>10s} {'work J':>9s} {'eff':>6s} {'switches':>8s} {'closure':>9s}"]
+    lines = [f"{'actuator':8s} {'supply J':>10s} {'work J':>9s} {'eff':>6s} {'m-in J':>8s} {'m-out J':>8s} "
+             f"{'fiber J':>8s} {'switch J':>8s} {'refill J':>8s} {'switches':>8s} {'closure':>9s}"]
     for k in ("single", "bundle"):
         tt = out[k]["totals"]
         lines.append(f"{k:8s} {tt['supply_J']:10.3f} {tt['mechanical_positive_J']:9.3f} {tt['efficiency']:6.3f} "
+                     f"{tt['meter_in_throttling_J']:8.3f} {tt['meter_out_throttling_J']:8.3f} "
+                     f"{tt['fiber_loss_J']:8.3f} {tt['switching_loss_J']:8.3f} {tt['refill_J']:8.3f} "
                      f"{tt['switches']:8d} {tt['ledger_closure_rel']:9.1e}")
     pts = out["points_m"]
     lines.append(f"A = {m_to_in(pts['A']):.2f} in, B = {m_to_in(pts['B']):.2f} in (last fiber recruited), "

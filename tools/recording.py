@@ -32,7 +32,7 @@ import numpy as np
 from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import results
-from mckibben_biped.robot.run import RunResult
+from mckibben_biped.robot.run import RunResult, is_cylinder
 from mckibben_biped.tools import recording_data as D
 
 APP_ID = "mckibben-biped"
@@ -114,7 +114,7 @@ def blueprint(actuation: str):
     def legs(title, path, unit):
         return [rrb.TimeSeriesView(origin=path.format(leg), name=f"{title} {leg} ({unit})") for leg, _ in D.LEGS]
 
-    if actuation == "cylinder":
+    if is_cylinder(actuation):
         pressure = [rrb.Vertical(*legs("cylinder pressure", "cylinders/{}/pressure", "Pa"), name="pressure")]
     else:
         pressure = [rrb.Vertical(*legs("muscle pressure", "muscles/{}/pressure", "Pa"), name="pressure"),
@@ -256,7 +256,7 @@ class Recording:
 
 def _static_styles(rec, rr, robot, actuation: str):
     """Names, colours and plot styles of every temporal entity, logged once as static."""
-    if actuation != "cylinder":
+    if not is_cylinder(actuation):
         rec.log("world/muscles", rr.LineStrips3D.from_fields(
             radii=[0.012], labels=[n for _, n in results.labels_for(robot, actuation)], show_labels=False),
             static=True)
@@ -282,7 +282,7 @@ def _send_rows(rec, rr, res, lo: int, hi: int, every_n: int, scalar_every: int):
         for b in range(1, m.nbody):
             rec.send_columns(f"world/robot/{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)}", indexes=idx3,
                              columns=_transform_columns(rr, xpos[:, b], _xyzw(xquat[:, b])))
-        if res.config.actuation != "cylinder":
+        if not is_cylinder(res.config.actuation):
             strips = D.muscle_points(res, xpos, xmat)                          # (F, 12, 2, 3)
             labels = results.labels_for(res.robot, res.config.actuation)
             p = lg[rows3][:, [L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE for a, _ in labels]]

@@ -22,7 +22,7 @@ from mckibben_biped.gaits import JOINTS
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import results
 from mckibben_biped.robot.model import RobotModel
-from mckibben_biped.robot.run import RunConfig, RunResult
+from mckibben_biped.robot.run import RunConfig, RunResult, is_cylinder
 
 GRF_SCALE_M_PER_N = 0.0005   # arrow length: 0.5 m per kN
 COT_MIN_DISTANCE_M = 0.5
@@ -199,7 +199,7 @@ def series_layout(robot, actuation: str) -> dict:
     summed per series; `ledger` and `cot/so_far` are derived (None).
     """
     labels = dict((name, a) for a, name in results.labels_for(robot, actuation))
-    cyl = actuation == "cylinder"
+    cyl = is_cylinder(actuation)
     sides = ("cylinder",) if cyl else ("flexor", "extensor")
     out = {}
     for leg, suffix in LEGS:

@@ -11,7 +11,7 @@ import numpy as np
 from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import results
-from mckibben_biped.robot.run import RunResult
+from mckibben_biped.robot.run import RunResult, is_cylinder
 from mckibben_biped.tools import recording_data as D
 
 
@@ -53,7 +53,7 @@ def snapshot_png(res: RunResult, t_s: float, path) -> Path:
                 e = np.array([m.geom_pos[g] - axis, m.geom_pos[g] + axis]) @ R.T + c
                 ax.plot(e[:, 0], e[:, 2], color=col, lw=m.geom_size[g][0] * 400, solid_capstyle="round",
                         alpha=0.7, zorder=2)
-    if res.config.actuation != "cylinder":
+    if not is_cylinder(res.config.actuation):
         pts = D.muscle_points(res, xpos, xmat)
         for i, (a, _) in enumerate(results.actuator_labels(res)):
             p = lg[k, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE]

@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
 from mckibben_biped.robot.run import DEFAULT_SUPPLY_PSI, SCHEMES, RunConfig
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.fileio import write_json
@@ -15,7 +16,15 @@ def _common(p):
     p.add_argument("--supply-psi", type=float, default=DEFAULT_SUPPLY_PSI, help="supply pressure (default 300 psi)")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: long enough for 10 m)")
     p.add_argument("--speed-scale", type=float, default=None, help="playback speed factor (default: the gait's)")
-    p.add_argument("--hysteresis-band", type=float, default=0.10, help="recruitment hysteresis (default 0.10)")
+    p.add_argument("--hysteresis-band", type=float, default=RunConfig.hysteresis_band,
+                   help=f"recruitment hysteresis (default {RunConfig.hysteresis_band})")
+    p.add_argument("--tank-psi", type=float, default=Pa_to_psi(RunConfig.tank_Pa),
+                   help=f"return-line pressure; 0 vents idle fibers, which then go slack and pay their fill "
+                        f"(default {Pa_to_psi(RunConfig.tank_Pa):.0f} psi, a charged return)")
+    p.add_argument("--switch-time", type=float, default=RunConfig.switch_time_s,
+                   help=f"on/off fiber valve switching time, s (default {RunConfig.switch_time_s})")
+    p.add_argument("--min-dwell", type=float, default=RunConfig.min_dwell_s,
+                   help=f"least time a recruitment command is held, s (default {RunConfig.min_dwell_s})")
     p.add_argument("--model", default=None, help="an MJCF replacing the built-in robot")
     p.add_argument("--reference-callbacks", action="store_true",
                    help="use the plain-Python callbacks instead of the compiled ones (slow; for checking)")
@@ -24,6 +33,7 @@ def _common(p):
 def _cfg(args, actuation) -> RunConfig:
     return RunConfig(gait=args.gait, actuation=actuation, fibers=args.fibers, supply_psi=args.supply_psi,
                      duration_s=args.duration, speed_scale=args.speed_scale, hysteresis_band=args.hysteresis_band,
+                     tank_Pa=psi_to_Pa(args.tank_psi), switch_time_s=args.switch_time, min_dwell_s=args.min_dwell,
                      model=args.model, compiled=not args.reference_callbacks)
 
 
@@ -34,7 +44,7 @@ def register(sub):
     w.add_argument("--out", default=None, help="run folder: run.json, timeseries.parquet, summary.json")
     w.add_argument("--rerun", default=None, metavar="FILE.rrd", help="write a rerun recording")
     w.set_defaults(func=run_walk)
-    c = sub.add_parser("compare", help="cylinder vs single muscle vs bundle on one gait: COT table")
+    c = sub.add_parser("compare", help="two cylinder circuits vs single muscle vs bundle on one gait: COT table")
     _common(c)
     c.add_argument("--json", default=None, help="write the comparison as JSON")
     c.add_argument("--plots", default=None, metavar="PREFIX", help="PREFIX_energy.png, PREFIX_joint_power.png")
@@ -61,7 +71,9 @@ def run_walk(args) -> int:
     s = results.summary(res)
     print(f"{args.actuation}: {s['distance_m']:.2f} m in {s['duration_s']:.1f} s, fell={s['fell']}, "
           f"supply {s['supply_J']:.0f} J, COT {s['cot']:.3f}, closure {s['ledger_closure_rel']:.1e}, "
-          f"real-time x{s['realtime_factor']:.0f}")
+          f"mechanical closure {s['mechanical_closure_rel']:.1e}, real-time x{s['realtime_factor']:.0f}")
+    print("losses J: " + ", ".join(f"{k} {s[k + '_J']:.0f}" for k in results.LOSS_TERMS)
+          + f"; recruitment {s['recruitment_switches_per_s']:.1f} switches/s per muscle")
     if args.out:
         print(f"wrote {run_io.write_run(res, args.out)}")
     if args.rerun:

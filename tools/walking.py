@@ -1,4 +1,4 @@
-"""Walking runs and the three-scheme comparison, as library calls the CLI formats.
+"""Walking runs and the four-scheme comparison, as library calls the CLI formats.
 
 One Runner (MjData, buffers, compiled callbacks) per model file per process:
 compiling the callbacks costs about 2 s, a run of 15 s of walking about 0.2 s.
@@ -41,30 +41,43 @@ def walk(cfg: RunConfig, progress: bool = False, on_chunk=None) -> RunResult:
     return runner(cfg.model, cfg.compiled).run(cycle, cfg, progress=progress, on_chunk=on_chunk)
 
 
+def _saving(ours: float, theirs: float) -> float:
+    return 100.0 * (1.0 - ours / theirs) if theirs > 0 else float("nan")
+
+
 def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:
-    """The three schemes on one gait: ({scheme: RunResult}, the comparison dict)."""
+    """The four schemes on one gait: ({scheme: RunResult}, the comparison dict)."""
     runs = {s: walk(dataclasses.replace(base, actuation=s), progress) for s in SCHEMES}
     table = {s: results.summary(r) for s, r in runs.items()}
-    cyl, bun = table["cylinder"]["supply_J"], table["bundle"]["supply_J"]
+    bun = table["bundle"]["supply_J"]
+    best = min(("cylinder", "cylinder_independent"), key=lambda s: table[s]["supply_J"])
     out = {"gait": base.gait, "fibers": base.fibers, "supply_psi": base.supply_psi,
+           "tank_Pa": base.tank_Pa,
            "duration_s": runs["bundle"].config.duration_s,
            "schemes": table,
-           "bundle_saving_vs_cylinder_pct": 100.0 * (1.0 - bun / cyl) if cyl > 0 else float("nan"),
-           "bundle_saving_vs_single_pct": 100.0 * (1.0 - bun / table["single"]["supply_J"])}
+           "bundle_saving_vs_cylinder_pct": _saving(bun, table["cylinder"]["supply_J"]),
+           "bundle_saving_vs_best_cylinder_pct": _saving(bun, table[best]["supply_J"]),
+           "best_cylinder": best,
+           "bundle_saving_vs_single_pct": _saving(bun, table["single"]["supply_J"])}
     return runs, out
 
 
 def table_lines(out: dict) -> list[str]:
     lines = [f"gait {out['gait']}, {out['duration_s']:.0f} s, supply {out['supply_psi']:.0f} psi, "
-             f"{out['fibers']} fibers per bundle",
-             f"{'scheme':9s} {'dist m':>7s} {'fell':>5s} {'supply J':>9s} {'mech+ J':>8s} {'throttle':>8s} "
-             f"{'COT':>6s} {'mechCOT':>7s} {'closure':>8s}"]
+             f"return {out.get('tank_Pa', 0.0) / 1e5:.1f} bar, {out['fibers']} fibers per bundle",
+             f"{'scheme':20s} {'dist m':>6s} {'fell':>5s} {'supply J':>8s} {'mech+ J':>7s} {'m-in J':>7s} "
+             f"{'m-out J':>7s} {'fiber J':>7s} {'switch J':>8s} {'refill J':>8s} {'return J':>8s} "
+             f"{'COT':>5s} {'sw/s':>5s} {'closure':>8s} {'mech cl':>8s}"]
     for s, r in out["schemes"].items():
-        lines.append(f"{s:9s} {r['distance_m']:7.2f} {str(r['fell']):>5s} {r['supply_J']:9.0f} "
-                     f"{r['mechanical_positive_J']:8.0f} {100 * r['throttling_share']:7.1f}% {r['cot']:6.2f} "
-                     f"{r['mechanical_cot']:7.3f} {r['ledger_closure_rel']:8.1e}")
-    lines.append(f"bundle saves {out['bundle_saving_vs_cylinder_pct']:.1f} % of supply energy vs cylinder, "
-                 f"{out['bundle_saving_vs_single_pct']:.1f} % vs single muscle")
+        lines.append(f"{s:20s} {r['distance_m']:6.2f} {str(r['fell']):>5s} {r['supply_J']:8.0f} "
+                     f"{r['mechanical_positive_J']:7.0f} {r['meter_in_throttling_J']:7.0f} "
+                     f"{r['meter_out_throttling_J']:7.0f} {r['fiber_loss_J']:7.0f} {r['switching_loss_J']:8.0f} "
+                     f"{r['refill_J']:8.0f} {r['returned_J']:8.0f} {r['cot']:5.2f} "
+                     f"{r['recruitment_switches_per_s']:5.1f} {r['ledger_closure_rel']:8.1e} "
+                     f"{r['mechanical_closure_rel']:8.1e}")
+    lines.append(f"bundle saves {out['bundle_saving_vs_cylinder_pct']:.1f} % of supply energy vs cylinder "
+                 f"(4-way servo), {out['bundle_saving_vs_best_cylinder_pct']:.1f} % vs the best cylinder "
+                 f"({out['best_cylinder']}), {out['bundle_saving_vs_single_pct']:.1f} % vs single muscle")
     return lines
 
 
