@@ -9,11 +9,13 @@ robot cannot disagree on a setting.
 The circuit of one bundle (README "Bundle manifold", "Recruitment"):
 - one proportional valve feeds a manifold from the supply or drains it to the return;
   its pressure follows the command with the valve's time constant;
-- each fiber has an on/off valve that connects it to the manifold (recruited) or to the
-  return line (idle). A valve takes `switch_time_s` to complete a switch after it is
-  commanded, and the controller holds each command for at least `min_dwell_s`
+- fiber 0 sits on the proportional valve itself, which vents it to the return when the
+  muscle idles (a single equivalent muscle is just that fiber: no on/off valve). Each of
+  the other fibers has an on/off valve that connects it to the manifold (recruited) or to
+  the return line (idle). A valve takes `switch_time_s` to complete a switch after it is
+  commanded, and the controller holds each on/off command for at least `min_dwell_s`
   (>= the switching time), so the recruitment level cannot chatter faster than the
-  valves can move;
+  valves can move. Switch counts and dwells are those of the on/off valves;
 - an idle fiber sits at the return pressure p_t. With p_t = 0 (vented) it cannot draw
   oil: when the bundle shortens it goes slack and keeps its oil volume (state per fiber);
   when recruited again it first pays its fill, p_s times the missing volume (`refill`).
@@ -120,12 +122,13 @@ def new_state(out=None) -> np.ndarray:
 
 @jit
 def _recruit_command(prm, st, demand, cap, t, dt):
-    """Recruitment command with hysteresis (kernels.recruit) held for at least the dwell.
+    """Recruitment command with hysteresis (kernels.recruit); on/off valve moves held >= the dwell.
 
     It decides on a low-pass copy of the demand: the PD term rings at every foot contact,
     and a valve that followed it would chatter. The pressure command still follows the
     demand itself, so a fast rise is met by pressure (up to the supply) until the next
-    fiber is in."""
+    fiber is in. Fiber 0 sits on the proportional valve (no on/off valve), so a command
+    that only moves it between vented and pressurised needs no dwell."""
     tf = prm[BP_T_FILT]
     if tf > 0.0:
         st[BS_DEMAND_F] += (demand - st[BS_DEMAND_F]) * (dt / (tf + dt))
@@ -133,46 +136,74 @@ def _recruit_command(prm, st, demand, cap, t, dt):
         st[BS_DEMAND_F] = demand
     n_cmd = int(st[BS_N_CMD])
     n_des = K.recruit(st[BS_DEMAND_F], cap, n_cmd, int(prm[BP_N]), prm[BP_BAND])
-    if n_des != n_cmd and t - st[BS_T_CMD] >= prm[BP_DWELL] - 1e-9:
+    m_old = n_cmd - 1 if n_cmd > 1 else 0   # fibers on on/off valves
+    m_new = n_des - 1 if n_des > 1 else 0
+    if m_new == m_old:
+        st[BS_N_CMD] = n_des
+    elif t - st[BS_T_CMD] >= prm[BP_DWELL] - 1e-9:
         st[BS_N_CMD] = n_des
         st[BS_T_CMD] = t
+    elif m_old == 0 and n_des >= 1:
+        st[BS_N_CMD] = 1                     # the on/off move waits; fiber 0 need not
+
+
+@jit
+def _join(prm, st, pw, k, eps, vol, p, ps, dt):
+    """Fiber k joins the manifold at p: it pays its fill if slack and its oil's compression."""
+    pt, koil = prm[BP_P_TANK], prm[BP_KOIL]
+    pc = p if p > pt else pt
+    store = 0.5 * vol * (pc * pc - pt * pt) * koil   # compression energy of one fiber at p
+    dv_fill = vol - K.volume_ab(st[BS_EPS0 + k], prm[BP_R0], prm[BP_L0], prm[BP_A], prm[BP_B])
+    if dv_fill < 0.0:
+        dv_fill = 0.0
+    dv_comp = vol * (pc - pt) * koil
+    pw[LG.W_SUPPLY] += ps * (dv_fill + dv_comp) / dt
+    pw[LG.W_REFILL] += ps * dv_fill / dt
+    pw[LG.W_SWITCHING] += (ps * dv_comp - store) / dt
+    pw[LG.W_COMPRESSION] += store / dt
+    st[BS_EPS0 + k] = eps
+
+
+@jit
+def _leave(prm, st, pw, k, eps, vol, p, dt):
+    """Fiber k leaves the manifold for the return: its stored compression is vented."""
+    pt, koil = prm[BP_P_TANK], prm[BP_KOIL]
+    pc = p if p > pt else pt
+    store = 0.5 * vol * (pc * pc - pt * pt) * koil
+    pw[LG.W_SWITCHING] += store / dt
+    pw[LG.W_COMPRESSION] -= store / dt
+    st[BS_EPS0 + k] = eps
 
 
 @jit
 def _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt):
-    """Complete a commanded switch once the valves have had their switching time.
-
-    Books the recruited fibers' fill and compression and the vented compression of the
-    fibers that leave, as energy over this step (W = J / dt)."""
+    """Bring the active fibers to the command: fiber 0 at once (proportional valve), the
+    on/off fibers one switching time after their command. Energy booked over this step."""
     n_act, n_cmd = int(st[BS_N_ACT]), int(st[BS_N_CMD])
-    if n_act == n_cmd or t - st[BS_T_CMD] < prm[BP_T_SW] - 1e-9:
+    if n_act == n_cmd:
         return
-    pt, koil = prm[BP_P_TANK], prm[BP_KOIL]
-    r0, l0, al = prm[BP_R0], prm[BP_L0], prm[BP_ALPHA0]
-    pc = p if p > pt else pt
-    store = 0.5 * vol * (pc * pc - pt * pt) * koil   # compression energy of one fiber at p
-    if n_cmd > n_act:
-        for k in range(n_act, n_cmd):
-            dv_fill = vol - K.volume(st[BS_EPS0 + k], r0, l0, al)
-            if dv_fill < 0.0:
-                dv_fill = 0.0
-            dv_comp = vol * (pc - pt) * koil
-            pw[LG.W_SUPPLY] += ps * (dv_fill + dv_comp) / dt
-            pw[LG.W_REFILL] += ps * dv_fill / dt
-            pw[LG.W_SWITCHING] += (ps * dv_comp - store) / dt
-            pw[LG.W_COMPRESSION] += store / dt
-            st[BS_EPS0 + k] = eps
-    else:
-        for k in range(n_cmd, n_act):
-            pw[LG.W_SWITCHING] += store / dt
-            pw[LG.W_COMPRESSION] -= store / dt
-            st[BS_EPS0 + k] = eps
-    last = st[BS_T_LAST]
-    if st[BS_SWITCHES] > 0.0 and t - last < st[BS_MIN_DWELL]:
-        st[BS_MIN_DWELL] = t - last
-    st[BS_T_LAST] = t
-    st[BS_SWITCHES] += 1.0
-    st[BS_N_ACT] = n_cmd
+    if n_cmd >= 1 and n_act == 0:
+        _join(prm, st, pw, 0, eps, vol, p, ps, dt)
+        n_act = 1
+    m_act = n_act - 1 if n_act > 1 else 0
+    m_cmd = n_cmd - 1 if n_cmd > 1 else 0
+    if m_act != m_cmd and t - st[BS_T_CMD] >= prm[BP_T_SW] - 1e-9:
+        if m_cmd > m_act:
+            for k in range(1 + m_act, 1 + m_cmd):
+                _join(prm, st, pw, k, eps, vol, p, ps, dt)
+        else:
+            for k in range(1 + m_cmd, 1 + m_act):
+                _leave(prm, st, pw, k, eps, vol, p, dt)
+        n_act = 1 + m_cmd if n_act >= 1 else n_act
+        last = st[BS_T_LAST]
+        if st[BS_SWITCHES] > 0.0 and t - last < st[BS_MIN_DWELL]:
+            st[BS_MIN_DWELL] = t - last
+        st[BS_T_LAST] = t
+        st[BS_SWITCHES] += 1.0
+    if n_cmd == 0 and n_act == 1:
+        _leave(prm, st, pw, 0, eps, vol, p, dt)
+        n_act = 0
+    st[BS_N_ACT] = n_act
 
 
 @jit
@@ -197,7 +228,7 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
         st[BS_DEMAND_F] = demand
         for k in range(nmax):
             st[BS_EPS0 + k] = eps
-    vol = K.volume(eps, r0, l0, al)
+    vol = K.volume_ab(eps, r0, l0, a, b)
     # a pending switch completes before a new command is taken (dwell >= switching time
     # means it always has); with a zero switching time the new command switches at once
     _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt)
@@ -206,7 +237,7 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt)
     n = int(st[BS_N_ACT])
     deps_dt = v_short / l0
-    dvde = K.dvolume_deps(eps, r0, l0, al)
+    dvde = K.dvolume_deps_ab(eps, r0, l0, a, b)
     # idle fibers: slack ones keep their oil; taut ones follow the bundle at p_t, drawing
     # oil from the charged return (booked as charge) or sending it there (returned)
     taut = 0
@@ -215,9 +246,10 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
             st[BS_EPS0 + k] = eps
             taut += 1
     t_idle, loss_idle, d_idle, ret_idle, chg = 0.0, 0.0, 0.0, 0.0, 0.0
+    sgn = K.friction_sign(v_short, vs)
     if pt > 0.0 and taut > 0:
-        ft, losst = K.hysteretic_tension(pt, eps, v_short, r0, al, a, b, me, fc, ec, vs)
-        t_idle, loss_idle = taut * ft, taut * losst
+        ft, gap_t = K.branch_tension(pt, eps, sgn, r0, a, b, me, fc, ec)
+        t_idle, loss_idle = taut * ft, taut * gap_t * sgn * v_short
         qi = taut * dvde * deps_dt
         d_idle = pt * qi
         if qi > 0.0:
@@ -231,9 +263,9 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
         if p_cmd < pt:
             p_cmd = pt
     p_dot = (p_cmd - p) / prm[BP_TAU]
-    f1, loss1 = K.hysteretic_tension(p, eps, v_short, r0, al, a, b, me, fc, ec, vs)
+    f1, gap1 = K.branch_tension(p, eps, sgn, r0, a, b, me, fc, ec)
     tension = n * f1 + t_idle
-    loss = n * loss1 + loss_idle
+    loss = n * gap1 * sgn * v_short + loss_idle
     q_dv = n * dvde * deps_dt
     q_comp = (n * vol * prm[BP_KOIL] + c_line) * p_dot
     q = q_dv + q_comp

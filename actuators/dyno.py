@@ -36,7 +36,7 @@ SERIES = ("time_s", "stroke_m", "demand_N", "force_N", "pressure_Pa", "active_fi
 class DynoResult:
     series: dict   # per interval: arrays of equal length
     totals: dict   # ledger terms in J (actuators/ledger.TERMS)
-    switches: int  # changes of recruitment level after the first recruitment
+    switches: int  # on/off fiber-valve switches (the recruitment changes after the first fiber)
 
     def efficiency(self):
         s = self.totals["supply"]
@@ -99,8 +99,9 @@ def run_profile(bundle: Bundle, stroke_m, force_N, time_s, supply: SupplyParams,
     _replay(prm, st, pw, acc, t, x, F, l0, supply.supply_Pa, supply.tank_Pa, line.compliance_m3_Pa, out)
     series = {k: out[i] for i, k in enumerate(SERIES)}
     series["dt_s"] = np.diff(t)
-    n_sw = int(st[BS_SWITCHES])
-    return DynoResult(series, LG.as_dict(acc), max(n_sw - 1, 0))
+    # on/off valve switches: fiber 0 rides on the proportional valve, so the first
+    # recruitment is not one
+    return DynoResult(series, LG.as_dict(acc), int(st[BS_SWITCHES]))
 
 
 def cumulative(series: dict, name: str) -> np.ndarray:

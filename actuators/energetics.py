@@ -27,6 +27,9 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
+from . import kernels as K
 from .bladder import BladderModel, LatexBladder, LdpeBladder
 from .errors import InputError
 from .fiber import FiberParams
@@ -161,6 +164,37 @@ def sweep(pressures_Pa=DEFAULT_PRESSURES_PA, setup: Setup = Setup(), fluids=FLUI
             for f in fluids for b in BLADDERS for p in ps]
 
 
+def robot_fiber_cycle(fiber: FiberParams, fluid, p_Pa: float, samples: int = 4001) -> dict:
+    """The same isobaric cycle on the fiber the robot and the rig use (hysteretic_tension).
+
+    Contraction from eps = 0 to the tuned free strain eps_max(P) at constant P, in the
+    rate-independent (Coulomb) limit of the braid friction, so the tension is the tuned
+    shortening branch. Fluid in: P dV of the pantograph volume plus the compression energy
+    of the final charge (lost at the vent). Work: int F l0 deps (trapezoid). The friction
+    loss is integrated from the friction law itself, so pdv = work + friction is a check
+    that could fail (quadrature only), not an identity.
+    """
+    p = check_pressure(p_Pa, fiber)
+    al = fiber.alpha0_rad
+    a, b = K.fiber_ab(al)
+    e_id = K.ideal_free_strain(al)
+    fc, ec = fiber.blocked_force_fit.as_array(), fiber.free_strain_fit.as_array()
+    eps_f = float(fiber.free_strain_fit(p))
+    eps = np.linspace(0.0, eps_f, samples)
+    out = np.array([K.hysteretic_tension(p, e, 1.0, fiber.r0_m, al, a, b, e_id, fc, ec, 0.0) for e in eps])
+    dx = np.diff(eps) * fiber.l0_m
+    work = float(np.sum(0.5 * (out[1:, 0] + out[:-1, 0]) * dx))
+    friction = float(np.sum(0.5 * (out[1:, 1] + out[:-1, 1]) * dx))   # power at v = 1 m/s = force
+    v0 = K.volume(0.0, fiber.r0_m, fiber.l0_m, al)
+    v1 = K.volume(eps_f, fiber.r0_m, fiber.l0_m, al)
+    pdv = p * (v1 - v0)
+    charge = fluid.charge_energy(p, v1)
+    e_in = pdv + charge
+    return {"pressure_Pa": p, "free_strain": eps_f, "pdv_J": pdv, "charge_J": charge, "fluid_in_J": e_in,
+            "mechanical_J": work, "friction_J": friction, "efficiency": work / e_in if e_in > 0 else 0.0,
+            "closure_rel": abs(pdv - work - friction) / pdv if pdv > 0 else 0.0}
+
+
 def comparison(setup: Setup = Setup(), p_Pa: float = COMPARE_PA) -> dict:
     """The paper's 75 psi figures from the model: efficiencies, ratio, LDPE gains over latex."""
     models, fl = setup.models(), setup.fluids()
@@ -181,6 +215,8 @@ def comparison(setup: Setup = Setup(), p_Pa: float = COMPARE_PA) -> dict:
         "blocked_force_N": {"latex": fb_lat, "ldpe": fb_ldp},
         "blocked_force_gain": fb_ldp / fb_lat if fb_lat > 0 else math.inf,
         "paper": dict(PAPER_75PSI),
+        # the paper's LDPE hydraulic figure from the fiber the robot and the rig run
+        "robot_fiber_hydraulic": robot_fiber_cycle(setup.fiber, fl["hydraulic"], p_Pa),
     }
 
 

@@ -87,22 +87,32 @@ def tuned_force(p, eps, r0, alpha0, fmax_coef, emax_coef):
 
 
 @jit
-def volume(eps, r0, l0, alpha0):
+def volume_ab(eps, r0, l0, a, b):
     """Seed Eqs. 2-3, pantograph cylinder: braid length B and turns fixed.
 
-    l = B cos(alpha), r = B sin(alpha)/(2 pi n): V = pi r0^2 l0 (1-eps)(1-(1-eps)^2 cos^2 a0)/sin^2 a0.
+    l = B cos(alpha), r = B sin(alpha)/(2 pi n): V = pi r0^2 l0 (1-eps)(1-(1-eps)^2 cos^2 a0)/sin^2 a0,
+    written with a = 3 cos^2/sin^2 and b = 1/sin^2 (fiber_ab) as pi r0^2 l0 x (b - x^2 a/3), x = 1-eps.
     """
-    c = math.cos(alpha0)
-    s = math.sin(alpha0)
     x = 1.0 - eps
-    return math.pi * r0 * r0 * l0 * x * (1.0 - x * x * c * c) / (s * s)
+    return math.pi * r0 * r0 * l0 * x * (b - x * x * a / 3.0)
+
+
+@jit
+def volume(eps, r0, l0, alpha0):
+    a, b = fiber_ab(alpha0)
+    return volume_ab(eps, r0, l0, a, b)
+
+
+@jit
+def dvolume_deps_ab(eps, r0, l0, a, b):
+    """dV/d(eps) = l0 pi r0^2 [a(1-eps)^2 - b]: the ideal force per unit pressure times l0."""
+    return l0 * math.pi * r0 * r0 * (a * (1.0 - eps) ** 2 - b)
 
 
 @jit
 def dvolume_deps(eps, r0, l0, alpha0):
-    """dV/d(eps) = l0 pi r0^2 [a(1-eps)^2 - b]: the ideal force per unit pressure times l0."""
     a, b = fiber_ab(alpha0)
-    return l0 * math.pi * r0 * r0 * (a * (1.0 - eps) ** 2 - b)
+    return dvolume_deps_ab(eps, r0, l0, a, b)
 
 
 @jit
@@ -116,8 +126,8 @@ def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_
     """
     if force <= 0.0:
         return 0.0
-    f_hi = hysteretic_tension(p_max, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef,
-                              v_slip)[0] - force
+    s = friction_sign(v_short, v_slip)
+    f_hi = branch_tension(p_max, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
     if f_hi <= 0.0:
         return p_max
     lo, hi = 0.0, p_max
@@ -125,9 +135,8 @@ def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_
     side = 0
     for _ in range(100):
         p = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-        fp = hysteretic_tension(p, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef,
-                                v_slip)[0] - force
-        if abs(fp) <= 1e-12 * force or hi - lo <= 1e-12 * p_max:
+        fp = branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
+        if abs(fp) <= 1e-10 * force or hi - lo <= 1e-12 * p_max:   # 1e-10 of the force: far below any fit
             return p
         if fp > 0.0:
             hi, f_hi = p, fp
@@ -215,6 +224,26 @@ def valve_split(p_supply, p_tank, p, q):
 
 
 @jit
+def friction_sign(v_short, v_slip):
+    """The Coulomb sign of the braid friction, smoothed as tanh(v / v_slip) (0: the Coulomb limit)."""
+    if v_slip > 0.0:
+        return math.tanh(v_short / v_slip)
+    return 1.0 if v_short > 0.0 else (-1.0 if v_short < 0.0 else 0.0)
+
+
+@jit
+def branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef):
+    """(tension, friction force) at friction sign s: p dV/dL - F_fr s, F_fr = p dV/dL - F_tuned."""
+    if p <= 0.0:
+        return 0.0, 0.0
+    f_vw = ideal_force_ab(p, eps, r0, a, b)
+    gap = f_vw - tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef)
+    if gap < 0.0:
+        gap = 0.0
+    return f_vw - gap * s, gap
+
+
+@jit
 def hysteretic_tension(p, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef, v_slip):
     """Tension of a pressurised fiber with dry braid friction; returns (tension, friction power).
 
@@ -231,18 +260,8 @@ def hysteretic_tension(p, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, 
     Friction power F_fr tanh(v/v_slip) v >= 0 at every speed: no cycle can return more
     fluid energy than the work put in.
     """
-    if p <= 0.0:
-        return 0.0, 0.0
-    f_vw = ideal_force_ab(p, eps, r0, a, b)
-    f_t = tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef)
-    gap = f_vw - f_t
-    if gap < 0.0:
-        gap = 0.0
-    if v_slip > 0.0:
-        s = math.tanh(v_short / v_slip)
-    else:   # the rate-independent (Coulomb) limit
-        s = 1.0 if v_short > 0.0 else (-1.0 if v_short < 0.0 else 0.0)
-    tension = f_vw - gap * s
+    s = friction_sign(v_short, v_slip)
+    tension, gap = branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)
     return tension, gap * s * v_short
 
 

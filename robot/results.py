@@ -120,6 +120,7 @@ def summary(res: RunResult) -> dict:
         "throttling_J": o["throttling"],
         **{f"{k}_J": o[k] for k in LOSS_TERMS},
         "compression_J": o["compression"],
+        "charge_J": o["charge"],
         "delivered_J": o["delivered"],
         "mechanical_positive_J": o["mechanical_positive"],
         "mechanical_negative_J": o["mechanical_negative"],

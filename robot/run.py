@@ -147,7 +147,9 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.T[:, L.T_Q:L.T_Q + 6] = ff["q"]
     buf.T[:, L.T_QD:L.T_QD + 6] = ff["qd_per_rate"]
     buf.T[:, L.T_FF:L.T_FF + 6] = ff["tau_ff"]
-    areas = robot.cylinder_area()
+    # the cylinders are sized on the pressure difference they can have, (design supply - p_t) A
+    # = margin x sizing force, so a charged return does not cut their force margin
+    areas = robot.cylinder_area() * robot.design_supply_Pa / (robot.design_supply_Pa - supply.tank_Pa)
     n = bundle.n_fibers
     for j, jn in enumerate(JOINTS):
         kp, kd = GAINS[jn.split("_")[0]]

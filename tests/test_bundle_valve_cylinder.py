@@ -150,11 +150,11 @@ def test_switching_limits_hold_for_a_chattering_demand():
     dwell = np.diff(np.array(times)[ch])
     assert dwell.min() >= 0.030 - 1e-9
     assert st[B.BS_MIN_DWELL] >= 0.030 - 1e-9
-    assert st[B.BS_SWITCHES] == len(ch)               # the first recruitment from 0 included
+    assert levels[0] == 1                              # fiber 0 is on the proportional valve: at once
+    assert st[B.BS_SWITCHES] == len(ch)               # every later change moves on/off valves
     assert len(ch) / 2.0 <= 1 / 0.030 + 1             # at most one change per dwell
-    # each change lands one switching time after its command
-    first = int(np.argmax(levels > 0))
-    assert times[first] == pytest.approx(0.010, abs=1e-9)
+    # the on/off fibers land one switching time after their command (t = 0)
+    assert times[ch[0]] == pytest.approx(0.010, abs=1e-9) and levels[ch[0]] == 3
 
 
 def test_dwell_shorter_than_switching_time_refused():

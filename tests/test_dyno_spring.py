@@ -16,11 +16,11 @@ def spring():
 def test_ab_ratio_doubles(spring):
     # Paper: "the efficiency doubles" from A to B. Issue band 1.6-2.5.
     assert 1.6 <= spring["ab_efficiency_ratio"] <= 2.5
-    # Regression: 1.861 measured with the parameters of actuators/presets.py and the shared
+    # Regression: 1.867 measured with the parameters of actuators/presets.py and the shared
     # circuit defaults (15 psi charged return, hysteretic fiber, 10 ms valves; it was 2.172
     # with free vented fibers and no braid friction). Tolerance 1e-3: the dynamometer is
     # deterministic arithmetic, only summation order can move it.
-    assert spring["ab_efficiency_ratio"] == pytest.approx(1.861, abs=1e-3)
+    assert spring["ab_efficiency_ratio"] == pytest.approx(1.867, abs=1e-3)
 
 
 def test_ledgers_close_and_efficiency_bounded(spring):
@@ -38,9 +38,9 @@ def test_same_work_less_supply(spring):
     # the tension follows the demand through the 10 ms pressure lag, so the work differs a little
     assert b["mechanical_positive_J"] == pytest.approx(s["mechanical_positive_J"], rel=0.01)
     assert b["supply_J"] < s["supply_J"]
-    # Regression (J): single 109.955, bundle 63.206 from this run; same arithmetic tolerance.
-    assert s["supply_J"] == pytest.approx(109.955, rel=1e-4)
-    assert b["supply_J"] == pytest.approx(63.206, rel=1e-4)
+    # Regression (J): single 110.550, bundle 63.354 from this run; same arithmetic tolerance.
+    assert s["supply_J"] == pytest.approx(110.550, rel=1e-4)
+    assert b["supply_J"] == pytest.approx(63.354, rel=1e-4)
 
 
 def test_bundle_efficiency_is_a_sawtooth(spring):
@@ -50,11 +50,12 @@ def test_bundle_efficiency_is_a_sawtooth(spring):
     eff = np.asarray(spring["bundle"]["series"]["efficiency"])
     n = np.asarray(spring["bundle"]["series"]["active_fibers"])
     switch = np.flatnonzero(np.diff(n) != 0)
-    assert list(n[switch + 1]) == [1, 2, 3, 4]
+    assert n[0] == 1                       # fiber 0 is on the proportional valve from the start
+    assert list(n[switch + 1]) == [2, 3, 4]
     assert spring["bundle_switches"] == 3
-    for i in switch[1:]:                   # a drop of more than 0.1 once the pressure has settled
+    for i in switch:                       # a drop of more than 0.1 once the pressure has settled
         assert eff[i + 60] < eff[i - 1] - 0.1
-    for a, b in zip(switch[1:], list(switch[2:]) + [eff.size - 1]):
+    for a, b in zip(switch, list(switch[1:]) + [eff.size - 1]):
         assert eff[b - 1] > eff[a + 60]    # and rising again before the next
     single = np.asarray(spring["single"]["series"]["efficiency"])
     assert np.all(np.diff(single)[40:] > -1e-9)  # the single muscle's curve has no teeth

@@ -69,8 +69,8 @@ def test_regression_totals(walk_compare):
     19 000 steps and were seen to agree to far better than that between runs here.
     """
     s = walk_compare[1]["schemes"]
-    recorded = {"cylinder": (23331.0, 12.94), "cylinder_independent": (10078.0, 12.94),
-                "single": (21571.0, 12.81), "bundle": (9310.0, 12.76)}
+    recorded = {"cylinder": (24563.0, 12.94), "cylinder_independent": (10611.0, 12.94),
+                "single": (20676.0, 12.92), "bundle": (8675.0, 12.85)}
     for name, (supply, dist) in recorded.items():
         assert s[name]["supply_J"] == pytest.approx(supply, rel=0.03), name
         assert s[name]["distance_m"] == pytest.approx(dist, rel=0.03), name

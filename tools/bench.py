@@ -1,7 +1,8 @@
 """`mckibben bench`: speed as ratios measured in one run, never as absolute claims.
 
 Step rates are compared with the same MJCF on MuJoCo's native actuators stepped with
-no Python per step. Each figure is the best of a few repeats (the least disturbed).
+no Python per step: the ratio is the median of interleaved native/scheme pairs, with its
+interquartile range (`*_iqr`). Other figures are the best of a few repeats.
 The JSON is versioned so that figures can be compared over time.
 """
 from __future__ import annotations
@@ -10,21 +11,23 @@ import platform
 import time
 
 import mujoco
+import numpy as np
 
 import mckibben_biped.gaits as gaits
 from mckibben_biped.robot import native
-from mckibben_biped.robot.run import RunConfig, Runner, fill_buffers, initial_state
+from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.fileio import write_json
 
-BENCH_VERSION = 1
+BENCH_VERSION = 2   # 2: step-rate ratios are medians of interleaved native/scheme pairs
 
 
 def _best(fn, repeats=3):
     return min(fn() for _ in range(repeats))
 
 
-def step_rate_native(path: str, steps: int) -> float:
+def _native_timer(path: str, steps: int):
+    """A function that steps the native-actuator model `steps` times and returns the seconds."""
     m = native.native_model(path)
     d = mujoco.MjData(m)
     cyc = gaits.load_gait("walk")
@@ -40,11 +43,11 @@ def step_rate_native(path: str, steps: int) -> float:
         t0 = time.perf_counter()
         mujoco.mj_step(m, d, nstep=steps)
         return time.perf_counter() - t0
-    return steps / _best(once)
+    return once
 
 
-def step_rate_scheme(runner: Runner, actuation: str, steps: int) -> float:
-    """Steps/s of the full model (playback, recruitment, valve, ledger, log) under callbacks."""
+def _scheme_timer(runner: Runner, actuation: str, steps: int):
+    """Seconds for `steps` steps of the full model (playback, recruitment, valves, ledger, log)."""
     cyc = gaits.load_gait("walk")
     cfg = RunConfig(actuation=actuation, duration_s=steps * runner.robot.model.opt.timestep, speed_scale=1.0,
                     compiled=runner.binding.compiled)
@@ -56,7 +59,25 @@ def step_rate_scheme(runner: Runner, actuation: str, steps: int) -> float:
             t0 = time.perf_counter()
             mujoco.mj_step(runner.robot.model, runner.d, nstep=steps)
             return time.perf_counter() - t0
-    return steps / _best(once)
+    return once
+
+
+def interleaved_ratio(native_once, scheme_once, reps: int) -> tuple[float, float]:
+    """Median and interquartile range of t_native / t_scheme over `reps` back-to-back pairs.
+
+    Pairing each scheme block with a native block measured just before it cancels most of
+    what a shared machine does to both; the median drops the pairs a stall hit."""
+    r = np.array([native_once() / scheme_once() for _ in range(reps)])
+    q25, q50, q75 = np.percentile(r, [25, 50, 75])
+    return float(q50), float(q75 - q25)
+
+
+def step_rate_native(path: str, steps: int) -> float:
+    return steps / _best(_native_timer(path, steps))
+
+
+def step_rate_scheme(runner: Runner, actuation: str, steps: int) -> float:
+    return steps / _best(_scheme_timer(runner, actuation, steps))
 
 
 def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis: bool = True) -> dict:
@@ -65,14 +86,20 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
     out = {"bench_version": BENCH_VERSION, "machine": {"python": platform.python_version(),
            "mujoco": mujoco.__version__, "processor": platform.processor() or platform.machine()},
            "steps": steps}
-    native_rate = step_rate_native(path, steps)
+    nat = _native_timer(path, steps)
     fast = walking.runner(None, compiled=True)
-    rates = {s: step_rate_scheme(fast, s, steps) for s in ("bundle", "single", "cylinder")}
+    reps = 5 if quick else 9
+    for s in SCHEMES:
+        once = _scheme_timer(fast, s, steps)
+        once()   # warm
+        med, iqr = interleaved_ratio(nat, once, reps)
+        out[f"step_rate_ratio_{s}_vs_native"] = med
+        out[f"step_rate_ratio_{s}_vs_native_iqr"] = iqr
+    native_rate = steps / _best(nat)
+    out["native_steps_per_s"] = native_rate
     slow = walking.runner(None, compiled=False)
     py_rate = step_rate_scheme(slow, "bundle", max(200, steps // 20))
-    out["native_steps_per_s"] = native_rate
-    out.update({f"step_rate_ratio_{s}_vs_native": r / native_rate for s, r in rates.items()})
-    out["step_rate_ratio_compiled_vs_python"] = rates["bundle"] / py_rate
+    out["step_rate_ratio_compiled_vs_python"] = step_rate_scheme(fast, "bundle", steps) / py_rate
     res = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=10.0))
     walls = [res.wall_s] + [walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=10.0)).wall_s
                             for _ in range(2)]

@@ -3,6 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from mckibben_biped.actuators import presets
+from mckibben_biped.actuators.params import check
+from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
+from mckibben_biped.actuators.valve import SupplyParams
 from mckibben_biped.tools import dyno_report
 from mckibben_biped.tools.fileio import write_json
 
@@ -13,7 +17,11 @@ def register(sub):
     sp = ds.add_parser("spring", help="single equivalent muscle vs 4-fiber bundle pulling a spring A->C")
     pp = ds.add_parser("profile", help="replay a force-stroke profile (CSV: stroke_m, force_N[, time_s])")
     pp.add_argument("file", help="CSV with columns stroke_m, force_N and optionally time_s")
-    pp.add_argument("--fibers", type=int, default=4, help="fibers in the bundle (default 4)")
+    pp.add_argument("--fibers", type=int, default=presets.N_FIBERS, help="fibers in the bundle (default 4)")
+    pp.add_argument("--supply-psi", type=float, default=Pa_to_psi(presets.SUPPLY.supply_Pa),
+                    help=f"supply pressure (default {Pa_to_psi(presets.SUPPLY.supply_Pa):.0f} psi)")
+    pp.add_argument("--tank-psi", type=float, default=Pa_to_psi(SupplyParams.tank_Pa),
+                    help=f"return-line pressure (default {Pa_to_psi(SupplyParams.tank_Pa):.0f} psi, as the robot)")
     for q in (sp, pp):
         q.add_argument("--json", metavar="FILE", help="write the results as JSON")
         q.add_argument("--plots", metavar="PREFIX", help="write PREFIX_fig7.png and PREFIX_fig8.png")
@@ -25,7 +33,9 @@ def run(args) -> int:
         out = dyno_report.spring()
     else:
         t, x, F = dyno_report.read_profile_csv(args.file)
-        out = dyno_report.run_pair(t, x, F, n_fibers=args.fibers, source=args.file)
+        supply = check(SupplyParams(supply_Pa=psi_to_Pa(args.supply_psi), tank_Pa=psi_to_Pa(args.tank_psi)),
+                       args.file)
+        out = dyno_report.run_pair(t, x, F, n_fibers=args.fibers, source=args.file, supply=supply)
     for line in dyno_report.summary_lines(out):
         print(line)
     if args.json:

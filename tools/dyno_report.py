@@ -33,10 +33,11 @@ def _result_dict(r: dyno.DynoResult) -> dict:
     }
 
 
-def run_pair(t, x, F, n_fibers=presets.N_FIBERS, band=None, source=None) -> dict:
-    """Single equivalent muscle and an N-fiber bundle on one profile."""
-    single = dyno.run_profile(Bundle(presets.bundle_params(1, band)), x, F, t, presets.SUPPLY, source)
-    bundle = dyno.run_profile(Bundle(presets.bundle_params(n_fibers, band)), x, F, t, presets.SUPPLY, source)
+def run_pair(t, x, F, n_fibers=presets.N_FIBERS, band=None, source=None, supply=None) -> dict:
+    """Single equivalent muscle and an N-fiber bundle on one profile (supply: presets.SUPPLY)."""
+    supply = supply or presets.SUPPLY
+    single = dyno.run_profile(Bundle(presets.bundle_params(1, band)), x, F, t, supply, source)
+    bundle = dyno.run_profile(Bundle(presets.bundle_params(n_fibers, band)), x, F, t, supply, source)
     n = bundle.series["active_fibers"]
     full = np.flatnonzero(n == n_fibers)
     x_b = float(bundle.series["stroke_m"][full[0]]) if full.size else float(x[-1])
@@ -51,7 +52,8 @@ def run_pair(t, x, F, n_fibers=presets.N_FIBERS, band=None, source=None) -> dict
         "mechanical_closure_rel": max(mechanical_closure_rel(single.totals), mechanical_closure_rel(bundle.totals)),
         "max_efficiency": float(effs.max()),
         "bundle_switches": int(bundle.switches),
-        "supply_Pa": presets.SUPPLY.supply_Pa,
+        "supply_Pa": supply.supply_Pa,
+        "tank_Pa": supply.tank_Pa,
     }
 
 

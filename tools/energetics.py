@@ -208,6 +208,7 @@ def format_table(report: dict) -> str:
         f"  latex, oil    {e['hydraulic_latex']:6.3f}   ~{pa['hydraulic_latex']:.2f} (\"just over 60 %\")",
         f"  latex, air    {e['pneumatic_latex']:6.3f}   ~{pa['pneumatic_latex']:.2f} (\"just under 30 %\")",
         f"  LDPE, oil     {e['hydraulic_ldpe']:6.3f}   ~{pa['pneumatic_latex'] * pa['ratio_ldpe_hydraulic_over_latex_pneumatic']:.2f} (implied)",
+        f"  LDPE, oil, the robot's fiber (tuned fit + braid friction)  {c['robot_fiber_hydraulic']['efficiency']:6.3f}",
         f"  LDPE oil / latex air  {ratio:.2f} (+{c['improvement_percent']:.0f} %); paper "
         f"{pa['ratio_ldpe_hydraulic_over_latex_pneumatic']:.1f} (+190 %)" if ratio is not None else
         "  LDPE oil / latex air  n/a",

@@ -1,0 +1,118 @@
+"""The second law in the fiber, and energy balances that can fail (and do when broken)."""
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from mckibben_biped.actuators import energetics as E
+from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators.fiber import Fiber, FiberParams
+from mckibben_biped.actuators.units import psi_to_Pa
+from mckibben_biped.robot import results
+from mckibben_biped.robot.model import default_model_path
+from mckibben_biped.robot.run import RunConfig
+from mckibben_biped.tools import walking
+
+FIB = Fiber(FiberParams())
+
+
+def _cycle(p_mean, p_amp, phase, eps_mid, eps_amp, period, v_slip, n=4000):
+    """One closed strain cycle under a pressure that swings with it: (fluid in, work out), J.
+
+    Fluid in: int p dV (pantograph volume); work out: int T v_short dt (hysteretic tension)."""
+    f = FIB
+    t = (np.arange(n) + 0.5) * period / n
+    dt = period / n
+    w = 2 * math.pi / period
+    eps = eps_mid + eps_amp * np.sin(w * t)
+    deps = eps_amp * w * np.cos(w * t)
+    p = np.maximum(p_mean + p_amp * np.sin(w * t + phase), 0.0)
+    fluid = work = 0.0
+    for i in range(n):
+        tension, _ = K.hysteretic_tension(p[i], eps[i], deps[i] * f.p.l0_m, f.p.r0_m, f.alpha0, f.a, f.b,
+                                          f.eps_ideal, f.fcoef, f.ecoef, v_slip)
+        fluid += p[i] * K.dvolume_deps(eps[i], f.p.r0_m, f.p.l0_m, f.alpha0) * deps[i] * dt
+        work += tension * deps[i] * f.p.l0_m * dt
+    return fluid, work
+
+
+@settings(max_examples=30, deadline=None)
+@given(p_psi=st.floats(10.0, 380.0), swing=st.floats(0.0, 0.9), phase=st.floats(0.0, 2 * math.pi),
+       eps_mid=st.floats(0.06, 0.18), eps_amp=st.floats(0.005, 0.05), period=st.floats(0.05, 5.0),
+       v_slip=st.sampled_from([0.0, 0.005, 0.02, 0.1]))
+def test_no_closed_fiber_cycle_returns_more_than_it_took(p_psi, swing, phase, eps_mid, eps_amp, period, v_slip):
+    """Second law: over any closed strain cycle, at any pressure history and speed, the work
+    the fiber gives is at most the fluid energy it took; the difference is its friction."""
+    p = psi_to_Pa(p_psi)
+    fluid, work = _cycle(p, swing * p, phase, eps_mid, eps_amp, period, v_slip)
+    scale = p * FIB.p.r0_m ** 2 * FIB.p.l0_m * eps_amp
+    assert work <= fluid + 1e-9 * scale
+
+
+@pytest.mark.parametrize("p_psi", [25.0, 100.0, 300.0])
+@pytest.mark.parametrize("period", [0.2, 2.0])
+def test_constant_pressure_cycle_dissipates_its_friction(p_psi, period):
+    """At constant pressure p dV sums to 0 over a closed cycle, so the work is minus the
+    friction: negative, and near 2 x the mean friction force x the stroke in the Coulomb limit."""
+    p = psi_to_Pa(p_psi)
+    fluid, work = _cycle(p, 0.0, 0.0, 0.12, 0.04, period, 0.0)
+    assert abs(fluid) < 1e-6 * abs(work)
+    assert work < 0.0
+    eps = np.linspace(0.08, 0.16, 201)
+    gap = np.array([K.ideal_force(p, e, FIB.p.r0_m, FIB.alpha0) - K.tuned_force(p, e, FIB.p.r0_m, FIB.alpha0,
+                                                                              FIB.fcoef, FIB.ecoef) for e in eps])
+    # friction work over the loop: 2 x int F_fr dx over the stroke (there and back)
+    assert -work == pytest.approx(2 * np.trapezoid(gap, eps * FIB.p.l0_m), rel=2e-3)
+
+
+def test_tension_branches_bracket_virtual_work():
+    """Shortening: the tuned fit (below virtual work); stretching: above it; both >= 0."""
+    f = FIB
+    for p in (psi_to_Pa(20.0), psi_to_Pa(200.0)):
+        for e in (0.02, 0.12, 0.22):
+            vw = K.ideal_force(p, e, f.p.r0_m, f.alpha0)
+            short = f.tension(p, e, 0.5)[0]
+            long_ = f.tension(p, e, -0.5)[0]
+            assert 0.0 <= short <= vw <= long_
+            assert float(f.tension(p, e, 1.0)[0]) == pytest.approx(float(f.force(p, e)), rel=1e-3)   # tanh(50)
+
+
+def test_energetics_reports_the_robot_fibers_ldpe_efficiency():
+    c = E.comparison()
+    r = c["robot_fiber_hydraulic"]
+    assert 0.0 < r["efficiency"] < c["efficiency"]["hydraulic_ldpe"] <= 1.0
+    assert r["closure_rel"] < 1e-6
+    # Regression: 0.681 at 75 psi from this fiber (kF = 0.85, free strain 0.275 at 75 psi; the
+    # gap to virtual work is braid friction). Tolerance 1e-3: quadrature on 4001 points.
+    assert r["efficiency"] == pytest.approx(0.681, abs=1e-3)
+
+
+@pytest.mark.parametrize("tank_psi", [0.0, 50.0])
+def test_walk_balances_close_with_any_return_pressure(tank_psi):
+    s = results.summary(walking.walk(RunConfig(actuation="bundle", duration_s=3.0, tank_Pa=psi_to_Pa(tank_psi))))
+    assert not s["fell"]
+    assert s["ledger_closure_rel"] < 1e-6
+    assert s["mechanical_closure_rel"] <= 1e-6
+    assert s["returned_J"] >= 0.0
+    if tank_psi == 0.0:
+        assert s["refill_J"] > 0.0 and s["charge_J"] == 0.0 and s["returned_J"] == 0.0
+    else:
+        assert s["charge_J"] > 0.0 and s["returned_J"] > 0.0
+
+
+def test_balance_fails_when_mujoco_applies_another_force(tmp_path):
+    """Break one term on purpose: the knee muscles get a MuJoCo force limit, so MuJoCo applies
+    less than the fluid side computes. The mechanical closure (fluid side against MjData's
+    actuator_force x actuator_velocity) and the supply closure must both see it."""
+    spec = mujoco.MjSpec.from_file(str(default_model_path()))
+    for a in spec.actuators:
+        if a.name.startswith("knee") and not a.name.endswith("cylinder"):
+            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            a.forcerange = np.array([-400.0, 0.0])
+    path = tmp_path / "clamped.xml"
+    path.write_text(spec.to_xml())
+    s = results.summary(walking.walk(RunConfig(actuation="bundle", duration_s=2.0, model=str(path))))
+    assert s["mechanical_closure_rel"] > 1e-3
+    assert s["ledger_closure_rel"] > 1e-4
