@@ -43,7 +43,7 @@ class DynoResult:
         return self.totals["mechanical_positive"] / s if s > 0 else 0.0
 
 
-def check_profile(stroke_m, force_N, time_s, source=None):
+def check_profile(stroke_m, force_N, time_s, source=None, allow_negative=False):
     for name, arr in (("stroke_m", stroke_m), ("force_N", force_N), ("time_s", time_s)):
         a = np.asarray(arr, dtype=float)
         if a.ndim != 1 or a.size < 2:
@@ -53,16 +53,16 @@ def check_profile(stroke_m, force_N, time_s, source=None):
     if np.any(np.diff(np.asarray(time_s, dtype=float)) <= 0):
         i = int(np.argmax(np.diff(time_s) <= 0))
         raise InputError("time_s", float(time_s[i + 1]), "strictly increasing times", source, f"row {i + 1}")
-    if np.any(np.asarray(force_N) < 0):
+    if not allow_negative and np.any(np.asarray(force_N) < 0):
         raise InputError("force_N", float(np.min(force_N)), ">= 0 N (a muscle only pulls)", source)
 
 
 @jit
-def _replay(prm, st, pw, acc, t, x, F, l0, ps, pt, c_line, out):
+def _replay(prm, st, pw, acc, t, x, F, vel, l0, ps, pt, c_line, out):
     p = pt
     for i in range(t.shape[0] - 1):
         dt = t[i + 1] - t[i]
-        v = (x[i + 1] - x[i]) / dt
+        v = (x[i + 1] - x[i]) / dt if vel.shape[0] == 0 else vel[i]
         tension, pdot = step_bundle(prm, st, pw, F[i], x[i] / l0, v, p, t[i], dt, ps, c_line)
         LG.book(acc, pw, dt)
         acc[LG.A_MECH_MJ] += tension * v * dt   # the rig's load cell x stroke rate
@@ -76,15 +76,21 @@ def _replay(prm, st, pw, acc, t, x, F, l0, ps, pt, c_line, out):
 
 
 def run_profile(bundle: Bundle, stroke_m, force_N, time_s, supply: SupplyParams, source=None,
-                valve: ValveParams = ValveParams(), line: LineParams = LineParams()) -> DynoResult:
+                valve: ValveParams = ValveParams(), line: LineParams = LineParams(),
+                velocity_m_s=None, allow_negative_demand=False) -> DynoResult:
     """Drive `bundle` along the prescribed (stroke, force) samples; returns series and ledger.
 
-    stroke_m is the contraction (positive shortening) from the fiber's rest length.
+    stroke_m is the contraction (positive shortening) from the fiber's rest length. The
+    stroke rate of each interval is its finite difference, or velocity_m_s (one per
+    sample) where given: a robot log holds the velocity MuJoCo stepped with
+    (`<muscle>.shortening_velocity_m_s`), which a replay should use. A robot's antagonist
+    is given a negative demand (the torque wants the other muscle); allow_negative_demand
+    lets a replay pass it on.
     """
     x = np.asarray(stroke_m, dtype=float)
     F = np.asarray(force_N, dtype=float)
     t = np.asarray(time_s, dtype=float)
-    check_profile(x, F, t, source)
+    check_profile(x, F, t, source, allow_negative_demand)
     f = bundle.fiber
     l0 = f.p.l0_m
     eps = x / l0
@@ -96,7 +102,10 @@ def run_profile(bundle: Bundle, stroke_m, force_N, time_s, supply: SupplyParams,
     pw = np.zeros(LG.W_SIZE)
     acc = np.zeros(LG.ACC_COLS)
     out = np.zeros((len(SERIES), x.size - 1))
-    _replay(prm, st, pw, acc, t, x, F, l0, supply.supply_Pa, supply.tank_Pa, line.compliance_m3_Pa, out)
+    vel = np.zeros(0) if velocity_m_s is None else np.asarray(velocity_m_s, dtype=float)
+    if vel.size not in (0, x.size):
+        raise InputError("velocity_m_s", f"{vel.size} samples", f"{x.size} (one per stroke sample)", source)
+    _replay(prm, st, pw, acc, t, x, F, vel, l0, supply.supply_Pa, supply.tank_Pa, line.compliance_m3_Pa, out)
     series = {k: out[i] for i, k in enumerate(SERIES)}
     series["dt_s"] = np.diff(t)
     # on/off valve switches: fiber 0 rides on the proportional valve, so the first

@@ -30,7 +30,7 @@ The compression energy X, written once per fluid:
   term plus the isothermal gas term of the air that the charge carries.
 
 Not counted: throttling by a fixed-pressure supply as it fills the blocked muscle (the
-valve's loss, `kernels.valve_powers`), and compressor or pump inefficiency.
+valve's loss, `kernels.valve_split`), and compressor or pump inefficiency.
 """
 from __future__ import annotations
 

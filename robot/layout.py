@@ -55,12 +55,15 @@ ACC_NAMES = LG.TERMS
 L_TIME, L_X, L_Z = 0, 1, 2
 L_Q, L_QREF, L_QD, L_QDREF, L_TAU_DEM, L_TAU = 3, 9, 15, 21, 27, 33
 L_ACT0 = 39       # then per actuator a: L_ACT0 + a * L_ACT_STRIDE + field
+# demand_N, strain and shortening_velocity_m_s are what the actuator's component step was
+# given, so a rig (actuators/dyno.run_profile) can replay one muscle exactly.
 (LA_PRESSURE, LA_NACT, LA_FLOW, LA_SUPPLY, LA_THROTTLING, LA_DELIVERED, LA_RETURNED, LA_MECH,
- LA_FORCE, LA_METER_IN, LA_METER_OUT, LA_FIBER_LOSS) = range(12)
-L_ACT_STRIDE = 12
+ LA_FORCE, LA_METER_IN, LA_METER_OUT, LA_FIBER_LOSS, LA_DEMAND, LA_STRAIN, LA_VSHORT) = range(15)
+L_ACT_STRIDE = 15
 LA_NAMES = ("pressure_Pa", "active_fibers", "flow_m3_s", "supply_power_W", "throttling_power_W",
             "delivered_power_W", "returned_power_W", "mechanical_power_W", "tension_N",
-            "meter_in_power_W", "meter_out_power_W", "fiber_loss_power_W")
+            "meter_in_power_W", "meter_out_power_W", "fiber_loss_power_W", "demand_N", "strain",
+            "shortening_velocity_m_s")
 
 
 POSE_STRIDE = 7   # per body: xpos (3), xquat (4, wxyz as MuJoCo gives it)

@@ -187,6 +187,10 @@ def initial_state(robot: RobotModel, d: mujoco.MjData, cycle: GaitCycle, cfg: Ru
     lowest = min(_foot_bottom(m, d, g) for g in robot.foot_geoms)
     d.qpos[1] -= lowest - 1e-4
     mujoco.mj_kinematics(m, d)
+    # the muscles' manifolds start at the return pressure (the cylinders' pressure difference at 0)
+    if not is_cylinder(cfg.actuation):
+        for a in robot.muscle_act.ravel():
+            d.act[m.actuator_actadr[a]] = cfg.tank_Pa
 
 
 def _foot_bottom(m, d, g):

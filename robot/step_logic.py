@@ -117,7 +117,8 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
                 ADOT[a] = pdot
                 FOUT[a] = -tension   # a tendon actuator pulls with negative force
                 tau_out += (r if s == 0 else -r) * tension
-                q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, act[a], SB[k, BS_N_ACT], tension)
+                q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, act[a], SB[k, BS_N_ACT], tension,
+                                    demand, eps, -avel[a])
         else:
             a = int(JP[j, L.J_ACT_CYL])
             area = JP[j, L.J_CYL_AREA]
@@ -125,14 +126,14 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
             ADOT[a] = dpdot
             FOUT[a] = force
             tau_out += r * force
-            q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, act[a], 1.0, force)
+            q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, act[a], 1.0, force, TAU[j] / r, 0.0, avel[a])
         if log:
             LOG[row, L.L_TAU + j] = tau_out
     return q_supply
 
 
 @jit
-def _finish(acc, PW, dt, LOG, row, log, a, p, n, force):
+def _finish(acc, PW, dt, LOG, row, log, a, p, n, force, demand, eps, v):
     """Book the step into the ledger, log it; return the supply flow it drew."""
     LG.book(acc, PW, dt)
     if log:
@@ -149,6 +150,9 @@ def _finish(acc, PW, dt, LOG, row, log, a, p, n, force):
         LOG[row, c + L.LA_RETURNED] = PW[LG.W_RETURNED]
         LOG[row, c + L.LA_MECH] = PW[LG.W_MECH]
         LOG[row, c + L.LA_FORCE] = force
+        LOG[row, c + L.LA_DEMAND] = demand
+        LOG[row, c + L.LA_STRAIN] = eps
+        LOG[row, c + L.LA_VSHORT] = v
     q = PW[LG.W_FLOW]
     return q if q > 0.0 else 0.0
 

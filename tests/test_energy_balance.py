@@ -116,3 +116,34 @@ def test_balance_fails_when_mujoco_applies_another_force(tmp_path):
     s = results.summary(walking.walk(RunConfig(actuation="bundle", duration_s=2.0, model=str(path))))
     assert s["mechanical_closure_rel"] > 1e-3
     assert s["ledger_closure_rel"] > 1e-4
+
+
+def test_rig_replays_a_robot_muscle_to_its_ledger():
+    """Rig = robot: one bundle muscle's logged demand, strain and shortening speed, replayed on
+    the dynamometer (the same component step and settings), give that muscle's ledger."""
+    from mckibben_biped.actuators import dyno, ledger as LG
+    from mckibben_biped.actuators.bundle import Bundle
+    from mckibben_biped.robot import layout as L
+
+    cfg = RunConfig(actuation="bundle", duration_s=1.5)
+    res = walking.walk(cfg)
+    j, side = 1, 1                                   # knee_r extensor
+    a = int(res.robot.muscle_act[j, side])
+    c = L.L_ACT0 + a * L.L_ACT_STRIDE
+    lg = res.log
+    design = res.robot.muscles[2 * j + side]
+    b = Bundle(cfg.bundle().__class__(equivalent=design.fiber, n_fibers=cfg.fibers, hysteresis_band=cfg.hysteresis_band,
+                                      switch_time_s=cfg.switch_time_s, min_dwell_s=cfg.min_dwell_s,
+                                      demand_filter_s=cfg.demand_filter_s))
+    n = len(lg)
+    t = np.arange(n + 1) * res.dt
+    eps = np.append(lg[:, c + L.LA_STRAIN], lg[-1, c + L.LA_STRAIN])
+    v = np.append(lg[:, c + L.LA_VSHORT], 0.0)
+    demand = np.append(lg[:, c + L.LA_DEMAND], 0.0)
+    r = dyno.run_profile(b, eps * b.fiber.p.l0_m, demand, t, cfg.supply(), line=cfg.line(), velocity_m_s=v,
+                         allow_negative_demand=True)
+    robot = LG.as_dict(res.acc[a])
+    assert np.allclose(r.series["pressure_Pa"], lg[:, c + L.LA_PRESSURE], rtol=1e-9, atol=1e-3)
+    for k in ("supply", "meter_in_throttling", "meter_out_throttling", "fiber_loss", "delivered", "refill",
+              "switching_loss", "charge", "returned", "mechanical_positive"):
+        assert r.totals[k] == pytest.approx(robot[k], rel=1e-9, abs=1e-9), k

@@ -1,8 +1,8 @@
 """Synthetic dynamometer trial sets from simulated dyno runs, with chosen effects switched on.
 
-Each trial is a run of `actuators.dyno.run_profile` on a one-fiber bundle (the rig's
+Each trial is an ideal quasi-static rig run (`dyno_run`) on one fiber (the rig's
 fiber with its *true* fits) along a prescribed stroke, with the load force set so that
-the bundle's valve throttles to a designed pressure-command waveform; the recorded
+the valve throttles to a designed pressure-command waveform; the recorded
 force and flow are then scaled by the trial's active-fiber count. On top of that come
 the effects ("library" form: the registry's own `apply`; "real" form: `truth.py`) and
 white sensor noise on every channel.
@@ -20,12 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_biped.actuators import kernels as K
-from mckibben_biped.actuators.bundle import Bundle, BundleParams
-from mckibben_biped.actuators.dyno import run_profile
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.fiber import FiberParams, validate_fiber
 from mckibben_biped.actuators.params import PolyFit
-from mckibben_biped.actuators.valve import SupplyParams
 
 from . import model as M
 from . import truth
@@ -159,14 +156,21 @@ def design_trials(rig: TrueRig, rng, design=DESIGN, fs=FS_HZ, duration=DURATION_
 
 
 def dyno_run(rig: TrueRig, d: TrialDesign):
-    """run_profile on one true fiber, load force chosen so the valve throttles to d.pcmd."""
-    fib = rig.true_fiber()
-    bundle = Bundle(BundleParams(equivalent=fib, n_fibers=1))
+    """The ideal quasi-static rig the trial set is made on: per sample interval, the valve holds
+    the pressure that makes the true fiber carry the load chosen for d.pcmd (tuned branch), and
+    the flow is the fiber's exact volume change. (actuators.dyno now runs the robot's circuit,
+    with its valve lag, oil compressibility and braid friction; the diagnosis effects are
+    applied on top of this ideal rig instead.)"""
     tr = rig.true_rig()
     demand = M.force_vec(d.pcmd, d.eps, np.ones_like(d.eps), tr.r0_m, tr.alpha0, tr.fcoef, tr.ecoef)
-    res = run_profile(bundle, d.eps * tr.l0_m, demand, d.t, SupplyParams(supply_Pa=rig.supply_Pa))
-    s = res.series
-    return s["time_s"], s["stroke_m"] / tr.l0_m, s["pressure_Pa"], s["flow_m3_s"] * d.n_active
+    t_mid = 0.5 * (d.t[1:] + d.t[:-1])
+    e_mid = 0.5 * (d.eps[1:] + d.eps[:-1])
+    f_mid = 0.5 * (demand[1:] + demand[:-1])
+    p = np.array([K.pressure_for_force(f, e, tr.r0_m, tr.alpha0, tr.fcoef, tr.ecoef, rig.supply_Pa)
+                  for f, e in zip(f_mid, e_mid)])
+    vol = M.volume_vec(d.eps, tr.r0_m, tr.l0_m, tr.alpha0)
+    q = np.diff(vol) / np.diff(d.t)
+    return t_mid, e_mid, p, q * d.n_active
 
 
 def _lib_params(effect: str, m: float, rig: M.Rig, fmax_supply: float) -> dict:
