@@ -77,14 +77,14 @@ def check_bundle(b: BundleParams, source: str | None = None) -> BundleParams:
 
 # Parameter row of one bundle (floats), shared by rig and robot.
 (BP_A, BP_B, BP_EIDEAL, BP_R0, BP_L0, BP_ALPHA0, BP_N, BP_BAND, BP_T_SW, BP_DWELL, BP_KOIL, BP_P_TANK,
- BP_TAU, BP_V_SLIP, BP_T_FILT) = range(15)
-BP_FCOEF = 15
+ BP_TAU, BP_V_SLIP, BP_T_FILT, BP_PS, BP_FMAX_PS, BP_EMAX_PS, BP_FMAX_PT, BP_EMAX_PT) = range(20)
+BP_FCOEF = 20   # the fits at the nominal supply and at the return are evaluated once, in bundle_row
 BP_ECOEF = BP_FCOEF + FIT_SLOTS
 BP_SIZE = BP_ECOEF + FIT_SLOTS
 
 # State row of one bundle.
-BS_INIT, BS_N_CMD, BS_N_ACT, BS_T_CMD, BS_T_LAST, BS_MIN_DWELL, BS_SWITCHES, BS_DEMAND_F = range(8)
-BS_EPS0 = 8           # MAX_FIBERS slots: each fiber's own strain (its oil volume V(eps_k))
+BS_INIT, BS_N_CMD, BS_N_ACT, BS_T_CMD, BS_T_LAST, BS_MIN_DWELL, BS_SWITCHES, BS_DEMAND_F, BS_P_CMD = range(9)
+BS_EPS0 = 9           # MAX_FIBERS slots: each fiber's own strain (its oil volume V(eps_k))
 BS_SIZE = BS_EPS0 + MAX_FIBERS
 
 
@@ -111,6 +111,9 @@ def bundle_row(fiber: FiberParams, b: BundleParams, supply: SupplyParams, valve:
         raise InputError("fit coefficients", max(fc.size, ec.size), f"<= {FIT_SLOTS} (cubic)")
     row[BP_FCOEF:BP_FCOEF + fc.size] = fc
     row[BP_ECOEF:BP_ECOEF + ec.size] = ec
+    row[BP_PS] = supply.supply_Pa
+    row[BP_FMAX_PS], row[BP_EMAX_PS] = fiber.blocked_force_fit(supply.supply_Pa), fiber.free_strain_fit(supply.supply_Pa)
+    row[BP_FMAX_PT], row[BP_EMAX_PT] = fiber.blocked_force_fit(supply.tank_Pa), fiber.free_strain_fit(supply.tank_Pa)
     return row
 
 
@@ -232,7 +235,10 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     # a pending switch completes before a new command is taken (dwell >= switching time
     # means it always has); with a zero switching time the new command switches at once
     _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt)
-    cap = K.tuned_force_ab(ps, eps, a, b, me, fc, ec)
+    if ps == prm[BP_PS]:   # the nominal supply: its fits were evaluated once
+        cap = K.tuned_force_fit(prm[BP_FMAX_PS], prm[BP_EMAX_PS], eps, a, b, me)
+    else:                  # a drooping supply
+        cap = K.tuned_force_ab(ps, eps, a, b, me, fc, ec)
     _recruit_command(prm, st, demand, cap, t, dt)
     _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt)
     n = int(st[BS_N_ACT])
@@ -248,7 +254,7 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     t_idle, loss_idle, d_idle, ret_idle, chg = 0.0, 0.0, 0.0, 0.0, 0.0
     sgn = K.friction_sign(v_short, vs)
     if pt > 0.0 and taut > 0:
-        ft, gap_t = K.branch_tension(pt, eps, sgn, r0, a, b, me, fc, ec)
+        ft, gap_t = K.branch_tension_fit(pt, prm[BP_FMAX_PT], prm[BP_EMAX_PT], eps, sgn, r0, a, b, me)
         t_idle, loss_idle = taut * ft, taut * gap_t * sgn * v_short
         qi = taut * dvde * deps_dt
         d_idle = pt * qi
@@ -259,7 +265,9 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     # the recruited fibers carry what the idle ones do not
     p_cmd = pt
     if n > 0:
-        p_cmd = K.pressure_for_tension((demand - t_idle) / n, eps, v_short, r0, al, a, b, me, fc, ec, vs, ps)
+        p_cmd = K.pressure_for_tension((demand - t_idle) / n, eps, v_short, r0, al, a, b, me, fc, ec, vs, ps,
+                                       st[BS_P_CMD])
+        st[BS_P_CMD] = p_cmd   # the next step's guess
         if p_cmd < pt:
             p_cmd = pt
     p_dot = (p_cmd - p) / prm[BP_TAU]

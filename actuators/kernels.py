@@ -61,6 +61,20 @@ def ideal_force(p, eps, r0, alpha0):
 
 
 @jit
+def tuned_force_fit(fmax, emax, eps, a, b, eps_ideal):
+    """Seed Eqs. 6-7 with the fits already evaluated at this pressure: Fmax(P), eps_max(P).
+
+    F = Fmax [a(1 - k eps)^2 - b]/(a - b), k = eps_ideal/eps_max, so F(0) = Fmax and
+    F(eps_max) = 0; never compression. (Hot paths evaluate the fits once per pressure.)
+    """
+    if emax <= 0.0 or eps >= emax:
+        return 0.0
+    k_eps = eps_ideal / emax
+    f = fmax * (a * (1.0 - k_eps * eps) ** 2 - b) / (a - b)
+    return f if f > 0.0 else 0.0
+
+
+@jit
 def tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef):
     """Seed Eqs. 6-7: F = kF pi r0^2 P [a(1 - k_eps eps)^2 - b].
 
@@ -71,12 +85,7 @@ def tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef):
     """
     if p <= 0.0:
         return 0.0
-    emax = poly(emax_coef, p)
-    if emax <= 0.0 or eps >= emax:
-        return 0.0
-    k_eps = eps_ideal / emax
-    f = poly(fmax_coef, p) * (a * (1.0 - k_eps * eps) ** 2 - b) / (a - b)
-    return f if f > 0.0 else 0.0
+    return tuned_force_fit(poly(fmax_coef, p), poly(emax_coef, p), eps, a, b, eps_ideal)
 
 
 @jit
@@ -116,17 +125,36 @@ def dvolume_deps(eps, r0, l0, alpha0):
 
 
 @jit
-def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef, v_slip, p_max):
+def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef, v_slip, p_max,
+                         p_guess=0.0):
     """Smallest pressure in [0, p_max] whose tension at this strain and speed meets `force`.
 
     The branch follows the motion (hysteretic_tension): a fiber being stretched pulls
-    harder at the same pressure, so it needs less. Illinois regula falsi on a bracket:
-    a few iterations for the smooth, monotone force-pressure curves that pass fiber
-    validation; never leaves the bracket. Returns p_max when even p_max falls short.
+    harder at the same pressure, so it needs less. With a guess (the last step's answer)
+    a few secant steps from it usually land within 1e-10 of the force in two or three
+    evaluations; otherwise, or if they stray, Illinois regula falsi on the bracket
+    [0, p_max], which never leaves it. Returns p_max when even p_max falls short.
     """
     if force <= 0.0:
         return 0.0
     s = friction_sign(v_short, v_slip)
+    tol = 1e-10 * force
+    if p_guess > 0.0 and p_guess < p_max:
+        x0, x1 = p_guess, p_guess * (1.0 + 1e-3)
+        f0 = branch_tension(x0, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
+        if abs(f0) <= tol:
+            return x0
+        f1 = branch_tension(x1, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
+        for _ in range(4):
+            if f1 == f0:
+                break
+            x2 = x1 - f1 * (x1 - x0) / (f1 - f0)
+            if not (0.0 < x2 < p_max):
+                break
+            f2 = branch_tension(x2, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
+            if abs(f2) <= tol:
+                return x2
+            x0, f0, x1, f1 = x1, f1, x2, f2
     f_hi = branch_tension(p_max, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
     if f_hi <= 0.0:
         return p_max
@@ -136,7 +164,7 @@ def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_
     for _ in range(100):
         p = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
         fp = branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
-        if abs(fp) <= 1e-10 * force or hi - lo <= 1e-12 * p_max:   # 1e-10 of the force: far below any fit
+        if abs(fp) <= tol or hi - lo <= 1e-12 * p_max:
             return p
         if fp > 0.0:
             hi, f_hi = p, fp
@@ -232,15 +260,21 @@ def friction_sign(v_short, v_slip):
 
 
 @jit
-def branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef):
-    """(tension, friction force) at friction sign s: p dV/dL - F_fr s, F_fr = p dV/dL - F_tuned."""
+def branch_tension_fit(p, fmax, emax, eps, s, r0, a, b, eps_ideal):
+    """(tension, friction force) at friction sign s: p dV/dL - F_fr s, F_fr = p dV/dL - F_tuned,
+    with the fits already evaluated at p (Fmax(p), eps_max(p))."""
     if p <= 0.0:
         return 0.0, 0.0
     f_vw = ideal_force_ab(p, eps, r0, a, b)
-    gap = f_vw - tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef)
+    gap = f_vw - tuned_force_fit(fmax, emax, eps, a, b, eps_ideal)
     if gap < 0.0:
         gap = 0.0
     return f_vw - gap * s, gap
+
+
+@jit
+def branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef):
+    return branch_tension_fit(p, poly(fmax_coef, p), poly(emax_coef, p), eps, s, r0, a, b, eps_ideal)
 
 
 @jit

@@ -64,7 +64,7 @@ def recruitment(res: RunResult) -> dict:
     over the 12 muscles, and the largest) and the shortest time between two changes."""
     if is_cylinder(res.config.actuation):
         return {"recruitment_switches_per_s": 0.0, "recruitment_switches_per_s_max": 0.0, "min_dwell_s": None,
-                "switch_time_s": None}
+                "switch_time_s": None, "min_dwell_command_s": None}
     sb = res.recruitment
     t = float(res.meta.get("stepped_s", len(res.log) * res.dt))
     per_s = sb[:, B.BS_SWITCHES] / t if t > 0 else np.zeros(len(sb))

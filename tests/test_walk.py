@@ -70,7 +70,7 @@ def test_regression_totals(walk_compare):
     """
     s = walk_compare[1]["schemes"]
     recorded = {"cylinder": (24563.0, 12.94), "cylinder_independent": (10611.0, 12.94),
-                "single": (20676.0, 12.92), "bundle": (8675.0, 12.85)}
+                "single": (20669.0, 12.91), "bundle": (8681.0, 12.85)}
     for name, (supply, dist) in recorded.items():
         assert s[name]["supply_J"] == pytest.approx(supply, rel=0.03), name
         assert s[name]["distance_m"] == pytest.approx(dist, rel=0.03), name
