@@ -78,22 +78,43 @@ class LegGeometry:
         return math.sqrt(max(self.max_reach_m() ** 2 - depth ** 2, 0.0)) / self.duty_factor
 
 
-# Named presets. hip_height_m is part of a preset because a constant-height
-# hip with a flat stance foot limits the step: stance travel 2*duty*step must
-# fit under the hip within the leg's reach (LegGeometry.max_step_m). With the
-# default 0.84 m leg, 0.86 m hip and duty 0.6 the longest step is 0.42 m, so
-# the longer presets walk a little lower. A geometry passed explicitly to
-# generate()/load_gait() replaces the whole default, hip height included.
+# Step length against speed, as in human walking: Alexander's relation between relative
+# stride length and Froude number, stride / h = 2.3 (v^2 / (g h))^0.3 (R. McN. Alexander,
+# "Walking and running", American Scientist 72, 1984; h = leg length), so a step (half a
+# stride) is 1.15 h Fr^0.3. For the 0.84 m leg: 0.34 m at 0.5 m/s, 0.45 m at 0.8 m/s,
+# 0.51 m at 1.0 m/s, 0.65 m at 1.5 m/s.
+ALEXANDER_K, ALEXANDER_EXP = 2.3, 0.3
+G = 9.81
+# Posture: the hip height is chosen so that the knee is still bent by KNEE_END_RAD at both
+# ends of stance (heel strike and toe-off, where the leg is longest). Measured on the free-
+# pitch robot: with the knee near straight at the ends (the old fixed 0.84 m hip) the
+# stance knee tracks poorly, touch-down comes early and the feet drag backwards, so the
+# robot made ~88 % of the nominal distance; with 40 deg it makes 93-95 % at 0.5-1.0 m/s.
+KNEE_END_RAD = math.radians(40.0)
+
+
+def step_for_speed(speed_m_s: float, leg_m: float) -> float:
+    """Human-like step length (m) for a speed and a leg length (Alexander 1984)."""
+    fr = speed_m_s * speed_m_s / (G * leg_m)
+    return 0.5 * ALEXANDER_K * leg_m * fr ** ALEXANDER_EXP
+
+
+def hip_height_for(step_length_m: float, geometry: "LegGeometry") -> float:
+    """Hip height that leaves the knee bent by KNEE_END_RAD at both ends of stance."""
+    g = geometry
+    half = g.duty_factor * step_length_m          # half the stance travel
+    reach = math.sqrt(g.thigh_m ** 2 + g.shank_m ** 2 + 2 * g.thigh_m * g.shank_m * math.cos(KNEE_END_RAD))
+    if half >= reach:
+        return float("nan")
+    return math.sqrt(reach * reach - half * half) + g.ankle_height_m
+
+
+# Named presets: a speed each; the step follows from step_for_speed and the posture from
+# hip_height_for. None of them hides a speed factor: each plays at its own speed.
 PRESETS = {
-    # Nominal: a moderate human-like walk (human: ~1.3 m/s, 0.7 m steps; the
-    # robot has no heel/toe rocker nor hip vaulting, so it steps shorter).
-    "walk": dict(speed_m_s=0.8, step_length_m=0.45, hip_height_m=0.84),
-    # Cautious walk for first tests: short steps, taller posture.
-    "walk-slow": dict(speed_m_s=0.5, step_length_m=0.35, hip_height_m=0.86),
-    # Faster walk: the same step at a higher cadence. Measured: at 1.1 m/s and above
-    # the boom-held robot starts to bounce (flight phases at touch-down) and walks
-    # backwards, so 1.0 m/s is the fastest preset that tracks.
-    "walk-fast": dict(speed_m_s=1.0, step_length_m=0.45, hip_height_m=0.84),
+    "walk": dict(speed_m_s=0.8),
+    "walk-slow": dict(speed_m_s=0.5),
+    "walk-fast": dict(speed_m_s=1.0),
 }
 
 N_SAMPLES = 256  # per cycle; even, so the left leg is an exact index shift
@@ -223,11 +244,30 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
     )
 
 
+def for_speed(speed_m_s: float, step_length_m: float | None = None, geometry: LegGeometry | None = None,
+              name: str = "generated") -> GaitCycle:
+    """A generated walk at speed_m_s: the step from step_for_speed unless given, the hip
+    height from hip_height_for unless the geometry passed sets one explicitly."""
+    src = "gaits.generator"
+    v = float(speed_m_s)
+    if not (math.isfinite(v) and 0 < v <= 3.0):
+        raise InputError("--speed", speed_m_s, "(0, 3] m/s (a walk)", source=src)
+    g = geometry or LegGeometry()
+    leg = g.thigh_m + g.shank_m
+    step = step_for_speed(v, leg) if step_length_m is None else float(step_length_m)
+    if not (math.isfinite(step) and 0.05 <= step <= 1.0):
+        raise InputError("--step-length", step_length_m, "[0.05, 1.0] m", source=src)
+    if geometry is None:
+        hip = hip_height_for(step, g)
+        if not math.isfinite(hip):
+            raise InputError("--step-length", step, f"a step the {leg:.2f} m leg can reach", source=src)
+        from dataclasses import replace
+        g = replace(g, hip_height_m=hip)
+    return generate(v, step, g, name=name)
+
+
 def preset(name: str, geometry: LegGeometry | None = None) -> GaitCycle:
-    """One of PRESETS; geometry=None uses LegGeometry() with the preset's hip height."""
+    """One of PRESETS (see for_speed for the step and the posture)."""
     if name not in PRESETS:
         raise InputError("gait", name, ", ".join(sorted(PRESETS)), source="gaits.generator")
-    p = dict(PRESETS[name])
-    hip_h = p.pop("hip_height_m")
-    g = geometry if geometry is not None else LegGeometry(hip_height_m=hip_h)
-    return generate(geometry=g, name=name, **p)
+    return for_speed(PRESETS[name]["speed_m_s"], None, geometry, name=name)

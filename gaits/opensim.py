@@ -146,25 +146,37 @@ def _leg_x(thigh_abs, knee_os, l1, l2):
 
 
 def load_opensim(path, grf_path=None, *, thigh_m=SUBJECT01_THIGH_M, shank_m=SUBJECT01_SHANK_M,
-                 include_pelvis_tilt=False, name="opensim") -> GaitCycle:
-    """One right-heel-strike-to-right-heel-strike cycle from an OpenSim IK file.
+                 include_pelvis_tilt="auto", name="opensim") -> GaitCycle:
+    """The subject's mean right-heel-strike-to-right-heel-strike cycle from an OpenSim IK file.
 
-    grf_path: ground reactions for the heel strikes and stance; None looks
-    for a `*grf*.mot` beside `path` and falls back to kinematics.
-    thigh_m, shank_m: the subject's segment lengths, used only for the speed
-    estimate and kinematic events (defaults: subject01).
-    include_pelvis_tilt: add pelvis_tilt to the hips, i.e. keep each thigh's
-    angle to the vertical instead of to the pelvis (the robot's trunk is
-    upright; the subject's pelvis is tilted 6-10 deg).
+    Human angles in robot signs, at the subject's scale (gaits.retarget maps it to the robot).
+    The file may start anywhere in the cycle and hold any number of cycles: every complete
+    cycle between two right heel strikes is resampled over phase and the cycles are averaged
+    (meta["n_cycles"]); the period is their mean.
+    grf_path: ground reactions for the heel strikes and stance; None looks for a `*grf*.mot`
+    beside `path` and falls back to kinematics (strike: the right ankle's most forward point
+    relative to the hip; toe-off: its most backward point).
+    thigh_m, shank_m: the subject's segment lengths, for the speed estimate, the kinematic
+    events and the retargeting (defaults: subject01).
+    include_pelvis_tilt: "auto" (True when the file has pelvis_tilt), True or False: add
+    pelvis_tilt to the hips, i.e. keep each thigh's angle to the vertical, which is what the
+    robot's upright trunk needs (the subject's pelvis is tilted 6-10 deg).
     """
     path = Path(path)
     src = str(path)
+    for nm, v in (("--thigh-m", thigh_m), ("--shank-m", shank_m)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.2 <= v <= 0.7):
+            raise InputError(nm, v, "[0.2, 0.7] m (an adult's segment)", source=src)
     header, cols, data = read_storage(path)
     deg = _in_degrees(header, src)
     t = _column(cols, data, "time", src)
     if np.any(np.diff(t) <= 0):
         raise InputError("time", "not increasing", "strictly increasing times", source=src)
     q_os = {j: _angle(cols, data, c, deg, src) for j, (c, _) in COORDS.items()}
+    if include_pelvis_tilt == "auto":
+        include_pelvis_tilt = "pelvis_tilt" in cols
+    elif include_pelvis_tilt and "pelvis_tilt" not in cols:
+        raise InputError("pelvis_tilt", "missing", "a pelvis_tilt column (or --pelvis-tilt off/auto)", source=src)
     tilt = _angle(cols, data, "pelvis_tilt", deg, src, optional=True)
     tx = _column(cols, data, "pelvis_tx", src) if "pelvis_tx" in cols else None  # m, never converted
 
@@ -184,40 +196,55 @@ def load_opensim(path, grf_path=None, *, thigh_m=SUBJECT01_THIGH_M, shank_m=SUBJ
     strikes = strikes[(strikes >= t[0]) & (strikes <= t[-1])]
     if strikes.size < 2:
         raise InputError("heel strikes", strikes.size, "two right heel strikes within the kinematics' time range",
-                         source=str(grf_path or path))
-    t0, t1 = float(strikes[0]), float(strikes[1])
-    period = t1 - t0
+                         source=str(grf_path or path), hint="the file must hold at least one full stride")
 
     phase = np.arange(N_PHASE) / N_PHASE
-    tq = t0 + phase * period
     sign = np.array([COORDS[j][1] for j in JOINTS])
     raw = np.column_stack([q_os[j] for j in JOINTS]) * sign
     if include_pelvis_tilt:
         raw[:, [0, 3]] += tilt[:, None]
     spline = CubicSpline(t, raw, axis=0)
-    q = spline(tq)
-    drift = spline(t1) - spline(t0)
-    q -= phase[:, None] * drift[None, :]  # end value now equals the start value
-
-    if grf_path is not None:
-        stance = np.interp(tq, gt, fy) > GRF_THRESHOLD_N
-        stance[0] = True  # phase 0 is the heel strike itself (the force is at the threshold there)
-    else:
-        stance = phase < 0.6  # typical walking duty factor
-    duty = float(np.mean(stance))
-
-    # Mid-stance: the middle half of right stance, where the foot is flat.
     xs = CubicSpline(t, x_r)
-    tm = np.linspace(t0 + 0.25 * duty * period, t0 + 0.75 * duty * period, 50)
-    speed = -float(np.polyfit(tm, xs(tm), 1)[0])
-    meta = {"t_start_s": t0, "t_end_s": t1, "events_from": events, "grf_path": str(grf_path) if grf_path else None,
-            "drift_removed_rad": dict(zip(JOINTS, drift.tolist())), "in_degrees": deg,
-            "thigh_m": thigh_m, "shank_m": shank_m, "include_pelvis_tilt": include_pelvis_tilt}
+    cycles, stances, speeds, drifts = [], [], [], []
+    for t0, t1 in zip(strikes[:-1], strikes[1:]):
+        t0, t1 = float(t0), float(t1)
+        period = t1 - t0
+        tq = t0 + phase * period
+        q = spline(tq)
+        drift = spline(t1) - spline(t0)
+        q -= phase[:, None] * drift[None, :]  # end value now equals the start value
+        if grf_path is not None:
+            stance = np.interp(tq, gt, fy) > GRF_THRESHOLD_N
+            stance[0] = True  # phase 0 is the heel strike itself (the force is at the threshold there)
+        else:
+            stance = phase < _kinematic_toe_off(xs(tq), phase)
+        duty = float(np.mean(stance))
+        # Mid-stance: the middle half of right stance, where the foot is flat.
+        tm = np.linspace(t0 + 0.25 * duty * period, t0 + 0.75 * duty * period, 50)
+        cycles.append(q), stances.append(stance), drifts.append(drift)
+        speeds.append(-float(np.polyfit(tm, xs(tm), 1)[0]))
+    periods = np.diff(strikes)
+    q = np.mean(cycles, axis=0)
+    stance = np.mean(stances, axis=0) >= 0.5
+    stance[0] = True
+    period = float(np.mean(periods))
+    speed = float(np.mean(speeds))
+    meta = {"t_start_s": float(strikes[0]), "t_end_s": float(strikes[-1]), "events_from": events,
+            "grf_path": str(grf_path) if grf_path else None, "n_cycles": len(cycles),
+            "cycle_periods_s": periods.tolist(), "cycle_speeds_m_s": speeds,
+            "drift_removed_rad": dict(zip(JOINTS, np.mean(drifts, axis=0).tolist())), "in_degrees": deg,
+            "thigh_m": thigh_m, "shank_m": shank_m, "include_pelvis_tilt": bool(include_pelvis_tilt)}
     if tx is not None:
-        meta["pelvis_tx_speed_m_s"] = float((np.interp(t1, t, tx) - np.interp(t0, t, tx)) / period)
+        t0, t1 = float(strikes[0]), float(strikes[-1])
+        meta["pelvis_tx_speed_m_s"] = float((np.interp(t1, t, tx) - np.interp(t0, t, tx)) / (t1 - t0))
     return GaitCycle(name=name, source=src, period_s=period, speed_m_s=speed,
                      step_length_m=speed * period / 2.0, phase=phase, q_rad=q,
                      right_stance=stance, meta=meta)
+
+
+def _kinematic_toe_off(x_cycle, phase):
+    """Toe-off ~ the ankle's most backward point relative to the hip (phase of the minimum)."""
+    return float(phase[int(np.argmin(x_cycle))])
 
 
 def _kinematic_strikes(t, x_r):
@@ -273,17 +300,8 @@ def default_trial_dir() -> Path:
     return Path(str(resources.files("mckibben_biped.gaits").joinpath("data", TRIAL_NAME)))
 
 
-# Playback of the human trial on the robot (measured with every actuation scheme):
-# hip angles are taken to the vertical (pelvis tilt added), since the boom holds the
-# robot's trunk upright; and the cycle plays at 0.8 of the subject's cadence. At the
-# subject's own 1.04 m/s the robot bounces at touch-down and slips backwards, as the
-# generated gaits do above 1.0 m/s.
-DEFAULT_TRIAL_SPEED_SCALE = 0.8
-
-
-def load_default_trial() -> GaitCycle:
-    """The shared subject01 walking cycle (CC BY 3.0, credit the OpenSim project)."""
+def load_default_trial(**kw) -> GaitCycle:
+    """The shared subject01 walking trial, as load_opensim gives it (CC BY 3.0, credit the
+    OpenSim project). It plays on the robot at its own Froude-scaled speed (gaits.retarget)."""
     d = default_trial_dir()
-    cyc = load_opensim(d / IK_FILE, d / GRF_FILE, include_pelvis_tilt=True)
-    cyc.meta["default_speed_scale"] = DEFAULT_TRIAL_SPEED_SCALE
-    return cyc
+    return load_opensim(d / IK_FILE, d / GRF_FILE, **kw)

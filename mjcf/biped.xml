@@ -6,11 +6,12 @@
   the end and the tendon coefficients, and robot/model.py reads them by name.
 
   Frame: x forward, z up, legs swing in the x-z plane (hinge axes along y).
-  The boom: lab bipeds of this kind walk on a boom that holds the torso in the sagittal
-  plane. Here it also holds torso pitch (the root has slide x and slide z only): a
-  pitch-free torso with no balance controller falls within a second, and the questions
-  this model answers are about actuation energy, not balance. The boom's own mass and
-  friction are neglected; its pitch constraint is ideal.
+  The boom: lab bipeds of this kind (RABBIT, MABEL, ATRIAS) walk on a boom that only
+  planarizes: it keeps the torso in the sagittal plane and leaves its pitch free. The root
+  is slide x, slide z and hinge pitch (rooty, positive = torso leaning forward); the robot
+  carries its own torso with its hips (robot/balance.py). `--boom-pitch locked` turns the
+  pitch hinge into a stiff rotational spring-damper set at run time (robot/run.py), and the
+  moment it supplies is logged. The boom's own mass and friction are neglected.
 
   Masses include the actuators: each thigh carries the hip and knee bundles' share and
   its valve block, each shank the ankle bundles. Total 39.0 kg; legs 0.84 m hip to ankle.
@@ -40,6 +41,8 @@
     <body name="torso" pos="0 0 0.90">
       <joint name="rootx" type="slide" axis="1 0 0" limited="false" damping="0" armature="0"/>
       <joint name="rootz" type="slide" axis="0 0 1" limited="false" damping="0" armature="0"/>
+      <!-- torso pitch about the hips (the torso origin): free; stiffness/damping set per run -->
+      <joint name="rooty" type="hinge" axis="0 1 0" limited="false" damping="0" armature="0"/>
       <inertial pos="0 0 0.20" mass="20.0" diaginertia="0.45 0.40 0.25"/>
       <geom name="torso_box" type="box" pos="0 0 0.20" size="0.10 0.14 0.20" rgba="0.3 0.45 0.7 1"/>
       <site name="torso_site" pos="0 0 0"/>

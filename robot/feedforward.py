@@ -40,6 +40,7 @@ def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_heig
     speed = cycle.speed_m_s * speed_scale if np.isfinite(cycle.speed_m_s) else 0.0
     shares = _stance_weights(cycle, tab["phase"])
     ff = np.zeros((n, 6))
+    ankle_x = np.zeros((n, 2))   # reference ankle x ahead of the hip (robot/balance.py's d_ref)
     for k in range(n):
         q = pin.neutral(model)
         v = np.zeros(model.nv)
@@ -54,6 +55,8 @@ def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_heig
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         for s, fid in enumerate(feet):
+            ankle_x[k, s] = data.oMf[fid].translation[0] - q[0]
+        for s, fid in enumerate(feet):
             if shares[k, s] <= 0:
                 continue
             # Jacobian of the contact point: the foot flat, the point below and ahead of the ankle
@@ -64,4 +67,4 @@ def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_heig
             tau -= Jp.T @ f
         ff[k] = [tau[i] for i in idx_v]
     return {"phase": tab["phase"], "q": q_ref, "qd_per_rate": qd_ref * tab["period_s"], "tau_ff": ff,
-            "period_s": tab["period_s"]}
+            "period_s": tab["period_s"], "ankle_x_m": ankle_x}

@@ -16,7 +16,14 @@ NBODY = 20       # model.nbody: the poses of bodies 1 .. nbody-1 are logged (wor
 DROOP = 21       # supply pressure droop, Pa per m^3/s of total supply flow (0: ideal supply)
 LINE_C = 22      # hydraulic line compliance per muscle, m^3/Pa (0: rigid lines)
 BACKLASH0 = 23   # 6 slots: play between each joint and its encoder, rad (0: none)
-P_SIZE = 29
+# Balance (robot/balance.py) and the boom's pitch lock
+BAL_ON = 29      # 1: the hips carry the torso (free pitch); 0: playback PD only
+BAL_KP, BAL_KD = 30, 31   # torso pitch PD, N m/rad and N m s/rad
+BAL_CD, BAL_CV = 32, 33   # swing-hip correction per m of position and per m/s of speed error (rad)
+BAL_VNOM = 34    # the gait's forward speed, m/s
+BOOM_K, BOOM_B = 35, 36   # the boom's pitch spring and damper (locked: stiff; free: 0), for its logged moment
+BAL_FMIN = 37    # N: below this total foot force nothing is in stance (no torso control in flight)
+P_SIZE = 38
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
 # Per joint (6 rows) in JP
@@ -32,7 +39,8 @@ FIT_SLOTS = 4
 
 # Gait table T (K rows): q_ref, qd_ref, tau_ff per joint
 T_Q, T_QD, T_FF = 0, 6, 12
-T_COLS = 18
+T_DREF = 18       # 2 slots: reference ankle x relative to the hip, right and left (m)
+T_COLS = 20
 
 # State S
 S_STEP, S_LOG_BASE, S_LOG_CAP = 0, 1, 2
@@ -61,11 +69,14 @@ POSE_STRIDE = 7   # per body: xpos (3), xquat (4, wxyz as MuJoCo gives it)
 
 
 LEDGER_COLS = 4   # running totals (J) of supply, throttling, delivered, mechanical_positive
+# after the ledger: torso pitch (rad, + = forward), its rate (rad/s), the boom's pitch moment (N m)
+LB_PITCH, LB_PITCH_RATE, LB_BOOM = range(3)
+BALANCE_COLS = 3
 
 
 def log_cols(nu: int, nbody: int) -> int:
-    # actuators, z of the 6 leg-body origins (fall check), 2 foot forces, body poses, ledger
-    return L_ACT0 + nu * L_ACT_STRIDE + 6 + 2 + (nbody - 1) * POSE_STRIDE + LEDGER_COLS
+    # actuators, z of the 6 leg-body origins (fall check), 2 foot forces, body poses, ledger, balance
+    return L_ACT0 + nu * L_ACT_STRIDE + 6 + 2 + (nbody - 1) * POSE_STRIDE + LEDGER_COLS + BALANCE_COLS
 
 
 def l_legz(nu: int) -> int:
@@ -84,6 +95,11 @@ def l_pose(nu: int) -> int:
 def l_ledger(nu: int, nbody: int) -> int:
     """First of the LEDGER_COLS running ledger totals over all actuators (the other scheme's are 0)."""
     return l_pose(nu) + (nbody - 1) * POSE_STRIDE
+
+
+def l_balance(nu: int, nbody: int) -> int:
+    """First of the BALANCE_COLS columns (torso pitch, its rate, the boom's moment)."""
+    return l_ledger(nu, nbody) + LEDGER_COLS
 
 
 class Buffers:

@@ -22,7 +22,7 @@ from mckibben_biped.gaits import JOINTS
 
 SIDES = ("flexor", "extensor")
 KINDS = ("hip", "knee", "ankle")
-ROOT_JOINTS = ("rootx", "rootz")
+ROOT_JOINTS = ("rootx", "rootz", "rooty")   # slide x, slide z, hinge pitch (+ = lean forward)
 DESIGN_SUPPLY_PA = 2.0684271879505082e6  # 300 psi: the supply the actuators are sized for
 
 
@@ -54,7 +54,7 @@ class RobotModel:
     mass_kg: float = 0.0
     design_supply_Pa: float = DESIGN_SUPPLY_PA
     margin: float = DEFAULT_MARGIN
-    root_qadr: np.ndarray = None  # rootx, rootz
+    root_qadr: np.ndarray = None  # rootx, rootz, rooty
     torso_body: int = 0
     foot_geoms: tuple = ()
     leg_bodies: np.ndarray = None  # (6,) thigh/shank bodies whose origins mark hips and knees
@@ -103,8 +103,10 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
             raise InputError(f"joint {name} type", int(m.jnt_type[j]), "hinge", path)
         qadr.append(m.jnt_qposadr[j]); dadr.append(m.jnt_dofadr[j]); rng.append(m.jnt_range[j])
     root = np.array([m.jnt_qposadr[_id(m, J, r, "joint", path)] for r in ROOT_JOINTS])
-    if list(root) != [0, 1]:
-        raise InputError("root joints", list(root), "rootx, rootz as the first two qpos entries", path)
+    if list(root) != [0, 1, 2]:
+        raise InputError("root joints", list(root), "rootx, rootz, rooty as the first three qpos entries", path)
+    if m.jnt_type[_id(m, J, "rooty", "joint", path)] != mujoco.mjtJoint.mjJNT_HINGE:
+        raise InputError("joint rooty type", "not a hinge", "hinge (the torso's pitch on the boom)", path)
     arms, acts, cyl = [], [], []
     for jn in JOINTS:
         row = []

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from mckibben_biped.gaits import JOINTS
-from mckibben_biped.robot import layout as L
+from mckibben_biped.robot import layout as L, validity
 from mckibben_biped.robot.run import RunResult, totals
 
 G = 9.81
@@ -63,7 +63,8 @@ def summary(res: RunResult) -> dict:
     o = t["overall"]
     d = distance(res)
     mgd = res.robot.mass_kg * G * d
-    cot = o["supply"] / mgd if d > 0 else float("inf")
+    # a run that went nowhere or backwards has no cost of transport (None), never inf
+    cot = o["supply"] / mgd if d > 0 else None
     return {
         "actuation": res.config.actuation,
         "fibers": 1 if res.config.actuation == "single" else (None if res.config.actuation == "cylinder"
@@ -81,11 +82,12 @@ def summary(res: RunResult) -> dict:
         "returned_J": o["returned"],
         "throttling_share": o["throttling"] / o["supply"] if o["supply"] > 0 else 0.0,
         "cot": cot,
-        "mechanical_cot": o["mechanical_positive"] / mgd if d > 0 else float("inf"),
+        "mechanical_cot": o["mechanical_positive"] / mgd if d > 0 else None,
         "ledger_closure_rel": o["ledger_closure_rel"],
         "per_joint": {jn: {f"{k}_J" if k != "ledger_closure_rel" else k: v for k, v in pj.items()}
                       for jn, pj in t["per_joint"].items()},
         "tracking_rms_rad": tracking_rms(res),
         "wall_s": res.wall_s,
         "realtime_factor": (float(len(res.log) * res.dt) / res.wall_s) if res.wall_s > 0 else None,
+        **validity.metrics(res, d),   # did it walk the gait: robot/validity.py
     }

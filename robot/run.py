@@ -21,11 +21,12 @@ from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.ledger import closure_rel
 from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.gaits import JOINTS, GaitCycle
-from mckibben_biped.robot import feedforward, layout as L
+from mckibben_biped.robot import balance, feedforward, layout as L
 from mckibben_biped.robot.binding import Binding
 from mckibben_biped.robot.model import RobotModel
 
 SCHEMES = ("cylinder", "single", "bundle")
+BOOM_PITCH = ("free", "locked")   # free: the robot carries its torso (robot/balance.py)
 FALL_TORSO_Z_M = 0.55        # torso origin (hip level) below this: fallen
 CAPSULE_RADIUS_M = 0.04      # a hip or knee origin closer to the floor than this: touching
 DEFAULT_SUPPLY_PSI = 300.0
@@ -51,6 +52,24 @@ class RunConfig:
     supply_droop_Pa_s_m3: float = 0.0
     line_compliance_m3_Pa: float = 0.0
     joint_backlash_rad: tuple = (0.0,) * 6   # per joint (JOINTS order): play before its encoder
+    boom_pitch: str = "free"   # free | locked: whether the boom also holds the torso's pitch
+    # Gait options (gaits.load_gait): speed and step of a generated gait (None: the preset's
+    # speed, the step from it); a human trial's pelvis tilt and the subject's segments
+    # (None: the trial's known subject, else gaits.retarget's defaults).
+    speed_m_s: float | None = None
+    step_length_m: float | None = None
+    pelvis_tilt: str = "auto"
+    thigh_m: float | None = None
+    shank_m: float | None = None
+
+    def gait_options(self) -> dict:
+        """The keyword arguments of gaits.load_gait that this config sets."""
+        kw = {"speed_m_s": self.speed_m_s, "step_length_m": self.step_length_m, "thigh_m": self.thigh_m,
+              "shank_m": self.shank_m}
+        kw = {k: v for k, v in kw.items() if v is not None}
+        if self.pelvis_tilt != "auto":
+            kw["pelvis_tilt"] = self.pelvis_tilt
+        return kw
 
     def validate(self):
         if self.actuation not in SCHEMES:
@@ -69,6 +88,8 @@ class RunConfig:
             raise InputError("joint_backlash_rad", self.joint_backlash_rad, "6 values in [0, 0.2] rad")
         if not (0.0 <= self.line_compliance_m3_Pa <= 1e-9):
             raise InputError("line_compliance_m3_Pa", self.line_compliance_m3_Pa, "[0, 1e-9] m^3/Pa")
+        if self.boom_pitch not in BOOM_PITCH:
+            raise InputError("--boom-pitch", self.boom_pitch, " | ".join(BOOM_PITCH))
         if not (0.0 <= self.hysteresis_band < 0.9):
             raise InputError("hysteresis_band", self.hysteresis_band, "[0, 0.9)")
         return self
@@ -115,6 +136,8 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.T[:, L.T_Q:L.T_Q + 6] = ff["q"]
     buf.T[:, L.T_QD:L.T_QD + 6] = ff["qd_per_rate"]
     buf.T[:, L.T_FF:L.T_FF + 6] = ff["tau_ff"]
+    buf.T[:, L.T_DREF:L.T_DREF + 2] = ff["ankle_x_m"]
+    _set_boom(buf, robot, cycle, cfg)
     areas = robot.cylinder_area()
     for j, jn in enumerate(JOINTS):
         kp, kd = GAINS[jn.split("_")[0]]
@@ -143,6 +166,22 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.LOG[:] = 0.0   # the other scheme's columns are never written: no stale values
     buf.FOUT[:] = 0.0
     buf.ADOT[:] = 0.0
+
+
+def _set_boom(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfig):
+    """Free pitch: balance on, no boom moment. Locked: the boom's stiff spring-damper on rooty
+    (set on the model, which MuJoCo integrates; damping implicitly) and balance off."""
+    m, P = robot.model, buf.P
+    locked = cfg.boom_pitch == "locked"
+    jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rooty")
+    m.jnt_stiffness[jid] = balance.BOOM_K if locked else 0.0
+    m.dof_damping[m.jnt_dofadr[jid]] = balance.BOOM_B if locked else 0.0
+    P[L.BOOM_K], P[L.BOOM_B] = m.jnt_stiffness[jid], m.dof_damping[m.jnt_dofadr[jid]]
+    P[L.BAL_ON] = 0.0 if locked else 1.0
+    P[L.BAL_KP], P[L.BAL_KD] = balance.KP_TORSO, balance.KD_TORSO
+    P[L.BAL_CD], P[L.BAL_CV] = balance.C_D, balance.C_V
+    P[L.BAL_VNOM] = cycle.speed_m_s * cfg.speed_scale if math.isfinite(cycle.speed_m_s) else 0.0
+    P[L.BAL_FMIN] = balance.F_STANCE_N
 
 
 def initial_state(robot: RobotModel, d: mujoco.MjData, cycle: GaitCycle, cfg: RunConfig, hip_height: float):

@@ -12,7 +12,7 @@ import math
 
 from mckibben_biped.actuators import kernels as K
 from mckibben_biped.actuators.kernels import jit
-from mckibben_biped.robot import layout as L
+from mckibben_biped.robot import balance as B, layout as L
 
 
 @jit
@@ -55,6 +55,8 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, 
         LOG[row, L.L_TIME] = t
         LOG[row, L.L_X] = qpos[0]
         LOG[row, L.L_Z] = qpos[1]
+    # a pitch-free torso: the hips' torques come from the balance law (robot/balance.py)
+    tau_hip_r, tau_hip_l = B.hip_torques(qpos, qvel, xpos, sdata, P, JP, T, phase)
     for j in range(6):
         qa = int(JP[j, L.J_QADR])
         da = int(JP[j, L.J_DOFADR])
@@ -76,6 +78,8 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, 
             q_meas = qe_new
         tau = JP[j, L.J_KP] * (q_ref - q_meas) + JP[j, L.J_KD] * (qd_ref - qd_meas) \
             + _table(T, n_tab, phase, L.T_FF + j)
+        if P[L.BAL_ON] != 0.0 and (j == 0 or j == 3):
+            tau = tau_hip_r if j == 0 else tau_hip_l
         if P[L.USE_BIAS] != 0.0:
             tau += qbias[da]
         r = JP[j, L.J_ARM]
@@ -158,6 +162,7 @@ def control_step(qpos, qvel, act, alen, avel, qbias, xpos, xquat, sdata, P, JP, 
             for a in range(nu):
                 tot += ACC[a, col]
             LOG[row, c + i] = tot
+        B.log_balance(LOG, row, c + L.LEDGER_COLS, qpos, qvel, P)
     S[L.S_QSUP] = q_supply
     S[L.S_STEP] = step + 1.0
 

@@ -26,15 +26,17 @@ def runner(model_path: str | None = None, compiled: bool = True) -> Runner:
 
 
 def default_duration(cycle: gaits.GaitCycle, speed_scale: float | None) -> float:
-    """Long enough to cover 10 m with a margin: the robot makes ~85 % of nominal speed."""
+    """Long enough to cover 10 m at the gait's nominal speed, with a 25 % margin (a valid
+    run makes at least 90 % of it)."""
     s = speed_scale or float(cycle.meta.get("default_speed_scale", 1.0))
     v = cycle.speed_m_s * s if math.isfinite(cycle.speed_m_s) and cycle.speed_m_s > 0 else 0.5
-    return float(min(120.0, max(5.0, math.ceil(1.25 * TARGET_DISTANCE_M / (0.85 * v)))))
+    return float(min(120.0, max(5.0, math.ceil(1.25 * TARGET_DISTANCE_M / v))))
 
 
 def walk(cfg: RunConfig, progress: bool = False, on_chunk=None) -> RunResult:
     """One run of cfg (defaults filled in); on_chunk: see robot.run.Runner.run."""
-    cycle = gaits.load_gait(cfg.gait)
+    cfg.validate()
+    cycle = gaits.load_gait(cfg.gait, **cfg.gait_options())
     if cfg.duration_s is None:
         cfg = dataclasses.replace(cfg, duration_s=default_duration(cycle, cfg.speed_scale))
     cfg.validate()

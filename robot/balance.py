@@ -1,0 +1,107 @@
+"""Balance of a pitch-free torso: SIMBICON-style hip control, inside the compiled step.
+
+Follows Yin, Loken and van de Panne, "SIMBICON: Simple Biped Locomotion Control",
+ACM Trans. Graphics 26(3), 2007, on top of the gait playback (the playback still sets
+every joint reference; knees and ankles track theirs unchanged):
+
+- the swing hip tracks its reference as a thigh angle in the world frame (the
+  reference is the thigh's angle to an upright trunk), so it does not follow the
+  torso's wobble: hip target = q_ref + pitch + correction;
+- foot placement feeds back on position and speed (SIMBICON's theta_d = theta_d0 +
+  c_d d + c_v v), here on their errors against the reference, d - d_ref and v - v_nom,
+  so that the nominal gait gets no correction: d is the hip's horizontal distance
+  ahead of the stance ankle and v the hip's speed (the hip stands in for the COM:
+  the 20 kg torso sits on it);
+- the stance hip regulates the torso's world pitch: tau_torso = ff - kp pitch -
+  kd rate and tau_stance = tau_torso - tau_swing (SIMBICON's tau_A = -tau_torso -
+  tau_B, in this model's signs). In double support the torso's deficit is shared
+  between the hips by the measured normal foot forces, which makes the hand-over
+  smooth; in flight (no foot loaded) there is no torso control.
+
+Signs: pitch (rooty) > 0 leans the torso forward; a hip torque tau > 0 (flexion, on
+the thigh) acts on the torso as +tau about the pitch axis.
+"""
+from __future__ import annotations
+
+import math
+
+from mckibben_biped.actuators.kernels import jit
+from mckibben_biped.robot import layout as L
+
+PITCH = 2   # qpos / qvel address of rooty (robot/model.py checks it)
+HIPS = (0, 3)   # JOINTS indices of hip_r and hip_l
+
+# Gains. Torso: about 10x the torso's own gravity stiffness (20 kg x 9.81 x 0.2 m =
+# 39 N m/rad) and near critical damping for the torso's ~1.2 kg m^2 about the hip.
+# Placement: SIMBICON's walking values are c_d 0 - 0.5 rad/m and c_v 0.2 - 0.5 rad s/m.
+KP_TORSO = 600.0
+KD_TORSO = 200.0
+C_D = 0.0
+C_V = 0.0
+MODE = 0
+F_STANCE_N = 20.0   # above the touch sensor's noise, well below body weight
+# Locked boom: a stiff rotational spring-damper on rooty. 1e5 N m/rad holds the robot's
+# ~5.6 kg m^2 pitch inertia at a 0.05 s natural period (50 steps), near critical damping;
+# a 40 N m moment tilts it 0.4 mrad.
+BOOM_K = 1.0e5
+BOOM_B = 1.5e3
+
+
+@jit
+def _lerp(T, n, phase, col):
+    x = phase * n
+    i = int(math.floor(x))
+    w = x - i
+    return (1.0 - w) * T[i % n, col] + w * T[(i + 1) % n, col]
+
+
+@jit
+def hip_torques(qpos, qvel, xpos, sdata, P, JP, T, phase):
+    """(tau_hip_r, tau_hip_l), N m, for a pitch-free torso; (0, 0) when balance is off."""
+    if P[L.BAL_ON] == 0.0:
+        return 0.0, 0.0
+    n = int(P[L.TABLE_N])
+    rate = P[L.RATE]
+    pitch = qpos[PITCH]
+    omega = qvel[PITCH]
+    f_r = sdata[int(P[L.TOUCH_ADR0])]
+    f_l = sdata[int(P[L.TOUCH_ADR0 + 1])]
+    tot = f_r + f_l
+    w_r, w_l = 0.0, 0.0
+    if tot > P[L.BAL_FMIN]:
+        w_r, w_l = f_r / tot, f_l / tot
+    corr = 0.0
+    if w_r + w_l > 0.0:
+        # hip ahead of the (load-weighted) stance ankle, against the reference's distance
+        x_ank = w_r * xpos[int(P[L.LEG_BODY0 + 2]), 0] + w_l * xpos[int(P[L.LEG_BODY0 + 5]), 0]
+        d = qpos[0] - x_ank
+        d_ref = -(w_r * _lerp(T, n, phase, L.T_DREF) + w_l * _lerp(T, n, phase, L.T_DREF + 1))
+        corr = P[L.BAL_CD] * (d - d_ref) + P[L.BAL_CV] * (qvel[0] - P[L.BAL_VNOM])
+    tau_pd_r, ff_r = _hip_pd(qpos, qvel, JP, T, n, phase, rate, 0, pitch, omega, (1.0 - w_r) * corr)
+    tau_pd_l, ff_l = _hip_pd(qpos, qvel, JP, T, n, phase, rate, 3, pitch, omega, (1.0 - w_l) * corr)
+    torso = ff_r + ff_l - P[L.BAL_KP] * pitch - P[L.BAL_KD] * omega
+    deficit = torso - (tau_pd_r + tau_pd_l)
+    if MODE == 1:
+        deficit = - P[L.BAL_KP] * pitch - P[L.BAL_KD] * omega
+    return tau_pd_r + w_r * deficit, tau_pd_l + w_l * deficit
+
+
+@jit
+def _hip_pd(qpos, qvel, JP, T, n, phase, rate, j, pitch, omega, corr):
+    """PD + feedforward on hip j towards its reference thigh angle in the world frame."""
+    q_ref = _lerp(T, n, phase, L.T_Q + j) + pitch + corr
+    qd_ref = _lerp(T, n, phase, L.T_QD + j) * rate + omega
+    ff = _lerp(T, n, phase, L.T_FF + j)
+    q = qpos[int(JP[j, L.J_QADR])]
+    qd = qvel[int(JP[j, L.J_DOFADR])]
+    return JP[j, L.J_KP] * (q_ref - q) + JP[j, L.J_KD] * (qd_ref - qd) + ff, ff
+
+
+@jit
+def log_balance(LOG, row, c, qpos, qvel, P):
+    """Torso pitch, its rate, and the moment the boom supplies (its spring-damper; 0 when free)."""
+    pitch = qpos[PITCH]
+    omega = qvel[PITCH]
+    LOG[row, c + L.LB_PITCH] = pitch
+    LOG[row, c + L.LB_PITCH_RATE] = omega
+    LOG[row, c + L.LB_BOOM] = -(P[L.BOOM_K] * pitch + P[L.BOOM_B] * omega)
