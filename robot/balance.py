@@ -38,7 +38,6 @@ KP_TORSO = 600.0
 KD_TORSO = 200.0
 C_D = 0.0
 C_V = 0.0
-MODE = 0
 F_STANCE_N = 20.0   # above the touch sensor's noise, well below body weight
 # Locked boom: a stiff rotational spring-damper on rooty. 1e5 N m/rad holds the robot's
 # ~5.6 kg m^2 pitch inertia at a 0.05 s natural period (50 steps), near critical damping;
@@ -80,10 +79,24 @@ def hip_torques(qpos, qvel, xpos, sdata, P, JP, T, phase):
     tau_pd_r, ff_r = _hip_pd(qpos, qvel, JP, T, n, phase, rate, 0, pitch, omega, (1.0 - w_r) * corr)
     tau_pd_l, ff_l = _hip_pd(qpos, qvel, JP, T, n, phase, rate, 3, pitch, omega, (1.0 - w_l) * corr)
     torso = ff_r + ff_l - P[L.BAL_KP] * pitch - P[L.BAL_KD] * omega
+    # Saturation: the hips can give +-tau_max each. The torso comes first: a swing demand
+    # that would push the stance hip past its limit is cut back (in single support the
+    # stance hip gives torso - swing, so the swing torque is kept within torso +- tau_max).
+    tmax = P[L.BAL_TAU_MAX]
+    torso = _clip(torso, 2.0 * tmax)
+    tau_pd_r = _clip(tau_pd_r, tmax)
+    tau_pd_l = _clip(tau_pd_l, tmax)
+    if w_r > w_l:
+        tau_pd_l = _clip(tau_pd_l - torso, tmax) + torso
+    elif w_l > w_r:
+        tau_pd_r = _clip(tau_pd_r - torso, tmax) + torso
     deficit = torso - (tau_pd_r + tau_pd_l)
-    if MODE == 1:
-        deficit = - P[L.BAL_KP] * pitch - P[L.BAL_KD] * omega
     return tau_pd_r + w_r * deficit, tau_pd_l + w_l * deficit
+
+
+@jit
+def _clip(x, lim):
+    return lim if x > lim else (-lim if x < -lim else x)
 
 
 @jit

@@ -23,7 +23,8 @@ BAL_CD, BAL_CV = 32, 33   # swing-hip correction per m of position and per m/s o
 BAL_VNOM = 34    # the gait's forward speed, m/s
 BOOM_K, BOOM_B = 35, 36   # the boom's pitch spring and damper (locked: stiff; free: 0), for its logged moment
 BAL_FMIN = 37    # N: below this total foot force nothing is in stance (no torso control in flight)
-P_SIZE = 38
+BAL_TAU_MAX = 38  # N m: what one hip's actuators can give at supply pressure (torso first, then swing)
+P_SIZE = 39
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
 # Per joint (6 rows) in JP

@@ -90,6 +90,15 @@ class RunConfig:
             raise InputError("line_compliance_m3_Pa", self.line_compliance_m3_Pa, "[0, 1e-9] m^3/Pa")
         if self.boom_pitch not in BOOM_PITCH:
             raise InputError("--boom-pitch", self.boom_pitch, " | ".join(BOOM_PITCH))
+        if self.speed_m_s is not None and not (0.1 <= self.speed_m_s <= 3.0):
+            raise InputError("--speed", self.speed_m_s, "[0.1, 3] m/s")
+        if self.step_length_m is not None and not (0.05 <= self.step_length_m <= 1.0):
+            raise InputError("--step-length", self.step_length_m, "[0.05, 1.0] m")
+        if self.pelvis_tilt not in ("auto", "on", "off"):
+            raise InputError("--pelvis-tilt", self.pelvis_tilt, "auto | on | off")
+        for name, v in (("--thigh-m", self.thigh_m), ("--shank-m", self.shank_m)):
+            if v is not None and not (0.2 <= v <= 0.7):
+                raise InputError(name, v, "[0.2, 0.7] m (an adult's segment)")
         if not (0.0 <= self.hysteresis_band < 0.9):
             raise InputError("hysteresis_band", self.hysteresis_band, "[0, 0.9)")
         return self
@@ -182,6 +191,8 @@ def _set_boom(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfi
     P[L.BAL_CD], P[L.BAL_CV] = balance.C_D, balance.C_V
     P[L.BAL_VNOM] = cycle.speed_m_s * cfg.speed_scale if math.isfinite(cycle.speed_m_s) else 0.0
     P[L.BAL_FMIN] = balance.F_STANCE_N
+    hips = [j for j, jn in enumerate(JOINTS) if jn.startswith("hip")]
+    P[L.BAL_TAU_MAX] = min(robot.margin * robot.sizing_torque_Nm[j] for j in hips) * cfg.supply_psi / DEFAULT_SUPPLY_PSI
 
 
 def initial_state(robot: RobotModel, d: mujoco.MjData, cycle: GaitCycle, cfg: RunConfig, hip_height: float):

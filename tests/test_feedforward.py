@@ -17,7 +17,7 @@ def test_pin_rnea_matches_mj_inverse():
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT   # no contacts, no limits
     rng = np.random.default_rng(0)
     for _ in range(5):
-        q, v, a = rng.normal(size=8) * 0.3, rng.normal(size=8), rng.normal(size=8)
+        q, v, a = rng.normal(size=m.nq) * 0.3, rng.normal(size=m.nv), rng.normal(size=m.nv)
         d.qpos[:], d.qvel[:], d.qacc[:] = q, v, a
         mujoco.mj_inverse(m, d)
         tau = pin.rnea(pm, pd, q, v, a) + m.dof_damping * v

@@ -28,18 +28,24 @@ def trial_dir():
 @pytest.fixture(scope="module")
 def trial(trial_dir):
     # the raw import: hips relative to the pelvis, as OpenSim gives them
-    return osim.load_opensim(trial_dir / osim.IK_FILE, trial_dir / osim.GRF_FILE)
+    return osim.load_opensim(trial_dir / osim.IK_FILE, trial_dir / osim.GRF_FILE, include_pelvis_tilt=False)
 
 
-def test_named_opensim_gait_is_the_trial_with_pelvis_tilt(trial):
-    # `load_gait("opensim")` is what the robot plays: thighs to the vertical (boom-held trunk),
-    # at 0.8 of the subject's cadence by default.
+def test_named_opensim_gait_is_the_trial_retargeted_at_its_froude_speed(trial):
+    # `load_gait("opensim")` is what the robot plays: thighs to the vertical (pelvis tilt added,
+    # the file has it), retargeted to the 0.84 m leg at the subject's Froude number, no hidden
+    # speed factor: v_robot = v_subject * sqrt(0.84 / 0.88), the period scales the same way.
     named = load_gait("opensim")
-    assert named.meta["default_speed_scale"] == osim.DEFAULT_TRIAL_SPEED_SCALE
+    assert "default_speed_scale" not in named.meta
+    k = math.sqrt(0.84 / (osim.SUBJECT01_THIGH_M + osim.SUBJECT01_SHANK_M))
+    assert named.speed_m_s == pytest.approx(trial.speed_m_s * k, rel=1e-12)
+    assert named.period_s == pytest.approx(trial.period_s * k, rel=1e-12)
+    assert named.meta["include_pelvis_tilt"] and named.meta["events_from"] == "grf"
+    tilted = osim.load_opensim(default_trial_dir() / osim.IK_FILE, include_pelvis_tilt=True)
     hip = JOINTS.index("hip_r")
-    tilt = named.q_rad[:, hip] - trial.q_rad[:, hip]
+    tilt = tilted.q_rad[:, hip] - trial.q_rad[:, hip]
     assert 4 * DEG < np.mean(tilt) < 12 * DEG       # the subject's pelvis is tilted 6-10 deg
-    np.testing.assert_allclose(named.q_rad[:, JOINTS.index("knee_r")], trial.q_rad[:, JOINTS.index("knee_r")])
+    assert osim.load_opensim(default_trial_dir() / osim.IK_FILE).meta["include_pelvis_tilt"]  # auto: it has one
 
 
 # ---------------------------------------------------------------- OpenSim --
@@ -178,14 +184,19 @@ def test_trial_ships_inside_the_package(monkeypatch):
 @pytest.fixture(scope="module", params=sorted(PRESETS))
 def gen(request):
     name = request.param
-    return name, preset(name), LegGeometry(hip_height_m=PRESETS[name]["hip_height_m"])
+    c = preset(name)
+    return name, c, LegGeometry(hip_height_m=c.meta["hip_height_m"])
 
 
 def test_generator_nominal_figures(gen):
+    # Step from Alexander's relation: 1.15 L Fr^0.3 (0.449 m at 0.8 m/s, 0.339 m at 0.5 m/s, 0.513 m at 1.0 m/s).
     name, c, _ = gen
     p = PRESETS[name]
-    assert c.speed_m_s == p["speed_m_s"] and c.step_length_m == p["step_length_m"]
-    assert c.period_s == pytest.approx(2 * p["step_length_m"] / p["speed_m_s"])
+    v = p["speed_m_s"]
+    assert c.speed_m_s == v
+    assert c.step_length_m == pytest.approx(1.15 * 0.84 * (v * v / (9.81 * 0.84)) ** 0.3, rel=1e-12)
+    assert {"walk": 0.449, "walk-slow": 0.339, "walk-fast": 0.513}[name] == pytest.approx(c.step_length_m, abs=1e-3)
+    assert c.period_s == pytest.approx(2 * c.step_length_m / v)
     assert c.duty_factor() == pytest.approx(0.6, abs=1 / len(c.phase))
 
 
@@ -377,6 +388,8 @@ def test_load_gait_names_and_errors(tmp_path):
 
 
 def test_load_gait_mot_path(trial_dir, trial):
+    # the same trial given as a file plays exactly as the preset (same tilt, events, speed)
     c = load_gait(str(trial_dir / osim.IK_FILE))  # finds the GRF beside it
-    assert c.period_s == trial.period_s
-    np.testing.assert_array_equal(c.q_rad, trial.q_rad)
+    named = load_gait("opensim")
+    assert c.period_s == named.period_s and c.speed_m_s == named.speed_m_s
+    np.testing.assert_array_equal(c.q_rad, named.q_rad)

@@ -35,6 +35,9 @@ def run(args) -> int:
                       retry_failed=not args.no_retry_failed)
     print(f"{rep['points']} points: {rep['skipped']} already done, {rep['ran']} run, {rep['failed']} failed "
           f"({rep['wall_s']:.1f} s)")
+    if rep.get("invalid"):
+        print(f"{rep['invalid']} runs did not walk their gait (valid = false; `invalid_reasons` says why): "
+              "their COT is left out of the plots")
     print(f"wrote {rep['results']}")
     for p in rep["plots"]:
         print(f"wrote {p}")

@@ -37,6 +37,8 @@ KEYS = {
     "speed_scale": ("speed_scale", (int, float), None),
     "hysteresis_band": ("hysteresis_band", (int, float), RunConfig.hysteresis_band),
     "model": ("model", (str,), None),
+    "speed": ("speed_m_s", (int, float), None),
+    "boom_pitch": ("boom_pitch", (str,), "free"),
 }
 TABLES = ("grid", "fixed", "points")
 GAIT_FILE_SUFFIXES = (".csv", ".mot", ".sto")
@@ -51,6 +53,8 @@ SCHEMA = pa.schema([
     ("speed_scale", pa.float64()),
     ("hysteresis_band", pa.float64()),
     ("model", pa.string()),
+    ("speed", pa.float64()),
+    ("boom_pitch", pa.string()),
     ("cot", pa.float64()),
     ("mechanical_cot", pa.float64()),
     ("supply_J", pa.float64()),
@@ -61,6 +65,15 @@ SCHEMA = pa.schema([
     ("fell", pa.bool_()),
     ("ledger_closure_rel", pa.float64()),
     ("tracking_rms_rad", pa.float64()),
+    # validity (robot/validity.py)
+    ("nominal_distance_m", pa.float64()),
+    ("distance_ratio", pa.float64()),
+    ("foot_slip_mean_m", pa.float64()),
+    ("foot_slip_max_m", pa.float64()),
+    ("torso_pitch_rms_deg", pa.float64()),
+    ("boom_moment_rms_Nm", pa.float64()),
+    ("valid", pa.bool_()),
+    ("invalid_reasons", pa.string()),
     ("wall_s", pa.float64()),
     ("worker", pa.string()),
     ("error", pa.string()),
@@ -191,8 +204,13 @@ def run_point(point: dict) -> dict:
             res = walking.walk(to_config(point))
         s = results.summary(res)
         for k in ("cot", "mechanical_cot", "supply_J", "mechanical_positive_J", "throttling_J", "distance_m",
-                  "ledger_closure_rel"):
-            row[k] = float(s[k])
+                  "ledger_closure_rel", "nominal_distance_m", "distance_ratio", "torso_pitch_rms_deg",
+                  "boom_moment_rms_Nm"):
+            row[k] = None if s[k] is None else float(s[k])   # cot is None for a run that went backwards
+        row["foot_slip_mean_m"] = s["foot_slip_m_per_step"]["mean"]
+        row["foot_slip_max_m"] = s["foot_slip_m_per_step"]["max"]
+        row["valid"] = bool(s["valid"])
+        row["invalid_reasons"] = "; ".join(s["invalid_reasons"])
         row["fell"] = bool(s["fell"])
         row["duration_run_s"] = float(s["duration_s"])
         tr = list(s["tracking_rms_rad"].values())
@@ -338,6 +356,8 @@ def run_sweep(spec, out_dir, workers: int | None = None, address: str | None = N
     finally:
         table = consolidate(out_dir, points)
     report["failed"] = sum(1 for e in table.column("error").to_pylist() if e)
+    report["invalid"] = sum(1 for e, v in zip(table.column("error").to_pylist(), table.column("valid").to_pylist())
+                            if not e and not v)
     report["results"] = str(out_dir / "results.parquet")
     report["plots"] = [str(p) for p in plot_results(table, out_dir)] if plots else []
     report["wall_s"] = time.perf_counter() - t0
@@ -362,7 +382,9 @@ def plot_results(table: pa.Table, out_dir) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = [r for r in table.to_pylist() if not r["error"] and r["cot"] is not None and math.isfinite(r["cot"])]
+    # only runs that walked their gait carry a cost of transport worth plotting
+    rows = [r for r in table.to_pylist() if not r["error"] and r["cot"] is not None and math.isfinite(r["cot"])
+            and r.get("valid", True)]
     out_dir = Path(out_dir)
     paths = []
     # COT against fibers, one line per (actuation, supply); mean over any other varied keys

@@ -17,6 +17,17 @@ def _common(p):
     p.add_argument("--speed-scale", type=float, default=None, help="playback speed factor (default: the gait's)")
     p.add_argument("--hysteresis-band", type=float, default=0.10, help="recruitment hysteresis (default 0.10)")
     p.add_argument("--model", default=None, help="an MJCF replacing the built-in robot")
+    p.add_argument("--boom-pitch", default="free", choices=("free", "locked"),
+                   help="free: the robot carries its torso (default); locked: the boom holds its pitch "
+                        "(its moment is reported)")
+    p.add_argument("--speed", type=float, default=None, metavar="M_S",
+                   help="speed of a generated gait (walk, walk-slow, walk-fast), m/s (default: the preset's)")
+    p.add_argument("--step-length", type=float, default=None, metavar="M",
+                   help="step of a generated gait, m (default: from the speed, as in human walking)")
+    p.add_argument("--pelvis-tilt", default="auto", choices=("auto", "on", "off"),
+                   help="human trials: add pelvis_tilt to the hips (auto: when the file has it)")
+    p.add_argument("--thigh-m", type=float, default=None, help="human trials: the subject's thigh (default 0.455 m)")
+    p.add_argument("--shank-m", type=float, default=None, help="human trials: the subject's shank (default 0.425 m)")
     p.add_argument("--reference-callbacks", action="store_true",
                    help="use the plain-Python callbacks instead of the compiled ones (slow; for checking)")
 
@@ -24,7 +35,9 @@ def _common(p):
 def _cfg(args, actuation) -> RunConfig:
     return RunConfig(gait=args.gait, actuation=actuation, fibers=args.fibers, supply_psi=args.supply_psi,
                      duration_s=args.duration, speed_scale=args.speed_scale, hysteresis_band=args.hysteresis_band,
-                     model=args.model, compiled=not args.reference_callbacks)
+                     model=args.model, compiled=not args.reference_callbacks, boom_pitch=args.boom_pitch,
+                     speed_m_s=args.speed, step_length_m=args.step_length, pelvis_tilt=args.pelvis_tilt,
+                     thigh_m=args.thigh_m, shank_m=args.shank_m)
 
 
 def register(sub):
@@ -60,8 +73,9 @@ def run_walk(args) -> int:
         res = walking.walk(cfg, progress=True)
     s = results.summary(res)
     print(f"{args.actuation}: {s['distance_m']:.2f} m in {s['duration_s']:.1f} s, fell={s['fell']}, "
-          f"supply {s['supply_J']:.0f} J, COT {s['cot']:.3f}, closure {s['ledger_closure_rel']:.1e}, "
+          f"supply {s['supply_J']:.0f} J, COT {walking.fmt_cot(s)}, closure {s['ledger_closure_rel']:.1e}, "
           f"real-time x{s['realtime_factor']:.0f}")
+    print(walking.validity_line(s))
     if args.out:
         print(f"wrote {run_io.write_run(res, args.out)}")
     if args.rerun:
@@ -87,6 +101,7 @@ def run_compare(args) -> int:
     if args.rerun:
         for s, r in runs.items():
             _record(r, Path(args.rerun) / f"{s}.rrd")
-    if any(r["fell"] for r in out["schemes"].values()):
-        print("warning: a scheme fell", file=sys.stderr)
+    if out["invalid_runs"]:
+        print("warning: invalid runs, no saving reported: " + "; ".join(
+            f"{k}: {', '.join(v)}" for k, v in out["invalid_runs"].items()), file=sys.stderr)
     return 0

@@ -48,25 +48,55 @@ def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:
     runs = {s: walk(dataclasses.replace(base, actuation=s), progress) for s in SCHEMES}
     table = {s: results.summary(r) for s, r in runs.items()}
     cyl, bun = table["cylinder"]["supply_J"], table["bundle"]["supply_J"]
+    # A saving counts only between runs that walked their gait: otherwise it is not given
+    # (None) and invalid_runs says which runs failed and why.
+    invalid = {s: r["invalid_reasons"] for s, r in table.items() if not r["valid"]}
+    ok = not invalid
     out = {"gait": base.gait, "fibers": base.fibers, "supply_psi": base.supply_psi,
-           "duration_s": runs["bundle"].config.duration_s,
+           "boom_pitch": base.boom_pitch, "duration_s": runs["bundle"].config.duration_s,
+           "nominal_speed_m_s": table["bundle"]["nominal_speed_m_s"],
            "schemes": table,
-           "bundle_saving_vs_cylinder_pct": 100.0 * (1.0 - bun / cyl) if cyl > 0 else float("nan"),
-           "bundle_saving_vs_single_pct": 100.0 * (1.0 - bun / table["single"]["supply_J"])}
+           "all_valid": ok, "invalid_runs": invalid,
+           "bundle_saving_vs_cylinder_pct": 100.0 * (1.0 - bun / cyl) if ok and cyl > 0 else None,
+           "bundle_saving_vs_single_pct": 100.0 * (1.0 - bun / table["single"]["supply_J"]) if ok else None}
     return runs, out
 
 
+def fmt_cot(s: dict, width: int = 0) -> str:
+    """COT for printing; a run that did not move forwards says so instead of a number."""
+    if s["cot"] is None:
+        txt = "n/a (moved backwards)" if s["distance_m"] < 0 else "n/a (no forward distance)"
+        return txt if width == 0 else "back" if s["distance_m"] < 0 else "n/a"
+    return f"{s['cot']:{width}.2f}" if width else f"{s['cot']:.3f}"
+
+
+def validity_line(s: dict) -> str:
+    """One line: valid or not, with the measured figures and the reasons."""
+    slip = s["foot_slip_m_per_step"]
+    head = "VALID" if s["valid"] else "INVALID (" + "; ".join(s["invalid_reasons"]) + ")"
+    return (f"  {head}: distance {s['distance_m']:.2f} of {s['nominal_distance_m']:.2f} m nominal "
+            f"(ratio {s['distance_ratio']:.2f}), foot slip mean {slip['mean']:.3f} max {slip['max']:.3f} m "
+            f"per step, torso pitch rms {s['torso_pitch_rms_deg']:.1f} deg, boom moment rms "
+            f"{s['boom_moment_rms_Nm']:.1f} N m ({s['boom_pitch']} pitch)")
+
+
 def table_lines(out: dict) -> list[str]:
-    lines = [f"gait {out['gait']}, {out['duration_s']:.0f} s, supply {out['supply_psi']:.0f} psi, "
-             f"{out['fibers']} fibers per bundle",
-             f"{'scheme':9s} {'dist m':>7s} {'fell':>5s} {'supply J':>9s} {'mech+ J':>8s} {'throttle':>8s} "
-             f"{'COT':>6s} {'mechCOT':>7s} {'closure':>8s}"]
+    lines = [f"gait {out['gait']} ({out['nominal_speed_m_s']:.2f} m/s), {out['duration_s']:.0f} s, supply "
+             f"{out['supply_psi']:.0f} psi, {out['fibers']} fibers per bundle, {out['boom_pitch']} pitch",
+             f"{'scheme':9s} {'dist m':>7s} {'ratio':>5s} {'slip m':>6s} {'pitch':>5s} {'fell':>5s} {'supply J':>9s} "
+             f"{'mech+ J':>8s} {'throttle':>8s} {'COT':>6s} {'mechCOT':>7s} {'closure':>8s} valid"]
     for s, r in out["schemes"].items():
-        lines.append(f"{s:9s} {r['distance_m']:7.2f} {str(r['fell']):>5s} {r['supply_J']:9.0f} "
-                     f"{r['mechanical_positive_J']:8.0f} {100 * r['throttling_share']:7.1f}% {r['cot']:6.2f} "
-                     f"{r['mechanical_cot']:7.3f} {r['ledger_closure_rel']:8.1e}")
-    lines.append(f"bundle saves {out['bundle_saving_vs_cylinder_pct']:.1f} % of supply energy vs cylinder, "
-                 f"{out['bundle_saving_vs_single_pct']:.1f} % vs single muscle")
+        mcot = f"{r['mechanical_cot']:7.3f}" if r["mechanical_cot"] is not None else f"{'n/a':>7s}"
+        lines.append(f"{s:9s} {r['distance_m']:7.2f} {r['distance_ratio']:5.2f} "
+                     f"{r['foot_slip_m_per_step']['mean']:6.3f} {r['torso_pitch_rms_deg']:5.1f} {str(r['fell']):>5s} "
+                     f"{r['supply_J']:9.0f} {r['mechanical_positive_J']:8.0f} {100 * r['throttling_share']:7.1f}% "
+                     f"{fmt_cot(r, 6)} {mcot} {r['ledger_closure_rel']:8.1e} {'yes' if r['valid'] else 'NO'}")
+    if out["all_valid"]:
+        lines.append(f"bundle saves {out['bundle_saving_vs_cylinder_pct']:.1f} % of supply energy vs cylinder, "
+                     f"{out['bundle_saving_vs_single_pct']:.1f} % vs single muscle")
+    else:
+        lines.append("no saving reported: invalid runs: " + "; ".join(
+            f"{k} ({', '.join(v)})" for k, v in out["invalid_runs"].items()))
     return lines
 
 
@@ -87,7 +117,8 @@ def plots(runs: dict, out: dict, prefix) -> list:
     for i, (key, lab) in enumerate((("supply_J", "supply"), ("throttling_J", "throttling"),
                                     ("mechanical_positive_J", "positive mechanical"))):
         ax.bar(x + (i - 1) * 0.27, [out["schemes"][s][key] for s in schemes], 0.27, label=lab)
-    ax.set_xticks(x, [f"{s}\nCOT {out['schemes'][s]['cot']:.2f}" for s in schemes])
+    ax.set_xticks(x, [f"{s}\nCOT {fmt_cot(out['schemes'][s], 1)}"
+                      + ("" if out["schemes"][s]["valid"] else "\n(invalid run)") for s in schemes])
     ax.set_ylabel("energy (J)")
     ax.set_title(f"{out['gait']}: hydraulic energy by scheme ({out['duration_s']:.0f} s)")
     ax.legend()
