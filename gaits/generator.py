@@ -15,7 +15,8 @@ planar two-link inverse kinematics.
   floor (a little swing-leg retraction, as humans do).
   The foot lifts on a C2 bump of height `foot_clearance_m` with a flat top.
 - Ankle: sole parallel to the floor in stance; in swing it blends smoothly
-  half-way towards neutral (0), then back to flat before touchdown.
+  half-way towards neutral (0), toes down by at most SWING_TOES_DOWN_MAX_RAD,
+  then back to flat before touchdown.
 - Left leg = right leg half a cycle later.
 
 Because the path is C2 by construction, no low-pass smoothing is applied: it
@@ -85,12 +86,22 @@ class LegGeometry:
 # 0.51 m at 1.0 m/s, 0.65 m at 1.5 m/s.
 ALEXANDER_K, ALEXANDER_EXP = 2.3, 0.3
 G = 9.81
-# Posture: the hip height is chosen so that the knee is still bent by KNEE_END_RAD at both
-# ends of stance (heel strike and toe-off, where the leg is longest). Measured on the free-
-# pitch robot: with the knee near straight at the ends (the old fixed 0.84 m hip) the
-# stance knee tracks poorly, touch-down comes early and the feet drag backwards, so the
-# robot made ~88 % of the nominal distance; with 40 deg it makes 93-95 % at 0.5-1.0 m/s.
-KNEE_END_RAD = math.radians(40.0)
+# Posture: the hip height is chosen so that the knee is still bent by knee_end_rad(speed) at
+# both ends of stance (heel strike and toe-off, where the leg is longest). Measured on the
+# free-pitch robot under all three schemes: with the knee near straight at the ends (the old
+# fixed 0.84 m hip) the stance knee tracks poorly, touch-down comes early and the feet drag
+# backwards, so the robot made ~88 % of the nominal distance. Deeper crouches walk better
+# the faster the walk (a fixed 40 deg fails above 1.0 m/s, 65 deg makes the feet slide
+# forwards at 0.5 m/s), so the knee angle grows with speed: 45 deg + 13.3 deg per m/s,
+# i.e. 52 deg at 0.5 m/s, 56 deg at 0.8, 58 deg at 1.0 and 65 deg at 1.5 m/s.
+KNEE_END_BASE_RAD = math.radians(45.0)
+KNEE_END_PER_M_S = math.radians(13.3)
+KNEE_END_MAX_RAD = math.radians(70.0)
+
+
+def knee_end_rad(speed_m_s: float) -> float:
+    """Knee flexion at both ends of stance for a walk at speed_m_s (see above)."""
+    return min(KNEE_END_BASE_RAD + KNEE_END_PER_M_S * speed_m_s, KNEE_END_MAX_RAD)
 
 
 def step_for_speed(speed_m_s: float, leg_m: float) -> float:
@@ -99,11 +110,12 @@ def step_for_speed(speed_m_s: float, leg_m: float) -> float:
     return 0.5 * ALEXANDER_K * leg_m * fr ** ALEXANDER_EXP
 
 
-def hip_height_for(step_length_m: float, geometry: "LegGeometry") -> float:
-    """Hip height that leaves the knee bent by KNEE_END_RAD at both ends of stance."""
+def hip_height_for(step_length_m: float, geometry: "LegGeometry", speed_m_s: float) -> float:
+    """Hip height that leaves the knee bent by knee_end_rad(speed) at both ends of stance."""
     g = geometry
     half = g.duty_factor * step_length_m          # half the stance travel
-    reach = math.sqrt(g.thigh_m ** 2 + g.shank_m ** 2 + 2 * g.thigh_m * g.shank_m * math.cos(KNEE_END_RAD))
+    knee = knee_end_rad(speed_m_s)
+    reach = math.sqrt(g.thigh_m ** 2 + g.shank_m ** 2 + 2 * g.thigh_m * g.shank_m * math.cos(knee))
     if half >= reach:
         return float("nan")
     return math.sqrt(reach * reach - half * half) + g.ankle_height_m
@@ -117,6 +129,7 @@ PRESETS = {
     "walk-fast": dict(speed_m_s=1.0),
 }
 
+SWING_TOES_DOWN_MAX_RAD = math.radians(20.0)   # the 0.17 m toe then drops at most 6 cm below the ankle's lift
 N_SAMPLES = 256  # per cycle; even, so the left leg is an exact index shift
 
 
@@ -226,7 +239,12 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
     # Half-way to neutral in mid-swing: fully neutral would point the toes
     # down by the whole shank lean and scuff them; fully flat would need
     # large dorsiflexion. Both ends of swing stay flat for a level landing.
-    ankle = flat * (1.0 - 0.5 * np.where(stance, 0.0, _lift_bump(s)))
+    # The toes point down by at most SWING_TOES_DOWN_MAX_RAD: on long, fast steps the shank
+    # leans back 80 deg and half of that put the toe on the floor through the whole swing
+    # (measured at 1.5 m/s: toe height 0.000-0.02 m, the robot tripped and fell).
+    shank = hip - knee
+    pitch = np.maximum(0.5 * shank, -SWING_TOES_DOWN_MAX_RAD)   # foot pitch, toes up > 0
+    ankle = flat + np.where(stance, 0.0, _lift_bump(s)) * pitch
     right = np.column_stack([hip, knee, ankle])
     left = np.roll(right, -n // 2, axis=0)  # left(phase) = right(phase + 1/2)
     q = np.hstack([right, left])
@@ -258,7 +276,7 @@ def for_speed(speed_m_s: float, step_length_m: float | None = None, geometry: Le
     if not (math.isfinite(step) and 0.05 <= step <= 1.0):
         raise InputError("--step-length", step_length_m, "[0.05, 1.0] m", source=src)
     if geometry is None:
-        hip = hip_height_for(step, g)
+        hip = hip_height_for(step, g, v)
         if not math.isfinite(hip):
             raise InputError("--step-length", step, f"a step the {leg:.2f} m leg can reach", source=src)
         from dataclasses import replace

@@ -169,7 +169,12 @@
        strain_window_<joint> (-): muscle strain at the two ends of the joint's range; the flexor
          is at the low end at the joint's lower limit. -->
   <custom>
-    <numeric name="sizing_torque_hip" data="90"/>
+    <!-- hip: 130 N m (was 90, the peaks of the boom-held 0.8 m/s gait). A pitch-free torso is
+         carried by the stance hip while the swing hip drives a faster swing: at 1.5 m/s with
+         90 N m the swing hip lagged 5-14 deg, the toes hit the floor in mid-swing and the robot
+         fell under every scheme; 130 N m walks 1.5 m/s. Bigger actuators cost the cylinders
+         more flow at every speed (their area scales with this torque). -->
+    <numeric name="sizing_torque_hip" data="130"/>
     <numeric name="sizing_torque_knee" data="110"/>
     <numeric name="sizing_torque_ankle" data="90"/>
     <numeric name="strain_window" data="0.01 0.24"/>
