@@ -55,10 +55,29 @@ def _lerp(T, n, phase, col):
 
 
 @jit
-def hip_torques(qpos, qvel, xpos, sdata, P, JP, T, phase):
-    """(tau_hip_r, tau_hip_l), N m, for a pitch-free torso; (0, 0) when balance is off."""
+def balance_step(qpos, qvel, xpos, sdata, P, JP, T, S, TAU, LOG, row, log):
+    """Replace the hips' torque demands in TAU by the balance law (nothing when it is off)."""
     if P[L.BAL_ON] == 0.0:
-        return 0.0, 0.0
+        return
+    phase = P[L.PHASE0] + P[L.RATE] * S[L.S_STEP] * P[L.DT]
+    phase -= math.floor(phase)
+    tau_r, tau_l = hip_torques(qpos, qvel, xpos, sdata, P, JP, T, phase)
+    TAU[0] = tau_r
+    TAU[3] = tau_l
+    if log:
+        LOG[row, L.L_TAU_DEM + 0] = tau_r
+        LOG[row, L.L_TAU_DEM + 3] = tau_l
+
+
+@jit
+def balance_col(nu, nbody):
+    """layout.l_balance inside compiled code (the same sum; a test checks they agree)."""
+    return L.L_ACT0 + nu * L.L_ACT_STRIDE + 6 + 2 + (nbody - 1) * L.POSE_STRIDE + L.LEDGER_COLS
+
+
+@jit
+def hip_torques(qpos, qvel, xpos, sdata, P, JP, T, phase):
+    """(tau_hip_r, tau_hip_l), N m, for a pitch-free torso."""
     n = int(P[L.TABLE_N])
     rate = P[L.RATE]
     pitch = qpos[PITCH]

@@ -1,4 +1,4 @@
-"""Walking runs and the three-scheme comparison, as library calls the CLI formats.
+"""Walking runs and the four-scheme comparison, as library calls the CLI formats.
 
 One Runner (MjData, buffers, compiled callbacks) per model file per process:
 compiling the callbacks costs about 2 s, a run of 15 s of walking about 0.2 s.
@@ -43,22 +43,34 @@ def walk(cfg: RunConfig, progress: bool = False, on_chunk=None) -> RunResult:
     return runner(cfg.model, cfg.compiled).run(cycle, cfg, progress=progress, on_chunk=on_chunk)
 
 
+def _saving(ours: float, theirs: float) -> float:
+    return 100.0 * (1.0 - ours / theirs) if theirs > 0 else float("nan")
+
+
 def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:
-    """The three schemes on one gait: ({scheme: RunResult}, the comparison dict)."""
+    """The four schemes on one gait: ({scheme: RunResult}, the comparison dict)."""
     runs = {s: walk(dataclasses.replace(base, actuation=s), progress) for s in SCHEMES}
     table = {s: results.summary(r) for s, r in runs.items()}
-    cyl, bun = table["cylinder"]["supply_J"], table["bundle"]["supply_J"]
+    bun = table["bundle"]["supply_J"]
+    best = min(("cylinder", "cylinder_independent"), key=lambda s: table[s]["supply_J"])
     # A saving counts only between runs that walked their gait: otherwise it is not given
     # (None) and invalid_runs says which runs failed and why.
     invalid = {s: r["invalid_reasons"] for s, r in table.items() if not r["valid"]}
     ok = not invalid
+
+    def saving(other):
+        return _saving(bun, table[other]["supply_J"]) if ok else None
+
     out = {"gait": base.gait, "fibers": base.fibers, "supply_psi": base.supply_psi,
-           "boom_pitch": base.boom_pitch, "duration_s": runs["bundle"].config.duration_s,
+           "tank_Pa": base.tank_Pa, "boom_pitch": base.boom_pitch,
+           "duration_s": runs["bundle"].config.duration_s,
            "nominal_speed_m_s": table["bundle"]["nominal_speed_m_s"],
            "schemes": table,
            "all_valid": ok, "invalid_runs": invalid,
-           "bundle_saving_vs_cylinder_pct": 100.0 * (1.0 - bun / cyl) if ok and cyl > 0 else None,
-           "bundle_saving_vs_single_pct": 100.0 * (1.0 - bun / table["single"]["supply_J"]) if ok else None}
+           "bundle_saving_vs_cylinder_pct": saving("cylinder"),
+           "bundle_saving_vs_best_cylinder_pct": saving(best),
+           "best_cylinder": best,
+           "bundle_saving_vs_single_pct": saving("single")}
     return runs, out
 
 
@@ -82,18 +94,23 @@ def validity_line(s: dict) -> str:
 
 def table_lines(out: dict) -> list[str]:
     lines = [f"gait {out['gait']} ({out['nominal_speed_m_s']:.2f} m/s), {out['duration_s']:.0f} s, supply "
-             f"{out['supply_psi']:.0f} psi, {out['fibers']} fibers per bundle, {out['boom_pitch']} pitch",
-             f"{'scheme':9s} {'dist m':>7s} {'ratio':>5s} {'slip m':>6s} {'pitch':>5s} {'fell':>5s} {'supply J':>9s} "
-             f"{'mech+ J':>8s} {'throttle':>8s} {'COT':>6s} {'mechCOT':>7s} {'closure':>8s} valid"]
+             f"{out['supply_psi']:.0f} psi, return {out.get('tank_Pa', 0.0) / 1e5:.1f} bar, {out['fibers']} fibers "
+             f"per bundle, {out['boom_pitch']} pitch",
+             f"{'scheme':20s} {'dist m':>6s} {'ratio':>5s} {'slip m':>6s} {'fell':>5s} {'supply J':>8s} "
+             f"{'mech+ J':>7s} {'m-in J':>7s} {'m-out J':>7s} {'fiber J':>7s} {'switch J':>8s} {'refill J':>8s} "
+             f"{'return J':>8s} {'COT':>5s} {'sw/s':>5s} {'closure':>8s} {'mech cl':>8s} valid"]
     for s, r in out["schemes"].items():
-        mcot = f"{r['mechanical_cot']:7.3f}" if r["mechanical_cot"] is not None else f"{'n/a':>7s}"
-        lines.append(f"{s:9s} {r['distance_m']:7.2f} {r['distance_ratio']:5.2f} "
-                     f"{r['foot_slip_m_per_step']['mean']:6.3f} {r['torso_pitch_rms_deg']:5.1f} {str(r['fell']):>5s} "
-                     f"{r['supply_J']:9.0f} {r['mechanical_positive_J']:8.0f} {100 * r['throttling_share']:7.1f}% "
-                     f"{fmt_cot(r, 6)} {mcot} {r['ledger_closure_rel']:8.1e} {'yes' if r['valid'] else 'NO'}")
+        lines.append(f"{s:20s} {r['distance_m']:6.2f} {r['distance_ratio']:5.2f} "
+                     f"{r['foot_slip_m_per_step']['mean']:6.3f} {str(r['fell']):>5s} {r['supply_J']:8.0f} "
+                     f"{r['mechanical_positive_J']:7.0f} {r['meter_in_throttling_J']:7.0f} "
+                     f"{r['meter_out_throttling_J']:7.0f} {r['fiber_loss_J']:7.0f} {r['switching_loss_J']:8.0f} "
+                     f"{r['refill_J']:8.0f} {r['returned_J']:8.0f} {fmt_cot(r, 5)} "
+                     f"{r['recruitment_switches_per_s']:5.1f} {r['ledger_closure_rel']:8.1e} "
+                     f"{r['mechanical_closure_rel']:8.1e} {'yes' if r['valid'] else 'NO'}")
     if out["all_valid"]:
-        lines.append(f"bundle saves {out['bundle_saving_vs_cylinder_pct']:.1f} % of supply energy vs cylinder, "
-                     f"{out['bundle_saving_vs_single_pct']:.1f} % vs single muscle")
+        lines.append(f"bundle saves {out['bundle_saving_vs_cylinder_pct']:.1f} % of supply energy vs cylinder "
+                     f"(4-way servo), {out['bundle_saving_vs_best_cylinder_pct']:.1f} % vs the best cylinder "
+                     f"({out['best_cylinder']}), {out['bundle_saving_vs_single_pct']:.1f} % vs single muscle")
     else:
         lines.append("no saving reported: invalid runs: " + "; ".join(
             f"{k} ({', '.join(v)})" for k, v in out["invalid_runs"].items()))
