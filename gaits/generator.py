@@ -86,22 +86,25 @@ class LegGeometry:
 # 0.51 m at 1.0 m/s, 0.65 m at 1.5 m/s.
 ALEXANDER_K, ALEXANDER_EXP = 2.3, 0.3
 G = 9.81
-# Posture: the hip height is chosen so that the knee is still bent by knee_end_rad(speed) at
-# both ends of stance (heel strike and toe-off, where the leg is longest). Measured on the
-# free-pitch robot under all three schemes: with the knee near straight at the ends (the old
+# Posture: the hip height is chosen so that the knee is still bent by knee_end_rad at both
+# ends of stance (heel strike and toe-off, where the leg is longest). Measured on the
+# free-pitch robot under every scheme: with the knee near straight at the ends (the old
 # fixed 0.84 m hip) the stance knee tracks poorly, touch-down comes early and the feet drag
-# backwards, so the robot made ~88 % of the nominal distance. Deeper crouches walk better
-# the faster the walk (a fixed 40 deg fails above 1.0 m/s, 65 deg makes the feet slide
-# forwards at 0.5 m/s), so the knee angle grows with speed: 45 deg + 13.3 deg per m/s,
-# i.e. 52 deg at 0.5 m/s, 56 deg at 0.8, 58 deg at 1.0 and 65 deg at 1.5 m/s.
-KNEE_END_BASE_RAD = math.radians(45.0)
-KNEE_END_PER_M_S = math.radians(13.3)
+# backwards, so the robot made ~88 % of the nominal distance. Longer steps need a deeper
+# crouch (a fixed 40 deg fails on the 0.65 m steps of 1.5 m/s; 65 deg makes the feet slide
+# forwards on the 0.34 m steps of 0.5 m/s), so the knee angle grows with the half stance
+# travel a relative to the leg L: 40 deg at a/L = 0.24 (0.5 m/s) + 114 deg per unit of a/L,
+# i.e. 49 deg at 0.8 m/s, 55 deg at 1.0 m/s, 65 deg at 1.5 m/s, within [40, 70] deg.
+KNEE_END_MIN_RAD = math.radians(40.0)
 KNEE_END_MAX_RAD = math.radians(70.0)
+KNEE_END_A0 = 0.24
+KNEE_END_PER_A = math.radians(114.0)
 
 
-def knee_end_rad(speed_m_s: float) -> float:
-    """Knee flexion at both ends of stance for a walk at speed_m_s (see above)."""
-    return min(KNEE_END_BASE_RAD + KNEE_END_PER_M_S * speed_m_s, KNEE_END_MAX_RAD)
+def knee_end_rad(half_travel_m: float, leg_m: float) -> float:
+    """Knee flexion at both ends of stance for a half stance travel (see above)."""
+    k = KNEE_END_MIN_RAD + KNEE_END_PER_A * (half_travel_m / leg_m - KNEE_END_A0)
+    return min(max(k, KNEE_END_MIN_RAD), KNEE_END_MAX_RAD)
 
 
 def step_for_speed(speed_m_s: float, leg_m: float) -> float:
@@ -110,11 +113,11 @@ def step_for_speed(speed_m_s: float, leg_m: float) -> float:
     return 0.5 * ALEXANDER_K * leg_m * fr ** ALEXANDER_EXP
 
 
-def hip_height_for(step_length_m: float, geometry: "LegGeometry", speed_m_s: float) -> float:
-    """Hip height that leaves the knee bent by knee_end_rad(speed) at both ends of stance."""
+def hip_height_for(step_length_m: float, geometry: "LegGeometry") -> float:
+    """Hip height that leaves the knee bent by knee_end_rad at both ends of stance."""
     g = geometry
     half = g.duty_factor * step_length_m          # half the stance travel
-    knee = knee_end_rad(speed_m_s)
+    knee = knee_end_rad(half, g.thigh_m + g.shank_m)
     reach = math.sqrt(g.thigh_m ** 2 + g.shank_m ** 2 + 2 * g.thigh_m * g.shank_m * math.cos(knee))
     if half >= reach:
         return float("nan")
@@ -276,7 +279,7 @@ def for_speed(speed_m_s: float, step_length_m: float | None = None, geometry: Le
     if not (math.isfinite(step) and 0.05 <= step <= 1.0):
         raise InputError("--step-length", step_length_m, "[0.05, 1.0] m", source=src)
     if geometry is None:
-        hip = hip_height_for(step, g, v)
+        hip = hip_height_for(step, g)
         if not math.isfinite(hip):
             raise InputError("--step-length", step, f"a step the {leg:.2f} m leg can reach", source=src)
         from dataclasses import replace

@@ -10,7 +10,7 @@ kinematics). Output: a robot GaitCycle that plays at its own, Froude-scaled spee
 2. Stance: the robot's stance ankle moves straight backwards relative to the hip at
    exactly v_robot, at ground height, for the subject's duty factor: a foot that does
    not slip when the hip moves at v_robot (as gaits.generator does). The hip height
-   leaves the knee bent by generator.knee_end_rad(v_robot) at both ends of stance.
+   leaves the knee bent by generator.knee_end_rad at both ends of stance.
 3. Swing: the subject's own ankle path relative to the hip (from its hip and knee angles
    and segment lengths), scaled by k. Forward: a cubic Hermite correction makes it start
    and end on the stance path with the stance velocity (C1 joins; the periodic spline of
@@ -72,7 +72,7 @@ def to_robot(human: GaitCycle, geometry: LegGeometry | None = None, clearance_m:
     v_r = v_s * scale_t
     period = human.period_s * scale_t
     step = v_r * period / 2.0
-    hip = hip_height_for(step, replace(g0, duty_factor=duty), v_r) if geometry is None else g0.hip_height_m
+    hip = hip_height_for(step, replace(g0, duty_factor=duty)) if geometry is None else g0.hip_height_m
     if not math.isfinite(hip):
         raise InputError("step", round(step, 3), "a step the robot's leg can reach", source=src)
     g = replace(g0, duty_factor=duty, hip_height_m=hip)
