@@ -28,6 +28,10 @@ def timeseries(res: RunResult) -> dict:
     """Columns named <thing>.<signal>_<unit> (CONVENTIONS.md), one row per step."""
     lg = res.log
     cols = {"time_s": lg[:, L.L_TIME], "torso.x_m": lg[:, L.L_X], "torso.z_m": lg[:, L.L_Z] + 0.90}
+    b = L.l_balance(res.robot.model.nu, res.robot.model.nbody)
+    cols["torso.pitch_rad"] = lg[:, b + L.LB_PITCH]
+    cols["torso.pitch_rate_rad_s"] = lg[:, b + L.LB_PITCH_RATE]
+    cols["torso.boom_moment_Nm"] = lg[:, b + L.LB_BOOM]
     c = L.l_touch(res.robot.model.nu)
     cols["foot_r.normal_force_N"] = lg[:, c]
     cols["foot_l.normal_force_N"] = lg[:, c + 1]

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
+from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.robot.run import DEFAULT_SUPPLY_PSI, SCHEMES, RunConfig
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.fileio import write_json
@@ -64,6 +65,12 @@ def register(sub):
     c.add_argument("--out", default=None, help="folder: one run folder per scheme")
     c.add_argument("--rerun", default=None, metavar="DIR", help="one rerun recording per scheme")
     c.set_defaults(func=run_compare)
+    v = sub.add_parser("cot-speed", help="cost of transport against speed, every scheme, generated gaits")
+    _common(v)
+    v.add_argument("--speeds", default="0.5,0.8,1.0,1.25,1.5", help="m/s, comma-separated")
+    v.add_argument("--json", default=None, help="write the rows as JSON")
+    v.add_argument("--plot", default=None, metavar="FILE.png", help="COT against speed")
+    v.set_defaults(func=run_cot_speed)
 
 
 def _record(res, path):
@@ -116,4 +123,20 @@ def run_compare(args) -> int:
     if out["invalid_runs"]:
         print("warning: invalid runs, no saving reported: " + "; ".join(
             f"{k}: {', '.join(v)}" for k, v in out["invalid_runs"].items()), file=sys.stderr)
+    return 0
+
+
+def run_cot_speed(args) -> int:
+    from mckibben_biped.tools import cot_speed
+    speeds = cot_speed.parse_speeds(args.speeds)
+    if args.speed is not None:
+        raise InputError("--speed", args.speed, "not with cot-speed (use --speeds)")
+    rows = cot_speed.cot_against_speed(_cfg(args, "bundle"), speeds, progress=True)
+    for line in cot_speed.table_lines(rows):
+        print(line)
+    if args.json:
+        write_json(args.json, {"gait": args.gait, "boom_pitch": args.boom_pitch, "rows": rows})
+        print(f"wrote {args.json}")
+    if args.plot:
+        print(f"wrote {cot_speed.plot(rows, args.plot)}")
     return 0
