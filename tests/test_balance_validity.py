@@ -120,6 +120,7 @@ def test_compare_gives_no_saving_from_invalid_runs(tmp_path):
     _, out = walking.compare(RunConfig(gait=str(f), duration_s=5.0, boom_pitch="locked"))
     assert not out["all_valid"] and set(out["invalid_runs"]) == set(SCHEMES)
     assert out["bundle_saving_vs_cylinder_pct"] is None and out["bundle_saving_vs_single_pct"] is None
+    assert out["bundle_saving_vs_best_cylinder_pct"] is None
     lines = walking.table_lines(out)
     assert "no saving reported" in lines[-1] and "moved backwards" in lines[-1]
     assert not any("saves" in ln for ln in lines)

@@ -37,9 +37,14 @@ def test_compare_walks_closes_and_bundle_is_cheapest(walk_compare):
     assert s["bundle"]["supply_J"] < s["single"]["supply_J"] < s["cylinder"]["supply_J"]
     assert s["cylinder_independent"]["supply_J"] < s["cylinder"]["supply_J"]
     assert out["best_cylinder"] == "cylinder_independent"
+    # savings only between valid runs (the default gait: bundle and both cylinders are valid;
+    # the single muscle's mean slip is 0.021 m, just over 0.02, measured)
+    assert s["bundle"]["valid"] and s["cylinder"]["valid"] and s["cylinder_independent"]["valid"]
     assert out["bundle_saving_vs_cylinder_pct"] > 50.0
     assert out["bundle_saving_vs_best_cylinder_pct"] == pytest.approx(
         100 * (1 - s["bundle"]["supply_J"] / s["cylinder_independent"]["supply_J"]))
+    if not s["single"]["valid"]:
+        assert out["bundle_saving_vs_single_pct"] is None and "single" in out["invalid_runs"]
 
 
 def test_recruitment_does_not_chatter(walk_compare):
@@ -62,15 +67,17 @@ def test_mujoco_energy_split(walk_compare):
 
 
 def test_regression_totals(walk_compare):
-    """Recorded here (MuJoCo 4.1.0, 2-core x86-64), default gait, 19 s, 300 psi, 15 psi return.
+    """Recorded here (MuJoCo 4.1.0, 2-core x86-64, `mckibben cot-speed` at 0.8 m/s, the same
+    runs as `compare`): default gait (0.8 m/s, 0.45 m steps, torso pitch free), 16 s, 300 psi,
+    15 psi return.
 
     Tolerance 3 %: the walk is a contact-rich closed loop, so a last-bit change in
     MuJoCo's solver or in libm moves the trajectory a little; the totals integrate
-    19 000 steps and were seen to agree to far better than that between runs here.
+    16 000 steps and were seen to agree to far better than that between runs here.
     """
     s = walk_compare[1]["schemes"]
-    recorded = {"cylinder": (23331.0, 12.94), "cylinder_independent": (10078.0, 12.94),
-                "single": (21571.0, 12.81), "bundle": (9310.0, 12.76)}
+    recorded = {"cylinder": (19268.0, 12.21), "cylinder_independent": (9267.0, 12.21),
+                "single": (19001.0, 12.26), "bundle": (7585.0, 12.23)}
     for name, (supply, dist) in recorded.items():
         assert s[name]["supply_J"] == pytest.approx(supply, rel=0.03), name
         assert s[name]["distance_m"] == pytest.approx(dist, rel=0.03), name

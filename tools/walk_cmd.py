@@ -121,7 +121,7 @@ def run_compare(args) -> int:
         for s, r in runs.items():
             _record(r, Path(args.rerun) / f"{s}.rrd")
     if out["invalid_runs"]:
-        print("warning: invalid runs, no saving reported: " + "; ".join(
+        print("warning: invalid runs (no saving against them): " + "; ".join(
             f"{k}: {', '.join(v)}" for k, v in out["invalid_runs"].items()), file=sys.stderr)
     return 0
 

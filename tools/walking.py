@@ -53,13 +53,14 @@ def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:
     table = {s: results.summary(r) for s, r in runs.items()}
     bun = table["bundle"]["supply_J"]
     best = min(("cylinder", "cylinder_independent"), key=lambda s: table[s]["supply_J"])
-    # A saving counts only between runs that walked their gait: otherwise it is not given
-    # (None) and invalid_runs says which runs failed and why.
+    # A saving counts only between two runs that both walked their gait: otherwise it is not
+    # given (None) and invalid_runs says which runs failed and why.
     invalid = {s: r["invalid_reasons"] for s, r in table.items() if not r["valid"]}
     ok = not invalid
 
     def saving(other):
-        return _saving(bun, table[other]["supply_J"]) if ok else None
+        both = table["bundle"]["valid"] and table[other]["valid"]
+        return _saving(bun, table[other]["supply_J"]) if both else None
 
     out = {"gait": base.gait, "fibers": base.fibers, "supply_psi": base.supply_psi,
            "tank_Pa": base.tank_Pa, "boom_pitch": base.boom_pitch,
@@ -107,12 +108,14 @@ def table_lines(out: dict) -> list[str]:
                      f"{r['refill_J']:8.0f} {r['returned_J']:8.0f} {fmt_cot(r, 5)} "
                      f"{r['recruitment_switches_per_s']:5.1f} {r['ledger_closure_rel']:8.1e} "
                      f"{r['mechanical_closure_rel']:8.1e} {'yes' if r['valid'] else 'NO'}")
-    if out["all_valid"]:
-        lines.append(f"bundle saves {out['bundle_saving_vs_cylinder_pct']:.1f} % of supply energy vs cylinder "
-                     f"(4-way servo), {out['bundle_saving_vs_best_cylinder_pct']:.1f} % vs the best cylinder "
-                     f"({out['best_cylinder']}), {out['bundle_saving_vs_single_pct']:.1f} % vs single muscle")
-    else:
-        lines.append("no saving reported: invalid runs: " + "; ".join(
+    said = [f"{out[key]:.1f} % {what}" for key, what in (
+        ("bundle_saving_vs_cylinder_pct", "vs cylinder (4-way servo)"),
+        ("bundle_saving_vs_best_cylinder_pct", f"vs the best cylinder ({out['best_cylinder']})"),
+        ("bundle_saving_vs_single_pct", "vs single muscle")) if out[key] is not None]
+    if said:
+        lines.append("bundle saves " + ", ".join(said) + " of supply energy (valid runs only)")
+    if out["invalid_runs"]:
+        lines.append("no saving reported against invalid runs: " + "; ".join(
             f"{k} ({', '.join(v)})" for k, v in out["invalid_runs"].items()))
     return lines
 

@@ -21,7 +21,8 @@ from mckibben_biped.gaits import JOINTS
 from mckibben_biped.robot.run import RunConfig, SCHEMES
 
 REPLAY_FIELDS = ("gait", "actuation", "fibers", "supply_psi", "duration_s", "speed_scale",
-                 "hysteresis_band", "seed")
+                 "hysteresis_band", "seed", "boom_pitch", "speed_m_s", "step_length_m", "pelvis_tilt",
+                 "thigh_m", "shank_m")
 NOT_REPLAYED = ("model", "supply_droop_Pa_s_m3", "line_compliance_m3_Pa", "valve_tau_s", "compiled")
 SIDES = ("flexor", "extensor")
 LEGS = {"r": ("hip_r", "knee_r", "ankle_r"), "l": ("hip_l", "knee_l", "ankle_l")}
@@ -181,7 +182,7 @@ def load_log(run_dir) -> RobotLog:
     # the gait and its period
     import mckibben_biped.gaits as gaits
     try:
-        cycle = gaits.load_gait(cfg.gait)
+        cycle = gaits.load_gait(cfg.gait, **cfg.gait_options())
     except InputError as e:
         raise InputError("config.gait", cfg.gait, e.accepted, rj, e.args[0]) from None
     s = cfg.speed_scale if cfg.speed_scale is not None else float(cycle.meta.get("default_speed_scale", 1.0))
