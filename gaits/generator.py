@@ -15,7 +15,7 @@ planar two-link inverse kinematics.
   floor (a little swing-leg retraction, as humans do).
   The foot lifts on a C2 bump of height `foot_clearance_m` with a flat top.
 - Ankle: sole parallel to the floor in stance; in swing it blends smoothly
-  half-way towards neutral (0), toes down by at most SWING_TOES_DOWN_MAX_RAD,
+  half-way towards neutral (0), saturated smoothly at SWING_TOES_DOWN_MAX_RAD,
   then back to flat before touchdown.
 - Left leg = right leg half a cycle later.
 
@@ -206,6 +206,13 @@ def leg_fk(hip, knee, ankle, geometry):
     return x, z, shank + ankle
 
 
+def swing_foot_pitch(shank_rad):
+    """Foot pitch in mid-swing (rad, toes up > 0): half the shank's lean, saturated smoothly
+    (tanh, so the reference stays C-infinity) at SWING_TOES_DOWN_MAX_RAD either way."""
+    lim = SWING_TOES_DOWN_MAX_RAD
+    return lim * np.tanh(0.5 * np.asarray(shank_rad) / lim)
+
+
 def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | None = None,
              name: str = "generated", n_samples: int = N_SAMPLES) -> GaitCycle:
     """Build the periodic cycle for a commanded speed and step length."""
@@ -245,9 +252,7 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
     # The toes point down by at most SWING_TOES_DOWN_MAX_RAD: on long, fast steps the shank
     # leans back 80 deg and half of that put the toe on the floor through the whole swing
     # (measured at 1.5 m/s: toe height 0.000-0.02 m, the robot tripped and fell).
-    shank = hip - knee
-    pitch = np.maximum(0.5 * shank, -SWING_TOES_DOWN_MAX_RAD)   # foot pitch, toes up > 0
-    ankle = flat + np.where(stance, 0.0, _lift_bump(s)) * pitch
+    ankle = flat + np.where(stance, 0.0, _lift_bump(s)) * swing_foot_pitch(hip - knee)
     right = np.column_stack([hip, knee, ankle])
     left = np.roll(right, -n // 2, axis=0)  # left(phase) = right(phase + 1/2)
     q = np.hstack([right, left])

@@ -18,8 +18,11 @@ kinematics). Output: a robot GaitCycle that plays at its own, Froude-scaled spee
    (its mean stance-ankle depth), faded in and out by the swing bump and never below
    `clearance_m` in mid-swing. The joints come from the
    robot's two-link IK, so the hip and knee keep the subject's swing character.
-4. Ankle: sole flat in stance; in swing the subject's foot pitch (clipped to
-   FOOT_PITCH_LIMITS_RAD so that the toe and heel do not scuff), faded in and out.
+4. Ankle: sole flat in stance; in swing the generator's rule (half the shank's lean,
+   saturated at 20 deg), faded in and out. The subject's own swing ankle is not kept: its
+   foot pitch after toe-off (30 deg toes down and more) belongs to a foot that rolls over its
+   toes, which the robot's flat foot does not; played, the robot's ankle (half the PD gain of
+   the others) lagged it by 10 deg RMS.
 5. The robot is symmetric: its left leg plays the right leg's cycle half a period later.
 """
 from __future__ import annotations
@@ -30,11 +33,10 @@ from dataclasses import replace
 import numpy as np
 
 from mckibben_biped.actuators.errors import InputError
-from .generator import LegGeometry, _lift_bump, ankle_path, hip_height_for, leg_fk, leg_ik
+from .generator import LegGeometry, _lift_bump, ankle_path, hip_height_for, leg_fk, leg_ik, swing_foot_pitch
 from .reference import GaitCycle
 
 N_SAMPLES = 256                        # even: the left leg is an exact index shift
-FOOT_PITCH_LIMITS_RAD = (math.radians(-10.0), math.radians(20.0))   # toes down / up in swing
 DUTY_LIMITS = (0.52, 0.75)             # a walk with double support; outside it the events are suspect
 
 
@@ -91,7 +93,7 @@ def to_robot(human: GaitCycle, geometry: LegGeometry | None = None, clearance_m:
     spl = human._spline
     qh = spl(phase)
     dqh = spl(phase, 1)   # per unit phase
-    hx, hz, hpitch = leg_fk(qh[:, 0], qh[:, 1], qh[:, 2], sub)
+    hx, hz, _ = leg_fk(qh[:, 0], qh[:, 1], qh[:, 2], sub)
     # d(x, z)/dphase of the subject's ankle by the chain rule on the planar leg
     th, sh = qh[:, 0], qh[:, 0] - qh[:, 1]
     dth, dsh = dqh[:, 0], dqh[:, 0] - dqh[:, 1]
@@ -122,8 +124,8 @@ def to_robot(human: GaitCycle, geometry: LegGeometry | None = None, clearance_m:
                          "a swing the robot's leg can follow", source=src,
                          hint="check --thigh-m / --shank-m against the subject")
     flat = knee_q - hip_q
-    pitch = np.clip(hpitch, *FOOT_PITCH_LIMITS_RAD)
-    ankle = flat + np.where(stance, 0.0, _lift_bump(np.clip((phase - duty) / fs, 0, 1)) * pitch)
+    ankle = flat + np.where(stance, 0.0, _lift_bump(np.clip((phase - duty) / fs, 0, 1))
+                            * swing_foot_pitch(hip_q - knee_q))
     right = np.column_stack([hip_q, knee_q, ankle])
     left = np.roll(right, -n // 2, axis=0)
     meta = dict(human.meta)
