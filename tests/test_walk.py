@@ -34,11 +34,14 @@ def test_compare_walks_closes_and_bundle_is_cheapest(walk_compare):
         for k in ("meter_in_throttling_J", "meter_out_throttling_J", "fiber_loss_J", "switching_loss_J",
                   "refill_J", "returned_J"):
             assert r[k] >= 0.0, (name, k)
-    assert s["bundle"]["supply_J"] < s["single"]["supply_J"] < s["cylinder"]["supply_J"]
+    # The bundle is the cheapest. (The single muscle is not always below the servo cylinder:
+    # with the torso carried by the hips it draws 2 % more on this gait, measured.)
+    assert s["bundle"]["supply_J"] < min(s["single"]["supply_J"], s["cylinder"]["supply_J"],
+                                         s["cylinder_independent"]["supply_J"])
     assert s["cylinder_independent"]["supply_J"] < s["cylinder"]["supply_J"]
     assert out["best_cylinder"] == "cylinder_independent"
     # savings only between valid runs (the default gait: bundle and both cylinders are valid;
-    # the single muscle's mean slip is 0.021 m, just over 0.02, measured)
+    # the single muscle makes 0.89 of the nominal distance, just under 0.9, measured)
     assert s["bundle"]["valid"] and s["cylinder"]["valid"] and s["cylinder_independent"]["valid"]
     assert out["bundle_saving_vs_cylinder_pct"] > 50.0
     assert out["bundle_saving_vs_best_cylinder_pct"] == pytest.approx(
@@ -76,8 +79,8 @@ def test_regression_totals(walk_compare):
     16 000 steps and were seen to agree to far better than that between runs here.
     """
     s = walk_compare[1]["schemes"]
-    recorded = {"cylinder": (19268.0, 12.21), "cylinder_independent": (9267.0, 12.21),
-                "single": (19001.0, 12.26), "bundle": (7585.0, 12.23)}
+    recorded = {"cylinder": (19029.0, 12.04), "cylinder_independent": (9345.0, 12.04),
+                "single": (19397.0, 11.35), "bundle": (7390.0, 12.06)}
     for name, (supply, dist) in recorded.items():
         assert s[name]["supply_J"] == pytest.approx(supply, rel=0.03), name
         assert s[name]["distance_m"] == pytest.approx(dist, rel=0.03), name
