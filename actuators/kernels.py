@@ -61,6 +61,20 @@ def ideal_force(p, eps, r0, alpha0):
 
 
 @jit
+def tuned_force_fit(fmax, emax, eps, a, b, eps_ideal):
+    """Seed Eqs. 6-7 with the fits already evaluated at this pressure: Fmax(P), eps_max(P).
+
+    F = Fmax [a(1 - k eps)^2 - b]/(a - b), k = eps_ideal/eps_max, so F(0) = Fmax and
+    F(eps_max) = 0; never compression. (Hot paths evaluate the fits once per pressure.)
+    """
+    if emax <= 0.0 or eps >= emax:
+        return 0.0
+    k_eps = eps_ideal / emax
+    f = fmax * (a * (1.0 - k_eps * eps) ** 2 - b) / (a - b)
+    return f if f > 0.0 else 0.0
+
+
+@jit
 def tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef):
     """Seed Eqs. 6-7: F = kF pi r0^2 P [a(1 - k_eps eps)^2 - b].
 
@@ -71,12 +85,7 @@ def tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef):
     """
     if p <= 0.0:
         return 0.0
-    emax = poly(emax_coef, p)
-    if emax <= 0.0 or eps >= emax:
-        return 0.0
-    k_eps = eps_ideal / emax
-    f = poly(fmax_coef, p) * (a * (1.0 - k_eps * eps) ** 2 - b) / (a - b)
-    return f if f > 0.0 else 0.0
+    return tuned_force_fit(poly(fmax_coef, p), poly(emax_coef, p), eps, a, b, eps_ideal)
 
 
 @jit
@@ -87,37 +96,66 @@ def tuned_force(p, eps, r0, alpha0, fmax_coef, emax_coef):
 
 
 @jit
-def volume(eps, r0, l0, alpha0):
+def volume_ab(eps, r0, l0, a, b):
     """Seed Eqs. 2-3, pantograph cylinder: braid length B and turns fixed.
 
-    l = B cos(alpha), r = B sin(alpha)/(2 pi n): V = pi r0^2 l0 (1-eps)(1-(1-eps)^2 cos^2 a0)/sin^2 a0.
+    l = B cos(alpha), r = B sin(alpha)/(2 pi n): V = pi r0^2 l0 (1-eps)(1-(1-eps)^2 cos^2 a0)/sin^2 a0,
+    written with a = 3 cos^2/sin^2 and b = 1/sin^2 (fiber_ab) as pi r0^2 l0 x (b - x^2 a/3), x = 1-eps.
     """
-    c = math.cos(alpha0)
-    s = math.sin(alpha0)
     x = 1.0 - eps
-    return math.pi * r0 * r0 * l0 * x * (1.0 - x * x * c * c) / (s * s)
+    return math.pi * r0 * r0 * l0 * x * (b - x * x * a / 3.0)
 
 
 @jit
-def dvolume_deps(eps, r0, l0, alpha0):
-    """dV/d(eps) = l0 pi r0^2 [a(1-eps)^2 - b]: the ideal force per unit pressure times l0."""
+def volume(eps, r0, l0, alpha0):
     a, b = fiber_ab(alpha0)
+    return volume_ab(eps, r0, l0, a, b)
+
+
+@jit
+def dvolume_deps_ab(eps, r0, l0, a, b):
+    """dV/d(eps) = l0 pi r0^2 [a(1-eps)^2 - b]: the ideal force per unit pressure times l0."""
     return l0 * math.pi * r0 * r0 * (a * (1.0 - eps) ** 2 - b)
 
 
 @jit
-def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef, v_slip, p_max):
+def dvolume_deps(eps, r0, l0, alpha0):
+    a, b = fiber_ab(alpha0)
+    return dvolume_deps_ab(eps, r0, l0, a, b)
+
+
+@jit
+def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef, v_slip, p_max,
+                         p_guess=0.0):
     """Smallest pressure in [0, p_max] whose tension at this strain and speed meets `force`.
 
     The branch follows the motion (hysteretic_tension): a fiber being stretched pulls
-    harder at the same pressure, so it needs less. Illinois regula falsi on a bracket:
-    a few iterations for the smooth, monotone force-pressure curves that pass fiber
-    validation; never leaves the bracket. Returns p_max when even p_max falls short.
+    harder at the same pressure, so it needs less. With a guess (the last step's answer)
+    a few secant steps from it usually land within 1e-10 of the force in two or three
+    evaluations; otherwise, or if they stray, Illinois regula falsi on the bracket
+    [0, p_max], which never leaves it. Returns p_max when even p_max falls short.
     """
     if force <= 0.0:
         return 0.0
-    f_hi = hysteretic_tension(p_max, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef,
-                              v_slip)[0] - force
+    s = friction_sign(v_short, v_slip)
+    tol = 1e-10 * force
+    if p_guess > 0.0 and p_guess < p_max:
+        x0, x1 = p_guess, p_guess * (1.0 + 1e-3)
+        f0 = branch_tension(x0, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
+        if abs(f0) <= tol:
+            return x0
+        f1 = branch_tension(x1, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
+        for _ in range(4):
+            if f1 == f0:
+                break
+            x2 = x1 - f1 * (x1 - x0) / (f1 - f0)
+            if not (0.0 < x2 < p_max):
+                break
+            f2 = branch_tension(x2, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
+            if abs(f2) <= tol:
+                return x2
+            x0, f0, x1, f1 = x1, f1, x2, f2
+    f_hi = branch_tension(p_max, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
     if f_hi <= 0.0:
         return p_max
     lo, hi = 0.0, p_max
@@ -125,9 +163,8 @@ def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_
     side = 0
     for _ in range(100):
         p = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-        fp = hysteretic_tension(p, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef,
-                                v_slip)[0] - force
-        if abs(fp) <= 1e-12 * force or hi - lo <= 1e-12 * p_max:
+        fp = branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
+        if abs(fp) <= tol or hi - lo <= 1e-12 * p_max:
             return p
         if fp > 0.0:
             hi, f_hi = p, fp
@@ -215,6 +252,32 @@ def valve_split(p_supply, p_tank, p, q):
 
 
 @jit
+def friction_sign(v_short, v_slip):
+    """The Coulomb sign of the braid friction, smoothed as tanh(v / v_slip) (0: the Coulomb limit)."""
+    if v_slip > 0.0:
+        return math.tanh(v_short / v_slip)
+    return 1.0 if v_short > 0.0 else (-1.0 if v_short < 0.0 else 0.0)
+
+
+@jit
+def branch_tension_fit(p, fmax, emax, eps, s, r0, a, b, eps_ideal):
+    """(tension, friction force) at friction sign s: p dV/dL - F_fr s, F_fr = p dV/dL - F_tuned,
+    with the fits already evaluated at p (Fmax(p), eps_max(p))."""
+    if p <= 0.0:
+        return 0.0, 0.0
+    f_vw = ideal_force_ab(p, eps, r0, a, b)
+    gap = f_vw - tuned_force_fit(fmax, emax, eps, a, b, eps_ideal)
+    if gap < 0.0:
+        gap = 0.0
+    return f_vw - gap * s, gap
+
+
+@jit
+def branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef):
+    return branch_tension_fit(p, poly(fmax_coef, p), poly(emax_coef, p), eps, s, r0, a, b, eps_ideal)
+
+
+@jit
 def hysteretic_tension(p, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, emax_coef, v_slip):
     """Tension of a pressurised fiber with dry braid friction; returns (tension, friction power).
 
@@ -231,18 +294,8 @@ def hysteretic_tension(p, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_coef, 
     Friction power F_fr tanh(v/v_slip) v >= 0 at every speed: no cycle can return more
     fluid energy than the work put in.
     """
-    if p <= 0.0:
-        return 0.0, 0.0
-    f_vw = ideal_force_ab(p, eps, r0, a, b)
-    f_t = tuned_force_ab(p, eps, a, b, eps_ideal, fmax_coef, emax_coef)
-    gap = f_vw - f_t
-    if gap < 0.0:
-        gap = 0.0
-    if v_slip > 0.0:
-        s = math.tanh(v_short / v_slip)
-    else:   # the rate-independent (Coulomb) limit
-        s = 1.0 if v_short > 0.0 else (-1.0 if v_short < 0.0 else 0.0)
-    tension = f_vw - gap * s
+    s = friction_sign(v_short, v_slip)
+    tension, gap = branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)
     return tension, gap * s * v_short
 
 

@@ -179,7 +179,9 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.T[:, L.T_FF:L.T_FF + 6] = ff["tau_ff"]
     buf.T[:, L.T_DREF:L.T_DREF + 2] = ff["ankle_x_m"]
     _set_boom(buf, robot, cycle, cfg)
-    areas = robot.cylinder_area()
+    # the cylinders are sized on the pressure difference they can have, (design supply - p_t) A
+    # = margin x sizing force, so a charged return does not cut their force margin
+    areas = robot.cylinder_area() * robot.design_supply_Pa / (robot.design_supply_Pa - supply.tank_Pa)
     n = bundle.n_fibers
     for j, jn in enumerate(JOINTS):
         kp, kd = GAINS[jn.split("_")[0]]
@@ -235,6 +237,10 @@ def initial_state(robot: RobotModel, d: mujoco.MjData, cycle: GaitCycle, cfg: Ru
     lowest = min(_foot_bottom(m, d, g) for g in robot.foot_geoms)
     d.qpos[1] -= lowest - 1e-4
     mujoco.mj_kinematics(m, d)
+    # the muscles' manifolds start at the return pressure (the cylinders' pressure difference at 0)
+    if not is_cylinder(cfg.actuation):
+        for a in robot.muscle_act.ravel():
+            d.act[m.actuator_actadr[a]] = cfg.tank_Pa
 
 
 def _foot_bottom(m, d, g):
