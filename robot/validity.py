@@ -117,7 +117,7 @@ def invalid_reasons(fell: bool, fall_time_s, v: dict) -> list[str]:
     if not math.isfinite(ratio):
         r.append("gait speed unknown: no nominal distance")
     elif ratio < MIN_DISTANCE_RATIO:
-        r.append(f"distance_ratio {ratio:.2f} < {MIN_DISTANCE_RATIO}")
+        r.append(f"distance_ratio {ratio:.3f} < {MIN_DISTANCE_RATIO}")
     slip = v["foot_slip_m_per_step"]["mean"]
     if not math.isfinite(slip):
         r.append("no complete stance")

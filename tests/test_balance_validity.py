@@ -72,7 +72,7 @@ def test_free_pitch_walks_ten_metres(scheme):
     assert s["boom_pitch"] == "free" and s["boom_moment_rms_Nm"] == 0.0
     assert not s["fell"], scheme
     assert s["distance_m"] >= 10.0, (scheme, s["distance_m"])
-    # Measured 0.94 (both cylinders, bundle) and 0.89 (single muscle: invalid by 0.01, see the
+    # Measured 0.94 (both cylinders), 0.90 (bundle) and 0.88 (single muscle: invalid, see the
     # README); 0.85 catches a robot that lags its gait badly without pretending all are valid.
     assert s["distance_ratio"] >= 0.85, (scheme, s["distance_ratio"])
     # the torso really is free and really is held: it moves, but within a few degrees

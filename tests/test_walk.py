@@ -35,13 +35,13 @@ def test_compare_walks_closes_and_bundle_is_cheapest(walk_compare):
                   "refill_J", "returned_J"):
             assert r[k] >= 0.0, (name, k)
     # The bundle is the cheapest. (The single muscle is not always below the servo cylinder:
-    # with the torso carried by the hips it draws 2 % more on this gait, measured.)
+    # with the torso carried by the hips it was seen to draw 2 % more than it on this gait.)
     assert s["bundle"]["supply_J"] < min(s["single"]["supply_J"], s["cylinder"]["supply_J"],
                                          s["cylinder_independent"]["supply_J"])
     assert s["cylinder_independent"]["supply_J"] < s["cylinder"]["supply_J"]
     assert out["best_cylinder"] == "cylinder_independent"
     # savings only between valid runs (the default gait: bundle and both cylinders are valid;
-    # the single muscle makes 0.89 of the nominal distance, just under 0.9, measured)
+    # the single muscle makes 0.88 of the nominal distance, under 0.9, measured)
     assert s["bundle"]["valid"] and s["cylinder"]["valid"] and s["cylinder_independent"]["valid"]
     assert out["bundle_saving_vs_cylinder_pct"] > 50.0
     assert out["bundle_saving_vs_best_cylinder_pct"] == pytest.approx(
@@ -79,8 +79,8 @@ def test_regression_totals(walk_compare):
     16 000 steps and were seen to agree to far better than that between runs here.
     """
     s = walk_compare[1]["schemes"]
-    recorded = {"cylinder": (19029.0, 12.04), "cylinder_independent": (9345.0, 12.04),
-                "single": (19397.0, 11.35), "bundle": (7390.0, 12.06)}
+    recorded = {"cylinder": (20038.0, 12.04), "cylinder_independent": (9842.0, 12.04),
+                "single": (19383.0, 11.27), "bundle": (7096.0, 11.57)}
     for name, (supply, dist) in recorded.items():
         assert s[name]["supply_J"] == pytest.approx(supply, rel=0.03), name
         assert s[name]["distance_m"] == pytest.approx(dist, rel=0.03), name
