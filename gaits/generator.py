@@ -15,7 +15,8 @@ planar two-link inverse kinematics.
   floor (a little swing-leg retraction, as humans do).
   The foot lifts on a C2 bump of height `foot_clearance_m` with a flat top.
 - Ankle: sole parallel to the floor in stance; in swing it blends smoothly
-  half-way towards neutral (0), then back to flat before touchdown.
+  half-way towards neutral (0), saturated smoothly at SWING_TOES_DOWN_MAX_RAD,
+  then back to flat before touchdown.
 - Left leg = right leg half a cycle later.
 
 Because the path is C2 by construction, no low-pass smoothing is applied: it
@@ -78,24 +79,60 @@ class LegGeometry:
         return math.sqrt(max(self.max_reach_m() ** 2 - depth ** 2, 0.0)) / self.duty_factor
 
 
-# Named presets. hip_height_m is part of a preset because a constant-height
-# hip with a flat stance foot limits the step: stance travel 2*duty*step must
-# fit under the hip within the leg's reach (LegGeometry.max_step_m). With the
-# default 0.84 m leg, 0.86 m hip and duty 0.6 the longest step is 0.42 m, so
-# the longer presets walk a little lower. A geometry passed explicitly to
-# generate()/load_gait() replaces the whole default, hip height included.
+# Step length against speed, as in human walking: Alexander's relation between relative
+# stride length and Froude number, stride / h = 2.3 (v^2 / (g h))^0.3 (R. McN. Alexander,
+# "Walking and running", American Scientist 72, 1984; h = leg length), so a step (half a
+# stride) is 1.15 h Fr^0.3. For the 0.84 m leg: 0.34 m at 0.5 m/s, 0.45 m at 0.8 m/s,
+# 0.51 m at 1.0 m/s, 0.65 m at 1.5 m/s.
+ALEXANDER_K, ALEXANDER_EXP = 2.3, 0.3
+G = 9.81
+# Posture: the hip height is chosen so that the knee is still bent by knee_end_rad at both
+# ends of stance (heel strike and toe-off, where the leg is longest). Measured on the
+# free-pitch robot under every scheme: with the knee near straight at the ends (the old
+# fixed 0.84 m hip) the stance knee tracks poorly, touch-down comes early and the feet drag
+# backwards, so the robot made ~88 % of the nominal distance. Longer steps need a deeper
+# crouch (a fixed 40 deg fails on the 0.65 m steps of 1.5 m/s; 65 deg makes the feet slide
+# forwards on the 0.34 m steps of 0.5 m/s), so the knee angle grows with the half stance
+# travel a relative to the leg L: 40 deg at a/L = 0.24 (0.5 m/s) + 114 deg per unit of a/L,
+# i.e. 49 deg at 0.8 m/s, 55 deg at 1.0 m/s, 65 deg at 1.5 m/s, within [40, 70] deg.
+KNEE_END_MIN_RAD = math.radians(40.0)
+KNEE_END_MAX_RAD = math.radians(70.0)
+KNEE_END_A0 = 0.24
+KNEE_END_PER_A = math.radians(114.0)
+
+
+def knee_end_rad(half_travel_m: float, leg_m: float) -> float:
+    """Knee flexion at both ends of stance for a half stance travel (see above)."""
+    k = KNEE_END_MIN_RAD + KNEE_END_PER_A * (half_travel_m / leg_m - KNEE_END_A0)
+    return min(max(k, KNEE_END_MIN_RAD), KNEE_END_MAX_RAD)
+
+
+def step_for_speed(speed_m_s: float, leg_m: float) -> float:
+    """Human-like step length (m) for a speed and a leg length (Alexander 1984)."""
+    fr = speed_m_s * speed_m_s / (G * leg_m)
+    return 0.5 * ALEXANDER_K * leg_m * fr ** ALEXANDER_EXP
+
+
+def hip_height_for(step_length_m: float, geometry: "LegGeometry") -> float:
+    """Hip height that leaves the knee bent by knee_end_rad at both ends of stance."""
+    g = geometry
+    half = g.duty_factor * step_length_m          # half the stance travel
+    knee = knee_end_rad(half, g.thigh_m + g.shank_m)
+    reach = math.sqrt(g.thigh_m ** 2 + g.shank_m ** 2 + 2 * g.thigh_m * g.shank_m * math.cos(knee))
+    if half >= reach:
+        return float("nan")
+    return math.sqrt(reach * reach - half * half) + g.ankle_height_m
+
+
+# Named presets: a speed each; the step follows from step_for_speed and the posture from
+# hip_height_for. None of them hides a speed factor: each plays at its own speed.
 PRESETS = {
-    # Nominal: a moderate human-like walk (human: ~1.3 m/s, 0.7 m steps; the
-    # robot has no heel/toe rocker nor hip vaulting, so it steps shorter).
-    "walk": dict(speed_m_s=0.8, step_length_m=0.45, hip_height_m=0.84),
-    # Cautious walk for first tests: short steps, taller posture.
-    "walk-slow": dict(speed_m_s=0.5, step_length_m=0.35, hip_height_m=0.86),
-    # Faster walk: the same step at a higher cadence. Measured: at 1.1 m/s and above
-    # the boom-held robot starts to bounce (flight phases at touch-down) and walks
-    # backwards, so 1.0 m/s is the fastest preset that tracks.
-    "walk-fast": dict(speed_m_s=1.0, step_length_m=0.45, hip_height_m=0.84),
+    "walk": dict(speed_m_s=0.8),
+    "walk-slow": dict(speed_m_s=0.5),
+    "walk-fast": dict(speed_m_s=1.0),
 }
 
+SWING_TOES_DOWN_MAX_RAD = math.radians(20.0)   # the 0.17 m toe then drops at most 6 cm below the ankle's lift
 N_SAMPLES = 256  # per cycle; even, so the left leg is an exact index shift
 
 
@@ -169,6 +206,13 @@ def leg_fk(hip, knee, ankle, geometry):
     return x, z, shank + ankle
 
 
+def swing_foot_pitch(shank_rad):
+    """Foot pitch in mid-swing (rad, toes up > 0): half the shank's lean, saturated smoothly
+    (tanh, so the reference stays C-infinity) at SWING_TOES_DOWN_MAX_RAD either way."""
+    lim = SWING_TOES_DOWN_MAX_RAD
+    return lim * np.tanh(0.5 * np.asarray(shank_rad) / lim)
+
+
 def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | None = None,
              name: str = "generated", n_samples: int = N_SAMPLES) -> GaitCycle:
     """Build the periodic cycle for a commanded speed and step length."""
@@ -205,7 +249,10 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
     # Half-way to neutral in mid-swing: fully neutral would point the toes
     # down by the whole shank lean and scuff them; fully flat would need
     # large dorsiflexion. Both ends of swing stay flat for a level landing.
-    ankle = flat * (1.0 - 0.5 * np.where(stance, 0.0, _lift_bump(s)))
+    # The toes point down by at most SWING_TOES_DOWN_MAX_RAD: on long, fast steps the shank
+    # leans back 80 deg and half of that put the toe on the floor through the whole swing
+    # (measured at 1.5 m/s: toe height 0.000-0.02 m, the robot tripped and fell).
+    ankle = flat + np.where(stance, 0.0, _lift_bump(s)) * swing_foot_pitch(hip - knee)
     right = np.column_stack([hip, knee, ankle])
     left = np.roll(right, -n // 2, axis=0)  # left(phase) = right(phase + 1/2)
     q = np.hstack([right, left])
@@ -223,11 +270,30 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
     )
 
 
+def for_speed(speed_m_s: float, step_length_m: float | None = None, geometry: LegGeometry | None = None,
+              name: str = "generated") -> GaitCycle:
+    """A generated walk at speed_m_s: the step from step_for_speed unless given, the hip
+    height from hip_height_for unless the geometry passed sets one explicitly."""
+    src = "gaits.generator"
+    v = float(speed_m_s)
+    if not (math.isfinite(v) and 0 < v <= 3.0):
+        raise InputError("--speed", speed_m_s, "(0, 3] m/s (a walk)", source=src)
+    g = geometry or LegGeometry()
+    leg = g.thigh_m + g.shank_m
+    step = step_for_speed(v, leg) if step_length_m is None else float(step_length_m)
+    if not (math.isfinite(step) and 0.05 <= step <= 1.0):
+        raise InputError("--step-length", step_length_m, "[0.05, 1.0] m", source=src)
+    if geometry is None:
+        hip = hip_height_for(step, g)
+        if not math.isfinite(hip):
+            raise InputError("--step-length", step, f"a step the {leg:.2f} m leg can reach", source=src)
+        from dataclasses import replace
+        g = replace(g, hip_height_m=hip)
+    return generate(v, step, g, name=name)
+
+
 def preset(name: str, geometry: LegGeometry | None = None) -> GaitCycle:
-    """One of PRESETS; geometry=None uses LegGeometry() with the preset's hip height."""
+    """One of PRESETS (see for_speed for the step and the posture)."""
     if name not in PRESETS:
         raise InputError("gait", name, ", ".join(sorted(PRESETS)), source="gaits.generator")
-    p = dict(PRESETS[name])
-    hip_h = p.pop("hip_height_m")
-    g = geometry if geometry is not None else LegGeometry(hip_height_m=hip_h)
-    return generate(geometry=g, name=name, **p)
+    return for_speed(PRESETS[name]["speed_m_s"], None, geometry, name=name)

@@ -5,7 +5,7 @@ import numpy as np
 
 from mckibben_biped.actuators import bundle as B
 from mckibben_biped.gaits import JOINTS
-from mckibben_biped.robot import layout as L
+from mckibben_biped.robot import layout as L, validity
 from mckibben_biped.robot.run import RunResult, is_cylinder, totals
 
 G = 9.81
@@ -28,6 +28,10 @@ def timeseries(res: RunResult) -> dict:
     """Columns named <thing>.<signal>_<unit> (CONVENTIONS.md), one row per step."""
     lg = res.log
     cols = {"time_s": lg[:, L.L_TIME], "torso.x_m": lg[:, L.L_X], "torso.z_m": lg[:, L.L_Z] + 0.90}
+    b = L.l_balance(res.robot.model.nu, res.robot.model.nbody)
+    cols["torso.pitch_rad"] = lg[:, b + L.LB_PITCH]
+    cols["torso.pitch_rate_rad_s"] = lg[:, b + L.LB_PITCH_RATE]
+    cols["torso.boom_moment_Nm"] = lg[:, b + L.LB_BOOM]
     c = L.l_touch(res.robot.model.nu)
     cols["foot_r.normal_force_N"] = lg[:, c]
     cols["foot_l.normal_force_N"] = lg[:, c + 1]
@@ -105,7 +109,8 @@ def summary(res: RunResult) -> dict:
     o = t["overall"]
     d = distance(res)
     mgd = res.robot.mass_kg * G * d
-    cot = o["supply"] / mgd if d > 0 else float("inf")
+    # a run that went nowhere or backwards has no cost of transport (None), never inf
+    cot = o["supply"] / mgd if d > 0 else None
     act = res.config.actuation
     leng = lengthening(res)
     out = {
@@ -128,7 +133,7 @@ def summary(res: RunResult) -> dict:
         "throttling_share": o["throttling"] / o["supply"] if o["supply"] > 0 else 0.0,
         "meter_in_share": o["meter_in_throttling"] / o["supply"] if o["supply"] > 0 else 0.0,
         "cot": cot,
-        "mechanical_cot": o["mechanical_positive"] / mgd if d > 0 else float("inf"),
+        "mechanical_cot": o["mechanical_positive"] / mgd if d > 0 else None,
         "ledger_closure_rel": o["ledger_closure_rel"],
         "mechanical_closure_rel": o["mechanical_closure_rel"],
         **recruitment(res),
@@ -143,5 +148,6 @@ def summary(res: RunResult) -> dict:
         "tracking_rms_rad": tracking_rms(res),
         "wall_s": res.wall_s,
         "realtime_factor": (float(len(res.log) * res.dt) / res.wall_s) if res.wall_s > 0 else None,
+        **validity.metrics(res, d),   # did it walk the gait: robot/validity.py
     }
     return out

@@ -23,12 +23,13 @@ from mckibben_biped.actuators.params import check
 from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.actuators.valve import LineParams, SupplyParams, ValveParams
 from mckibben_biped.gaits import JOINTS, GaitCycle
-from mckibben_biped.robot import feedforward, layout as L
+from mckibben_biped.robot import balance, feedforward, layout as L
 from mckibben_biped.robot.binding import Binding
 from mckibben_biped.robot.model import RobotModel
 
 SCHEMES = ("cylinder", "cylinder_independent", "single", "bundle")
 CYLINDER_SCHEMES = ("cylinder", "cylinder_independent")
+BOOM_PITCH = ("free", "locked")   # free: the robot carries its torso (robot/balance.py)
 
 
 def is_cylinder(actuation: str) -> bool:
@@ -66,6 +67,24 @@ class RunConfig:
     supply_droop_Pa_s_m3: float = 0.0
     line_compliance_m3_Pa: float = 0.0
     joint_backlash_rad: tuple = (0.0,) * 6   # per joint (JOINTS order): play before its encoder
+    boom_pitch: str = "free"   # free | locked: whether the boom also holds the torso's pitch
+    # Gait options (gaits.load_gait): speed and step of a generated gait (None: the preset's
+    # speed, the step from it); a human trial's pelvis tilt and the subject's segments
+    # (None: the trial's known subject, else gaits.retarget's defaults).
+    speed_m_s: float | None = None
+    step_length_m: float | None = None
+    pelvis_tilt: str = "auto"
+    thigh_m: float | None = None
+    shank_m: float | None = None
+
+    def gait_options(self) -> dict:
+        """The keyword arguments of gaits.load_gait that this config sets."""
+        kw = {"speed_m_s": self.speed_m_s, "step_length_m": self.step_length_m, "thigh_m": self.thigh_m,
+              "shank_m": self.shank_m}
+        kw = {k: v for k, v in kw.items() if v is not None}
+        if self.pelvis_tilt != "auto":
+            kw["pelvis_tilt"] = self.pelvis_tilt
+        return kw
 
     def validate(self):
         if self.actuation not in SCHEMES:
@@ -84,6 +103,17 @@ class RunConfig:
             raise InputError("joint_backlash_rad", self.joint_backlash_rad, "6 values in [0, 0.2] rad")
         if not (0.0 <= self.line_compliance_m3_Pa <= 1e-9):
             raise InputError("line_compliance_m3_Pa", self.line_compliance_m3_Pa, "[0, 1e-9] m^3/Pa")
+        if self.boom_pitch not in BOOM_PITCH:
+            raise InputError("--boom-pitch", self.boom_pitch, " | ".join(BOOM_PITCH))
+        if self.speed_m_s is not None and not (0.1 <= self.speed_m_s <= 3.0):
+            raise InputError("--speed", self.speed_m_s, "[0.1, 3] m/s")
+        if self.step_length_m is not None and not (0.05 <= self.step_length_m <= 1.0):
+            raise InputError("--step-length", self.step_length_m, "[0.05, 1.0] m")
+        if self.pelvis_tilt not in ("auto", "on", "off"):
+            raise InputError("--pelvis-tilt", self.pelvis_tilt, "auto | on | off")
+        for name, v in (("--thigh-m", self.thigh_m), ("--shank-m", self.shank_m)):
+            if v is not None and not (0.2 <= v <= 0.7):
+                raise InputError(name, v, "[0.2, 0.7] m (an adult's segment)")
         check_bundle(self.bundle(), "run config")
         check(self.supply(), "run config")
         check(self.line(), "run config")
@@ -147,6 +177,8 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.T[:, L.T_Q:L.T_Q + 6] = ff["q"]
     buf.T[:, L.T_QD:L.T_QD + 6] = ff["qd_per_rate"]
     buf.T[:, L.T_FF:L.T_FF + 6] = ff["tau_ff"]
+    buf.T[:, L.T_DREF:L.T_DREF + 2] = ff["ankle_x_m"]
+    _set_boom(buf, robot, cycle, cfg)
     # the cylinders are sized on the pressure difference they can have, (design supply - p_t) A
     # = margin x sizing force, so a charged return does not cut their force margin
     areas = robot.cylinder_area() * robot.design_supply_Pa / (robot.design_supply_Pa - supply.tank_Pa)
@@ -170,6 +202,24 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.LOG[:] = 0.0   # the other scheme's columns are never written: no stale values
     buf.FOUT[:] = 0.0
     buf.ADOT[:] = 0.0
+
+
+def _set_boom(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfig):
+    """Free pitch: balance on, no boom moment. Locked: the boom's stiff spring-damper on rooty
+    (set on the model, which MuJoCo integrates; damping implicitly) and balance off."""
+    m, P = robot.model, buf.P
+    locked = cfg.boom_pitch == "locked"
+    jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rooty")
+    m.jnt_stiffness[jid] = balance.BOOM_K if locked else 0.0
+    m.dof_damping[m.jnt_dofadr[jid]] = balance.BOOM_B if locked else 0.0
+    P[L.BOOM_K], P[L.BOOM_B] = m.jnt_stiffness[jid], m.dof_damping[m.jnt_dofadr[jid]]
+    P[L.BAL_ON] = 0.0 if locked else 1.0
+    P[L.BAL_KP], P[L.BAL_KD] = balance.KP_TORSO, balance.KD_TORSO
+    P[L.BAL_CD], P[L.BAL_CV] = balance.C_D, balance.C_V
+    P[L.BAL_VNOM] = cycle.speed_m_s * cfg.speed_scale if math.isfinite(cycle.speed_m_s) else 0.0
+    P[L.BAL_FMIN] = balance.F_STANCE_N
+    hips = [j for j, jn in enumerate(JOINTS) if jn.startswith("hip")]
+    P[L.BAL_TAU_MAX] = min(robot.margin * robot.sizing_torque_Nm[j] for j in hips) * cfg.supply_psi / DEFAULT_SUPPLY_PSI
 
 
 def initial_state(robot: RobotModel, d: mujoco.MjData, cycle: GaitCycle, cfg: RunConfig, hip_height: float):

@@ -1,7 +1,8 @@
 """One control step, composed of separable compiled parts over flat arrays (robot/layout.py):
 
 1. `controller_step`: playback of the gait table, PD + feedforward -> joint torque demand
-   (TAU), and the joint-side log. A balance controller goes here.
+   (TAU), and the joint-side log; then `robot.balance.balance_step` replaces the hips'
+   demands when the torso's pitch is free (SIMBICON-style balance).
 2. `actuator_step`: per joint, allocation (torque / moment arm -> agonist tension demand),
    then the actuators' own component steps, the same ones the dynamometer runs:
    `actuators.bundle.step_bundle` (recruitment -> on/off valves -> proportional valve ->
@@ -23,7 +24,7 @@ from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.bundle import BP_L0, BS_N_ACT, step_bundle
 from mckibben_biped.actuators.cylinder import step_cylinder
 from mckibben_biped.actuators.kernels import jit
-from mckibben_biped.robot import layout as L
+from mckibben_biped.robot import balance as B, layout as L
 
 
 @jit
@@ -182,9 +183,12 @@ def control_step(qpos, qvel, act, alen, avel, aforce, qbias, xpos, xquat, sdata,
         LOG[row, L.L_X] = qpos[0]
         LOG[row, L.L_Z] = qpos[1]
     controller_step(qpos, qvel, qbias, P, JP, T, S, TAU, LOG, row, log)
+    # a pitch-free torso: the hips' torques come from the balance law (robot/balance.py)
+    B.balance_step(qpos, qvel, xpos, sdata, P, JP, T, S, TAU, LOG, row, log)
     S[L.S_QSUP] = actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, LOG, row, log)
     if log:
         _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nu)
+        B.log_balance(LOG, row, B.balance_col(nu, int(P[L.NBODY])), qpos, qvel, P)
     S[L.S_STEP] = step + 1.0
 
 

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
+from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.robot.run import DEFAULT_SUPPLY_PSI, SCHEMES, RunConfig
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.fileio import write_json
@@ -26,6 +27,17 @@ def _common(p):
     p.add_argument("--min-dwell", type=float, default=RunConfig.min_dwell_s,
                    help=f"least time a recruitment command is held, s (default {RunConfig.min_dwell_s})")
     p.add_argument("--model", default=None, help="an MJCF replacing the built-in robot")
+    p.add_argument("--boom-pitch", default="free", choices=("free", "locked"),
+                   help="free: the robot carries its torso (default); locked: the boom holds its pitch "
+                        "(its moment is reported)")
+    p.add_argument("--speed", type=float, default=None, metavar="M_S",
+                   help="speed of a generated gait (walk, walk-slow, walk-fast), m/s (default: the preset's)")
+    p.add_argument("--step-length", type=float, default=None, metavar="M",
+                   help="step of a generated gait, m (default: from the speed, as in human walking)")
+    p.add_argument("--pelvis-tilt", default="auto", choices=("auto", "on", "off"),
+                   help="human trials: add pelvis_tilt to the hips (auto: when the file has it)")
+    p.add_argument("--thigh-m", type=float, default=None, help="human trials: the subject's thigh (default 0.455 m)")
+    p.add_argument("--shank-m", type=float, default=None, help="human trials: the subject's shank (default 0.425 m)")
     p.add_argument("--reference-callbacks", action="store_true",
                    help="use the plain-Python callbacks instead of the compiled ones (slow; for checking)")
 
@@ -34,7 +46,9 @@ def _cfg(args, actuation) -> RunConfig:
     return RunConfig(gait=args.gait, actuation=actuation, fibers=args.fibers, supply_psi=args.supply_psi,
                      duration_s=args.duration, speed_scale=args.speed_scale, hysteresis_band=args.hysteresis_band,
                      tank_Pa=psi_to_Pa(args.tank_psi), switch_time_s=args.switch_time, min_dwell_s=args.min_dwell,
-                     model=args.model, compiled=not args.reference_callbacks)
+                     model=args.model, compiled=not args.reference_callbacks, boom_pitch=args.boom_pitch,
+                     speed_m_s=args.speed, step_length_m=args.step_length, pelvis_tilt=args.pelvis_tilt,
+                     thigh_m=args.thigh_m, shank_m=args.shank_m)
 
 
 def register(sub):
@@ -51,6 +65,12 @@ def register(sub):
     c.add_argument("--out", default=None, help="folder: one run folder per scheme")
     c.add_argument("--rerun", default=None, metavar="DIR", help="one rerun recording per scheme")
     c.set_defaults(func=run_compare)
+    v = sub.add_parser("cot-speed", help="cost of transport against speed, every scheme, generated gaits")
+    _common(v)
+    v.add_argument("--speeds", default="0.5,0.8,1.0,1.25,1.5", help="m/s, comma-separated")
+    v.add_argument("--json", default=None, help="write the rows as JSON")
+    v.add_argument("--plot", default=None, metavar="FILE.png", help="COT against speed")
+    v.set_defaults(func=run_cot_speed)
 
 
 def _record(res, path):
@@ -70,10 +90,11 @@ def run_walk(args) -> int:
         res = walking.walk(cfg, progress=True)
     s = results.summary(res)
     print(f"{args.actuation}: {s['distance_m']:.2f} m in {s['duration_s']:.1f} s, fell={s['fell']}, "
-          f"supply {s['supply_J']:.0f} J, COT {s['cot']:.3f}, closure {s['ledger_closure_rel']:.1e}, "
+          f"supply {s['supply_J']:.0f} J, COT {walking.fmt_cot(s)}, closure {s['ledger_closure_rel']:.1e}, "
           f"mechanical closure {s['mechanical_closure_rel']:.1e}, real-time x{s['realtime_factor']:.0f}")
     print("losses J: " + ", ".join(f"{k} {s[k + '_J']:.0f}" for k in results.LOSS_TERMS)
           + f"; recruitment {s['recruitment_switches_per_s']:.1f} switches/s per muscle")
+    print(walking.validity_line(s))
     if args.out:
         print(f"wrote {run_io.write_run(res, args.out)}")
     if args.rerun:
@@ -99,6 +120,23 @@ def run_compare(args) -> int:
     if args.rerun:
         for s, r in runs.items():
             _record(r, Path(args.rerun) / f"{s}.rrd")
-    if any(r["fell"] for r in out["schemes"].values()):
-        print("warning: a scheme fell", file=sys.stderr)
+    if out["invalid_runs"]:
+        print("warning: invalid runs (no saving against them): " + "; ".join(
+            f"{k}: {', '.join(v)}" for k, v in out["invalid_runs"].items()), file=sys.stderr)
+    return 0
+
+
+def run_cot_speed(args) -> int:
+    from mckibben_biped.tools import cot_speed
+    speeds = cot_speed.parse_speeds(args.speeds)
+    if args.speed is not None:
+        raise InputError("--speed", args.speed, "not with cot-speed (use --speeds)")
+    rows = cot_speed.cot_against_speed(_cfg(args, "bundle"), speeds, progress=True)
+    for line in cot_speed.table_lines(rows):
+        print(line)
+    if args.json:
+        write_json(args.json, {"gait": args.gait, "boom_pitch": args.boom_pitch, "rows": rows})
+        print(f"wrote {args.json}")
+    if args.plot:
+        print(f"wrote {cot_speed.plot(rows, args.plot)}")
     return 0

@@ -26,15 +26,17 @@ def runner(model_path: str | None = None, compiled: bool = True) -> Runner:
 
 
 def default_duration(cycle: gaits.GaitCycle, speed_scale: float | None) -> float:
-    """Long enough to cover 10 m with a margin: the robot makes ~85 % of nominal speed."""
+    """Long enough to cover 10 m at the gait's nominal speed, with a 25 % margin (a valid
+    run makes at least 90 % of it)."""
     s = speed_scale or float(cycle.meta.get("default_speed_scale", 1.0))
     v = cycle.speed_m_s * s if math.isfinite(cycle.speed_m_s) and cycle.speed_m_s > 0 else 0.5
-    return float(min(120.0, max(5.0, math.ceil(1.25 * TARGET_DISTANCE_M / (0.85 * v)))))
+    return float(min(120.0, max(5.0, math.ceil(1.25 * TARGET_DISTANCE_M / v))))
 
 
 def walk(cfg: RunConfig, progress: bool = False, on_chunk=None) -> RunResult:
     """One run of cfg (defaults filled in); on_chunk: see robot.run.Runner.run."""
-    cycle = gaits.load_gait(cfg.gait)
+    cfg.validate()
+    cycle = gaits.load_gait(cfg.gait, **cfg.gait_options())
     if cfg.duration_s is None:
         cfg = dataclasses.replace(cfg, duration_s=default_duration(cycle, cfg.speed_scale))
     cfg.validate()
@@ -51,33 +53,70 @@ def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:
     table = {s: results.summary(r) for s, r in runs.items()}
     bun = table["bundle"]["supply_J"]
     best = min(("cylinder", "cylinder_independent"), key=lambda s: table[s]["supply_J"])
+    # A saving counts only between two runs that both walked their gait: otherwise it is not
+    # given (None) and invalid_runs says which runs failed and why.
+    invalid = {s: r["invalid_reasons"] for s, r in table.items() if not r["valid"]}
+    ok = not invalid
+
+    def saving(other):
+        both = table["bundle"]["valid"] and table[other]["valid"]
+        return _saving(bun, table[other]["supply_J"]) if both else None
+
     out = {"gait": base.gait, "fibers": base.fibers, "supply_psi": base.supply_psi,
-           "tank_Pa": base.tank_Pa,
+           "tank_Pa": base.tank_Pa, "boom_pitch": base.boom_pitch,
            "duration_s": runs["bundle"].config.duration_s,
+           "nominal_speed_m_s": table["bundle"]["nominal_speed_m_s"],
            "schemes": table,
-           "bundle_saving_vs_cylinder_pct": _saving(bun, table["cylinder"]["supply_J"]),
-           "bundle_saving_vs_best_cylinder_pct": _saving(bun, table[best]["supply_J"]),
+           "all_valid": ok, "invalid_runs": invalid,
+           "bundle_saving_vs_cylinder_pct": saving("cylinder"),
+           "bundle_saving_vs_best_cylinder_pct": saving(best),
            "best_cylinder": best,
-           "bundle_saving_vs_single_pct": _saving(bun, table["single"]["supply_J"])}
+           "bundle_saving_vs_single_pct": saving("single")}
     return runs, out
 
 
+def fmt_cot(s: dict, width: int = 0) -> str:
+    """COT for printing; a run that did not move forwards says so instead of a number."""
+    if s["cot"] is None:
+        txt = "n/a (moved backwards)" if s["distance_m"] < 0 else "n/a (no forward distance)"
+        return txt if width == 0 else "back" if s["distance_m"] < 0 else "n/a"
+    return f"{s['cot']:{width}.2f}" if width else f"{s['cot']:.3f}"
+
+
+def validity_line(s: dict) -> str:
+    """One line: valid or not, with the measured figures and the reasons."""
+    slip = s["foot_slip_m_per_step"]
+    head = "VALID" if s["valid"] else "INVALID (" + "; ".join(s["invalid_reasons"]) + ")"
+    return (f"  {head}: distance {s['distance_m']:.2f} of {s['nominal_distance_m']:.2f} m nominal "
+            f"(ratio {s['distance_ratio']:.2f}), foot slip mean {slip['mean']:.3f} max {slip['max']:.3f} m "
+            f"per step, torso pitch rms {s['torso_pitch_rms_deg']:.1f} deg, boom moment rms "
+            f"{s['boom_moment_rms_Nm']:.1f} N m ({s['boom_pitch']} pitch)")
+
+
 def table_lines(out: dict) -> list[str]:
-    lines = [f"gait {out['gait']}, {out['duration_s']:.0f} s, supply {out['supply_psi']:.0f} psi, "
-             f"return {out.get('tank_Pa', 0.0) / 1e5:.1f} bar, {out['fibers']} fibers per bundle",
-             f"{'scheme':20s} {'dist m':>6s} {'fell':>5s} {'supply J':>8s} {'mech+ J':>7s} {'m-in J':>7s} "
-             f"{'m-out J':>7s} {'fiber J':>7s} {'switch J':>8s} {'refill J':>8s} {'return J':>8s} "
-             f"{'COT':>5s} {'sw/s':>5s} {'closure':>8s} {'mech cl':>8s}"]
+    lines = [f"gait {out['gait']} ({out['nominal_speed_m_s']:.2f} m/s), {out['duration_s']:.0f} s, supply "
+             f"{out['supply_psi']:.0f} psi, return {out.get('tank_Pa', 0.0) / 1e5:.1f} bar, {out['fibers']} fibers "
+             f"per bundle, {out['boom_pitch']} pitch",
+             f"{'scheme':20s} {'dist m':>6s} {'ratio':>5s} {'slip m':>6s} {'fell':>5s} {'supply J':>8s} "
+             f"{'mech+ J':>7s} {'m-in J':>7s} {'m-out J':>7s} {'fiber J':>7s} {'switch J':>8s} {'refill J':>8s} "
+             f"{'return J':>8s} {'COT':>5s} {'sw/s':>5s} {'closure':>8s} {'mech cl':>8s} valid"]
     for s, r in out["schemes"].items():
-        lines.append(f"{s:20s} {r['distance_m']:6.2f} {str(r['fell']):>5s} {r['supply_J']:8.0f} "
+        lines.append(f"{s:20s} {r['distance_m']:6.2f} {r['distance_ratio']:5.2f} "
+                     f"{r['foot_slip_m_per_step']['mean']:6.3f} {str(r['fell']):>5s} {r['supply_J']:8.0f} "
                      f"{r['mechanical_positive_J']:7.0f} {r['meter_in_throttling_J']:7.0f} "
                      f"{r['meter_out_throttling_J']:7.0f} {r['fiber_loss_J']:7.0f} {r['switching_loss_J']:8.0f} "
-                     f"{r['refill_J']:8.0f} {r['returned_J']:8.0f} {r['cot']:5.2f} "
+                     f"{r['refill_J']:8.0f} {r['returned_J']:8.0f} {fmt_cot(r, 5)} "
                      f"{r['recruitment_switches_per_s']:5.1f} {r['ledger_closure_rel']:8.1e} "
-                     f"{r['mechanical_closure_rel']:8.1e}")
-    lines.append(f"bundle saves {out['bundle_saving_vs_cylinder_pct']:.1f} % of supply energy vs cylinder "
-                 f"(4-way servo), {out['bundle_saving_vs_best_cylinder_pct']:.1f} % vs the best cylinder "
-                 f"({out['best_cylinder']}), {out['bundle_saving_vs_single_pct']:.1f} % vs single muscle")
+                     f"{r['mechanical_closure_rel']:8.1e} {'yes' if r['valid'] else 'NO'}")
+    said = [f"{out[key]:.1f} % {what}" for key, what in (
+        ("bundle_saving_vs_cylinder_pct", "vs cylinder (4-way servo)"),
+        ("bundle_saving_vs_best_cylinder_pct", f"vs the best cylinder ({out['best_cylinder']})"),
+        ("bundle_saving_vs_single_pct", "vs single muscle")) if out[key] is not None]
+    if said:
+        lines.append("bundle saves " + ", ".join(said) + " of supply energy (valid runs only)")
+    if out["invalid_runs"]:
+        lines.append("no saving reported against invalid runs: " + "; ".join(
+            f"{k} ({', '.join(v)})" for k, v in out["invalid_runs"].items()))
     return lines
 
 
@@ -98,7 +137,8 @@ def plots(runs: dict, out: dict, prefix) -> list:
     for i, (key, lab) in enumerate((("supply_J", "supply"), ("throttling_J", "throttling"),
                                     ("mechanical_positive_J", "positive mechanical"))):
         ax.bar(x + (i - 1) * 0.27, [out["schemes"][s][key] for s in schemes], 0.27, label=lab)
-    ax.set_xticks(x, [f"{s}\nCOT {out['schemes'][s]['cot']:.2f}" for s in schemes])
+    ax.set_xticks(x, [f"{s}\nCOT {fmt_cot(out['schemes'][s], 1)}"
+                      + ("" if out["schemes"][s]["valid"] else "\n(invalid run)") for s in schemes])
     ax.set_ylabel("energy (J)")
     ax.set_title(f"{out['gait']}: hydraulic energy by scheme ({out['duration_s']:.0f} s)")
     ax.legend()
