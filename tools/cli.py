@@ -15,6 +15,7 @@ from mckibben_biped.actuators.errors import InputError
 # Subcommand modules, in the order `mckibben --help` lists them.
 COMMANDS = (
     "mckibben_biped.tools.dyno_cmd",
+    "mckibben_biped.tools.fiber_cmd",
     "mckibben_biped.tools.walk_cmd",
     "mckibben_biped.tools.bench",
     "mckibben_biped.tools.energetics",

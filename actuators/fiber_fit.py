@@ -1,0 +1,504 @@
+"""Characterize one fiber from tensile-tester tests: the tuned model's fits, with intervals.
+
+A test is a record of one fiber (or n identical ones in parallel) on a tester:
+time, contraction (l0 - l), total tension, pressure and optionally the flow into it.
+Isobaric tests hold the pressure and sweep the contraction; isometric tests hold the
+contraction and sweep the pressure. The model fitted is the one the whole project uses
+(kernels.tuned_force, Eqs. 6-7, and the pantograph volume kernels.dvolume_deps):
+
+    force = n Fmax(P) [a(1 - k eps)^2 - b]/(a - b),  k = eps_ideal(alpha0)/eps_max(P)
+    flow  = n l0 pi r0^2 [a(1 - eps)^2 - b] deps/dt
+
+Parameters: the polynomial coefficients of Fmax(P) and eps_max(P) (pressure scaled by
+the largest tested pressure so the columns are commensurate), alpha0 and, where the
+tests carry flow, r0. The tuned force does not depend on r0 at all, and depends on
+alpha0 only through the curvature c = a eps_ideal^2/(a - b) of the force-strain curve
+(F/Fmax = (1 - u)(1 - c u), u = eps/eps_max); the volume depends on both strongly.
+
+Method: weighted least squares (scipy.optimize.least_squares, trust-region reflective),
+each residual group (force; flow) weighted by its own noise level, re-estimated from the
+group's residuals after a first pass. Covariance from the Jacobian J at the solution, in
+the sandwich form (J^T J)^-1 J^T diag(r^2) J (J^T J)^-1 N/(N-p), which is s^2 (J^T J)^-1
+when all residuals share one variance; 95 % intervals are +-1.96 sd (asymptotic normal). Flow residuals are taken on
+every w-th sample, w the derivative window, so that they are close to independent.
+
+Identifiability, decided from the data and never from the test type: a parameter that
+the residuals do not depend on, or that sits in a near-null direction of the column-
+normalised Jacobian (singular-value ratio below RANK_TOL), or whose 95 % interval is
+wider than REL_CI_MAX of its value (alpha0, r0; for the fits: of the curve over the tested
+pressures), is reported as unidentifiable with the reason, never as a number. An
+unidentifiable alpha0 or r0 is then held at the specimen's stated value (if it states one)
+and the rest refitted, conditional on it; the report says so.
+
+The shortening branch (shortening and held samples) is what the tuned model describes;
+lengthening samples are kept apart for the lengthening branch (see `lengthening_branch`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import savgol_filter
+
+from . import kernels as K
+from .errors import InputError
+from .fiber import FiberParams, validate_fiber
+from .kernels import jit
+from .params import PolyFit
+
+RANK_TOL = 1e-6     # singular-value ratio of the column-normalised Jacobian below which a direction is null
+REL_CI_MAX = 0.10   # a 95 % interval wider than +-10 % of the value: not identified
+Z95 = 1.959964
+DERIV_WINDOW_S = 0.2   # Savitzky-Golay window of deps/dt (quasi-static tests)
+HOLD_RATE_FRAC = 0.05  # |deps/dt| below this fraction of the test's peak rate: held, not moving
+ALPHA0_BOUNDS_DEG = (5.0, 54.0)
+
+
+@jit
+def force_series(P, eps, n, alpha0, fcoef, ecoef):
+    """n * kernels.tuned_force over samples (a loop, not a second formula)."""
+    a, b = K.fiber_ab(alpha0)
+    e_id = K.ideal_free_strain(alpha0)
+    out = np.empty(P.shape[0])
+    for i in range(P.shape[0]):
+        out[i] = n[i] * K.tuned_force_ab(P[i], eps[i], a, b, e_id, fcoef, ecoef)
+    return out
+
+
+@jit
+def flow_series(eps, eps_dot, n, r0, l0, alpha0):
+    out = np.empty(eps.shape[0])
+    for i in range(eps.shape[0]):
+        out[i] = n[i] * K.dvolume_deps(eps[i], r0, l0, alpha0) * eps_dot[i]
+    return out
+
+
+@dataclass
+class Test:
+    """One test's columns (SI) and what the fit derives from them."""
+
+    name: str
+    time_s: np.ndarray
+    contraction_m: np.ndarray
+    force_N: np.ndarray
+    pressure_Pa: np.ndarray
+    active_fibers: np.ndarray
+    flow_m3_s: np.ndarray | None = None
+    kind: str = ""                  # isobaric | isometric | mixed (from the data)
+    eps: np.ndarray = field(default=None, repr=False)
+    eps_dot: np.ndarray = field(default=None, repr=False)
+    direction: np.ndarray = field(default=None, repr=False)   # +1 shortening, -1 lengthening, 0 held
+    window: int = 5
+
+
+def classify(t: Test, l0_m: float) -> str:
+    """Isobaric: pressure spread (5-95 %) under 5 % of its median while the contraction moves
+    by more than 1 % of l0. Isometric: contraction spread under 0.5 % of l0 while pressure
+    moves by more than 20 % of its largest value. Anything else: mixed (still fitted)."""
+    p5, p50, p95 = np.percentile(t.pressure_Pa, [5, 50, 95])
+    x5, x95 = np.percentile(t.contraction_m, [5, 95])
+    if p50 > 0 and (p95 - p5) < 0.05 * p50 and (x95 - x5) > 0.01 * l0_m:
+        return "isobaric"
+    if (x95 - x5) < 0.005 * l0_m and (p95 - p5) > 0.2 * max(float(np.max(t.pressure_Pa)), 1e-300):
+        return "isometric"
+    return "mixed"
+
+
+def prepare(t: Test, l0_m: float) -> Test:
+    dt = float(np.median(np.diff(t.time_s)))
+    odd_max = t.time_s.size if t.time_s.size % 2 else t.time_s.size - 1
+    w = min(max(5, int(round(DERIV_WINDOW_S / dt)) | 1), odd_max)
+    t.window = w
+    t.eps = t.contraction_m / l0_m
+    t.eps_dot = savgol_filter(t.eps, w, 3, deriv=1, delta=dt) if w >= 5 else np.gradient(t.eps, t.time_s)
+    peak = float(np.max(np.abs(t.eps_dot)))
+    moving = np.abs(t.eps_dot) > HOLD_RATE_FRAC * peak
+    t.direction = np.where(moving, np.sign(t.eps_dot), 0.0)
+    t.kind = classify(t, l0_m)
+    if t.kind == "isometric":
+        t.direction[:] = 0.0   # held: the rate is sensor noise
+    return t
+
+
+def _steady_samples(t: Test) -> np.ndarray:
+    """Every w-th sample whose whole derivative window moves one way: near a reversal the
+    smoothed deps/dt rounds the corner, which would bias r0 and alpha0 through the flow."""
+    w = t.window
+    d = t.direction
+    h = w // 2
+    keep = []
+    for i in range(h, d.size - h, w):
+        seg = d[i - h:i + h + 1]
+        if seg[0] != 0 and np.all(seg == seg[0]):
+            keep.append(i)
+    return np.asarray(keep, dtype=int)
+
+
+@dataclass
+class Spec:
+    """What the specimen sheet states: l0 always; r0 and alpha0 if known."""
+
+    l0_m: float
+    r0_m: float | None = None
+    alpha0_deg: float | None = None
+    fit_min_Pa: float | None = None
+    rating_Pa: float | None = None
+    degree: int = 1
+    source: str | None = None
+
+
+class _Model:
+    """Parameter vector <-> fits; residuals of the shortening branch."""
+
+    def __init__(self, tests, spec: Spec, free_geom: dict, geom_value: dict):
+        self.spec = spec
+        self.deg = spec.degree
+        sel = [tt.direction >= 0 for tt in tests]
+        cat = lambda f: np.concatenate([f(tt)[s] for tt, s in zip(tests, sel)])
+        self.P = cat(lambda tt: tt.pressure_Pa)
+        self.eps = cat(lambda tt: tt.eps)
+        self.n = cat(lambda tt: tt.active_fibers.astype(float))
+        self.F = cat(lambda tt: tt.force_N)
+        self.p_ref = float(max(np.max(tt.pressure_Pa) for tt in tests))
+        fl = [tt for tt in tests if tt.flow_m3_s is not None and tt.kind != "isometric"]
+        if fl:
+            idx = [_steady_samples(tt) for tt in fl]
+            self.q_eps = np.concatenate([tt.eps[i] for tt, i in zip(fl, idx)])
+            self.q_rate = np.concatenate([tt.eps_dot[i] for tt, i in zip(fl, idx)])
+            self.q_n = np.concatenate([tt.active_fibers[i].astype(float) for tt, i in zip(fl, idx)])
+            self.q = np.concatenate([tt.flow_m3_s[i] for tt, i in zip(fl, idx)])
+        else:
+            self.q = None
+        self.names = ([f"blocked_force_fit.c{k}" for k in range(self.deg + 1)]
+                      + [f"free_strain_fit.c{k}" for k in range(self.deg + 1)])
+        self.free_geom = [g for g in ("alpha0_deg", "r0_m") if free_geom.get(g)]
+        self.names += self.free_geom
+        self.geom = dict(geom_value)
+        # flow informs the fit only where r0 is free or stated (the volume scales with r0^2)
+        self.use_flow = self.q is not None and ("r0_m" in self.free_geom or self.geom.get("r0_m") is not None)
+        self.sig_f = max(float(np.max(np.abs(self.F))), 1e-9) * 0.01
+        self.sig_q = None if self.q is None else max(float(np.max(np.abs(self.q))), 1e-300) * 0.01
+
+    # coefficients are fitted in scaled pressure Ps = P/p_ref: c_k(Pa) = c_k(scaled) / p_ref^k
+    def unpack(self, th):
+        d = self.deg + 1
+        scale = self.p_ref ** -np.arange(d)
+        fc, ec = th[:d] * scale, th[d:2 * d] * scale
+        g = dict(self.geom)
+        for i, name in enumerate(self.free_geom):
+            g[name] = th[2 * d + i]
+        return fc, ec, g
+
+    def predict_force(self, th, P=None, eps=None, n=None):
+        fc, ec, g = self.unpack(th)
+        P = self.P if P is None else P
+        return force_series(P, self.eps if eps is None else eps, self.n if n is None else n,
+                            math.radians(g["alpha0_deg"]), fc, ec)
+
+    def predict_flow(self, th):
+        _, _, g = self.unpack(th)
+        return flow_series(self.q_eps, self.q_rate, self.q_n, g["r0_m"], self.spec.l0_m,
+                           math.radians(g["alpha0_deg"]))
+
+    def residuals(self, th):
+        r = (self.predict_force(th) - self.F) / self.sig_f
+        if self.use_flow:
+            r = np.concatenate([r, (self.predict_flow(th) - self.q) / self.sig_q])
+        return r
+
+    def n_force(self):
+        return self.F.size
+
+    def nrmse_groups(self, th):
+        out = {"force_rms_N": float(np.sqrt(np.mean((self.predict_force(th) - self.F) ** 2)))}
+        out["force_nrmse"] = out["force_rms_N"] / max(float(np.std(self.F)), 1e-300)
+        if self.use_flow:
+            rq = self.predict_flow(th) - self.q
+            out["flow_rms_m3_s"] = float(np.sqrt(np.mean(rq ** 2)))
+            out["flow_nrmse"] = out["flow_rms_m3_s"] / max(float(np.std(self.q)), 1e-300)
+        return out
+
+
+def _initial(model: _Model, tests) -> np.ndarray:
+    d = model.deg + 1
+    alpha = model.geom.get("alpha0_deg", 25.0)
+    e_id = K.ideal_free_strain(math.radians(alpha))
+    # blocked force ~ the largest force per fiber against pressure through the origin
+    per = model.F / np.maximum(model.n, 1.0)
+    slope = float(np.max(per / np.maximum(model.P, 1e-9 * model.p_ref)))
+    th = np.zeros(2 * d + len(model.free_geom))
+    th[1 if d > 1 else 0] = slope * model.p_ref * (1.0 if d > 1 else 0.5)
+    th[d] = 0.7 * e_id
+    for i, name in enumerate(model.free_geom):
+        th[2 * d + i] = model.geom[name]
+    return th
+
+
+def _bounds(model: _Model):
+    d = model.deg + 1
+    lo = np.full(2 * d + len(model.free_geom), -np.inf)
+    hi = np.full_like(lo, np.inf)
+    for i, name in enumerate(model.free_geom):
+        if name == "alpha0_deg":
+            lo[2 * d + i], hi[2 * d + i] = ALPHA0_BOUNDS_DEG
+        else:
+            lo[2 * d + i], hi[2 * d + i] = 1e-5, 0.2
+    return lo, hi
+
+
+def _solve(model: _Model, th0):
+    lo, hi = _bounds(model)
+    fin = np.isfinite(lo)
+    th0 = np.array(th0, dtype=float)
+    th0[fin] = np.clip(th0[fin], lo[fin] * (1 + 1e-9), hi[fin] * (1 - 1e-9))
+    r = least_squares(model.residuals, th0, bounds=(lo, hi), x_scale="jac", method="trf",
+                      xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
+    # re-weight each group by its own residual RMS (dof-corrected) and solve again
+    nf = model.n_force()
+    res = r.fun
+    dof = max(res.size - r.x.size, 1)
+    model.sig_f *= math.sqrt(float(np.sum(res[:nf] ** 2)) / max(nf * dof / res.size, 1))
+    if res.size > nf:
+        nq = res.size - nf
+        model.sig_q *= math.sqrt(float(np.sum(res[nf:] ** 2)) / max(nq * dof / res.size, 1))
+    return least_squares(model.residuals, r.x, bounds=(lo, hi), x_scale="jac", method="trf",
+                         xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
+
+
+def _covariance(r):
+    J = r.jac
+    dof = max(J.shape[0] - J.shape[1], 1)
+    s2 = float(np.sum(r.fun ** 2)) / dof
+    norms = np.linalg.norm(J, axis=0)
+    safe = np.where(norms > 0, norms, 1.0)
+    Jn = J / safe
+    u, sv, vt = np.linalg.svd(Jn, full_matrices=False)
+    inv = (vt.T / np.maximum(sv, 1e-300) ** 2) @ vt
+    # sandwich (heteroscedasticity-consistent, dof-corrected) form: pressure-sensor noise makes the
+    # force residual's variance grow with dF/dP; with equal variances it is s^2 (J^T J)^-1
+    meat = (Jn * r.fun[:, None]).T @ (Jn * r.fun[:, None]) * J.shape[0] / dof
+    cov_n = inv @ meat @ inv
+    cov = cov_n / np.outer(safe, safe)
+    return cov, sv, vt, norms, s2
+
+
+def _curve_band(model: _Model, th, cov, which: str, P):
+    """Value and 95 % half-width of Fmax(P) or eps_max(P) on a pressure grid."""
+    d = model.deg + 1
+    off = 0 if which == "blocked" else d
+    V = np.vander(P / model.p_ref, d, increasing=True)
+    val = V @ th[off:off + d]
+    c = cov[off:off + d, off:off + d]
+    half = Z95 * np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", V, c, V), 0.0))
+    return val, half
+
+
+def identifiability(model: _Model, r, P_grid):
+    cov, sv, vt, norms, s2 = _covariance(r)
+    flags = {}
+    for i, name in enumerate(model.names):
+        if norms[i] == 0:
+            flags[name] = "the residuals do not depend on it" + (
+                " (no flow through a moving fiber in these tests; the tuned force has no r0)"
+                if name == "r0_m" else "")
+    null = np.flatnonzero(sv < RANK_TOL * sv[0])
+    for k in null:
+        v = vt[k]
+        members = [model.names[i] for i in np.flatnonzero(np.abs(v) > 0.2) if norms[i] > 0]
+        for name in members:
+            others = [m for m in members if m != name]
+            flags.setdefault(name, "confounded with " + ", ".join(others) if others else "rank-deficient")
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    d = model.deg + 1
+    for i, name in enumerate(model.free_geom):
+        j = 2 * d + i
+        val = r.x[j]
+        if name not in flags and Z95 * sd[j] > REL_CI_MAX * abs(val):
+            flags[name] = (f"95 % interval +-{Z95 * sd[j]:.3g} is wider than {REL_CI_MAX:.0%} of "
+                           f"{val:.4g}")
+    for which, key in (("blocked", "blocked_force_fit"), ("strain", "free_strain_fit")):
+        names = [n for n in model.names if n.startswith(key)]
+        if any(n in flags for n in names):
+            flags[key] = "; ".join(sorted({flags[n] for n in names if n in flags}))
+            continue
+        val, half = _curve_band(model, r.x, cov, which, P_grid)
+        rel = float(np.max(half / np.maximum(np.abs(val), 1e-300)))
+        if rel > REL_CI_MAX:
+            flags[key] = f"95 % band reaches +-{rel:.0%} of the curve over the tested pressures"
+    return cov, sd, sv, s2, flags
+
+
+def _initial_r0(tests, l0_m: float, alpha0_deg: float) -> float:
+    """r0 from the flow by linear regression of q on n l0 pi [a(1-eps)^2 - b] deps/dt (r0^2 linear)."""
+    xs, ys = [], []
+    for t in tests:
+        if t.flow_m3_s is None or t.kind == "isometric":
+            continue
+        xs.append(flow_series(t.eps, t.eps_dot, t.active_fibers.astype(float), 1.0, l0_m, math.radians(alpha0_deg)))
+        ys.append(t.flow_m3_s)
+    if not xs:
+        return 0.01
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    r2 = float(np.dot(x, y) / max(np.dot(x, x), 1e-300))
+    return math.sqrt(r2) if r2 > 0 else 0.01
+
+
+def _pressure_grid(tests, p_ref):
+    """Where the fits are judged: the tested pressure range (above 10 % of the largest)."""
+    allp = np.concatenate([t.pressure_Pa for t in tests])
+    lo = max(float(np.percentile(allp, 2)), 0.1 * p_ref)
+    hi = float(np.percentile(allp, 99.5))
+    return np.linspace(lo, max(hi, lo), 16)
+
+
+def fit(tests: list, spec: Spec) -> dict:
+    """Fit the tuned model to the tests; returns the fiber block (or None) and the report."""
+    if not tests:
+        raise InputError("tests", 0, ">= 1 test CSV", spec.source)
+    if spec.degree not in (1, 2, 3):
+        raise InputError("--degree", spec.degree, "1, 2 or 3 (the fits are polynomials in P, at most cubic)")
+    for t in tests:
+        prepare(t, spec.l0_m)
+    has_flow = any(t.flow_m3_s is not None and t.kind != "isometric" for t in tests)
+    alpha_start = spec.alpha0_deg if spec.alpha0_deg is not None else 25.0
+    geom = {"alpha0_deg": alpha_start,
+            "r0_m": spec.r0_m if spec.r0_m is not None else (_initial_r0(tests, spec.l0_m, alpha_start)
+                                                             if has_flow else None)}
+    free = {"alpha0_deg": True, "r0_m": has_flow}
+    model = _Model(tests, spec, free, geom)
+    grid = _pressure_grid(tests, model.p_ref)
+    r = _solve(model, _initial(model, tests))
+    cov, sd, sv, s2, flags = identifiability(model, r, grid)
+    first_pass = {"names": list(model.names), "value": r.x.tolist(), "flags": dict(flags),
+                  "singular_values": sv.tolist()}
+    sources = {}
+    geom_flags = {}
+    refit = False
+    for g in ("alpha0_deg", "r0_m"):
+        stated = getattr(spec, g)
+        if g in flags or not free[g]:
+            geom_flags[g] = flags.get(g, "the residuals do not depend on it (no flow through a moving fiber "
+                                         "in these tests; the tuned force has no r0)")
+            free[g] = False
+            refit = refit or g in model.free_geom
+            if stated is not None:
+                geom[g] = stated
+                sources[g] = "specimen"
+            else:
+                sources[g] = "unidentifiable"
+                if g == "r0_m":
+                    geom[g] = None
+        else:
+            sources[g] = "fitted"
+    if refit:
+        _, _, g_now = model.unpack(r.x)
+        for g in ("alpha0_deg",):
+            if sources[g] == "unidentifiable":
+                geom[g] = g_now[g]   # a placeholder so the rest can be refitted; never reported
+        model = _Model(tests, spec, free, geom)
+        r = _solve(model, _initial(model, tests) if not np.all(np.isfinite(r.x)) else
+                   np.concatenate([r.x[:2 * (spec.degree + 1)], [geom[g] for g in model.free_geom]]))
+        cov, sd, sv, s2, flags = identifiability(model, r, grid)
+    fc, ec, gv = model.unpack(r.x)
+    return _report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, gv, fc, ec, grid, tests, spec,
+                   first_pass)
+
+
+def _param_entry(value, sd, scale=1.0):
+    v, s = value * scale, sd * scale
+    return {"value": v, "sd": s, "ci95": [v - Z95 * s, v + Z95 * s]}
+
+
+def _report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, gv, fc, ec, grid, tests, spec, first_pass):
+    d = model.deg + 1
+    scale = model.p_ref ** -np.arange(d)
+    params = {}
+    for k in range(d):
+        params[f"blocked_force_fit.c{k}"] = _param_entry(r.x[k], sd[k], scale[k])
+    for k in range(d):
+        params[f"free_strain_fit.c{k}"] = _param_entry(r.x[d + k], sd[d + k], scale[k])
+    unident = []
+    for g in ("alpha0_deg", "r0_m"):
+        stated = getattr(spec, g)
+        if sources[g] == "fitted":
+            i = 2 * d + model.free_geom.index(g)
+            e = _param_entry(r.x[i], sd[i])
+            e["source"] = "fitted"
+            if stated is not None:
+                e["stated"] = stated
+                e["stated_within_ci95"] = bool(e["ci95"][0] <= stated <= e["ci95"][1])
+            params[g] = e
+        else:
+            params[g] = {"value": stated, "source": sources[g], "reason": geom_flags[g]}
+            unident.append({"parameter": g, "reason": geom_flags[g],
+                            "used": "the specimen's stated value" if stated is not None else "nothing: not given"})
+    for key in ("blocked_force_fit", "free_strain_fit"):
+        if key in flags:
+            unident.append({"parameter": key, "reason": flags[key], "used": "nothing"})
+    curves = {}
+    for which, key, unit in (("blocked", "blocked_force_N", "N"), ("strain", "free_strain", "1")):
+        val, half = _curve_band(model, r.x, cov, which, grid)
+        curves[key] = {"pressure_Pa": grid.tolist(), "value": val.tolist(), "ci95_half": half.tolist()}
+    fit_min = spec.fit_min_Pa if spec.fit_min_Pa is not None else float(grid[0])
+    rating = spec.rating_Pa if spec.rating_Pa is not None else float(grid[-1])
+    missing = [u["parameter"] for u in unident if u["used"].startswith("nothing")]
+    block = None
+    if not missing:
+        fiber = FiberParams(r0_m=gv["r0_m"], l0_m=spec.l0_m, alpha0_deg=gv["alpha0_deg"],
+                            blocked_force_fit=PolyFit(tuple(fc), "N"), free_strain_fit=PolyFit(tuple(ec), "1"),
+                            fit_min_Pa=fit_min, rating_Pa=rating)
+        validate_fiber(fiber, spec.source)
+        block = fiber_block(fiber)
+    corr = cov / np.outer(np.maximum(sd, 1e-300), np.maximum(sd, 1e-300))
+    np.fill_diagonal(corr, 0.0)
+    k = np.unravel_index(int(np.argmax(np.abs(corr))), corr.shape) if corr.size > 1 else (0, 0)
+    report = {
+        "method": ("weighted least squares, scipy.optimize.least_squares (trf); force and flow residual groups "
+                   "each weighted by their own residual RMS; covariance from the Jacobian at the solution, sandwich "
+                   "form (equal to s^2 (J^T J)^-1 for equal variances); 95 % intervals +-1.96 sd"),
+        "identifiability_rule": {"rank_tol": RANK_TOL, "rel_ci95_max": REL_CI_MAX},
+        "parameters": params,
+        "unidentifiable": unident,
+        "incomplete": missing,
+        "curves": curves,
+        "residuals": model.nrmse_groups(r.x),
+        "s2": s2,
+        "singular_values": sv.tolist(),
+        "max_correlation": {"value": float(corr[k]) if corr.size > 1 else 0.0,
+                            "between": [model.names[k[0]], model.names[k[1]]]},
+        "tests": [_test_summary(t, model, r.x) for t in tests],
+        "first_pass": first_pass,
+        "pressure_scale_Pa": model.p_ref,
+    }
+    return {"fiber": block, "fit": report}
+
+
+def _test_summary(t: Test, model: _Model, th) -> dict:
+    fc, ec, g = model.unpack(th)
+    pred = force_series(t.pressure_Pa, t.eps, t.active_fibers.astype(float), math.radians(g["alpha0_deg"]), fc, ec)
+    res = t.force_N - pred
+    out = {"name": t.name, "kind": t.kind, "samples": int(t.time_s.size),
+           "pressure_median_Pa": float(np.median(t.pressure_Pa)),
+           "contraction_range_m": [float(np.min(t.contraction_m)), float(np.max(t.contraction_m))],
+           "force_rms_residual_N": float(np.sqrt(np.mean(res[t.direction >= 0] ** 2))) if np.any(t.direction >= 0)
+           else None}
+    length = t.direction < 0
+    if np.any(length):
+        fmax = np.mean(_polyval(fc, t.pressure_Pa[length]) * t.active_fibers[length])
+        out["lengthening_mean_excess_N"] = float(np.mean(res[length]))
+        out["lengthening_mean_excess_rel_Fmax"] = float(np.mean(res[length]) / max(fmax, 1e-300))
+    return out
+
+
+def _polyval(coef, P):
+    return np.polynomial.polynomial.polyval(P, coef)
+
+
+def fiber_block(f: FiberParams) -> dict:
+    """The `fiber` block of rig.json (tools/diagnosis/dataset.py reads it)."""
+    return {"r0_m": f.r0_m, "l0_m": f.l0_m, "alpha0_deg": f.alpha0_deg,
+            "blocked_force_fit": {"kind": "poly", "coef": list(f.blocked_force_fit.coef)},
+            "free_strain_fit": {"kind": "poly", "coef": list(f.free_strain_fit.coef)},
+            "fit_min_Pa": f.fit_min_Pa, "rating_Pa": f.rating_Pa}
