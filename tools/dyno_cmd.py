@@ -12,20 +12,51 @@ def register(sub):
     ds = p.add_subparsers(dest="dyno_case", metavar="CASE", required=True)
     sp = ds.add_parser("spring", help="single equivalent muscle vs 4-fiber bundle pulling a spring A->C")
     pp = ds.add_parser("profile", help="replay a force-stroke profile (CSV: stroke_m, force_N[, time_s])")
-    pp.add_argument("file", help="CSV with columns stroke_m, force_N and optionally time_s")
-    pp.add_argument("--fibers", type=int, default=4, help="fibers in the bundle (default 4)")
+    pp.add_argument("file", nargs="?", help="CSV with columns stroke_m, force_N and optionally time_s")
+    pp.add_argument("--fibers", type=int, default=None,
+                    help="fibers in the bundle (default 4; with --from-run, the run's own)")
+    pp.add_argument("--from-run", metavar="RUN", default=None,
+                    help="take joint J's actuator force and stroke from a run folder instead of a CSV")
+    pp.add_argument("--joint", default=None, help="with --from-run: hip_r knee_r ankle_r hip_l knee_l ankle_l")
+    pp.add_argument("--side", choices=("flexor", "extensor"), default=None,
+                    help="with --from-run: one muscle of the pair (default both)")
     for q in (sp, pp):
         q.add_argument("--json", metavar="FILE", help="write the results as JSON")
         q.add_argument("--plots", metavar="PREFIX", help="write PREFIX_fig7.png and PREFIX_fig8.png")
     p.set_defaults(func=run)
 
 
+def _run_from_run(args) -> int:
+    from mckibben_biped.actuators.errors import InputError
+    from mckibben_biped.tools import dyno_from_run
+    if args.file is not None:
+        raise InputError("profile", args.file, "either a CSV file or --from-run RUN, not both")
+    if args.joint is None:
+        raise InputError("--joint", None, "one of hip_r knee_r ankle_r hip_l knee_l ankle_l (with --from-run)")
+    sides = (args.side,) if args.side else dyno_from_run.SIDES
+    out = dyno_from_run.profile_from_run(args.from_run, args.joint, sides, args.fibers)
+    for line in dyno_from_run.summary_lines(out):
+        print(line)
+    if args.json:
+        write_json(args.json, out)
+        print(f"wrote {args.json}")
+    if args.plots:
+        for path in dyno_from_run.plot(out, Path(args.plots)):
+            print(f"wrote {path}")
+    return 0
+
+
 def run(args) -> int:
+    if args.dyno_case == "profile" and args.from_run is not None:
+        return _run_from_run(args)
+    if args.dyno_case == "profile" and args.file is None:
+        from mckibben_biped.actuators.errors import InputError
+        raise InputError("profile", None, "a CSV file (stroke_m, force_N[, time_s]) or --from-run RUN --joint J")
     if args.dyno_case == "spring":
         out = dyno_report.spring()
     else:
         t, x, F = dyno_report.read_profile_csv(args.file)
-        out = dyno_report.run_pair(t, x, F, n_fibers=args.fibers, source=args.file)
+        out = dyno_report.run_pair(t, x, F, n_fibers=args.fibers or 4, source=args.file)
     for line in dyno_report.summary_lines(out):
         print(line)
     if args.json:
