@@ -121,6 +121,8 @@ def read_tests(spec: fiber_fit.Spec, files: list[Path], notices: list) -> list:
 
 
 def fit_folder(folder, degree: int = 1) -> tuple[dict, list, list]:
+    if degree not in (1, 2, 3):
+        raise InputError("--degree", degree, "1, 2 or 3 (the fits are polynomials in P, at most cubic)")
     spec, files = read_spec(Path(folder), degree)
     notices = []
     tests = read_tests(spec, files, notices)

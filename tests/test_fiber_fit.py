@@ -1,0 +1,154 @@
+"""`fiber fit` on synthetic tester data made from the model with known parameters, and `fiber plots`."""
+import json
+
+import numpy as np
+import pytest
+
+from mckibben_biped.actuators.fiber import FiberParams
+from mckibben_biped.tools import fiber_cmd, fiber_synth
+from mckibben_biped.tools.cli import main
+from mckibben_biped.tools.diagnosis.dataset import load_rig
+
+TRUE = FiberParams()   # the preset fiber: the truth every synthetic set is made from
+TRUTH = {"blocked_force_fit.c0": 0.0, "blocked_force_fit.c1": TRUE.blocked_force_fit.coef[1],
+         "free_strain_fit.c0": TRUE.free_strain_fit.coef[0], "free_strain_fit.c1": TRUE.free_strain_fit.coef[1],
+         "alpha0_deg": TRUE.alpha0_deg, "r0_m": TRUE.r0_m}
+ZERO_NOISE = {"force_fs": 0.0, "pressure_fs": 0.0, "contraction_m": 0.0, "flow_peak": 0.0}
+
+
+def _fit(folder):
+    out, tests, notices = fiber_cmd.fit_folder(folder)
+    return out
+
+
+def test_noise_free_isobaric_tests_give_the_truth(tmp_path):
+    # Without noise the model is exact: every parameter back to 1e-6 relative (alpha0, r0 through
+    # the flow, whose derivative window excludes the sweep's reversals).
+    out = _fit(fiber_synth.paper_isobaric_set(tmp_path, TRUE, noise=ZERO_NOISE))
+    p = out["fit"]["parameters"]
+    for k, v in TRUTH.items():
+        assert p[k]["value"] == pytest.approx(v, rel=1e-6, abs=1e-6 * TRUE.blocked_force_fit.coef[1] * 1e6
+                                              if k == "blocked_force_fit.c0" else 0)
+    assert out["fit"]["unidentifiable"] == []
+
+
+def test_isobaric_fit_recovers_truth_within_intervals(tmp_path):
+    # Ten noisy sets (15, 45, 75 psi, the paper's levels), six parameters each: 60 intervals at 95 %.
+    # Expected misses 3; P(more than 8 | true coverage 95 %) = 0.4 %. No estimate may be off by 4 sd.
+    # The interval must also be informative: alpha0 to +-1 deg, r0 to +-2 %.
+    misses = 0
+    for seed in range(10):
+        out = _fit(fiber_synth.paper_isobaric_set(tmp_path / f"s{seed}", TRUE, seed=seed))
+        assert out["fiber"] is not None and out["fit"]["unidentifiable"] == []
+        p = out["fit"]["parameters"]
+        for k, v in TRUTH.items():
+            lo, hi = p[k]["ci95"]
+            misses += not (lo <= v <= hi)
+            assert abs(p[k]["value"] - v) < 4 * p[k]["sd"], (seed, k)
+        assert p["alpha0_deg"]["ci95"][1] - p["alpha0_deg"]["ci95"][0] < 2.0
+        assert (p["r0_m"]["ci95"][1] - p["r0_m"]["ci95"][0]) / TRUE.r0_m < 0.04
+    assert misses <= 8
+
+
+def test_stated_value_outside_the_interval_is_reported(tmp_path):
+    folder = fiber_synth.paper_isobaric_set(tmp_path, TRUE, seed=3, stated=("l0_m", "alpha0_deg"))
+    spec = json.loads((folder / "specimen.json").read_text())
+    spec["alpha0_deg"] = 30.0   # the sheet is wrong; the data say 25
+    (folder / "specimen.json").write_text(json.dumps(spec))
+    a = _fit(folder)["fit"]["parameters"]["alpha0_deg"]
+    assert a["source"] == "fitted" and a["stated"] == 30.0 and a["stated_within_ci95"] is False
+    assert a["value"] == pytest.approx(25.0, abs=1.0)
+
+
+def test_isometric_tests_flag_alpha0_and_r0(tmp_path):
+    # Blocked-force test (contraction 0) and one held contraction, pressure swept: alpha0 sits in a
+    # near-null direction with the free-strain fit, and no volume changes so nothing sees r0.
+    folder = fiber_synth.isometric_set(tmp_path, TRUE, strain_fracs=(0.0, 0.4), seed=1)
+    out = _fit(folder)
+    flagged = {u["parameter"]: u for u in out["fit"]["unidentifiable"]}
+    assert set(flagged) == {"alpha0_deg", "r0_m"}
+    assert all(u["used"] == "the specimen's stated value" for u in flagged.values())
+    assert out["fit"]["parameters"]["alpha0_deg"]["source"] == "specimen"
+    # conditional on the stated alpha0 the fits are identified and right (within 4 sd)
+    p = out["fit"]["parameters"]
+    for k in ("blocked_force_fit.c1", "free_strain_fit.c0"):
+        assert abs(p[k]["value"] - TRUTH[k]) < 4 * p[k]["sd"]
+    # the block is accepted by diagnose's own trial-set reader
+    rig = tmp_path / "rig"
+    rig.mkdir()
+    (rig / "rig.json").write_text(json.dumps({"fiber": out["fiber"], "n_fibers": 4, "supply_pressure_Pa": 6e5,
+                                              "trials": []}))
+    _, fiber, _ = load_rig(rig)
+    assert fiber.alpha0_deg == TRUE.alpha0_deg
+
+
+def test_the_verdict_comes_from_the_data_not_the_test_type(tmp_path):
+    # Four held contractions spanning the stroke pin the force-strain curvature, and with it alpha0
+    # (to about +-1 deg on this noise); r0 still cannot be seen without flow.
+    out = _fit(fiber_synth.isometric_set(tmp_path, TRUE, strain_fracs=(0.0, 0.2, 0.4, 0.6), seed=2))
+    flagged = {u["parameter"] for u in out["fit"]["unidentifiable"]}
+    assert flagged == {"r0_m"}
+    a = out["fit"]["parameters"]["alpha0_deg"]
+    assert a["source"] == "fitted" and a["ci95"][1] - a["ci95"][0] < 4.0
+    assert abs(a["value"] - 25.0) < 4 * a["sd"]
+
+
+def test_cli_fit_writes_block_plots_and_refuses_to_overwrite(tmp_path, capsys):
+    folder = fiber_synth.paper_isobaric_set(tmp_path / "tests", TRUE, seed=5)
+    js, plots = tmp_path / "fiber.json", tmp_path / "plots"
+    assert main(["fiber", "fit", str(folder), "--json", str(js), "--plots", str(plots)]) == 0
+    out = json.loads(js.read_text())
+    assert set(out) == {"fiber", "fit"} and out["fiber"]["l0_m"] == TRUE.l0_m
+    for name in ("fig4_blocked_free.png", "fig5_isobaric.png"):
+        assert (plots / name).stat().st_size > 10000
+    before = js.read_bytes()
+    assert main(["fiber", "fit", str(folder), "--json", str(js)]) == 2
+    assert js.read_bytes() == before and "--force" in capsys.readouterr().err
+    # the written JSON feeds `fiber plots` (parsed by the trial-set reader)
+    assert main(["fiber", "plots", "--fiber", str(js), "--out", str(tmp_path / "figs")]) == 0
+
+
+def test_cli_no_block_when_alpha0_is_neither_identified_nor_stated(tmp_path, capsys):
+    folder = fiber_synth.isometric_set(tmp_path / "t", TRUE, seed=1, stated=("l0_m",))
+    js = tmp_path / "f.json"
+    assert main(["fiber", "fit", str(folder), "--json", str(js)]) == 1
+    out = json.loads(js.read_text())
+    assert out["fiber"] is None and set(out["fit"]["incomplete"]) == {"alpha0_deg", "r0_m"}
+    assert "no fiber block written" in capsys.readouterr().out
+
+
+def test_fiber_plots_default_preset(tmp_path):
+    assert main(["fiber", "plots", "--out", str(tmp_path)]) == 0
+    for name in ("fig4_blocked_free.png", "fig5_isobaric.png"):
+        assert (tmp_path / name).stat().st_size > 10000
+
+
+def _one_line_exit_2(capsys, argv, *words):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    for w in words:
+        assert w in err[0]
+
+
+def test_bad_inputs_one_line_exit_2(tmp_path, capsys):
+    folder = fiber_synth.paper_isobaric_set(tmp_path / "ok", TRUE, seed=0)
+    _one_line_exit_2(capsys, ["fiber", "fit", str(tmp_path / "nope")], "TESTS")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    _one_line_exit_2(capsys, ["fiber", "fit", str(empty)], "specimen.json")
+    (empty / "specimen.json").write_text('{"l0_m": -1}')
+    _one_line_exit_2(capsys, ["fiber", "fit", str(empty)], "l0_m", "(0, 5] m")
+    (empty / "specimen.json").write_text('{"l0_m": 0.39}')
+    _one_line_exit_2(capsys, ["fiber", "fit", str(empty)], "tests", "CSV")
+    csv = folder / "isobaric_45psi.csv"
+    lines = csv.read_text().splitlines()
+    csv.write_text("\n".join([lines[0]] + [lines[1].replace(lines[1].split(",")[2], "nan", 1)] + lines[2:]) + "\n")
+    _one_line_exit_2(capsys, ["fiber", "fit", str(folder)], "isobaric_45psi.csv", "force_N", "row 2")
+    hdr = lines[0].replace("pressure_Pa", "pressure_psi")
+    csv.write_text("\n".join([hdr] + lines[1:]) + "\n")
+    _one_line_exit_2(capsys, ["fiber", "fit", str(folder)], "pressure_Pa", "missing")
+    _one_line_exit_2(capsys, ["fiber", "fit", str(folder), "--degree", "5"], "--degree")
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"fiber": {"r0_m": 0.01}}')
+    _one_line_exit_2(capsys, ["fiber", "plots", "--fiber", str(bad), "--out", str(tmp_path / "x")], "bad.json", "l0_m")
