@@ -105,3 +105,15 @@ def test_from_run_bad_inputs(runs, tmp_path, capsys):
     (broken / "run.json").write_text('{"config": {"actuation": "bundle"}}')
     (broken / "timeseries.csv").write_text("time_s,knee_r.angle_rad\n0,0\n")
     one_line(["dyno", "profile", "--from-run", str(broken), "--joint", "knee_r"], "supply_psi")
+
+
+def test_cli_all_joints_table(runs, tmp_path, capsys):
+    js = tmp_path / "all.json"
+    assert main(["dyno", "profile", "--from-run", str(runs["bundle"]), "--joint", "all", "--json", str(js)]) == 0
+    rows = [ln for ln in capsys.readouterr().out.splitlines() if ln.split()[:1] and ln.split()[0] in JOINTS]
+    assert len(rows) == 12
+    out = json.loads(js.read_text())
+    assert set(out["joints"]) == set(JOINTS)
+    for o in out["joints"].values():
+        for e in o["sides"].values():
+            assert "series" not in e and max(e["rig_same_steps"]["rel_diff_vs_robot"].values()) < 0.01

@@ -1,7 +1,6 @@
 """`fiber fit` on synthetic tester data made from the model with known parameters, and `fiber plots`."""
 import json
 
-import numpy as np
 import pytest
 
 from mckibben_biped.actuators.fiber import FiberParams

@@ -17,7 +17,7 @@ def register(sub):
                     help="fibers in the bundle (default 4; with --from-run, the run's own)")
     pp.add_argument("--from-run", metavar="RUN", default=None,
                     help="take joint J's actuator force and stroke from a run folder instead of a CSV")
-    pp.add_argument("--joint", default=None, help="with --from-run: hip_r knee_r ankle_r hip_l knee_l ankle_l")
+    pp.add_argument("--joint", default=None, help="with --from-run: hip_r knee_r ankle_r hip_l knee_l ankle_l, or all (a table)")
     pp.add_argument("--side", choices=("flexor", "extensor"), default=None,
                     help="with --from-run: one muscle of the pair (default both)")
     for q in (sp, pp):
@@ -33,16 +33,23 @@ def _run_from_run(args) -> int:
         raise InputError("profile", args.file, "either a CSV file or --from-run RUN, not both")
     if args.joint is None:
         raise InputError("--joint", None, "one of hip_r knee_r ankle_r hip_l knee_l ankle_l (with --from-run)")
-    sides = (args.side,) if args.side else dyno_from_run.SIDES
-    out = dyno_from_run.profile_from_run(args.from_run, args.joint, sides, args.fibers)
-    for line in dyno_from_run.summary_lines(out):
+    if args.joint == "all":
+        table = dyno_from_run.all_joints(args.from_run, args.fibers)
+        outs, lines = list(table["joints"].values()), dyno_from_run.table_lines(table)
+    else:
+        sides = (args.side,) if args.side else dyno_from_run.SIDES
+        table = dyno_from_run.profile_from_run(args.from_run, args.joint, sides, args.fibers)
+        outs, lines = [table], dyno_from_run.summary_lines(table)
+    for line in lines:
         print(line)
     if args.json:
-        write_json(args.json, out)
+        write_json(args.json, dyno_from_run.without_series(table))
         print(f"wrote {args.json}")
     if args.plots:
-        for path in dyno_from_run.plot(out, Path(args.plots)):
-            print(f"wrote {path}")
+        for out in outs:
+            prefix = Path(args.plots) if len(outs) == 1 else Path(f"{args.plots}_{out['joint']}")
+            for path in dyno_from_run.plot(out, prefix):
+                print(f"wrote {path}")
     return 0
 
 

@@ -169,6 +169,37 @@ def profile_from_run(run_dir, joint: str, sides=SIDES, n_fibers: int | None = No
     return out
 
 
+def all_joints(run_dir, n_fibers: int | None = None) -> dict:
+    return {"run": str(run_dir), "joints": {j: profile_from_run(run_dir, j, SIDES, n_fibers) for j in JOINTS}}
+
+
+def without_series(out: dict) -> dict:
+    """The JSON view: totals only (the per-sample series are for the plots)."""
+    def strip(o):
+        if isinstance(o, dict):
+            return {k: strip(v) for k, v in o.items() if k != "series"}
+        return o
+    return strip(out)
+
+
+def table_lines(out: dict) -> list[str]:
+    """One row per muscle: the requirement on a single muscle and on the bundle, and rig = robot."""
+    first = next(iter(out["joints"].values()))
+    nb = next(iter(first["sides"].values()))["bundle_n_fibers"]
+    lines = [f"requirements from {out['run']} ({first['actuation']} run); bundle of {nb}",
+             f"{'joint':8s} {'side':9s} {'peak N':>7s} {'work J':>7s} | {'single J':>8s} {'eff':>5s} | "
+             f"{'bundle J':>8s} {'eff':>5s} {'sw':>4s} {'saving':>7s} | {'rig=robot':>9s}"]
+    for j, o in out["joints"].items():
+        for side, e in o["sides"].items():
+            s, b = e["single"], e["bundle"]
+            same = e.get("rig_same_steps")
+            rr = f"{max(same['rel_diff_vs_robot'].values()):9.1e}" if same else f"{'-':>9s}"
+            lines.append(f"{j:8s} {side:9s} {e['force_max_N']:7.0f} {b['mechanical_positive_J']:7.1f} | "
+                         f"{s['supply_J']:8.1f} {s['efficiency']:5.3f} | {b['supply_J']:8.1f} {b['efficiency']:5.3f} "
+                         f"{b['switches']:4d} {100 * (1 - b['supply_J'] / max(s['supply_J'], 1e-300)):6.1f}% | {rr}")
+    return lines
+
+
 def summary_lines(out: dict) -> list[str]:
     lines = [f"{out['joint']} from {out['run']} ({out['actuation']} run)",
              f"{'side':9s} {'actuator':9s} {'supply J':>9s} {'work J':>8s} {'eff':>6s} {'switches':>8s} "
