@@ -151,3 +151,31 @@ def test_bad_inputs_one_line_exit_2(tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text('{"fiber": {"r0_m": 0.01}}')
     _one_line_exit_2(capsys, ["fiber", "plots", "--fiber", str(bad), "--out", str(tmp_path / "x")], "bad.json", "l0_m")
+
+
+def test_fitted_block_closes_the_calibration_gap_in_diagnose(tmp_path):
+    # The paper's workflow end to end: characterize the rig's real fiber on the tester (isobaric at
+    # 0.25, 0.55, 0.85 of the rig's supply), put the fitted block in rig.json, and diagnose dyno trials
+    # made with that real fiber: nothing is left to explain. Declaring the fit 12 % strong instead
+    # must leave a calibration gap (so the check can fail).
+    import numpy as np
+
+    from mckibben_biped.tools.diagnosis import diagnose, synth
+    from mckibben_biped.tools.diagnosis.dataset import write_dataset
+    rng = np.random.default_rng(4)
+    rig = synth.random_rig(rng)
+    real = rig.fiber
+    ps = rig.supply_Pa
+    tests = {f"iso_{f:.2f}.csv": fiber_synth.isobaric(real, f * ps, rng, fs_force=float(real.blocked_force_fit(0.85 * ps)),
+                                                    fs_p=0.85 * ps) for f in (0.25, 0.55, 0.85)}
+    folder = fiber_synth.write_tests(tmp_path / "tests", real, tests, stated=("l0_m", "fit_min_Pa", "rating_Pa"))
+    out = _fit(folder)
+    assert out["fit"]["unidentifiable"] == []
+    trials, _ = synth.simulate(rig, synth.design_trials(rig, rng), {}, "library", rng)
+    verdicts = {}
+    for name, gain in (("fitted", 1.0), ("wrong", 1.12)):
+        block = dict(out["fiber"])
+        block["blocked_force_fit"] = {"kind": "poly", "coef": [c * gain for c in block["blocked_force_fit"]["coef"]]}
+        write_dataset(tmp_path / name, dict(rig.rig_json(), fiber=block), trials)
+        verdicts[name] = diagnose(tmp_path / name)["verdict"]
+    assert verdicts == {"fitted": "none", "wrong": "calibration_only"}
