@@ -42,30 +42,20 @@ def test_cli_from_cylinder_run(runs, tmp_path):
     assert out["actuation"] == "cylinder" and set(out["sides"]) == {"flexor", "extensor"}
     for e in out["sides"].values():
         assert "robot" not in e                      # a cylinder run has no muscle ledger to compare
+        assert e["bundle_n_fibers"] == 4 and e["single"]["mechanical_positive_J"] > 0
         for k in ("single", "bundle"):
             t = e[k]
-            assert t["ledger_closure_rel"] < 1e-9
-            assert t["supply_J"] >= t["mechanical_positive_J"] >= 0
-        assert e["single"]["mechanical_positive_J"] == pytest.approx(e["bundle"]["mechanical_positive_J"], rel=1e-12)
+            # both closures compare independent sums (ledger.py); the rig's work is load cell x stroke rate
+            assert t["ledger_closure_rel"] < 1e-9 and t["mechanical_closure_rel"] < 1e-9
+            assert 0 < t["mechanical_positive_J"] < t["supply_J"] and 0 < t["efficiency"] < 1
     assert (tmp_path / "hip_fig9.png").stat().st_size > 10000
-
-
-def test_quasi_static_replay_of_a_bundle_run_does_the_same_work(runs):
-    # The rig's work comes from the stroke taken off the encoder angle (differences between samples);
-    # the robot's from MuJoCo's actuator velocity at each step: independent. Measured <= 1.3 % apart on
-    # a 10 s walk (the rig samples force at interval midpoints, the step at its start); 3 % allowed.
-    for joint in ("hip_r", "knee_l"):
-        out = D.profile_from_run(runs["bundle"], joint)
-        for side, e in out["sides"].items():
-            assert e["bundle"]["mechanical_positive_J"] == pytest.approx(e["robot"]["mechanical_positive_J"],
-                                                                         rel=0.03), (joint, side)
 
 
 @pytest.mark.parametrize("joint", JOINTS)
 def test_rig_equals_robot(runs, joint):
     # The run's muscle on the rig, commanded as the robot commanded it (torque demand / arm), with the
-    # same fibers, supply, valve lag and recruitment band: its ledger is the robot's, within 1 %
-    # (measured: 0 to 4e-16 relative, rounding: the same kernels in the same order).
+    # same fibers, supply, return line, valves and recruitment settings: its ledger is the robot's,
+    # within 1 % (measured: below 2e-14 relative, rounding: the same component step, fed the same).
     summary = json.loads((runs["bundle"] / "summary.json").read_text())
     supply = 0.0
     for side in D.SIDES:
@@ -74,6 +64,7 @@ def test_rig_equals_robot(runs, joint):
         for k, v in r["rel_diff"].items():
             assert v < 0.01, (side, k, v)
         assert r["rig"]["switches"] == r["robot"]["switches"]
+        assert r["tension_max_abs_diff_N"] < 1e-6
         supply += r["rig"]["supply_J"]
     # and the per-muscle log, integrated, is the step's own ledger accumulator (summary.json)
     assert supply == pytest.approx(summary["per_joint"][joint]["supply_J"], rel=1e-9)

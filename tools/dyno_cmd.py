@@ -28,27 +28,27 @@ def register(sub):
 
 def _run_from_run(args) -> int:
     from mckibben_biped.actuators.errors import InputError
-    from mckibben_biped.tools import dyno_from_run
+    from mckibben_biped.tools import dyno_from_run, dyno_from_run_report
     if args.file is not None:
         raise InputError("profile", args.file, "either a CSV file or --from-run RUN, not both")
     if args.joint is None:
         raise InputError("--joint", None, "one of hip_r knee_r ankle_r hip_l knee_l ankle_l (with --from-run)")
     if args.joint == "all":
         table = dyno_from_run.all_joints(args.from_run, args.fibers)
-        outs, lines = list(table["joints"].values()), dyno_from_run.table_lines(table)
+        outs, lines = list(table["joints"].values()), dyno_from_run_report.table_lines(table)
     else:
         sides = (args.side,) if args.side else dyno_from_run.SIDES
         table = dyno_from_run.profile_from_run(args.from_run, args.joint, sides, args.fibers)
-        outs, lines = [table], dyno_from_run.summary_lines(table)
+        outs, lines = [table], dyno_from_run_report.summary_lines(table)
     for line in lines:
         print(line)
     if args.json:
-        write_json(args.json, dyno_from_run.without_series(table))
+        write_json(args.json, dyno_from_run_report.without_series(table))
         print(f"wrote {args.json}")
     if args.plots:
         for out in outs:
             prefix = Path(args.plots) if len(outs) == 1 else Path(f"{args.plots}_{out['joint']}")
-            for path in dyno_from_run.plot(out, prefix):
+            for path in dyno_from_run_report.plot(out, prefix):
                 print(f"wrote {path}")
     return 0
 
