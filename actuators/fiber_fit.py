@@ -44,6 +44,7 @@ from scipy.signal import savgol_filter
 
 from . import kernels as K
 from .errors import InputError
+from .fiber import FiberParams
 from .kernels import jit
 
 RANK_TOL = 1e-6     # singular-value ratio of the column-normalised Jacobian below which a direction is null
@@ -52,6 +53,9 @@ Z95 = 1.959964
 DERIV_WINDOW_S = 0.2   # Savitzky-Golay window of deps/dt (quasi-static tests)
 HOLD_RATE_FRAC = 0.05  # |deps/dt| below this fraction of the test's peak rate: held, not moving
 ALPHA0_BOUNDS_DEG = (5.0, 54.0)
+V_SLIP_BOUNDS = (1e-4, 1.0)   # m/s; FiberParams allows 0 (Coulomb), which has no derivative to fit
+# geometric and friction parameters: fitted where the data see them, else stated or flagged
+GEOM = ("alpha0_deg", "r0_m", "friction_slip_m_s")
 
 
 @jit
@@ -62,6 +66,22 @@ def force_series(P, eps, n, alpha0, fcoef, ecoef):
     out = np.empty(P.shape[0])
     for i in range(P.shape[0]):
         out[i] = n[i] * K.tuned_force_ab(P[i], eps[i], a, b, e_id, fcoef, ecoef)
+    return out
+
+
+@jit
+def tension_series(P, eps, v_short, n, held, r0, alpha0, fcoef, ecoef, v_slip):
+    """n * the fiber's tension over samples: kernels.hysteretic_tension at the measured speed
+    (both branches of the loop), or the tuned (contraction) branch where the fiber is held."""
+    a, b = K.fiber_ab(alpha0)
+    e_id = K.ideal_free_strain(alpha0)
+    out = np.empty(P.shape[0])
+    for i in range(P.shape[0]):
+        if held[i]:
+            out[i] = n[i] * K.tuned_force_ab(P[i], eps[i], a, b, e_id, fcoef, ecoef)
+        else:
+            out[i] = n[i] * K.hysteretic_tension(P[i], eps[i], v_short[i], r0, alpha0, a, b, e_id, fcoef, ecoef,
+                                                 v_slip)[0]
     return out
 
 
@@ -88,6 +108,7 @@ class Test:
     eps: np.ndarray = field(default=None, repr=False)
     eps_dot: np.ndarray = field(default=None, repr=False)
     direction: np.ndarray = field(default=None, repr=False)   # +1 shortening, -1 lengthening, 0 held
+    v_short: np.ndarray = field(default=None, repr=False)     # shortening speed, m/s
     window: int = 5
 
 
@@ -117,7 +138,28 @@ def prepare(t: Test, l0_m: float) -> Test:
     t.kind = classify(t, l0_m)
     if t.kind == "isometric":
         t.direction[:] = 0.0   # held: the rate is sensor noise
+    t.v_short = t.eps_dot * l0_m
     return t
+
+
+def force_samples(t: Test) -> np.ndarray:
+    """Which samples of a test the force fit uses, and how it reads them (held or moving).
+
+    Isometric tests: every sample, read as held (on the contraction branch: a fiber held while
+    its pressure rises tends to shorten, and its static friction opposes that; the paper reads
+    its blocked-force tests so). Other tests: the samples whose whole derivative window moves
+    one way; near a reversal the smoothed speed is not good enough for a rate-dependent law."""
+    if t.kind == "isometric":
+        return np.ones(t.time_s.size, dtype=bool)
+    w = t.window
+    h = w // 2
+    d = t.direction
+    ok = np.zeros(d.size, dtype=bool)
+    for i in range(h, d.size - h):
+        ok[i] = d[i] != 0 and d[i - h] == d[i] and d[i + h] == d[i]
+    # windows are short next to the test's length: checking the ends and the centre suffices,
+    # since a reversal inside the window changes the sign at one end
+    return ok
 
 
 def _steady_samples(t: Test) -> np.ndarray:
@@ -143,6 +185,7 @@ class Spec:
     alpha0_deg: float | None = None
     fit_min_Pa: float | None = None
     rating_Pa: float | None = None
+    friction_slip_m_s: float | None = None
     degree: int = 1
     source: str | None = None
 
@@ -153,12 +196,15 @@ class _Model:
     def __init__(self, tests, spec: Spec, free_geom: dict, geom_value: dict):
         self.spec = spec
         self.deg = spec.degree
-        sel = [tt.direction >= 0 for tt in tests]
+        sel = [force_samples(tt) for tt in tests]
         cat = lambda f: np.concatenate([f(tt)[s] for tt, s in zip(tests, sel)])
         self.P = cat(lambda tt: tt.pressure_Pa)
         self.eps = cat(lambda tt: tt.eps)
         self.n = cat(lambda tt: tt.active_fibers.astype(float))
         self.F = cat(lambda tt: tt.force_N)
+        self.v = cat(lambda tt: tt.v_short)
+        self.held = cat(lambda tt: np.full(tt.time_s.size, tt.kind == "isometric"))
+        self.branch = cat(lambda tt: np.where(tt.kind == "isometric", 0.0, tt.direction))
         self.p_ref = float(max(np.max(tt.pressure_Pa) for tt in tests))
         fl = [tt for tt in tests if tt.flow_m3_s is not None and tt.kind != "isometric"]
         if fl:
@@ -171,7 +217,7 @@ class _Model:
             self.q = None
         self.names = ([f"blocked_force_fit.c{k}" for k in range(self.deg + 1)]
                       + [f"free_strain_fit.c{k}" for k in range(self.deg + 1)])
-        self.free_geom = [g for g in ("alpha0_deg", "r0_m") if free_geom.get(g)]
+        self.free_geom = [g for g in GEOM if free_geom.get(g)]
         self.names += self.free_geom
         self.geom = dict(geom_value)
         # flow informs the fit only where r0 is free or stated (the volume scales with r0^2)
@@ -189,11 +235,11 @@ class _Model:
             g[name] = th[2 * d + i]
         return fc, ec, g
 
-    def predict_force(self, th, P=None, eps=None, n=None):
+    def predict_force(self, th):
         fc, ec, g = self.unpack(th)
-        P = self.P if P is None else P
-        return force_series(P, self.eps if eps is None else eps, self.n if n is None else n,
-                            math.radians(g["alpha0_deg"]), fc, ec)
+        r0 = g["r0_m"] if g.get("r0_m") is not None else 0.01   # enters only moving samples, where it is free
+        return tension_series(self.P, self.eps, self.v, self.n, self.held, r0, math.radians(g["alpha0_deg"]),
+                              fc, ec, g["friction_slip_m_s"])
 
     def predict_flow(self, th):
         _, _, g = self.unpack(th)
@@ -241,6 +287,8 @@ def _bounds(model: _Model):
     for i, name in enumerate(model.free_geom):
         if name == "alpha0_deg":
             lo[2 * d + i], hi[2 * d + i] = ALPHA0_BOUNDS_DEG
+        elif name == "friction_slip_m_s":
+            lo[2 * d + i], hi[2 * d + i] = V_SLIP_BOUNDS
         else:
             lo[2 * d + i], hi[2 * d + i] = 1e-5, 0.2
     return lo, hi
@@ -345,6 +393,20 @@ def _initial_r0(tests, l0_m: float, alpha0_deg: float) -> float:
     return math.sqrt(r2) if r2 > 0 else 0.01
 
 
+NOT_SEEN = {"alpha0_deg": "the residuals do not depend on it",
+            "r0_m": "the residuals do not depend on it (no flow and no moving fiber in these tests: a held fiber "
+                    "reads the tuned curve, which has no r0)",
+            "friction_slip_m_s": "no moving fiber in these tests"}
+
+
+def _r0_from_force(tests, alpha0_deg: float) -> float:
+    """A starting r0 from the largest force per unit pressure, taking kF ~ 0.85 (a typical tuned fit)."""
+    a, b = K.fiber_ab(math.radians(alpha0_deg))
+    slope = max(float(np.max(t.force_N / np.maximum(t.active_fibers, 1) / np.maximum(t.pressure_Pa, 1.0)))
+                for t in tests)
+    return math.sqrt(max(slope, 1e-12) / (0.85 * math.pi * (a - b)))
+
+
 def _pressure_grid(tests, p_ref):
     """Where the fits are judged: the tested pressure range (above 10 % of the largest)."""
     allp = np.concatenate([t.pressure_Pa for t in tests])
@@ -362,11 +424,16 @@ def fit(tests: list, spec: Spec) -> dict:
     for t in tests:
         prepare(t, spec.l0_m)
     has_flow = any(t.flow_m3_s is not None and t.kind != "isometric" for t in tests)
+    moving = any(t.kind != "isometric" and force_samples(t).any() for t in tests)
     alpha_start = spec.alpha0_deg if spec.alpha0_deg is not None else 25.0
     geom = {"alpha0_deg": alpha_start,
             "r0_m": spec.r0_m if spec.r0_m is not None else (_initial_r0(tests, spec.l0_m, alpha_start)
-                                                             if has_flow else None)}
-    free = {"alpha0_deg": True, "r0_m": has_flow}
+                                                             if has_flow else _r0_from_force(tests, alpha_start)),
+            "friction_slip_m_s": (spec.friction_slip_m_s if spec.friction_slip_m_s is not None
+                                  else FiberParams().friction_slip_m_s)}
+    # a moving fiber's tension is the loop about virtual work, pi r0^2 P [a(1-eps)^2 - b]: r0 and the
+    # friction's slip speed enter; a held one reads the tuned curve, which has neither
+    free = {"alpha0_deg": True, "r0_m": has_flow or moving, "friction_slip_m_s": moving}
     model = _Model(tests, spec, free, geom)
     grid = _pressure_grid(tests, model.p_ref)
     r = _solve(model, _initial(model))
@@ -376,19 +443,21 @@ def fit(tests: list, spec: Spec) -> dict:
     sources = {}
     geom_flags = {}
     refit = False
-    for g in ("alpha0_deg", "r0_m"):
+    for g in GEOM:
         stated = getattr(spec, g)
         if g in flags or not free[g]:
-            geom_flags[g] = flags.get(g, "the residuals do not depend on it (no flow through a moving fiber "
-                                         "in these tests; the tuned force has no r0)")
+            geom_flags[g] = flags.get(g, NOT_SEEN[g])
             free[g] = False
             refit = refit or g in model.free_geom
             if stated is not None:
                 geom[g] = stated
                 sources[g] = "specimen"
+            elif g == "friction_slip_m_s":
+                geom[g] = FiberParams().friction_slip_m_s
+                sources[g] = "default"
             else:
                 sources[g] = "unidentifiable"
-                if g == "r0_m":
+                if g == "r0_m" and not moving:
                     geom[g] = None
         else:
             sources[g] = "fitted"

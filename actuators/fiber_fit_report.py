@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .fiber import FiberParams, validate_fiber
-from .fiber_fit import REL_CI_MAX, RANK_TOL, Z95, Test, _curve_band, force_series
+from .fiber_fit import GEOM, REL_CI_MAX, RANK_TOL, Z95, Test, _curve_band, force_series
 from .params import PolyFit
 
 
@@ -32,7 +32,7 @@ def report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, grid, tests, s
     for k in range(d):
         params[f"free_strain_fit.c{k}"] = _param_entry(r.x[d + k], sd[d + k], scale[k])
     unident = []
-    for g in ("alpha0_deg", "r0_m"):
+    for g in GEOM:
         stated = getattr(spec, g)
         if sources[g] == "fitted":
             i = 2 * d + model.free_geom.index(g)
@@ -43,9 +43,12 @@ def report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, grid, tests, s
                 e["stated_within_ci95"] = bool(e["ci95"][0] <= stated <= e["ci95"][1])
             params[g] = e
         else:
-            params[g] = {"value": stated, "source": sources[g], "reason": geom_flags[g]}
+            used = gv[g] if sources[g] in ("specimen", "default") else None
+            params[g] = {"value": used, "source": sources[g], "reason": geom_flags[g]}
             unident.append({"parameter": g, "reason": geom_flags[g],
-                            "used": "the specimen's stated value" if stated is not None else "nothing: not given"})
+                            "used": {"specimen": "the specimen's stated value",
+                                     "default": f"the FiberParams default {used:g}" if used is not None else ""}
+                            .get(sources[g], "nothing: not given")})
     for key in ("blocked_force_fit", "free_strain_fit"):
         if key in flags:
             unident.append({"parameter": key, "reason": flags[key], "used": "nothing"})
@@ -60,7 +63,7 @@ def report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, grid, tests, s
     if not missing:
         fiber = FiberParams(r0_m=gv["r0_m"], l0_m=spec.l0_m, alpha0_deg=gv["alpha0_deg"],
                             blocked_force_fit=PolyFit(tuple(fc), "N"), free_strain_fit=PolyFit(tuple(ec), "1"),
-                            fit_min_Pa=fit_min, rating_Pa=rating)
+                            fit_min_Pa=fit_min, rating_Pa=rating, friction_slip_m_s=gv["friction_slip_m_s"])
         validate_fiber(fiber, spec.source)
         block = fiber_block(fiber)
     corr = cov / np.outer(np.maximum(sd, 1e-300), np.maximum(sd, 1e-300))
@@ -74,10 +77,12 @@ def report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, grid, tests, s
         "parameters": params,
         "unidentifiable": unident,
         "incomplete": missing,
+        # every interval above is conditional on these (held at the specimen's or the default value)
+        "held_fixed": {g: gv[g] for g in GEOM if sources[g] in ("specimen", "default")},
         "conditional_on_placeholder": ([] if sources["alpha0_deg"] != "unidentifiable" else
                                        ["every fit above: alpha0 is neither identified nor stated"]),
         "curves": curves,
-        "residuals": model.nrmse_groups(r.x),
+        "residuals": dict(model.nrmse_groups(r.x), **_branch_rms(model, r.x)),
         "s2": s2,
         "singular_values": sv.tolist(),
         "max_correlation": {"value": float(corr[k]) if corr.size > 1 else 0.0,
@@ -106,6 +111,16 @@ def _test_summary(t: Test, model, th) -> dict:
     return out
 
 
+def _branch_rms(model, th) -> dict:
+    """RMS force residual of the fitted loop on each branch (held samples read as contraction)."""
+    res = model.predict_force(th) - model.F
+    out = {}
+    for name, sel in (("shortening", model.branch > 0), ("lengthening", model.branch < 0), ("held", model.held)):
+        if sel.any():
+            out[f"force_rms_{name}_N"] = float(np.sqrt(np.mean(res[sel] ** 2)))
+    return out
+
+
 def _polyval(coef, P):
     return np.polynomial.polynomial.polyval(P, coef)
 
@@ -115,4 +130,4 @@ def fiber_block(f: FiberParams) -> dict:
     return {"r0_m": f.r0_m, "l0_m": f.l0_m, "alpha0_deg": f.alpha0_deg,
             "blocked_force_fit": {"kind": "poly", "coef": list(f.blocked_force_fit.coef)},
             "free_strain_fit": {"kind": "poly", "coef": list(f.free_strain_fit.coef)},
-            "fit_min_Pa": f.fit_min_Pa, "rating_Pa": f.rating_Pa}
+            "fit_min_Pa": f.fit_min_Pa, "rating_Pa": f.rating_Pa, "friction_slip_m_s": f.friction_slip_m_s}

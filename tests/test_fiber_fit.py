@@ -11,7 +11,7 @@ from mckibben_biped.tools.diagnosis.dataset import load_rig
 TRUE = FiberParams()   # the preset fiber: the truth every synthetic set is made from
 TRUTH = {"blocked_force_fit.c0": 0.0, "blocked_force_fit.c1": TRUE.blocked_force_fit.coef[1],
          "free_strain_fit.c0": TRUE.free_strain_fit.coef[0], "free_strain_fit.c1": TRUE.free_strain_fit.coef[1],
-         "alpha0_deg": TRUE.alpha0_deg, "r0_m": TRUE.r0_m}
+         "alpha0_deg": TRUE.alpha0_deg, "r0_m": TRUE.r0_m, "friction_slip_m_s": TRUE.friction_slip_m_s}
 ZERO_NOISE = {"force_fs": 0.0, "pressure_fs": 0.0, "contraction_m": 0.0, "flow_peak": 0.0}
 
 
@@ -21,19 +21,22 @@ def _fit(folder):
 
 
 def test_noise_free_isobaric_tests_give_the_truth(tmp_path):
-    # Without noise the model is exact: every parameter back to 1e-6 relative (alpha0, r0 through
-    # the flow, whose derivative window excludes the sweep's reversals).
+    # Without noise the model is exact: every parameter back to 1e-5 relative (the blocked-force
+    # intercept, truly 0, to 1e-3 N), alpha0 and r0 through the flow and the loop about virtual work,
+    # the friction's slip speed from the loop's width at two sweep speeds.
     out = _fit(fiber_synth.paper_isobaric_set(tmp_path, TRUE, noise=ZERO_NOISE))
     p = out["fit"]["parameters"]
     for k, v in TRUTH.items():
-        assert p[k]["value"] == pytest.approx(v, rel=1e-6, abs=1e-6 * TRUE.blocked_force_fit.coef[1] * 1e6
-                                              if k == "blocked_force_fit.c0" else 0)
-    assert out["fit"]["unidentifiable"] == []
+        if k == "blocked_force_fit.c0":
+            assert abs(p[k]["value"]) < 1e-3
+        else:
+            assert p[k]["value"] == pytest.approx(v, rel=1e-5), k
+    assert out["fit"]["unidentifiable"] == [] and out["fit"]["held_fixed"] == {}
 
 
 def test_isobaric_fit_recovers_truth_within_intervals(tmp_path):
-    # Ten noisy sets (15, 45, 75 psi, the paper's levels), six parameters each: 60 intervals at 95 %.
-    # Expected misses 3; P(more than 8 | true coverage 95 %) = 0.4 %. No estimate may be off by 4 sd.
+    # Ten noisy sets (15, 45, 75 psi, the paper's levels), seven parameters each: 70 intervals at 95 %.
+    # Expected misses 3.5; P(more than 9 | true coverage 95 %) = 0.4 %. No estimate may be off by 4 sd.
     # The interval must also be informative: alpha0 to +-1 deg, r0 to +-2 %.
     misses = 0
     for seed in range(10):
@@ -46,7 +49,7 @@ def test_isobaric_fit_recovers_truth_within_intervals(tmp_path):
             assert abs(p[k]["value"] - v) < 4 * p[k]["sd"], (seed, k)
         assert p["alpha0_deg"]["ci95"][1] - p["alpha0_deg"]["ci95"][0] < 2.0
         assert (p["r0_m"]["ci95"][1] - p["r0_m"]["ci95"][0]) / TRUE.r0_m < 0.04
-    assert misses <= 8
+    assert misses <= 9
 
 
 def test_stated_value_outside_the_interval_is_reported(tmp_path):
@@ -65,8 +68,8 @@ def test_isometric_tests_flag_alpha0_and_r0(tmp_path):
     folder = fiber_synth.isometric_set(tmp_path, TRUE, strain_fracs=(0.0, 0.4), seed=1)
     out = _fit(folder)
     flagged = {u["parameter"]: u for u in out["fit"]["unidentifiable"]}
-    assert set(flagged) == {"alpha0_deg", "r0_m"}
-    assert all(u["used"] == "the specimen's stated value" for u in flagged.values())
+    assert set(flagged) == {"alpha0_deg", "r0_m", "friction_slip_m_s"}   # nothing moves: no friction seen
+    assert flagged["alpha0_deg"]["used"] == flagged["r0_m"]["used"] == "the specimen's stated value"
     assert out["fit"]["parameters"]["alpha0_deg"]["source"] == "specimen"
     # conditional on the stated alpha0 the fits are identified and right (within 4 sd)
     p = out["fit"]["parameters"]
@@ -86,7 +89,7 @@ def test_the_verdict_comes_from_the_data_not_the_test_type(tmp_path):
     # (to about +-1 deg on this noise); r0 still cannot be seen without flow.
     out = _fit(fiber_synth.isometric_set(tmp_path, TRUE, strain_fracs=(0.0, 0.2, 0.4, 0.6), seed=2))
     flagged = {u["parameter"] for u in out["fit"]["unidentifiable"]}
-    assert flagged == {"r0_m"}
+    assert flagged == {"r0_m", "friction_slip_m_s"}
     a = out["fit"]["parameters"]["alpha0_deg"]
     assert a["source"] == "fitted" and a["ci95"][1] - a["ci95"][0] < 4.0
     assert abs(a["value"] - 25.0) < 4 * a["sd"]

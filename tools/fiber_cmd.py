@@ -26,7 +26,7 @@ from mckibben_biped.actuators.params import check
 from mckibben_biped.actuators.units import Pa_to_psi
 from mckibben_biped.tools.fileio import write_json
 
-SPEC_FIELDS = ("l0_m", "r0_m", "alpha0_deg", "fit_min_Pa", "rating_Pa")
+SPEC_FIELDS = ("l0_m", "r0_m", "alpha0_deg", "fit_min_Pa", "rating_Pa", "friction_slip_m_s")
 
 
 def register(sub):
@@ -95,7 +95,8 @@ def read_spec(folder: Path, degree: int) -> tuple[fiber_fit.Spec, list[Path]]:
     if not files:
         raise InputError("tests", "no CSV", ">= 1 test CSV in the folder", str(folder))
     spec = fiber_fit.Spec(l0_m=vals["l0_m"], r0_m=vals.get("r0_m"), alpha0_deg=vals.get("alpha0_deg"),
-                          fit_min_Pa=vals.get("fit_min_Pa"), rating_Pa=vals.get("rating_Pa"), degree=degree,
+                          fit_min_Pa=vals.get("fit_min_Pa"), rating_Pa=vals.get("rating_Pa"),
+                          friction_slip_m_s=vals.get("friction_slip_m_s"), degree=degree,
                           source=src)
     return spec, files
 
@@ -162,7 +163,8 @@ def fiber_from_block(block: dict) -> FiberParams:
     return FiberParams(r0_m=block["r0_m"], l0_m=block["l0_m"], alpha0_deg=block["alpha0_deg"],
                        blocked_force_fit=PolyFit(tuple(block["blocked_force_fit"]["coef"]), "N"),
                        free_strain_fit=PolyFit(tuple(block["free_strain_fit"]["coef"]), "1"),
-                       fit_min_Pa=block["fit_min_Pa"], rating_Pa=block["rating_Pa"])
+                       fit_min_Pa=block["fit_min_Pa"], rating_Pa=block["rating_Pa"],
+                       friction_slip_m_s=block.get("friction_slip_m_s", FiberParams().friction_slip_m_s))
 
 
 def load_fiber_json(path) -> FiberParams:

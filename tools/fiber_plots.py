@@ -2,7 +2,9 @@
 
 Fig. 4: blocked force and free contraction against pressure (the two fits).
 Fig. 5: isobaric tension against contraction at 15, 45 and 75 psi, ideal (Eq. 4, from r0 and
-alpha0) against tuned (Eqs. 6-7), with the lengthening branch where the fiber model has one.
+alpha0) against tuned (Eqs. 6-7), and the lengthening branch of the fiber's hysteresis loop
+(kernels.hysteretic_tension: the stretch branch sits as far above virtual work as the tuned
+contraction branch sits below it; drawn in its rate-independent limit, |v| >> v_slip).
 psi, lbf and inches at this edge only (actuators/units.py). No physics here: kernels only.
 """
 from __future__ import annotations
@@ -13,7 +15,7 @@ import numpy as np
 
 from mckibben_biped.actuators import kernels as K
 from mckibben_biped.actuators.fiber import FiberParams
-from mckibben_biped.actuators.fiber_fit import force_series
+from mckibben_biped.actuators.fiber_fit import force_series, tension_series
 from mckibben_biped.actuators.units import N_to_lbf, Pa_to_psi, m_to_in, psi_to_Pa
 from mckibben_biped.tools.fileio import save_figure
 
@@ -33,6 +35,14 @@ def _tuned(f: FiberParams, P, eps):
     eps = np.asarray(eps, float)
     return force_series(P, eps, np.ones_like(eps), f.alpha0_rad, f.blocked_force_fit.as_array(),
                         f.free_strain_fit.as_array())
+
+
+def _lengthening(f: FiberParams, P, eps):
+    eps = np.asarray(eps, float)
+    v = np.full(eps.shape, -1e3 * max(f.friction_slip_m_s, 1e-6))   # far past the slip speed
+    return tension_series(np.full(eps.shape, float(P)), eps, v, np.ones_like(eps), np.zeros(eps.shape, np.bool_),
+                          f.r0_m, f.alpha0_rad, f.blocked_force_fit.as_array(), f.free_strain_fit.as_array(),
+                          f.friction_slip_m_s)
 
 
 def _ideal(f: FiberParams, P, eps):
@@ -70,9 +80,9 @@ def fig4(f: FiberParams, path, band: dict | None = None, points: list | None = N
     return Path(path)
 
 
-def fig5(f: FiberParams, path, psi=PAPER_PSI, tests: list | None = None, lengthening=None) -> Path:
-    """Isobaric tension vs contraction: ideal against tuned at each pressure; measured tests drawn
-    over it (shortening dots, lengthening crosses). lengthening(P, eps) -> force, if the model has it."""
+def fig5(f: FiberParams, path, psi=PAPER_PSI, tests: list | None = None) -> Path:
+    """Isobaric tension vs contraction: ideal against tuned (contraction branch) and the lengthening
+    branch at each pressure; measured tests drawn over it (shortening dots, lengthening crosses)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.6))
     for i, p in enumerate(psi):
@@ -82,8 +92,7 @@ def fig5(f: FiberParams, path, psi=PAPER_PSI, tests: list | None = None, lengthe
         col = f"C{i}"
         ax.plot(m_to_in(e * f.l0_m), N_to_lbf(_tuned(f, P, e)), color=col, label=f"{p:g} psi tuned")
         ax.plot(m_to_in(e * f.l0_m), N_to_lbf(_ideal(f, P, e)), "--", color=col, lw=0.9, label=f"{p:g} psi ideal")
-        if lengthening is not None:
-            ax.plot(m_to_in(e * f.l0_m), N_to_lbf(lengthening(P, e)), ":", color=col, label=f"{p:g} psi lengthening")
+        ax.plot(m_to_in(e * f.l0_m), N_to_lbf(_lengthening(f, P, e)), ":", color=col, label=f"{p:g} psi lengthening")
     for t in tests or []:
         if t.kind != "isobaric":
             continue
@@ -96,14 +105,14 @@ def fig5(f: FiberParams, path, psi=PAPER_PSI, tests: list | None = None, lengthe
     ax.set_ylabel("tension (lbf)")
     ax.set_ylim(bottom=0)
     ax.legend(fontsize=7, ncol=2)
-    ax.set_title("Isobaric tension vs contraction, ideal vs tuned (cf. paper Fig. 5)")
+    ax.set_title("Isobaric tension vs contraction: ideal, tuned, lengthening (cf. paper Fig. 5)")
     save_figure(fig, path)
     return Path(path)
 
 
-def paper_figures(f: FiberParams, out_dir, lengthening=None) -> list[Path]:
+def paper_figures(f: FiberParams, out_dir) -> list[Path]:
     out_dir = Path(out_dir)
-    return [fig4(f, out_dir / FIG_NAMES[0]), fig5(f, out_dir / FIG_NAMES[1], lengthening=lengthening)]
+    return [fig4(f, out_dir / FIG_NAMES[0]), fig5(f, out_dir / FIG_NAMES[1])]
 
 
 def _test_points(f: FiberParams, tests) -> list:

@@ -5,9 +5,9 @@ without a rig. Isobaric tests hold the pressure and sweep the contraction in a t
 (shortening, then lengthening back, `cycles` times); isometric tests hold the contraction
 and ramp the pressure. White sensor noise on every channel: a 0.2 %-of-full-scale load
 cell, a 0.15 %-of-full-scale pressure transducer, a 5 um encoder and a flow meter at 0.5 %
-of the test's peak flow. The force on the lengthening half is the tuned force: these are
-the model's fiber, without hysteresis unless `lengthening` (force, strain-rate -> force)
-says otherwise.
+of the test's peak flow. A moving fiber's tension is the project's fiber law at its own speed
+(kernels.hysteretic_tension: the loop about virtual work, contraction branch below it, stretch
+branch above); a held one reads the tuned (contraction) curve, as fiber_fit reads it.
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from mckibben_biped.actuators import kernels as K
 from mckibben_biped.actuators.fiber import FiberParams
-from mckibben_biped.actuators.fiber_fit import flow_series, force_series
+from mckibben_biped.actuators.fiber_fit import flow_series, force_series, tension_series
 from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.tools.diagnosis.dataset import atomic_write_json, write_trial_csv
 
@@ -37,21 +37,29 @@ def _noisy(cols: dict, fs_force: float, fs_p: float, rng, noise: dict) -> dict:
     return out
 
 
-def isobaric(fiber: FiberParams, p_Pa: float, rng, *, n=1, cycles=2, duration_s=20.0, fs=50.0,
-             strain_frac=0.9, fs_force=None, fs_p=None, noise=NOISE, lengthening=None) -> dict:
-    t = np.arange(int(round(duration_s * fs)) + 1) / fs
+def isobaric(fiber: FiberParams, p_Pa: float, rng, *, n=1, speeds=(1.0, 3.0), cycle_s=10.0, fs=50.0,
+             strain_frac=0.9, fs_force=None, fs_p=None, noise=NOISE) -> dict:
+    """Triangle sweeps 0 -> strain_frac eps_max(P) -> 0, one cycle per entry of `speeds` (a cycle
+    at speed k lasts cycle_s / k): two speeds let the fit tell the friction's slip speed from
+    the loop's width."""
     emax = float(K.poly(fiber.free_strain_fit.as_array(), p_Pa))
     e_lo, e_hi = 0.005, strain_frac * emax
-    u = (t / duration_s * cycles) % 1.0
-    tri = np.where(u < 0.5, 2 * u, 2 - 2 * u)          # 0 -> 1 -> 0 per cycle
+    parts, t0 = [], 0.0
+    for k in speeds:
+        d = cycle_s / k
+        tt = np.arange(int(round(d * fs))) / fs
+        u = tt / d
+        parts.append((t0 + tt, np.where(u < 0.5, 2 * u, 2 - 2 * u)))
+        t0 += d
+    t = np.concatenate([p[0] for p in parts] + [[t0]])
+    tri = np.concatenate([p[1] for p in parts] + [[0.0]])
     eps = e_lo + (e_hi - e_lo) * tri
     nn = np.full(t.size, float(n))
     P = np.full(t.size, p_Pa)
-    F = force_series(P, eps, nn, fiber.alpha0_rad, fiber.blocked_force_fit.as_array(),
-                     fiber.free_strain_fit.as_array())
     eps_dot = np.gradient(eps, t)
-    if lengthening is not None:
-        F = lengthening(F, eps, eps_dot, P)
+    F = tension_series(P, eps, eps_dot * fiber.l0_m, nn, np.zeros(t.size, dtype=np.bool_), fiber.r0_m,
+                       fiber.alpha0_rad, fiber.blocked_force_fit.as_array(), fiber.free_strain_fit.as_array(),
+                       fiber.friction_slip_m_s)
     q = flow_series(eps, eps_dot, nn, fiber.r0_m, fiber.l0_m, fiber.alpha0_rad)
     cols = {"time_s": t, "contraction_m": eps * fiber.l0_m, "force_N": F, "pressure_Pa": P,
             "active_fibers": nn, "flow_m3_s": q}
