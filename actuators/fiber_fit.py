@@ -1,37 +1,39 @@
-"""Characterize one fiber from tensile-tester tests: the tuned model's fits, with intervals.
+"""Characterize one fiber from tensile-tester tests: the fiber law's parameters, with intervals.
 
-A test is a record of one fiber (or n identical ones in parallel) on a tester:
-time, contraction (l0 - l), total tension, pressure and optionally the flow into it.
-Isobaric tests hold the pressure and sweep the contraction; isometric tests hold the
-contraction and sweep the pressure. The model fitted is the one the whole project uses
-(kernels.tuned_force, Eqs. 6-7, and the pantograph volume kernels.dvolume_deps):
+A test is a record of one fiber (or n identical ones in parallel) on a tester: time,
+contraction (l0 - l), total tension, pressure and optionally the flow into it. Isobaric
+tests hold the pressure and sweep the contraction; isometric tests hold the contraction
+and sweep the pressure. The model fitted is the one the whole project runs:
 
-    force = n Fmax(P) [a(1 - k eps)^2 - b]/(a - b),  k = eps_ideal(alpha0)/eps_max(P)
-    flow  = n l0 pi r0^2 [a(1 - eps)^2 - b] deps/dt
+    tuned (contraction) curve  F_t = Fmax(P) [a(1 - k eps)^2 - b]/(a - b), k = eps_ideal/eps_max(P)
+    moving fiber               kernels.hysteretic_tension: F_vw - (F_vw - F_t) tanh(v / v_slip),
+                               F_vw = pi r0^2 P [a(1 - eps)^2 - b] (virtual work)
+    flow                       n l0 pi r0^2 [a(1 - eps)^2 - b] deps/dt
 
-Parameters: the polynomial coefficients of Fmax(P) and eps_max(P) (pressure scaled by
-the largest tested pressure so the columns are commensurate), alpha0 and, where the
-tests carry flow, r0. The tuned force does not depend on r0 at all, and depends on
-alpha0 only through the curvature c = a eps_ideal^2/(a - b) of the force-strain curve
-(F/Fmax = (1 - u)(1 - c u), u = eps/eps_max); the volume depends on both strongly.
+Parameters: the polynomial coefficients of Fmax(P) and eps_max(P) (pressure scaled by the
+largest tested pressure so the columns are commensurate), alpha0, r0 and the friction's
+slip speed v_slip. The tuned curve alone does not depend on r0, and on alpha0 only through
+its curvature c = a eps_ideal^2/(a - b) (F_t/Fmax = (1 - u)(1 - c u), u = eps/eps_max); the
+loop (through F_vw) and the volume depend on both strongly. Moving samples are fitted with
+the loop at their measured speed, both branches; held samples (isometric tests) as the
+contraction branch (see `force_samples` for why).
 
 Method: weighted least squares (scipy.optimize.least_squares, trust-region reflective),
 each residual group (force; flow) weighted by its own noise level, re-estimated from the
 group's residuals after a first pass. Covariance from the Jacobian J at the solution, in
 the sandwich form (J^T J)^-1 J^T diag(r^2) J (J^T J)^-1 N/(N-p), which is s^2 (J^T J)^-1
-when all residuals share one variance; 95 % intervals are +-1.96 sd (asymptotic normal). Flow residuals are taken on
-every w-th sample, w the derivative window, so that they are close to independent.
+when all residuals share one variance; 95 % intervals are +-1.96 sd (asymptotic normal).
+Flow residuals are taken on every w-th sample, w the derivative window, so that they are
+close to independent.
 
-Identifiability, decided from the data and never from the test type: a parameter that
-the residuals do not depend on, or that sits in a near-null direction of the column-
-normalised Jacobian (singular-value ratio below RANK_TOL), or whose 95 % interval is
-wider than REL_CI_MAX of its value (alpha0, r0; for the fits: of the curve over the tested
+Identifiability, decided from the data and never from the test type: a parameter that the
+residuals do not depend on, or that sits in a near-null direction of the column-normalised
+Jacobian (singular-value ratio below RANK_TOL), or whose 95 % interval is wider than
+REL_CI_MAX of its value (alpha0, r0, v_slip; for the fits: of the curve over the tested
 pressures), is reported as unidentifiable with the reason, never as a number. An
-unidentifiable alpha0 or r0 is then held at the specimen's stated value (if it states one)
-and the rest refitted, conditional on it; the report says so.
-
-The shortening branch (shortening and held samples) is what the tuned model describes;
-lengthening samples are kept apart for the lengthening branch (see `lengthening_branch`).
+unidentifiable alpha0 or r0 is then held at the specimen's stated value (if it states one),
+v_slip at the specimen's or FiberParams' default, and the rest refitted conditional on
+them; the report says so (`held_fixed`).
 """
 from __future__ import annotations
 
