@@ -12,7 +12,8 @@ import math
 import numpy as np
 
 from .fiber import FiberParams, validate_fiber
-from .fiber_fit import GEOM, REL_CI_MAX, RANK_TOL, Z95, Test, _curve_band, force_series
+from .fiber_fit import GEOM, REL_CI_MAX, RANK_TOL, Z95, _curve_band, force_series
+from .fiber_test_data import Test
 from .params import PolyFit
 
 
