@@ -17,6 +17,7 @@ def runs(tmp_path_factory):
     out = {}
     for name, cfg in (("bundle", RunConfig(actuation="bundle", duration_s=3.0)),
                       ("cylinder", RunConfig(actuation="cylinder", duration_s=3.0)),
+                      ("single", RunConfig(actuation="single", duration_s=3.0)),
                       ("backlash", RunConfig(actuation="bundle", duration_s=3.0,
                                              joint_backlash_rad=(0.0, 0.03, 0.0, 0.0, 0.0, 0.0)))):
         out[name] = run_io.write_run(walking.walk(cfg), base / name)
@@ -68,6 +69,14 @@ def test_rig_equals_robot(runs, joint):
         supply += r["rig"]["supply_J"]
     # and the per-muscle log, integrated, is the step's own ledger accumulator (summary.json)
     assert supply == pytest.approx(summary["per_joint"][joint]["supply_J"], rel=1e-9)
+
+
+def test_rig_equals_robot_single_muscle_run(runs):
+    # the single equivalent muscle is the one-fiber bundle: the same check holds with N = 1
+    for joint in ("hip_r", "ankle_l"):
+        for side in D.SIDES:
+            r = D.same_steps_replay(runs["single"], joint, side)
+            assert max(r["rel_diff"].values()) < 0.01 and r["rig"]["switches"] == r["robot"]["switches"]
 
 
 def test_rig_equals_robot_fails_where_the_run_had_play(runs):
