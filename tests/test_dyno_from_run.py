@@ -57,15 +57,18 @@ def test_rig_equals_robot(runs, joint):
     # The run's muscle on the rig, commanded as the robot commanded it (torque demand / arm), with the
     # same fibers, supply, return line, valves and recruitment settings: its ledger is the robot's,
     # within 1 % (measured: below 2e-14 relative, rounding: the same component step, fed the same).
+    # Both from the muscle's own logged inputs and from the encoder (strain through the geometry,
+    # demand rebuilt from the allocation).
     summary = json.loads((runs["bundle"] / "summary.json").read_text())
     supply = 0.0
     for side in D.SIDES:
-        r = D.same_steps_replay(runs["bundle"], joint, side)
-        assert r["run_effects_not_on_rig"] == {}
-        for k, v in r["rel_diff"].items():
-            assert v < 0.01, (side, k, v)
-        assert r["rig"]["switches"] == r["robot"]["switches"]
-        assert r["tension_max_abs_diff_N"] < 1e-6
+        for inputs in ("log", "encoder"):
+            r = D.same_steps_replay(runs["bundle"], joint, side, inputs=inputs)
+            assert r["inputs"] == inputs and r["run_effects_not_on_rig"] == {}
+            for k, v in r["rel_diff"].items():
+                assert v < 0.01, (side, inputs, k, v)
+            assert r["rig"]["switches"] == r["robot"]["switches"]
+            assert r["tension_max_abs_diff_N"] < 1e-6
         supply += r["rig"]["supply_J"]
     # and the per-muscle log, integrated, is the step's own ledger accumulator (summary.json)
     assert supply == pytest.approx(summary["per_joint"][joint]["supply_J"], rel=1e-9)
@@ -80,12 +83,14 @@ def test_rig_equals_robot_single_muscle_run(runs):
 
 
 def test_rig_equals_robot_fails_where_the_run_had_play(runs):
-    # Backlash of 0.03 rad at knee_r: the log holds the encoder angle, the muscle saw the joint's.
-    # The check must see it (and say why); the other joints still agree.
-    r = D.same_steps_replay(runs["backlash"], "knee_r", "extensor")
+    # Backlash of 0.03 rad at knee_r: the encoder angle lags the joint the muscle sat on. From the
+    # encoder the check must miss that joint (and say why); the other joints still agree, and the
+    # muscle's own logged strain and speed still give its ledger.
+    r = D.same_steps_replay(runs["backlash"], "knee_r", "extensor", inputs="encoder")
     assert "joint_backlash_rad" in r["run_effects_not_on_rig"]
     assert max(r["rel_diff"].values()) > 0.01
-    assert max(D.same_steps_replay(runs["backlash"], "hip_r", "flexor")["rel_diff"].values()) < 0.01
+    assert max(D.same_steps_replay(runs["backlash"], "hip_r", "flexor", inputs="encoder")["rel_diff"].values()) < 0.01
+    assert max(D.same_steps_replay(runs["backlash"], "knee_r", "extensor", inputs="log")["rel_diff"].values()) < 0.01
 
 
 def test_from_run_bad_inputs(runs, tmp_path, capsys):

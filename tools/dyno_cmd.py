@@ -3,6 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from mckibben_biped.actuators import presets
+from mckibben_biped.actuators.params import check
+from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
+from mckibben_biped.actuators.valve import SupplyParams
 from mckibben_biped.tools import dyno_report
 from mckibben_biped.tools.fileio import write_json
 
@@ -20,6 +24,11 @@ def register(sub):
     pp.add_argument("--joint", default=None, help="with --from-run: hip_r knee_r ankle_r hip_l knee_l ankle_l, or all (a table)")
     pp.add_argument("--side", choices=("flexor", "extensor"), default=None,
                     help="with --from-run: one muscle of the pair (default both)")
+    pp.add_argument("--supply-psi", type=float, default=Pa_to_psi(presets.SUPPLY.supply_Pa),
+                    help=f"CSV profiles: supply pressure (default {Pa_to_psi(presets.SUPPLY.supply_Pa):.0f} psi)")
+    pp.add_argument("--tank-psi", type=float, default=Pa_to_psi(SupplyParams.tank_Pa),
+                    help=f"CSV profiles: return-line pressure (default {Pa_to_psi(SupplyParams.tank_Pa):.0f} psi, "
+                         "as the robot)")
     for q in (sp, pp):
         q.add_argument("--json", metavar="FILE", help="write the results as JSON")
         q.add_argument("--plots", metavar="PREFIX", help="write PREFIX_fig7.png and PREFIX_fig8.png")
@@ -63,7 +72,9 @@ def run(args) -> int:
         out = dyno_report.spring()
     else:
         t, x, F = dyno_report.read_profile_csv(args.file)
-        out = dyno_report.run_pair(t, x, F, n_fibers=args.fibers or 4, source=args.file)
+        supply = check(SupplyParams(supply_Pa=psi_to_Pa(args.supply_psi), tank_Pa=psi_to_Pa(args.tank_psi)),
+                       args.file)
+        out = dyno_report.run_pair(t, x, F, n_fibers=args.fibers or presets.N_FIBERS, source=args.file, supply=supply)
     for line in dyno_report.summary_lines(out):
         print(line)
     if args.json:

@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
+from mckibben_biped.actuators import dyno
 from mckibben_biped.actuators import ledger as LG
-from mckibben_biped.actuators.bundle import BS_N_ACT, BS_SWITCHES, bundle_row, new_state, step_bundle
+from mckibben_biped.actuators.bundle import Bundle
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.actuators.valve import ValveParams
 from mckibben_biped.gaits import JOINTS
 
@@ -129,38 +129,29 @@ def extract(run_dir, joint: str, side: str) -> Requirement:
     return Requirement(joint, side, t, eps * l0, sign * r * qd, sign * net, source, record, design, cfg, cols)
 
 
-@jit
-def _rig_steps(prm, st, pw, acc, eps, v_short, demand, t, dt, ps, c_line, out):
-    """step_bundle per sample: tension and pressure out; the pressure advanced by explicit Euler."""
-    p = 0.0   # MuJoCo starts act at 0, the robot's manifold with it
-    for k in range(eps.shape[0]):
-        tension, pdot = step_bundle(prm, st, pw, demand[k], eps[k], v_short[k], p, t[k], dt, ps, c_line)
-        LG.book(acc, pw, dt)
-        acc[LG.A_MECH_MJ] += tension * v_short[k] * dt   # the rig's load cell x stroke rate
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = tension, p, st[BS_N_ACT], pw[LG.W_SUPPLY]
-        p += dt * pdot
-
-
-def rig_run(req: Requirement, n_fibers: int, demand_N=None) -> dict:
-    """The side's muscle (n_fibers of 1/n_fibers of its area) on the rig under the run's circuit."""
+def rig_run(req: Requirement, n_fibers: int, demand_N=None, stroke_m=None, v_short_m_s=None) -> dict:
+    """The side's muscle (n_fibers of 1/n_fibers of its area) on the rig (actuators.dyno) under the
+    run's circuit: its demand, stroke and shortening speed per logged step (the requirement's unless
+    given). One rig interval per logged step: the last sample is held one more step, so every
+    logged step is replayed and booked, as the robot booked it."""
     cfg = req.config
-    supply, line = cfg.supply(), cfg.line()
-    bundle = dataclasses.replace(cfg.bundle(), n_fibers=n_fibers)
-    prm = bundle_row(req.design.fiber.scaled(1.0 / n_fibers), bundle, supply, ValveParams(tau_s=cfg.valve_tau_s), line)
-    st, pw, acc = new_state(), np.zeros(LG.W_SIZE), np.zeros(LG.ACC_COLS)
+    bundle = Bundle(dataclasses.replace(cfg.bundle(), equivalent=req.design.fiber, n_fibers=n_fibers))
     dt = float(req.run.get("timestep_s", np.median(np.diff(req.time_s))))
-    out = np.zeros((req.time_s.size, 4))
-    demand = req.demand_N if demand_N is None else np.ascontiguousarray(demand_N, dtype=float)
-    _rig_steps(prm, st, pw, acc, req.stroke_m / req.design.fiber.l0_m, req.v_short_m_s, demand, req.time_s, dt,
-               supply.supply_Pa, line.compliance_m3_Pa, out)
-    t = LG.as_dict(acc)
-    totals = {f"{k}_J": v for k, v in t.items()}
-    totals.update(efficiency=t["mechanical_positive"] / t["supply"] if t["supply"] > 0 else 0.0,
-                  switches=max(int(st[BS_SWITCHES]) - 1, 0), ledger_closure_rel=LG.closure_rel(t),
-                  mechanical_closure_rel=LG.mechanical_closure_rel(t),
-                  shortfall_max_N=float(np.max(np.maximum(demand, 0) - out[:, 0])))
-    series = {"tension_N": out[:, 0], "pressure_Pa": out[:, 1], "active_fibers": out[:, 2],
-              "supply_cum_J": np.cumsum(out[:, 3]) * dt}
+    ext = lambda a: np.append(np.asarray(a, dtype=float), float(np.asarray(a)[-1]))
+    t = np.append(req.time_s, req.time_s[-1] + dt)
+    x = ext(req.stroke_m if stroke_m is None else stroke_m)
+    v = ext(req.v_short_m_s if v_short_m_s is None else v_short_m_s)
+    demand = ext(req.demand_N if demand_N is None else demand_N)
+    r = dyno.run_profile(bundle, x, demand, t, cfg.supply(), f"{req.joint}.{req.side}", ValveParams(tau_s=cfg.valve_tau_s),
+                         cfg.line(), velocity_m_s=v, allow_negative_demand=True)
+    tt = r.totals
+    totals = {f"{k}_J": val for k, val in tt.items()}
+    totals.update(efficiency=r.efficiency(), switches=int(r.switches), ledger_closure_rel=LG.closure_rel(tt),
+                  mechanical_closure_rel=LG.mechanical_closure_rel(tt),
+                  shortfall_max_N=float(np.max(np.maximum(demand[:-1], 0) - r.series["force_N"])))
+    s = r.series
+    series = {"tension_N": s["force_N"], "pressure_Pa": s["pressure_Pa"], "active_fibers": s["active_fibers"],
+              "supply_cum_J": dyno.cumulative(s, "supply_W")}
     return {"n_fibers": n_fibers, "totals": totals, "series": series}
 
 
@@ -175,34 +166,49 @@ def robot_ledger(req: Requirement) -> dict | None:
     mech = _column(req.cols, f"{name}.mechanical_power_W", name)
     out["mechanical_positive_J"] = float(np.sum(np.maximum(mech, 0)) * dt)
     out["mechanical_negative_J"] = float(np.sum(np.minimum(mech, 0)) * dt)
-    nact = _column(req.cols, f"{name}.active_fibers", name)
-    out["switches"] = max(int(np.sum(np.diff(nact) != 0)) - 1, 0)   # as the rig counts: after the first
+    # on/off valve switches as the bundle counts them: fiber 0 rides on the proportional valve
+    onoff = np.maximum(_column(req.cols, f"{name}.active_fibers", name) - 1.0, 0.0)
+    out["switches"] = int(np.sum(np.diff(onoff) != 0))
     out["efficiency"] = out["mechanical_positive_J"] / out["supply_J"] if out["supply_J"] > 0 else 0.0
     return out
 
 
-def same_steps_replay(run_dir, joint: str, side: str, req: Requirement | None = None) -> dict:
-    """Rig = robot: the run's muscle on the rig, commanded as the robot's allocation commanded it
-    (an antagonist -|tau|/r, the agonist |tau|/r plus the antagonist's tension,
-    robot/step_logic.actuator_step), with the run's fibers; its ledger against the robot's own."""
+def same_steps_replay(run_dir, joint: str, side: str, req: Requirement | None = None, inputs: str = "log") -> dict:
+    """Rig = robot: the run's muscle on the rig, commanded as the robot commanded it, with the run's
+    fibers and circuit; its ledger against the robot's own.
+
+    inputs="log": the muscle's own logged demand, strain and shortening speed (what the step was fed).
+    inputs="encoder": what a lab has without those channels: the strain and speed from the joint's
+    encoder through the muscle geometry, the demand rebuilt from the robot's allocation
+    (robot/step_logic.actuator_step: an antagonist is asked for -|tau|/r, the agonist for |tau|/r plus
+    the antagonist's tension)."""
     req = req or extract(run_dir, joint, side)
     robot_l = robot_ledger(req)
     if robot_l is None:
         raise InputError("config.actuation", req.config.actuation,
                          "a muscle run (single | bundle) for the rig = robot check", str(Path(run_dir) / "run.json"))
-    other = SIDES[1 - SIDES.index(side)]
-    tau = _column(req.cols, f"{joint}.torque_demand_Nm", str(run_dir))
-    t_other = _column(req.cols, f"{joint}.{other}.tension_N", str(run_dir))
-    need = np.abs(tau) / req.design.moment_arm_m
-    agonist = (tau >= 0.0) == (side == "flexor")
-    rig = rig_run(req, req.fibers, np.where(agonist, need + t_other, -need))
+    name = f"{joint}.{side}"
+    logged = all(f"{name}.{c}" in req.cols for c in ("demand_N", "strain", "shortening_velocity_m_s"))
+    if inputs == "log" and logged:
+        demand = _column(req.cols, f"{name}.demand_N", str(run_dir))
+        stroke = _column(req.cols, f"{name}.strain", str(run_dir)) * req.design.fiber.l0_m
+        v = _column(req.cols, f"{name}.shortening_velocity_m_s", str(run_dir))
+        used = "log"
+    else:
+        other = SIDES[1 - SIDES.index(side)]
+        tau = _column(req.cols, f"{joint}.torque_demand_Nm", str(run_dir))
+        t_other = _column(req.cols, f"{joint}.{other}.tension_N", str(run_dir))
+        need = np.abs(tau) / req.design.moment_arm_m
+        demand = np.where((tau >= 0.0) == (side == "flexor"), need + t_other, -need)
+        stroke, v, used = req.stroke_m, req.v_short_m_s, "encoder"
+    rig = rig_run(req, req.fibers, demand, stroke, v)
     keys = [k for k, _ in LOGGED] + ["mechanical_positive_J", "mechanical_negative_J"]
     rel = {k: abs(rig["totals"][k] - robot_l[k]) / abs(robot_l[k]) for k in keys if robot_l[k] != 0}
     cfg = req.config
     effects = {k: getattr(cfg, k) for k in ("supply_droop_Pa_s_m3", "line_compliance_m3_Pa") if getattr(cfg, k)}
     if any(float(b) for b in cfg.joint_backlash_rad):
         effects["joint_backlash_rad"] = list(cfg.joint_backlash_rad)
-    return {"joint": joint, "side": side, "rig": rig["totals"], "robot": robot_l, "rel_diff": rel,
+    return {"joint": joint, "side": side, "inputs": used, "rig": rig["totals"], "robot": robot_l, "rel_diff": rel,
             "tension_max_abs_diff_N": float(np.max(np.abs(rig["series"]["tension_N"]
                                                           - req.cols[f"{joint}.{side}.tension_N"]))),
             "run_effects_not_on_rig": effects}
