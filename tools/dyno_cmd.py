@@ -16,26 +16,65 @@ def register(sub):
     ds = p.add_subparsers(dest="dyno_case", metavar="CASE", required=True)
     sp = ds.add_parser("spring", help="single equivalent muscle vs 4-fiber bundle pulling a spring A->C")
     pp = ds.add_parser("profile", help="replay a force-stroke profile (CSV: stroke_m, force_N[, time_s])")
-    pp.add_argument("file", help="CSV with columns stroke_m, force_N and optionally time_s")
-    pp.add_argument("--fibers", type=int, default=presets.N_FIBERS, help="fibers in the bundle (default 4)")
+    pp.add_argument("file", nargs="?", help="CSV with columns stroke_m, force_N and optionally time_s")
+    pp.add_argument("--fibers", type=int, default=None,
+                    help="fibers in the bundle (default 4; with --from-run, the run's own)")
+    pp.add_argument("--from-run", metavar="RUN", default=None,
+                    help="take joint J's actuator force and stroke from a run folder instead of a CSV")
+    pp.add_argument("--joint", default=None, help="with --from-run: hip_r knee_r ankle_r hip_l knee_l ankle_l, or all (a table)")
+    pp.add_argument("--side", choices=("flexor", "extensor"), default=None,
+                    help="with --from-run: one muscle of the pair (default both)")
     pp.add_argument("--supply-psi", type=float, default=Pa_to_psi(presets.SUPPLY.supply_Pa),
-                    help=f"supply pressure (default {Pa_to_psi(presets.SUPPLY.supply_Pa):.0f} psi)")
+                    help=f"CSV profiles: supply pressure (default {Pa_to_psi(presets.SUPPLY.supply_Pa):.0f} psi)")
     pp.add_argument("--tank-psi", type=float, default=Pa_to_psi(SupplyParams.tank_Pa),
-                    help=f"return-line pressure (default {Pa_to_psi(SupplyParams.tank_Pa):.0f} psi, as the robot)")
+                    help=f"CSV profiles: return-line pressure (default {Pa_to_psi(SupplyParams.tank_Pa):.0f} psi, "
+                         "as the robot)")
     for q in (sp, pp):
         q.add_argument("--json", metavar="FILE", help="write the results as JSON")
         q.add_argument("--plots", metavar="PREFIX", help="write PREFIX_fig7.png and PREFIX_fig8.png")
     p.set_defaults(func=run)
 
 
+def _run_from_run(args) -> int:
+    from mckibben_biped.actuators.errors import InputError
+    from mckibben_biped.tools import dyno_from_run, dyno_from_run_report
+    if args.file is not None:
+        raise InputError("profile", args.file, "either a CSV file or --from-run RUN, not both")
+    if args.joint is None:
+        raise InputError("--joint", None, "one of hip_r knee_r ankle_r hip_l knee_l ankle_l (with --from-run)")
+    if args.joint == "all":
+        table = dyno_from_run.all_joints(args.from_run, args.fibers)
+        outs, lines = list(table["joints"].values()), dyno_from_run_report.table_lines(table)
+    else:
+        sides = (args.side,) if args.side else dyno_from_run.SIDES
+        table = dyno_from_run.profile_from_run(args.from_run, args.joint, sides, args.fibers)
+        outs, lines = [table], dyno_from_run_report.summary_lines(table)
+    for line in lines:
+        print(line)
+    if args.json:
+        write_json(args.json, dyno_from_run_report.without_series(table))
+        print(f"wrote {args.json}")
+    if args.plots:
+        for out in outs:
+            prefix = Path(args.plots) if len(outs) == 1 else Path(f"{args.plots}_{out['joint']}")
+            for path in dyno_from_run_report.plot(out, prefix):
+                print(f"wrote {path}")
+    return 0
+
+
 def run(args) -> int:
+    if args.dyno_case == "profile" and args.from_run is not None:
+        return _run_from_run(args)
+    if args.dyno_case == "profile" and args.file is None:
+        from mckibben_biped.actuators.errors import InputError
+        raise InputError("profile", None, "a CSV file (stroke_m, force_N[, time_s]) or --from-run RUN --joint J")
     if args.dyno_case == "spring":
         out = dyno_report.spring()
     else:
         t, x, F = dyno_report.read_profile_csv(args.file)
         supply = check(SupplyParams(supply_Pa=psi_to_Pa(args.supply_psi), tank_Pa=psi_to_Pa(args.tank_psi)),
                        args.file)
-        out = dyno_report.run_pair(t, x, F, n_fibers=args.fibers, source=args.file, supply=supply)
+        out = dyno_report.run_pair(t, x, F, n_fibers=args.fibers or presets.N_FIBERS, source=args.file, supply=supply)
     for line in dyno_report.summary_lines(out):
         print(line)
     if args.json:
