@@ -9,13 +9,15 @@ import numpy as np
 
 from mckibben_biped.actuators.errors import InputError
 
+from . import excitation as E
 from . import fit as F
 from . import model as M
+from . import verdict as V
 from . import where as W
 from .dataset import atomic_write_json, load_dataset
 from .effects import CALIBRATION_ONLY, REGISTRY
 
-VERSION = 1
+VERSION = 2   # 2: three verdicts (none / effect / unexplained), untestable candidates, per-split gaps
 
 
 def _unit_checks(inp: M.Inputs, pred: dict, files: list):
@@ -53,7 +55,13 @@ def analyse(ds):
     signals = [s for s in M.SIGNALS if _has(inp_tr, s) and _has(inp_ho, s)]
     skipped = [s for s in M.SIGNALS if s not in signals]
 
-    resid_all, floor, norm, gap, nominal_stats = {}, {}, {}, {}, {}
+    exc = E.excitation(inp_all)
+    untest = E.untestable(exc, [e for e, x in REGISTRY.items() if x.signal in signals])
+    untest += [{"effect": e, "reason": f"its signal ({x.signal}) is not measured"}
+               for e, x in REGISTRY.items() if x.signal in skipped]
+    skip_ids = {u["effect"] for u in untest}
+
+    resid_all, floor, norm, gap, nominal_stats, gaps = {}, {}, {}, {}, {}, {}
     noise = {}
     for s in signals:
         m = inp_all.mask(s)
@@ -63,9 +71,17 @@ def analyse(ds):
         floor[s] = nf["sigma"]
         norm[s] = float(np.std(inp_all.meas[s][m])) or 1.0
         gap[s] = bool(nf["lf_ratio"] > W.LF_RATIO_MIN)
-        rtr, ntr, _ = F.nominal_rss(s, inp_tr)
-        rho, nho, _ = F.nominal_rss(s, inp_ho)
+        rtr, ntr, ptr = F.nominal_rss(s, inp_tr)
+        rho, nho, pho = F.nominal_rss(s, inp_ho)
         nominal_stats[s] = (rtr, ntr, rho, nho)
+        # the gap test per split: a gap held by the train trials alone is reported, never dropped
+        lf = {}
+        for part, ip, pr in (("train", inp_tr, ptr), ("heldout", inp_ho, pho)):
+            rp = np.nan_to_num(np.where(ip.mask(s), ip.meas[s] - pr, np.nan))
+            lf[part] = W.noise_floor(ip, rp, s, W.noise_sources(ip, s))["lf_ratio"]
+        gaps[s] = {"train": bool(lf["train"] > W.LF_RATIO_MIN), "heldout": bool(lf["heldout"] > W.LF_RATIO_MIN),
+                   "lf_ratio_train": lf["train"], "lf_ratio_heldout": lf["heldout"]}
+        gap[s] = gap[s] or gaps[s]["train"] or gaps[s]["heldout"]
         noise[s] = {"sigma": nf["sigma"], "unit": M.UNITS[s], "nrmse": nf["sigma"] / norm[s],
                     "sigma_sensor": nf["sigma_sensor"],
                     "sigma_differencing": nf["sigma_differencing"], "lf_excess_ratio": nf["lf_ratio"],
@@ -76,11 +92,12 @@ def analyse(ds):
     for s in signals:
         fits[s] = {CALIBRATION_ONLY: F.fit(CALIBRATION_ONLY, s, inp_tr, inp_ho, floor[s])}
         for eid, e in REGISTRY.items():
-            if e.signal == s:
+            if e.signal == s and eid not in skip_ids:
                 fits[s][eid] = F.fit(eid, s, inp_tr, inp_ho, floor[s])
     ranking = F.score(fits, nominal_stats, floor, norm, gap)
-    verdict = F.verdict(ranking, gap)
-    per_signal = {s: F.verdict([r for r in ranking if r["signal"] == s], gap) for s in signals}
+    dec = V.decide(ranking, gaps, F.verdict)
+    verdict = dec["verdict"]
+    per_signal = dec["verdict_by_signal"]
 
     # signatures on the calibration-only residual (all trials), the report's tie of effect to evidence
     cal_resid = {}
@@ -89,6 +106,7 @@ def analyse(ds):
         pred = F.predict(inp_all, s, None, v)
         cal_resid[s] = np.where(inp_all.mask(s), inp_all.meas[s] - pred, 0.0)
     for row in ranking:
+        row["explains"] = bool(per_signal.get(row["signal"]) == row["effect"])
         if row["effect"] != CALIBRATION_ONLY:
             row["signature"] = W.signature(row["effect"], row["signal"], inp_all, cal_resid[row["signal"]], nom_all)
             row["signature"]["expected"] = REGISTRY[row["effect"]].signature
@@ -100,21 +118,52 @@ def analyse(ds):
         entry = {"signal": s, "unit": M.UNITS[s],
                  "nrmse": {"train": math.sqrt(rtr / ntr) / norm[s], "heldout": math.sqrt(rho / nho) / norm[s]},
                  "floor_nrmse": floor[s] / norm[s], "normaliser": norm[s],
-                 "significant_gap": gap[s], "lf_excess_ratio": noise[s]["lf_excess_ratio"],
-                 "regimes": W.regimes(inp_all, rr, s, floor[s]),
-                 "frequency": W.frequency(inp_all, rr, s, floor[s])}
+                 "significant_gap": gap[s], "significant_gap_train": gaps[s]["train"],
+                 "significant_gap_heldout": gaps[s]["heldout"], "lf_excess_ratio": noise[s]["lf_excess_ratio"],
+                 "regimes": W.regimes(inp_all, rr, s, floor[s], exc),
+                 "frequency": W.frequency(inp_all, rr, s, floor[s], exc)}
         if s == "force":
-            entry["hysteresis"] = W.hysteresis(inp_all, rr)
+            entry["hysteresis"] = W.hysteresis(inp_all, rr, exc)
         where.append(entry)
 
-    best = next((r for r in ranking if r["effect"] == verdict), None)
+    splits = [t["split"] for t in tr + ho]
+    unexplained = []
+    for s in dec["unexplained_signals"]:
+        ch = V.character(s, inp_all, cal_resid[s], floor[s], exc, nom_all, splits)
+        if s == "force":
+            cp = fits[s][CALIBRATION_ONLY].params
+            ch["static_map"] = V.static_map_check(
+                inp_tr, inp_ho, inp_tr.meas[s] - F.predict(inp_tr, s, None, cp),
+                inp_ho.meas[s] - F.predict(inp_ho, s, None, cp), floor[s])
+        w = next(x for x in where if x["signal"] == s)
+        unexplained.append({
+            "signal": s,
+            "gap": {"train_nrmse": w["nrmse"]["train"], "heldout_nrmse": w["nrmse"]["heldout"],
+                    "floor_nrmse": w["floor_nrmse"], "significant_train": gaps[s]["train"],
+                    "significant_heldout": gaps[s]["heldout"],
+                    "train_over_floor": V.nrmse_over_floor(w["nrmse"]["train"], w["floor_nrmse"]),
+                    "heldout_over_floor": V.nrmse_over_floor(w["nrmse"]["heldout"], w["floor_nrmse"])},
+            "where": {"trials": ch.pop("per_trial"), "regimes": w["regimes"], "frequency": w["frequency"]["bands"]},
+            "best_candidates": V.best_candidates(ranking, s),
+            "character": ch,
+            "points_to": V.hints(s, ch, exc)})
+
+    best = next((r for r in ranking if r["effect"] == verdict and r["explains"]), None)
     result = {
         "version": VERSION,
         "dataset": str(ds.path),
+        "fluid": rig.fluid,
         "verdict": verdict,
-        "verdict_signal": best["signal"] if best else None,
+        "verdict_signal": dec["verdict_signal"],
         "verdict_by_signal": per_signal,
+        "validated_on_heldout": dec["validated_on_heldout"],
+        "unexplained": unexplained,
+        "train_only_gap": dec["train_only_gap"],
+        "untestable": untest,
+        "excitation": exc,
+        "thresholds": {**V.THRESHOLDS, "significance": dict(F.SIG), "excitation": exc["thresholds"]},
         "gap": {s: gap[s] for s in signals},
+        "gap_by_split": gaps,
         "ranking": ranking,
         "where": where,
         "noise_floor": noise,
@@ -127,7 +176,7 @@ def analyse(ds):
     }
     if best is not None:
         result["verdict_detail"] = {k: best[k] for k in ("params", "heldout_nrmse_before", "heldout_nrmse_after",
-                                                          "gap_closed", "floor_nrmse")}
+                                                          "gap_closed", "gap_closed_train", "floor_nrmse")}
     arrays = {"inp_tr": inp_tr, "inp_ho": inp_ho, "inp_all": inp_all, "nom_all": nom_all, "fits": fits,
               "resid_all": resid_all, "cal_resid": cal_resid}
     return result, arrays

@@ -3,7 +3,7 @@
 rig.json:
   {"fiber": {"r0_m", "l0_m", "alpha0_deg", "blocked_force_fit": {"kind": "poly", "coef": [...]},
              "free_strain_fit": {...}, optional "fit_min_Pa", "rating_Pa"},
-   "n_fibers", "fluid": "hydraulic", "supply_pressure_Pa",
+   "n_fibers", "fluid": "hydraulic" | "pneumatic" (optional "polytropic_index", air only), "supply_pressure_Pa",
    "trials": [{"file": "t01.csv", "split": "train" | "heldout"}, ...]}
 CSV: header row; time_s, contraction_m, force_N, pressure_Pa, active_fibers required;
 flow_m3_s, pressure_command_Pa optional; other columns are ignored with a notice.
@@ -95,13 +95,25 @@ def load_rig(folder: Path):
     n = raw.get("n_fibers")
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 64:
         raise InputError("n_fibers", n, "an integer in [1, 64]", src)
-    fluid = raw.get("fluid", "hydraulic")
-    if fluid != "hydraulic":
-        raise InputError("fluid", fluid, '"hydraulic"', src, "only the inelastic-bladder hydraulic model is built")
+    fluid, kappa = _fluid(raw, src)
     rig = Rig(r0_m=fiber.r0_m, l0_m=fiber.l0_m, alpha0_deg=fiber.alpha0_deg,
               fcoef=fiber.blocked_force_fit.as_array(), ecoef=fiber.free_strain_fit.as_array(),
-              n_fibers=n, supply_Pa=supply, source=src)
+              n_fibers=n, supply_Pa=supply, source=src, fluid=fluid, polytropic_index=kappa)
     return rig, fiber, raw
+
+
+def _fluid(raw: dict, src: str):
+    """fluid ("hydraulic" | "pneumatic") and, for air, the polytropic index (default 1, isothermal)."""
+    from .model import FLUIDS
+    fluid = raw.get("fluid", "hydraulic")
+    if fluid not in FLUIDS:
+        raise InputError("fluid", fluid, " or ".join(f'"{f}"' for f in FLUIDS), src)
+    kappa = 1.0
+    if "polytropic_index" in raw:
+        kappa = _num(raw, "polytropic_index", src)
+        if not 1.0 <= kappa <= 1.4:
+            raise InputError("polytropic_index", kappa, "[1, 1.4] (1 isothermal, 1.4 adiabatic air)", src)
+    return fluid, kappa
 
 
 def read_csv(path: Path, rig: Rig, notices: list) -> dict:

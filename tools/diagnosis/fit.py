@@ -29,6 +29,7 @@ from scipy.optimize import least_squares
 from . import model as M
 from .effects import CALIBRATION, CALIBRATION_ONLY, REGISTRY
 
+W_RATIO_TRAIN = 1.2   # train gap closed is defined where the train NRMSE is this far above the floor
 SIG = {"dbic": 10.0, "nominal_fraction": 0.5, "calibration_fraction": 0.5, "abs": 0.02,
        "tie": 0.05, "tie_abs": 10.0}
 
@@ -155,13 +156,15 @@ def score(fits: dict, nominal: dict, floor: dict, norm: dict, gap: dict) -> list
                               and (c * c - a * a) > max(SIG["calibration_fraction"] * excess_c, SIG["abs"] * fl * fl))
                 significant = vs_nom and vs_cal
             gc = (b - a) / (b - fl) if gap[sig] and b - fl > 1e-12 else None  # undefined at the floor
+            btr, atr = math.sqrt(rtr0 / ntr) / nrm, math.sqrt(fr.rss_train / ntr) / nrm
+            gct = (btr - atr) / (btr - fl) if btr - fl > 1e-12 and btr > W_RATIO_TRAIN * fl else None
             rows.append({
                 "effect": eid, "signal": sig,
                 "params": {k_: float(v) for k_, v in fr.params.items()},
                 "heldout_nrmse_before": b, "heldout_nrmse_after": a,
                 "train_nrmse_before": math.sqrt(rtr0 / ntr) / nrm,
                 "train_nrmse_after": math.sqrt(fr.rss_train / ntr) / nrm,
-                "floor_nrmse": fl, "gap_closed": gc,
+                "floor_nrmse": fl, "gap_closed": gc, "gap_closed_train": gct,
                 "bic_train": bb, "delta_bic_vs_nominal": bb - bic_nom,
                 "delta_bic_vs_calibration": None if eid == CALIBRATION_ONLY else bb - bic_cal,
                 "heldout_gain": gain, "n_params": k,

@@ -8,6 +8,12 @@ arrays. The nominal model of a trial is
 - flow     = active_fibers * dV/deps(eps) * deps/dt          (ideal pantograph volume)
 - pressure = pressure_command                                (where a command is logged)
 
+With `fluid: "pneumatic"` the force model is the same (the braid does not care what fills
+it) and the flow model carries the air's compressibility: the flow channel is then read as
+free-air flow (m^3/s at atmospheric pressure, what pneumatic flow meters report), so
+  flow = n [ (P + P_atm) dV/deps deps/dt + V dP/dt / kappa ] / P_atm
+(ideal gas, polytropic index kappa from rig.json, 1 = isothermal by default).
+
 Calibration gains are the nominal parameters left free when a candidate is fitted:
 `g_blocked_force` and `g_free_strain` scale the rig's two fits, `g_volume` the
 kinematic flow and `g_pressure` the pressure sensor.
@@ -24,6 +30,8 @@ from scipy.signal import savgol_coeffs, savgol_filter
 from mckibben_biped.actuators import kernels as K
 
 SIGNALS = ("force", "flow", "pressure")
+P_ATM = 101325.0   # Pa absolute: pneumatic flow is reported as free air at this pressure
+FLUIDS = ("hydraulic", "pneumatic")
 UNITS = {"force": "N", "flow": "m^3/s", "pressure": "Pa"}
 
 
@@ -76,6 +84,8 @@ class Rig:
     n_fibers: int
     supply_Pa: float
     source: str = ""
+    fluid: str = "hydraulic"          # "hydraulic" (incompressible oil) or "pneumatic" (air)
+    polytropic_index: float = 1.0     # air only: 1 isothermal (slow strokes) .. 1.4 adiabatic
 
     @property
     def alpha0(self) -> float:
@@ -214,7 +224,12 @@ def nominal(inp: Inputs, cal: dict | None = None, signals=SIGNALS) -> dict:
         out["force"] = force_vec(inp.p, inp.eps, inp.n, r.r0_m, r.alpha0,
                                  r.fcoef * c["g_blocked_force"], r.ecoef * c["g_free_strain"])
     if "flow" in signals:
-        out["flow"] = c["g_volume"] * inp.n * dvde_vec(inp.eps, r.r0_m, r.l0_m, r.alpha0) * inp.epsdot
+        q = inp.n * dvde_vec(inp.eps, r.r0_m, r.l0_m, r.alpha0) * inp.epsdot
+        if r.fluid == "pneumatic":
+            # free-air flow: d/dt of the mass in the fibers, over the density at P_atm
+            v = inp.n * volume_vec(inp.eps, r.r0_m, r.l0_m, r.alpha0)
+            q = ((inp.p + P_ATM) * q + v * inp.pdot / r.polytropic_index) / P_ATM
+        out["flow"] = c["g_volume"] * q
     if "pressure" in signals:
         out["pressure"] = c["g_pressure"] * inp.pcmd
     return out

@@ -135,36 +135,66 @@ def _bins(r, keys, labels, sigma):
     return out
 
 
-def regimes(inp: M.Inputs, r: np.ndarray, signal: str, sigma: float) -> dict:
+def regimes(inp: M.Inputs, r: np.ndarray, signal: str, sigma: float, exc: dict | None = None) -> dict:
+    """Share of the residual per operating bin. Bins the data do not populate are left out: no
+    direction or speed bins when the strain does not move above its noise (exc, from
+    excitation.py), no strain bands when it spans no more than its noise, no pressure-direction
+    bins when the pressure does not move; empty bins are dropped, never filled from round-off."""
     m = inp.mask(signal)
     rr = r[m]
     pr = inp.p[m] / inp.rig.supply_Pa
     eps = inp.eps[m]
     ed = inp.epsdot[m]
+    pd = inp.pdot[m]
+    st = exc["strain"] if exc else {"moves": True, "spans": True, "rate_threshold": 0.0}
+    pe = exc["pressure"] if exc else {"moves": True, "rate_threshold": 0.0}
     out = {}
+    omitted = []
+
+    def keep(keys, labels):
+        kl = [(k, lab) for k, lab in zip(keys, labels) if int(k.sum()) > 0]
+        return [k for k, _ in kl], [lab for _, lab in kl]
+
     edges = (0.0, 1 / 3, 2 / 3)
     keys = [(pr >= lo) & (pr < hi) for lo, hi in zip(edges, edges[1:] + (np.inf,))]
     keys[0] |= pr < 0
-    out["pressure_band"] = _bins(rr, keys, ["P < 0.33 Ps", "0.33-0.67 Ps", "P > 0.67 Ps"], sigma)
-    q = np.quantile(eps, [0, 0.25, 0.5, 0.75, 1.0]) if eps.size else np.zeros(5)
-    keys = [(eps >= q[i]) & ((eps < q[i + 1]) if i < 3 else (eps <= q[4])) for i in range(4)]
-    out["strain_band"] = _bins(rr, keys, [f"eps {q[i]:.3f}-{q[i + 1]:.3f}" for i in range(4)], sigma)
-    thr = 0.05 * float(np.max(np.abs(ed))) if ed.size else 0.0
-    keys = [ed > thr, ed < -thr, np.abs(ed) <= thr]
-    out["direction"] = _bins(rr, keys, ["shortening", "lengthening", "holding"], sigma)
-    a = np.abs(ed)
-    q = np.quantile(a, [1 / 3, 2 / 3]) if a.size else (0, 0)
-    keys = [a < q[0], (a >= q[0]) & (a < q[1]), a >= q[1]]
-    out["speed"] = _bins(rr, keys, [f"|deps/dt| < {q[0]:.3g}/s", f"{q[0]:.3g}-{q[1]:.3g}/s",
-                                    f"> {q[1]:.3g}/s"], sigma)
+    out["pressure_band"] = _bins(rr, *keep(keys, ["P < 0.33 Ps", "0.33-0.67 Ps", "P > 0.67 Ps"]), sigma)
+    if st["spans"] and eps.size:
+        q = np.quantile(eps, [0, 0.25, 0.5, 0.75, 1.0])
+        keys = [(eps >= q[i]) & ((eps < q[i + 1]) if i < 3 else (eps <= q[4])) for i in range(4)]
+        out["strain_band"] = _bins(rr, *keep(keys, [f"eps {q[i]:.3f}-{q[i + 1]:.3f}" for i in range(4)]), sigma)
+    else:
+        omitted.append("strain_band: the strain spans no more than its noise")
+    if st["moves"] and ed.size:
+        thr = max(0.05 * float(np.max(np.abs(ed))), st["rate_threshold"])
+        keys = [ed > thr, ed < -thr, np.abs(ed) <= thr]
+        out["direction"] = _bins(rr, *keep(keys, ["shortening", "lengthening", "holding"]), sigma)
+        a = np.abs(ed[np.abs(ed) > thr])
+        mv = np.abs(ed) > thr
+        q = np.quantile(a, [1 / 3, 2 / 3])
+        keys = [mv & (np.abs(ed) < q[0]), mv & (np.abs(ed) >= q[0]) & (np.abs(ed) < q[1]), mv & (np.abs(ed) >= q[1])]
+        out["speed"] = _bins(rr, *keep(keys, [f"moving, |deps/dt| < {q[0]:.3g}/s", f"{q[0]:.3g}-{q[1]:.3g}/s",
+                                              f"> {q[1]:.3g}/s"]), sigma)
+    else:
+        omitted.append("direction, speed: the strain does not move above its noise")
+    if pe["moves"] and pd.size:
+        thr = max(0.05 * float(np.max(np.abs(pd))), pe["rate_threshold"])
+        keys = [pd > thr, pd < -thr, np.abs(pd) <= thr]
+        out["pressure_direction"] = _bins(rr, *keep(keys, ["pressurising", "depressurising", "steady"]), sigma)
+    else:
+        omitted.append("pressure_direction: the pressure does not move above its noise")
+    out["omitted"] = omitted
     return out
 
 
-def hysteresis(inp: M.Inputs, r: np.ndarray) -> list:
+def hysteresis(inp: M.Inputs, r: np.ndarray, exc: dict | None = None) -> list:
     """Loop width per pressure band: mean residual lengthening minus shortening (N), and per unit
-    active pressure-area n P pi r0^2 (constant across bands for pressure-proportional friction)."""
+    active pressure-area n P pi r0^2 (constant across bands for pressure-proportional friction).
+    Empty when the strain does not move (no loop in strain can exist)."""
     ed = inp.epsdot
-    thr = 0.1 * float(np.max(np.abs(ed)))
+    if exc and not exc["strain"]["moves"]:
+        return []
+    thr = max(0.1 * float(np.max(np.abs(ed))), exc["strain"]["rate_threshold"] if exc else 0.0)
     pr = inp.p / inp.rig.supply_Pa
     edges = (0.0, 1 / 3, 2 / 3, np.inf)
     out = []
@@ -204,11 +234,18 @@ def _coherence(r, xs, fs, nper):
     return np.fft.rfftfreq(nper, 1.0 / fs), out
 
 
-def frequency(inp: M.Inputs, r: np.ndarray, signal: str, sigma: float) -> dict:
+def frequency(inp: M.Inputs, r: np.ndarray, signal: str, sigma: float, exc: dict | None = None) -> dict:
     edges = list(FREQ_BANDS_HZ)
     energy, expected = np.zeros(len(edges)), np.zeros(len(edges))
     coh = {}
     regs = {"strain": inp.eps, "strain_rate": inp.epsdot, "pressure": inp.p, "pressure_rate": inp.pdot}
+    if exc:   # coherence with an input that never moves is coherence with its noise: left out
+        if not exc["strain"]["moves"]:
+            regs.pop("strain_rate")
+            if not exc["strain"]["spans"]:
+                regs.pop("strain")
+        if not exc["pressure"]["moves"]:
+            regs.pop("pressure_rate")
     for s, rr, fs in _segments(inp, r, signal):
         f, p, w = _psd(rr, fs)
         idx = np.searchsorted(edges, f, side="right") - 1
