@@ -35,6 +35,9 @@ def register(subparsers):
                    help="blind benchmark: seeds per class and magnitude (dyno 3, robot 1)")
     p.add_argument("--small", action="store_true", help="blind benchmark: one seed per class and magnitude")
     p.add_argument("--workers", type=int, default=1, help="blind benchmark: worker processes (1)")
+    p.add_argument("--generator", choices=("independent", "synth"), default="independent",
+                   help="dyno blind benchmark: the independent rig simulator (default) or the older "
+                        "generator built on the diagnoser's kernels")
     p.set_defaults(func=run, diagnosis_command="diagnose")
 
     q = subparsers.add_parser(
@@ -86,8 +89,25 @@ def run(args) -> int:
     return 0
 
 
+def _gc(x):
+    return "-" if x is None else f"{x:.2f}"
+
+
 def format_result(res: dict) -> str:
     L = [f"verdict: {res['verdict']}" + (f" ({res['verdict_signal']})" if res.get("verdict_signal") else "")]
+    if res.get("validated_on_heldout") is False:
+        L.append("  (the gap is in the train trials only: not validated on held-out trials)")
+    for u in res.get("unexplained", []):
+        g = u["gap"]
+        L.append(f"  unexplained {u['signal']} gap: train {g['train_nrmse']:.4g} / held-out {g['heldout_nrmse']:.4g} "
+                 f"(floor {g['floor_nrmse']:.4g}); best candidates close: "
+                 + ", ".join(f"{c['effect']} {_gc(c['gap_closed'])}" for c in u["best_candidates"]))
+        for h in u["points_to"]:
+            L.append(f"    points to: {h}")
+    for s_ in res.get("train_only_gap", []):
+        L.append(f"  {s_}: significant gap in the train trials only (held-out at the floor)")
+    for x in res.get("untestable", []):
+        L.append(f"  untestable {x['effect']}: {x['reason']}")
     d = res.get("verdict_detail")
     if d:
         L.append(f"  held-out NRMSE {d['heldout_nrmse_before']:.4g} -> {d['heldout_nrmse_after']:.4g} "
@@ -119,7 +139,8 @@ def _run_blind(args) -> int:
         print(f"  {r['class']:<22s} {r['magnitude']:<5s} seed {r['seed']:<6d} -> {r['verdict']:<22s} "
               f"gap_closed {gc:>6s}  {r['diagnose_s']:.2f} s", flush=True)
 
-    res = blind_benchmark(seeds=args.seeds, small=args.small, workers=max(1, args.workers), progress=progress)
+    res = blind_benchmark(seeds=args.seeds, small=args.small, workers=max(1, args.workers), progress=progress,
+                          generator=getattr(args, "generator", "independent"))
     text = format_benchmark(res)
     print(text)
     if args.json:

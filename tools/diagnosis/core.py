@@ -134,7 +134,7 @@ def analyse(ds):
             cp = fits[s][CALIBRATION_ONLY].params
             ch["static_map"] = V.static_map_check(
                 inp_tr, inp_ho, inp_tr.meas[s] - F.predict(inp_tr, s, None, cp),
-                inp_ho.meas[s] - F.predict(inp_ho, s, None, cp), floor[s])
+                inp_ho.meas[s] - F.predict(inp_ho, s, None, cp), floor[s], exc)
         w = next(x for x in where if x["signal"] == s)
         unexplained.append({
             "signal": s,
@@ -158,6 +158,7 @@ def analyse(ds):
         "verdict_by_signal": per_signal,
         "validated_on_heldout": dec["validated_on_heldout"],
         "unexplained": unexplained,
+        "explained_signals": dec["explained_signals"],
         "train_only_gap": dec["train_only_gap"],
         "untestable": untest,
         "excitation": exc,

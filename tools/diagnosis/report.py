@@ -184,17 +184,45 @@ def write_report(out: Path, result: dict, arrays: dict, ds) -> Path:
     return path
 
 
+def _unexplained_md(res) -> list:
+    L = []
+    for u in res["unexplained"]:
+        g = u["gap"]
+        L += ["", f"### Unexplained {u['signal']} gap", "",
+              f"NRMSE train {g['train_nrmse']:.4g} ({_fmt(g['train_over_floor'])} x floor), held-out "
+              f"{g['heldout_nrmse']:.4g} ({_fmt(g['heldout_over_floor'])} x floor).", "",
+              "Best candidates (held-out gap closed / train gap closed): " + ", ".join(
+                  f"`{c['effect']}` {_fmt(c['gap_closed'], 2)} / {_fmt(c['gap_closed_train'], 2)}"
+                  for c in u["best_candidates"]) + ".", "", "Points to:", ""]
+        L += [f"- {h}" for h in u["points_to"]]
+        top = sorted(u["where"]["trials"], key=lambda x: -x["excess_share"])[:3]
+        L += ["", "Trials holding most of the excess: " + ", ".join(
+            f"{x['trial']} ({x['split']}, {x['excess_share']:.0%})" for x in top) + "."]
+        sp = u["character"]["spectrum"]
+        if sp.get("peak_hz"):
+            L.append(f"Residual spectrum: excess peaks at {sp['peak_hz']:.2f} Hz ({sp['share_within_1Hz']:.0%} "
+                     f"within 1 Hz; {sp['share_above_5Hz']:.0%} above 5 Hz).")
+        dep = u["character"]["dependence"]
+        L += ["", "| input | correlation | share of variance in 5 bins |", "|---|---|---|"]
+        L += [f"| {k} | {x['corr']:+.2f} | {x['share_of_variance']:.2f} |" for k, x in dep.items()]
+    return L
+
+
 def _markdown(res, figs) -> str:
     L = ["# Dynamometer sim-to-real diagnosis", "", f"Dataset: `{res['dataset']}`", ""]
     v = res["verdict"]
     if v == "none":
-        if any(res["gap"].values()):
-            L.append("**Verdict: none** - a gap above the noise floor remains that no candidate explains "
-                     "significantly better than the nominal model and calibration alone.")
-        else:
-            L.append("**Verdict: none** - no significant gap: every residual is at the sensor-noise floor.")
+        L.append("**Verdict: none** - no significant gap: every residual, train and held-out, is at the "
+                 "sensor-noise floor.")
+    elif v == "unexplained":
+        L.append("**Verdict: unexplained** - a significant gap that no candidate closes enough of "
+                 f"(an explanation must close {res['thresholds']['explain_min_heldout_gap_closed']:.0%} of the "
+                 "held-out gap). Do not read the nominal model as right.")
+        L += _unexplained_md(res)
     else:
         d = res["verdict_detail"]
+        if res.get("validated_on_heldout") is False:
+            L.append("The gap is in the train trials only: this verdict is not validated on held-out trials.")
         L.append(f"**Verdict: `{v}`** on the {res['verdict_signal']} signal. Held-out NRMSE "
                  f"{d['heldout_nrmse_before']:.4g} -> {d['heldout_nrmse_after']:.4g} "
                  f"(floor {d['floor_nrmse']:.4g}), gap closed {_fmt(d['gap_closed'], 3)}.")
@@ -206,6 +234,13 @@ def _markdown(res, figs) -> str:
             L += ["", f"Signature expected: {REGISTRY[v].signature}.",
                   f"Observed: correlation of the calibration-only residual with `{sg.get('regressor')}` = "
                   f"{_fmt(sg.get('corr'), 3)} (sign {'as expected' if sg.get('sign_ok') else 'NOT as expected'})."]
+    if res.get("unexplained") and v != "unexplained":
+        L += _unexplained_md(res)
+    for x in res.get("train_only_gap", []):
+        L.append(f"\nThe {x} gap is significant in the train trials only (held-out trials at the floor).")
+    if res.get("untestable"):
+        L += ["", "Not testable on these data (not fitted, not ranked):", ""]
+        L += [f"- `{u['effect']}`: {u['reason']}" for u in res["untestable"]]
     L += ["", "## Where: size of the gap", "",
           "| signal | train NRMSE | held-out NRMSE | floor NRMSE | LF excess ratio | significant gap |",
           "|---|---|---|---|---|---|"]
@@ -234,12 +269,16 @@ def _markdown(res, figs) -> str:
               "Share of residual energy (and of the excess over the noise floor) per regime:", "",
               "| regime | bin | samples | energy share | excess share |", "|---|---|---|---|---|"]
         for dim, bins in w["regimes"].items():
+            if dim == "omitted":
+                continue
             for b in bins:
                 L.append(f"| {dim} | {b['label'].replace('|', chr(92) + '|')} | {b['sample_share']:.2f} | {b['energy_share']:.2f} | "
                          f"{b['excess_share']:.2f} |")
         L += ["", "| frequency band | energy share | excess share |", "|---|---|---|"]
         for b in w["frequency"]["bands"]:
             L.append(f"| {b['label']} | {b['energy_share']:.2f} | {b['excess_share']:.2f} |")
+        if w["regimes"].get("omitted"):
+            L += ["", "Bins left out (the data do not populate them): " + "; ".join(w["regimes"]["omitted"]) + "."]
         coh = w["frequency"]["coherence_lf"]
         L += ["", "Mean coherence below 25 Hz with: " + ", ".join(f"{k} {val:.2f}" for k, val in coh.items())]
         if "hysteresis" in w:
