@@ -38,10 +38,10 @@ def cases(seeds: int = 3, small: bool = False) -> list:
     return out
 
 
-def cases_independent(seeds: int = 3, small: bool = False) -> list:
+def cases_independent(seeds: int = 3, small: bool = False, seed_offset: int = 0) -> list:
     from .rig_sim import CLASSES as RC
     n = 1 if small else max(int(seeds), 1)
-    return [(cls, mag, 7919 * (ci + 1) + 101 * mi + s, "independent")
+    return [(cls, mag, 7919 * (ci + 1) + 101 * mi + s + seed_offset, "independent")
             for ci, cls in enumerate(RC) for mi, mag in enumerate(MAGS) for s in range(n)]
 
 
@@ -109,13 +109,13 @@ def run_case(case, root: str | None = None, cal_error: float = CAL_ERROR_IN_EFFE
 
 
 def blind_benchmark(seeds: int = 3, small: bool = False, workers: int = 1, root: str | None = None,
-                    progress=None, scale: float = 1.0, generator: str = "independent") -> dict:
+                    progress=None, scale: float = 1.0, generator: str = "independent", seed_offset: int = 0) -> dict:
     """Run the benchmark; returns cases, confusion matrix, accuracy (overall and per class), median
     held-out gap_closed per in-library class. `scale` multiplies every magnitude (a sensitivity
     study; the benchmark proper uses 1)."""
     if generator == "independent":
         from .rig_sim import CLASSES as classes, OUTSIDE_CLASSES as outside
-        todo = cases_independent(seeds, small)
+        todo = cases_independent(seeds, small, seed_offset)
     else:
         classes, outside = CLASSES, ()
         todo = cases(seeds, small)
@@ -163,6 +163,7 @@ def blind_benchmark(seeds: int = 3, small: bool = False, workers: int = 1, root:
             "wall_s": time.perf_counter() - t0,
             "median_before_over_floor": _snr_table(results),
             "settings": {"seeds": 1 if small else seeds, "small": small, "scale": scale, "generator": generator,
+                         "seed_offset": seed_offset,
                          "calibration_error_in_effect_cases": CAL_ERROR_IN_EFFECT_CASES}}
 
 

@@ -35,6 +35,8 @@ def register(subparsers):
                    help="blind benchmark: seeds per class and magnitude (dyno 3, robot 1)")
     p.add_argument("--small", action="store_true", help="blind benchmark: one seed per class and magnitude")
     p.add_argument("--workers", type=int, default=1, help="blind benchmark: worker processes (1)")
+    p.add_argument("--seed-offset", type=int, default=0,
+                   help="dyno blind benchmark: added to every case's seed (a fresh draw of cases)")
     p.add_argument("--generator", choices=("independent", "synth"), default="independent",
                    help="dyno blind benchmark: the independent rig simulator (default) or the older "
                         "generator built on the diagnoser's kernels")
@@ -140,7 +142,8 @@ def _run_blind(args) -> int:
               f"gap_closed {gc:>6s}  {r['diagnose_s']:.2f} s", flush=True)
 
     res = blind_benchmark(seeds=args.seeds, small=args.small, workers=max(1, args.workers), progress=progress,
-                          generator=getattr(args, "generator", "independent"))
+                          generator=getattr(args, "generator", "independent"),
+                          seed_offset=getattr(args, "seed_offset", 0))
     text = format_benchmark(res)
     print(text)
     if args.json:

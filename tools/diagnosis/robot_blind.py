@@ -24,9 +24,42 @@ NOISE = {"angle_rad": 1e-4, "velocity_rad_s": 1e-2, "pressure_frac_supply": 0.00
          "force_N": 5.0, "x_m": 1e-3}
 
 
-def _mjcf(base, out, joint=None, friction=None, damping=None, body=None, mass_scale=None, solref=None, mu=None):
-    """The generator's own MjSpec edit (not the diagnosis' Effect.apply)."""
+def _mjcf(base, out, joint=None, friction=None, damping=None, body=None, mass_scale=None, solref=None, mu=None,
+          spring=None, shorten=None, foot=None):
+    """The generator's own MjSpec edit (not the diagnosis' Effect.apply).
+
+    Effects outside the candidate list: spring = (joint, N m/rad) a return spring about the
+    joint's zero; shorten = (segment, m) a shank or thigh shorter by that much (its child body,
+    capsule and lower sites move up; mass unchanged); foot = (side, factor) the sole's length
+    scaled by factor about its centre, the heel moved back (contact geometry, not mass)."""
     spec = mujoco.MjSpec.from_file(str(base))
+    if spring is not None:
+        js = spec.joint(spring[0])
+        st = np.zeros(np.size(js.stiffness))
+        st[0] = spring[1]
+        js.stiffness = st if np.size(js.stiffness) > 1 else float(spring[1])
+        js.springref = 0.0
+    if shorten is not None:
+        seg, dl = shorten
+        b = spec.body(seg)
+        for child in b.bodies:
+            child.pos = np.asarray(child.pos) + np.array([0.0, 0.0, dl])
+        g = spec.geom(f"{seg}_geom")
+        ft = np.asarray(g.fromto, dtype=float).copy()
+        ft[5] += dl
+        g.fromto = ft
+        for site in b.sites:
+            if site.pos[2] < -0.2:
+                site.pos = np.asarray(site.pos) + np.array([0.0, 0.0, dl])
+    if foot is not None:
+        side, k = foot
+        g = spec.geom(f"foot_{side}_geom")
+        size = np.asarray(g.size, dtype=float).copy()
+        pos = np.asarray(g.pos, dtype=float).copy()
+        dx = size[0] * (k - 1.0)
+        size[0] *= k
+        pos[0] -= dx          # the toe stays, the heel reaches further back
+        g.size, g.pos = size, pos
     if joint is not None:
         j = spec.joint(joint)
         if friction is not None:
@@ -120,10 +153,10 @@ def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 
     kw = dict(truth_kw)
     kw.pop("noise_seed", None)
     model = None
-    if any(k in kw for k in ("joint", "body", "solref", "mu")):
+    if any(k in kw for k in ("joint", "body", "solref", "mu", "spring", "shorten", "foot")):
         model = _mjcf(robot_model.default_model_path(), out_dir / "modified.xml",
-                      **{k: kw[k] for k in ("joint", "friction", "damping", "body", "mass_scale", "solref", "mu")
-                         if k in kw})
+                      **{k: kw[k] for k in ("joint", "friction", "damping", "body", "mass_scale", "solref", "mu",
+                                            "spring", "shorten", "foot") if k in kw})
     backlash = [0.0] * len(JOINTS)
     if "backlash" in kw:
         backlash[JOINTS.index(kw["backlash"][0])] = kw["backlash"][1]
