@@ -329,7 +329,8 @@ def simulate_trial(fib, cls, prm, split, n_act, t, eps, pcmd, rng, clip_N=None, 
 
 
 def make_set(outdir, cls="none", magnitude=0, seed=0, cal_error=0.03, write_truth=True, clip_N=None):
-    """Write a nine-trial set of class `cls` (magnitude index 0 small, 1 large, or a float knob)."""
+    """Write a nine-trial set of class `cls` (magnitude index 0 small, 1 large, or a float knob).
+    clip_N (sensor_saturation): a clip level in N, or "train_only" (just above the held-out peak)."""
     if cls not in CLASSES:
         raise ValueError(f"class {cls!r} not in {CLASSES}")
     rng = np.random.default_rng(seed)
@@ -343,9 +344,15 @@ def make_set(outdir, cls="none", magnitude=0, seed=0, cal_error=0.03, write_trut
         fib.g_free = 1 + s2 * 0.7 * cal * rng.uniform(0.8, 1.2)
     prm = _effect_params(cls, m, fib, rng) if cls not in ("none", "calibration_only") else {}
     trials = _strokes(fib, rng)
-    if cls == "sensor_saturation" and clip_N is None:
-        peak = max(float(np.max(tr[1] * fib.tension(tr[4], tr[3]))) for tr in trials)
-        clip_N = prm["clip_fraction_of_peak"] * peak
+    if cls == "sensor_saturation" and clip_N in (None, "train_only"):
+        peaks = {sp: max(float(np.max(tr[1] * fib.tension(tr[4], tr[3]))) for tr in trials if tr[0] == sp)
+                 for sp in ("train", "heldout")}
+        if clip_N == "train_only":   # just above every held-out force: only the train trials see the clip
+            clip_N = 1.03 * peaks["heldout"]
+            if clip_N > 0.95 * peaks["train"]:
+                raise ValueError("this seed's held-out forces reach the train peak: no train-only clip")
+        else:
+            clip_N = prm["clip_fraction_of_peak"] * max(peaks.values())
     rows = []
     fmax_s = float(fib.fb(fib.ps))
     dv0 = fib.dvolume(0.0)

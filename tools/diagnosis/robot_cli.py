@@ -5,10 +5,24 @@ blind_benchmark and seeds; it prints and returns the exit status.
 """
 from __future__ import annotations
 
+import sys
+
+
+def _progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
 
 def format_result(r: dict) -> str:
     v = r["verdict"]
     lines = [f"verdict: {v if v == 'none' else v['effect'] + (' at ' + (v.get('joint') or v.get('segment')) if (v.get('joint') or v.get('segment')) else '')}"]
+    if isinstance(v, dict) and v["effect"] == "unexplained":
+        lines.append(f"  localised by: {v.get('localised_by')}")
+        lines += [f"  points to: {w}" for w in v.get("points_to", [])]
+        if v.get("train_only"):
+            lines.append("  (the gap is significant in the train cycles only)")
+    if isinstance(v, dict) and v.get("params_interval_95"):
+        lines.append("  params: " + ", ".join(f"{k} = {v['params'][k]:.4g} +- {h:.2g} (95 %)"
+                                               for k, h in v["params_interval_95"].items()))
     nf = r["noise_floor"]
     lines.append(f"nominal held-out gap {nf['nominal_heldout_gap']:.3g} = {nf['nominal_gap_over_floor']:.1f}x the noise floor"
                  if nf["nominal_gap_over_floor"] is not None else "noise floor is zero")
@@ -28,7 +42,8 @@ def run_cli(args) -> int:
     if getattr(args, "blind_benchmark", None):
         from .robot_blind import blind_benchmark_robot, format_benchmark
         seeds = getattr(args, "seeds", None) or 1
-        b = blind_benchmark_robot(small=getattr(args, "small", False), seeds=int(seeds))
+        b = blind_benchmark_robot(small=getattr(args, "small", False), seeds=int(seeds),
+                                  progress=lambda row: _progress(f"  {row['truth']} -> {row['verdict']}"))
         print(format_benchmark(b))
         if getattr(args, "json", None):
             write_json(args.json, b)
@@ -36,7 +51,7 @@ def run_cli(args) -> int:
         return 0
     from .robot_core import diagnose_run
     from .robot_report import write_report
-    r = diagnose_run(args.dataset, nominal_model=getattr(args, "nominal_model", None))
+    r = diagnose_run(args.dataset, nominal_model=getattr(args, "nominal_model", None), progress=_progress)
     print(format_result(r))
     if getattr(args, "json", None):
         write_json(args.json, r)

@@ -34,6 +34,7 @@ import numpy as np
 
 from mckibben_biped.gaits import JOINTS
 from . import robot_data as D
+from . import robot_id as RID
 from .robot_effects import REGISTRY, Setup, Simulator
 
 RES = 0.005
@@ -43,6 +44,10 @@ TOP_K = 3
 SIG_DBIC = 10.0
 SIG_GAP_CLOSED = 0.25
 SIG_ABOVE_FLOOR = 1.5
+# An explanation must close this share of the combined held-out gap; below it the verdict is
+# `unexplained` (the right answers of the robot benchmark closed 0.43-1.0, median 0.77; the
+# outside-list springs and link errors of the issue closed at most 0.10).
+EXPLAIN_MIN = 0.4
 KINDS = ("angle", "pressure", "flow", "fibers", "power", "force")
 
 
@@ -183,52 +188,57 @@ def screen(pb: Problem, Ynom):
 
 
 def fit(pb: Problem, eff, tgt, u0):
-    """Bounded 1-2 parameter fit on the train cycles, re-simulating each trial."""
-    from scipy.optimize import least_squares, minimize_scalar
+    """Bounded 1-2 parameter fit on the train cycles, re-simulating each trial.
+
+    A scan first (multiples of the screen estimate, and the mirror for a two-sided parameter;
+    for 2 parameters also each one alone): the objective is rough (recruitment steps, contact)
+    and the screen's linear estimate is biased for saturating effects, so a local method needs
+    a start near the optimum. Then `mujoco.sysid.optimize` (bounded least squares, scipy
+    backend, 5 evaluations, finite-difference steps of 0.05 in the scaled parameter) from the
+    best scan point, and `mujoco.sysid.calculate_intervals` on its Jacobian for 95 % intervals.
+    The evaluated point with the lowest train RSS is kept. Returns (u, info)."""
+    from mujoco import sysid
     lo, hi = _ubounds(eff)
-
-    def Yof(u):
-        return pb.features(eff.apply(Setup(), tgt, _vals(eff, u)))[0]
-
-    if len(eff.params) == 1:
-        f = lambda x: pb.rss(Yof([x]), "train")
-        # the objective is not smooth (recruitment steps) and the screen's linear estimate is biased
-        # for saturating effects: scan multiples of it first, then Brent around the best point
-        base = u0[0] if abs(u0[0]) > 0.05 else 0.25
-        ks = (0.5, 1.0, 1.5, 2.0, 3.0) + ((-1.0,) if len(_sides(eff)[0]) > 1 else ())   # and the mirror
-        pts = sorted({float(np.clip(base * k, lo[0], hi[0])) for k in ks})
-        vals = [(f(x), x) for x in pts]
-        fb, xb = min(vals)
-        a, b = sorted((xb / 1.5, xb * 1.5))
-        a, b = max(lo[0], a), min(hi[0], b)
-        r = minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 0.01 * (b - a), "maxiter": 10})
-        best = min([(r.fun, r.x), (fb, xb)])
-        return np.array([best[1]])
-    # 2 parameters: the same scan along the screen's direction (its linear estimate is often short,
-    # e.g. for contact), a scan of each parameter alone, then trf from the best point; every point
-    # evaluated on the way (scans, Jacobian steps, iterates) is a candidate, and the one with the
-    # lowest train RSS is returned (the contact objective is rough: trf alone stalls near its start)
     seen = []
 
     def r_of(u):
         u = np.clip(np.asarray(u, dtype=float), lo, hi)
-        r = pb.resid(Yof(u), "train").ravel()
+        r = pb.resid(pb.features(eff.apply(Setup(), tgt, _vals(eff, u)))[0], "train").ravel()
         seen.append((float(r @ r), tuple(u)))
         return r
 
     u0 = np.clip(np.asarray(u0, dtype=float), lo, hi)
-    base = u0 if np.max(np.abs(u0)) > 0.05 else np.full(len(u0), 0.25)
-    for k in (0.5, 1.0, 1.5, 2.0, 3.0):
+    base = np.where(np.abs(u0) > 0.05, u0, 0.25)
+    ks = (0.5, 1.0, 1.5, 2.0, 3.0) + ((-1.0,) if len(eff.params) == 1 and len(_sides(eff)[0]) > 1 else ())
+    for k in ks:
         r_of(base * k)
-    xb = np.array(min(seen)[1])
-    for i in range(len(xb)):        # then each parameter alone from the best scan point
-        for k in (0.5, 1.5, 2.0):
-            x = xb.copy()
-            x[i] = x[i] * k if abs(x[i]) > 0.05 else 0.25 * k
-            r_of(x)
-    least_squares(r_of, np.array(min(seen)[1]), bounds=(lo, hi), diff_step=0.05, x_scale=1.0, max_nfev=5,
-                  method="trf")
-    return np.array(min(seen)[1])
+    if len(eff.params) > 1:
+        xb = np.array(min(seen)[1])
+        for i in range(len(xb)):
+            for k in (0.5, 1.5, 2.0):
+                x = xb.copy()
+                x[i] = x[i] * k if abs(x[i]) > 0.05 else 0.25 * k
+                r_of(x)
+    start = np.clip(np.array(min(seen)[1]), lo + 1e-9, hi - 1e-9)
+    pd = sysid.ParameterDict()
+    for i, p in enumerate(eff.params):
+        pd.add(sysid.Parameter(f"u_{p.name}", nominal=float(start[i]), min_value=float(lo[i]), max_value=float(hi[i])))
+    info = {"optimizer": "mujoco.sysid.optimize (scipy backend) after a scan", "interval_95": None}
+    try:
+        import contextlib
+        import io
+        pd.move_off_bounds()
+        # the scipy backend's own verbosity cannot be passed through optimize(): keep its table off stdout
+        with contextlib.redirect_stdout(io.StringIO()):
+            _, sol = sysid.optimize(pd, lambda x, params: ([r_of(x)], None, None), optimizer="scipy",
+                                    verbose=False, max_iters=5, diff_step=0.05, x_scale=1.0)
+        r_star = r_of(sol.x)
+        _, hw = sysid.calculate_intervals([r_star], np.asarray(sol.jac))
+        scale = np.array([abs(p.ref - p.nominal) for p in eff.params])
+        info["interval_95"] = {p.name: float(h * sc) for p, h, sc in zip(eff.params, np.atleast_1d(hw), scale)}
+    except (ValueError, np.linalg.LinAlgError) as e:   # a flat objective at the bounds: no interval
+        info["error"] = str(e)
+    return np.array(min(seen)[1]), info
 
 
 def _bic(rss, n, k):
@@ -322,12 +332,66 @@ def energy_block(pb: Problem, res_nom, cols_nom) -> dict:
     return out
 
 
+def unexplained_verdict(pb: Problem, Ynom, ranking, idl, above, above_train) -> dict:
+    """{"effect": "unexplained", "joint" | "segment", ...}: where the missing torque lives (the
+    inverse-dynamics residuals, which hold up under gait divergence), else where the replay's
+    residual is largest (weak: a diverged gait spreads it), the best candidates and how little
+    each closes, and what the residual points to."""
+    v = {"effect": "unexplained", "joint": None}
+    if idl.get("available") and (idl.get("joint") or idl.get("segment")):
+        v["joint"] = idl.get("joint")
+        if idl.get("segment"):
+            v["segment"] = idl["segment"]
+        v["localised_by"] = "inverse-dynamics residual in swing (" + (idl.get("note") or "one joint") + ")"
+    else:
+        r2 = pb.resid(Ynom) ** 2
+        names = [c.name for c in pb.chans]
+        shares = {jn: float(r2[..., pb.joint == jn].sum()) for jn in JOINTS}
+        feet = {s_: float(r2[..., names.index(f"foot_{s_}.normal_force_N")].sum())
+                for s_ in "rl" if f"foot_{s_}.normal_force_N" in names}
+        jbest = max(shares, key=shares.get)
+        if feet and max(feet.values()) > shares[jbest]:
+            v["segment"] = f"foot_{max(feet, key=feet.get)}"
+        else:
+            v["joint"] = jbest
+        v["localised_by"] = ("largest share of the replay residual (weak: the inverse-dynamics residuals show "
+                             "nothing in swing, so the effect acts in stance or through the ground)")
+    v["best_candidates"] = [{"effect": r["effect"], "at": r["joint"] or r["segment"], "gap_closed": r["gap_closed"]}
+                            for r in ranking[:3]]
+    v["train_only"] = bool(above_train and not above)
+    words = []
+    jn = v.get("joint")
+    if idl.get("available") and jn and idl["per_joint"].get(jn, {}).get("chi2"):
+        e = idl["per_joint"][jn]
+        words.append(f"{jn} needs {e['rms_Nm']:.3g} N m RMS of torque in swing that the nominal model does not "
+                     f"have (energy {e['energy_J']:+.3g} J over the run: {'dissipated' if e['energy_J'] < 0 else 'supplied'})")
+        if e.get("angle_corr") is not None and abs(e["angle_corr"]) >= 0.8:
+            words.append(f"it follows the joint angle (correlation {e['angle_corr']:+.2f}, slope "
+                         f"{e['angle_slope_Nm_per_rad']:.3g} N m/rad): an elastic element (a spring) at the joint")
+        elif e.get("rate_corr") is not None and abs(e["rate_corr"]) >= 0.8:
+            words.append(f"it follows the joint rate (correlation {e['rate_corr']:+.2f}): damping of a form "
+                         "the list lacks")
+    if v.get("segment"):
+        words.append(f"a body property of {v['segment']} (mass distribution, length or contact shape) that no "
+                     "mass-scale or contact candidate reproduces")
+    v["points_to"] = words
+    return v
+
+
+def _stage(progress, t0, msg):
+    if progress:
+        progress(f"[{time.perf_counter() - t0:5.1f} s] {msg}")
+
+
 def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_k: int = TOP_K,
-                 log: D.RobotLog | None = None) -> dict:
+                 log: D.RobotLog | None = None, progress=None) -> dict:
+    """progress: a callable taking one line per stage (the CLI prints them on stderr)."""
     t0 = time.perf_counter()
     log = log or D.load_log(run_dir)
+    _stage(progress, t0, f"read {log.folder}")
     pb = Problem(log, nominal_model, max_cycles)
     Ynom, res_nom, cols_nom = pb.features(Setup())
+    _stage(progress, t0, f"nominal replay of {pb.n_cycles} cycles")
     n_ho = (pb.n_cycles - pb.n_train) * D.N_BINS
     rss_nom = pb.rss(Ynom, "heldout")
     floor_ho = pb.floor_rss("heldout")
@@ -338,14 +402,21 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
     E_log = pb.energy(pb.Y)
     e_before, e_floor = abs(pb.energy(Ynom) - E_log), pb.energy_floor()
     above = gap(rss_nom) > SIG_ABOVE_FLOOR * g_floor
+    n_tr_bins = pb.n_train * D.N_BINS
+    g_floor_tr = math.sqrt(pb.floor_rss("train") / (n_tr_bins * len(pb.chans)))
+    g_tr = math.sqrt(pb.rss(Ynom, "train") / (n_tr_bins * len(pb.chans)))
+    above_train = g_tr > SIG_ABOVE_FLOOR * g_floor_tr
     scr = screen(pb, Ynom)
+    _stage(progress, t0, f"screened {len(scr)} candidate placements ({pb.sim.n_sims} simulations so far)")
     ranking = []
     fitted_feat = {}
     for i, s in enumerate(scr):
         eff = REGISTRY[s["effect"]]
+        info = None
         if i < top_k:
-            u = fit(pb, eff, s["target"], s["u"])
+            u, info = fit(pb, eff, s["target"], s["u"])
             Y = pb.features(eff.apply(Setup(), s["target"], _vals(eff, u)))[0]
+            _stage(progress, t0, f"fitted {i + 1}/{top_k}: {s['effect']} {s['target'] or ''}".rstrip())
         else:   # not re-simulated: the screen's linear prediction at its estimate
             u = s["u"]
             Y = Ynom + (s["signature"] @ u) * pb.scale
@@ -366,20 +437,29 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
                  "gap_closed_angle": _closed(a_before, a_after, a_floor),
                  "heldout_energy_gap_before_J": e_before, "heldout_energy_gap_after_J": e_after,
                  "gap_closed_energy": _closed(e_before, e_after, e_floor),
-                 "delta_bic": dbic}
+                 "delta_bic": dbic,
+                 "params_interval_95": (info or {}).get("interval_95"),
+                 "optimizer": (info or {}).get("optimizer")}
         entry["significant"] = bool(above and dbic > SIG_DBIC and gc is not None and gc >= SIG_GAP_CLOSED)
         ranking.append(entry)
         fitted_feat[len(ranking) - 1] = Y
     order = sorted(range(len(ranking)), key=lambda i: -ranking[i]["delta_bic"])
     ranking = [ranking[i] for i in order]
     best_Y = fitted_feat[order[0]]
+    idl = RID.localise(log, pb.sim.model_path, pb.n_cycles, cols_nom)
+    _stage(progress, t0, "inverse-dynamics residuals per joint")
     verdict = "none"
-    if ranking[0]["significant"]:
-        b = ranking[0]
+    b = ranking[0]
+    explained = bool(b["significant"] and b["gap_closed"] is not None and b["gap_closed"] >= EXPLAIN_MIN)
+    if explained:
         verdict = {"effect": b["effect"], "joint": b["joint"]}
         if b["segment"]:
             verdict["segment"] = b["segment"]
         verdict["params"] = b["params"]
+        if b.get("params_interval_95"):
+            verdict["params_interval_95"] = b["params_interval_95"]
+    elif above or above_train:
+        verdict = unexplained_verdict(pb, Ynom, ranking, idl, above, above_train)
     out = {
         "run": str(log.folder), "time_series": str(log.ts_file),
         "nominal_model": str(pb.sim.model_path),
@@ -403,7 +483,11 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
                                            "hinge per joint, which changes the DOF layout robot/model.py checks"},
         "notices": log.notices,
         "simulations": pb.sim.n_sims, "wall_s": time.perf_counter() - t0,
+        "inverse_dynamics": idl,
+        "train_gap": {"train_gap": g_tr, "train_floor": g_floor_tr, "significant": above_train,
+                      "heldout_significant": above, "train_only": bool(above_train and not above)},
         "thresholds": {"delta_bic": SIG_DBIC, "gap_closed": SIG_GAP_CLOSED, "above_floor": SIG_ABOVE_FLOOR,
+                       "explain_min_gap_closed": EXPLAIN_MIN, "id_chi2_min": RID.ID_CHI2_MIN,
                        "RES": RES, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles},
     }
     return out

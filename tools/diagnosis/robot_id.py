@@ -17,7 +17,8 @@ Per joint: the residual's phase-aligned cycle average (2 % bins, swing bins only
 standard error from the cycle-to-cycle scatter, chi2 = mean (bin mean / se)^2, the RMS of the
 bin means in N m, and the residual's energy (the integral of residual torque x joint rate).
 The localisation rule: the joint with the largest chi2 above ID_CHI2_MIN; if its parent joint
-in the leg (ankle -> knee -> hip) carries a residual of at least PARENT_SHARE of its RMS, the
+in the leg (ankle -> knee -> hip) carries a residual of at least PARENT_SHARE of its RMS (and
+chi2 >= PARENT_CHI2_MIN), the
 missing torque comes from a body between them (a segment: mass, length or shape), else
 from the joint itself.
 """
@@ -40,6 +41,7 @@ ID_CHI2_MIN = 9.0
 SYS_FRACTION = 0.1          # of the replay's own residual, counted as uncertainty of the reference
 SYS_FLOOR_MIN_NM = 0.02
 PARENT_SHARE = 0.3
+PARENT_CHI2_MIN = 4.0       # the parent's residual need only be 2 sigma: its scatter is larger (longer lever)
 PARENT = {"knee_r": "hip_r", "ankle_r": "knee_r", "knee_l": "hip_l", "ankle_l": "knee_l"}
 SEGMENT_BELOW = {"hip_r": "thigh_r", "knee_r": "shank_r", "ankle_r": "foot_r",
                  "hip_l": "thigh_l", "knee_l": "shank_l", "ankle_l": "foot_l"}
@@ -143,7 +145,13 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
         se = np.nanstd(B[:, ok], axis=0, ddof=1) / math.sqrt(n_cycles)
         se = np.sqrt(se ** 2 + sys_floor ** 2)
         e = float(np.sum(res[:, j] * rate[:, j] * (swing > 0)) * log.dt)
-        per[jn] = {"swing_bins": int(ok.sum()), "chi2": float(np.mean((mu / se) ** 2)),
+        qb = np.nanmean(_bin(log.cols[f"{jn}.angle_rad"], log, n_cycles), axis=0)[ok]
+        qdb = np.nanmean(_bin(rate[:, j], log, n_cycles), axis=0)[ok]
+        ac = float(np.corrcoef(qb, mu)[0, 1]) if np.std(qb) > 0 and np.std(mu) > 0 else None
+        rcr = float(np.corrcoef(qdb, mu)[0, 1]) if np.std(qdb) > 0 and np.std(mu) > 0 else None
+        per[jn] = {"angle_corr": ac, "rate_corr": rcr,
+                   "angle_slope_Nm_per_rad": float(np.polyfit(qb, mu, 1)[0]) if np.std(qb) > 0 else None,
+                   "swing_bins": int(ok.sum()), "chi2": float(np.mean((mu / se) ** 2)),
                    "rms_Nm": float(np.sqrt(np.mean(mu ** 2))), "se_Nm": float(np.sqrt(np.mean(se ** 2))),
                    "mean_Nm": float(np.mean(mu)), "energy_J": e,
                    "cycle_average_Nm": [float(x) if o else None for x, o in zip(np.nanmean(B, axis=0), ok)]}
@@ -162,7 +170,7 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
         # a hip alone: its own joint, or the thigh; the knee below carries nothing of a thigh effect
         return out | {"joint": jn, "segment": None}
     if pv and pv.get("rms_Nm") is not None and pv["rms_Nm"] >= PARENT_SHARE * per[jn]["rms_Nm"] \
-            and pv["chi2"] >= ID_CHI2_MIN:
+            and pv["chi2"] >= PARENT_CHI2_MIN:
         return out | {"joint": None, "segment": SEGMENT_BELOW[jn],
                       "note": f"{jn} and {par} both carry it: a body below {jn}"}
     return out | {"joint": jn, "segment": None}

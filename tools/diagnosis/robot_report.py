@@ -13,19 +13,30 @@ def _f(x, fmt="{:.3g}"):
 
 
 def heatmaps(result: dict, out: Path) -> Path:
+    """Joints x cycle bins of the mean squared normalised residual, on a log colour scale from
+    the noise level (1) up, so a gap concentrated in a few bins does not leave the rest black.
+    No "after" panel when nothing explains the gap (verdict none or unexplained)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    b, a = result["where"]["before"], result["where"]["after"]
-    hb, ha = np.asarray(b["heatmap"]), np.asarray(a["heatmap"])
-    vmax = max(float(hb.max()), float(ha.max()), 1e-12)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 3.6), sharey=True)
-    for ax, h, lab in ((axes[0], hb, "before (nominal)"), (axes[1], ha, f"after ({a['label']})")):
-        im = ax.imshow(h, aspect="auto", origin="upper", extent=(0, 100, len(h), 0), vmin=0, vmax=vmax, cmap="magma")
+    from matplotlib.colors import LogNorm
+    b, a = result["where"]["before"], result["where"].get("after")
+    v = result["verdict"]
+    explained = isinstance(v, dict) and v.get("effect") != "unexplained"
+    panels = [(np.asarray(b["heatmap"]), "before (nominal)")]
+    if explained and a is not None:
+        panels.append((np.asarray(a["heatmap"]), f"after ({a['label']})"))
+    hmax = max(float(h.max()) for h, _ in panels)
+    vmin = 1.0 if hmax > 10.0 else max(min(float(h[h > 0].min()) if (h > 0).any() else 1e-3 for h, _ in panels), 1e-6)
+    vmax = max(hmax, vmin * 10.0)
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 3.6), sharey=True, squeeze=False)
+    for ax, (h, lab) in zip(axes[0], panels):
+        im = ax.imshow(np.maximum(h, vmin), aspect="auto", origin="upper", extent=(0, 100, len(h), 0),
+                       norm=LogNorm(vmin=vmin, vmax=vmax), cmap="magma")
         ax.set_yticks(np.arange(len(h)) + 0.5, b["heatmap_rows"])
         ax.set_xlabel("gait cycle (%), 2 % bins")
         ax.set_title(f"gap {lab}")
-    fig.colorbar(im, ax=axes, label="mean squared normalised residual")
+    fig.colorbar(im, ax=axes[0].tolist(), label="mean squared normalised residual (1 = noise)")
     p = out / "gap_heatmap.png"
     save_figure(fig, p)
     return p
@@ -38,7 +49,10 @@ def phase_bars(result: dict, out: Path) -> Path:
     fig, ax = plt.subplots(figsize=(8, 3.5))
     rows = result["where"]["before"]["heatmap_rows"]
     x = np.arange(len(rows))
-    for k, (w, lab) in enumerate((("before", "nominal"), ("after", "after"))):
+    v = result["verdict"]
+    explained = isinstance(v, dict) and v.get("effect") != "unexplained"
+    which = (("before", "nominal"), ("after", "after")) if explained else (("before", "nominal"),)
+    for k, (w, lab) in enumerate(which):
         ph = result["where"][w]["per_phase"]
         tot_b = 1.0
         st = [ph[j]["stance_share"] for j in rows]
@@ -65,10 +79,14 @@ def write_report(result: dict, out_dir) -> list:
     nf = result["noise_floor"]
     en = result["energy"]
     L = [f"# Sim-to-real gap diagnosis: {result['run']}", "",
-         f"**Verdict:** {v if v == 'none' else ', '.join(f'{k} = {x}' for k, x in v.items())}", "",
+         f"**Verdict:** {v if v == 'none' else ', '.join(f'{k} = {x}' for k, x in v.items() if k not in ('best_candidates', 'points_to'))}", "",
          f"Nominal model `{result['nominal_model']}`; replay {result['replay']}; cycles analysed "
          f"{result['cycles']['analysed']} (period {result['cycles']['period_s']:.3f} s), train "
          f"{result['cycles']['train']}, held out {result['cycles']['heldout']}.", "",
+         *(["## Unexplained", "", "Best candidates and how much of the held-out gap each closes: "
+             + ", ".join(f"{c['effect']} {c['at'] or ''} {_f(c['gap_closed'], '{:.2f}')}" for c in v["best_candidates"]), ""]
+           + [f"- {w}" for w in v.get("points_to", [])] + [""]
+           if isinstance(v, dict) and v.get("effect") == "unexplained" else []),
          "## Noise floor", "",
          f"- held-out gap (normalised) nominal {nf['nominal_heldout_gap']:.3g}, floor {nf['heldout_gap_floor']:.3g} "
          f"(ratio {_f(nf['nominal_gap_over_floor'])})",
