@@ -1,0 +1,46 @@
+"""Robot runs with effects outside the candidate list: an `unexplained` verdict, localised.
+
+The "real" runs come from robot_blind.make_real_run with MjSpec edits of the MJCF (a return
+spring at a knee, a shorter shank), with sensor noise on the log; nothing in the diagnosis is
+told what was changed. The inverse-dynamics test uses a library effect (friction loss at one
+ankle) as the known answer for the localisation alone.
+"""
+from __future__ import annotations
+
+import pytest
+
+from mckibben_biped.robot import model as RM
+from mckibben_biped.tools.diagnosis import robot_core as C
+from mckibben_biped.tools.diagnosis import robot_data as D
+from mckibben_biped.tools.diagnosis import robot_id as RID
+from mckibben_biped.tools.diagnosis.robot_blind import make_real_run
+from mckibben_biped.tools.diagnosis.robot_effects import Setup
+
+
+@pytest.mark.slow
+def test_inverse_dynamics_residual_finds_the_joint(tmp_path):
+    """Friction loss 1.5 N m at ankle_l: the swing residual is at ankle_l and nowhere else."""
+    d = make_real_run(tmp_path / "fric", {"joint": "ankle_l", "friction": 1.5}, 9.0, noise_seed=5)
+    log = D.load_log(d)
+    pb = C.Problem(log, None, 8)
+    _, _, cols = pb.features(Setup())
+    r = RID.localise(log, RM.default_model_path(), pb.n_cycles, cols)
+    assert r["joint"] == "ankle_l" and r["segment"] is None
+    pj = r["per_joint"]["ankle_l"]
+    assert pj["rms_Nm"] == pytest.approx(1.5, rel=0.25)      # friction loss of 1.5 N m, sliding all swing
+    assert pj["energy_J"] < 0                                 # it dissipates
+    others = [v["chi2"] for k, v in r["per_joint"].items() if k != "ankle_l" and v["chi2"] is not None]
+    assert max(others) < r["per_joint"]["ankle_l"]["chi2"] / 100
+
+
+@pytest.mark.slow
+def test_knee_spring_is_unexplained_at_the_knee(tmp_path):
+    """A 40 N m/rad return spring at knee_l (issue 15's case): not `none`, `unexplained` at knee_l."""
+    d = make_real_run(tmp_path / "spring", {"spring": ("knee_l", 40.0)}, 9.0, noise_seed=5)
+    r = C.diagnose_run(d)
+    v = r["verdict"]
+    assert v != "none"
+    assert v["effect"] == "unexplained" and v["joint"] == "knee_l", v
+    assert r["noise_floor"]["nominal_gap_over_floor"] > 10
+    assert all((c["gap_closed"] or 0) < C.EXPLAIN_MIN for c in v["best_candidates"])
+    assert any(x["params_interval_95"] for x in r["ranking"] if x["fit"] == "optimised")
