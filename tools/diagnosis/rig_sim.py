@@ -227,19 +227,16 @@ def coloured(rng, n, sigma, corner_hz=40.0, colour=0.2, fs=FS):
 
 # ------------------------------------------------------------------ trials
 
-def _strokes(fib, rng, design=DESIGN, isometric=False):
+def _strokes(fib, rng, design=DESIGN):
     t = np.arange(int(round(DURATION * FS * SUB)) + 1) / (FS * SUB)
     e_hi = 0.8 * float(fib.emax(0.1 * fib.ps))
     ns = rng.permutation(np.resize(np.arange(1, fib.n + 1), len(design)))
     out = []
     for i, (split, level, f) in enumerate(design):
         f *= rng.uniform(0.95, 1.05)
-        if isometric:
-            eps = np.full(t.size, e_hi * (0.1 + 0.25 * (i % 4)))
-        else:
-            ph = rng.uniform(0, 2 * np.pi, 2)
-            s = 0.85 * np.sin(2 * np.pi * f * t + ph[0]) + 0.15 * np.sin(2 * np.pi * 2.7 * f * t + ph[1])
-            eps = 0.01 + (e_hi - 0.01) * (0.5 + 0.5 * s)
+        ph = rng.uniform(0, 2 * np.pi, 2)
+        s = 0.85 * np.sin(2 * np.pi * f * t + ph[0]) + 0.15 * np.sin(2 * np.pi * 2.7 * f * t + ph[1])
+        eps = 0.01 + (e_hi - 0.01) * (0.5 + 0.5 * s)
         period, edge = rng.uniform(0.9, 1.6), 0.08
         u = ((t + rng.uniform(0, 1)) % period) / period
         step = 0.5 - 0.5 * np.cos(np.pi * np.clip((u % 0.5) * period / edge, 0, 1))
@@ -271,7 +268,8 @@ def _effect_params(cls, m, fib, rng):
     }[cls]()
 
 
-def simulate_trial(fib, cls, prm, split, n_act, t, eps, pcmd, rng, clip_N=None, isometric_extras=None):
+def simulate_trial(fib, cls, prm, n_act, t, eps, pcmd, clip_N=None):
+    """One trial on the 5 kHz grid, sampled at 500 Hz: true states, then what the sensors read."""
     dt = t[1] - t[0]
     p = pcmd
     if cls == "valve_dynamics":
@@ -322,8 +320,6 @@ def simulate_trial(fib, cls, prm, split, n_act, t, eps, pcmd, rng, clip_N=None, 
         p_meas = p + prm["pressure_offset_drift_Pa"] * temp
     if clip_N is not None:
         f_meas = np.minimum(f_meas, clip_N)
-    if isometric_extras:
-        f_meas = isometric_extras(t, p, eps, f_meas, n_act)
     k = slice(None, None, SUB)
     return {"t": t[k], "eps": eps[k], "p": p_meas[k], "pcmd": pcmd[k], "f": f_meas[k], "q": q[k], "n": n_act}
 
@@ -357,7 +353,7 @@ def make_set(outdir, cls="none", magnitude=0, seed=0, cal_error=0.03, write_trut
     fmax_s = float(fib.fb(fib.ps))
     dv0 = fib.dvolume(0.0)
     for i, (split, n_act, t, eps, pcmd) in enumerate(trials):
-        r = simulate_trial(fib, cls, prm, split, n_act, t, eps, pcmd, rng, clip_N)
+        r = simulate_trial(fib, cls, prm, n_act, t, eps, pcmd, clip_N)
         ns = r["t"].size
         sf = 0.001 * fib.n * fmax_s
         hum = 0.3 * sf * np.sin(2 * np.pi * 50.0 * r["t"] + rng.uniform(0, 6.3))

@@ -105,8 +105,9 @@ def add_noise(cols: dict, supply_Pa: float, rng) -> dict:
     return out
 
 
-def cases(small: bool, seeds: int = 1) -> list:
-    """(truth, generator kwargs) for each blind case."""
+def cases(small: bool, seeds: int = 1, outside: bool = True) -> list:
+    """(truth, generator kwargs) for each blind case; `outside`: add, per seed, a joint spring, a
+    shorter shank and a longer sole (effects outside the candidate list)."""
     small_set = [
         ({"effect": "none", "joint": None}, {}),
         ({"effect": "joint_friction", "joint": "knee_r"}, {"joint": "knee_r", "friction": 3.0, "damping": 2.0}),
@@ -120,6 +121,7 @@ def cases(small: bool, seeds: int = 1) -> list:
     if small:
         return small_set
     rng = np.random.default_rng(7)
+    rng_o = np.random.default_rng(11)    # its own stream: the in-list cases keep their values
     out = []
     for s in range(seeds):
         out.append(({"effect": "none", "joint": None}, {"noise_seed": 100 + s}))
@@ -137,6 +139,15 @@ def cases(small: bool, seeds: int = 1) -> list:
         for jn in rng.choice(JOINTS, 2, replace=False):
             out.append(({"effect": "joint_backlash", "joint": str(jn)},
                         {"backlash": (str(jn), float(rng.uniform(0.015, 0.04)))}))
+        if outside:   # effects outside the candidate list: the right verdict is unexplained, localised
+            jn = str(rng_o.choice(["knee_r", "knee_l", "hip_r", "hip_l"]))
+            out.append(({"effect": "unexplained", "joint": jn}, {"spring": (jn, float(rng_o.uniform(25.0, 50.0)))}))
+            seg = str(rng_o.choice(["shank_r", "shank_l"]))
+            out.append(({"effect": "unexplained", "joint": None, "segment": seg},
+                        {"shorten": (seg, float(rng_o.uniform(0.02, 0.04)))}))
+            side = str(rng_o.choice(["r", "l"]))
+            out.append(({"effect": "unexplained", "joint": None, "segment": f"foot_{side}"},
+                        {"foot": (side, float(rng_o.uniform(1.25, 1.45)))}))
     return out
 
 
@@ -196,6 +207,13 @@ def _match(truth, verdict) -> tuple:
     return eff_ok, loc_ok
 
 
+def unexplained_accuracy(rows) -> dict:
+    """Share of the outside-list cases that came out unexplained, and localised right."""
+    u = [r for r in rows if r["truth"]["effect"] == "unexplained"]
+    return {"n": len(u), "unexplained": float(np.mean([r["effect_ok"] for r in u])) if u else None,
+            "localised": float(np.mean([bool(r["location_ok"]) for r in u])) if u else None}
+
+
 def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float | None = None,
                           root=None, progress=None) -> dict:
     """Diagnose every blind case; confusion matrix, effect and joint accuracy, gap closed."""
@@ -241,12 +259,14 @@ def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float 
             "location_accuracy": float(np.mean(loc)) if loc else None,
             "median_gap_closed_angle": float(np.median(gca)) if gca else None,
             "median_gap_closed_energy": float(np.median(gce)) if gce else None,
+            "outside_list": unexplained_accuracy(rows),
             "goals": {"effect_accuracy": 0.9, "joint_accuracy": 0.9},
             "duration_s": dur, "n_cases": len(rows), "skipped": skipped}
 
 
 def format_benchmark(b: dict) -> str:
     short = {"none": "none", "joint_friction": "fric", "mass_error": "mass", "ground_compliance": "ground",
+             "unexplained": "unexpl",
              "supply_pressure_droop": "droop", "line_compliance": "line", "calibration_only": "calib"}
     labs = b["labels"]
     lines = ["confusion (rows: truth, columns: verdict)",
@@ -257,6 +277,10 @@ def format_benchmark(b: dict) -> str:
     lines.append(f"effect accuracy {f(b['effect_accuracy'])} (goal 0.90), joint accuracy {f(b['joint_accuracy'])} "
                  f"(goal 0.90), joint or segment {f(b['location_accuracy'])}; cases {b['n_cases']}"
                  + (f", skipped {len(b['skipped'])} (generator run fell)" if b.get("skipped") else ""))
+    ol = b.get("outside_list") or {}
+    if ol.get("n"):
+        lines.append(f"outside the candidate list: {ol['n']} cases, unexplained {f(ol['unexplained'])}, "
+                     f"localised right {f(ol['localised'])}")
     lines.append(f"median gap closed on held-out cycles (correct verdicts): angle {f(b['median_gap_closed_angle'])}, "
                  f"supply energy {f(b['median_gap_closed_energy'])}")
     return "\n".join(lines)
