@@ -260,6 +260,8 @@ def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float 
             "median_gap_closed_angle": float(np.median(gca)) if gca else None,
             "median_gap_closed_energy": float(np.median(gce)) if gce else None,
             "outside_list": unexplained_accuracy(rows),
+            "accuracy_per_class": {t: float(np.mean([r["effect_ok"] for r in rows if r["truth"]["effect"] == t]))
+                                   for t in sorted({r["truth"]["effect"] for r in rows})},
             "goals": {"effect_accuracy": 0.9, "joint_accuracy": 0.9},
             "duration_s": dur, "n_cases": len(rows), "skipped": skipped}
 
