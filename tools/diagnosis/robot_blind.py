@@ -24,9 +24,42 @@ NOISE = {"angle_rad": 1e-4, "velocity_rad_s": 1e-2, "pressure_frac_supply": 0.00
          "force_N": 5.0, "x_m": 1e-3}
 
 
-def _mjcf(base, out, joint=None, friction=None, damping=None, body=None, mass_scale=None, solref=None, mu=None):
-    """The generator's own MjSpec edit (not the diagnosis' Effect.apply)."""
+def _mjcf(base, out, joint=None, friction=None, damping=None, body=None, mass_scale=None, solref=None, mu=None,
+          spring=None, shorten=None, foot=None):
+    """The generator's own MjSpec edit (not the diagnosis' Effect.apply).
+
+    Effects outside the candidate list: spring = (joint, N m/rad) a return spring about the
+    joint's zero; shorten = (segment, m) a shank or thigh shorter by that much (its child body,
+    capsule and lower sites move up; mass unchanged); foot = (side, factor) the sole's length
+    scaled by factor about its centre, the heel moved back (contact geometry, not mass)."""
     spec = mujoco.MjSpec.from_file(str(base))
+    if spring is not None:
+        js = spec.joint(spring[0])
+        st = np.zeros(np.size(js.stiffness))
+        st[0] = spring[1]
+        js.stiffness = st if np.size(js.stiffness) > 1 else float(spring[1])
+        js.springref = 0.0
+    if shorten is not None:
+        seg, dl = shorten
+        b = spec.body(seg)
+        for child in b.bodies:
+            child.pos = np.asarray(child.pos) + np.array([0.0, 0.0, dl])
+        g = spec.geom(f"{seg}_geom")
+        ft = np.asarray(g.fromto, dtype=float).copy()
+        ft[5] += dl
+        g.fromto = ft
+        for site in b.sites:
+            if site.pos[2] < -0.2:
+                site.pos = np.asarray(site.pos) + np.array([0.0, 0.0, dl])
+    if foot is not None:
+        side, k = foot
+        g = spec.geom(f"foot_{side}_geom")
+        size = np.asarray(g.size, dtype=float).copy()
+        pos = np.asarray(g.pos, dtype=float).copy()
+        dx = size[0] * (k - 1.0)
+        size[0] *= k
+        pos[0] -= dx          # the toe stays, the heel reaches further back
+        g.size, g.pos = size, pos
     if joint is not None:
         j = spec.joint(joint)
         if friction is not None:
@@ -72,8 +105,9 @@ def add_noise(cols: dict, supply_Pa: float, rng) -> dict:
     return out
 
 
-def cases(small: bool, seeds: int = 1) -> list:
-    """(truth, generator kwargs) for each blind case."""
+def cases(small: bool, seeds: int = 1, outside: bool = True) -> list:
+    """(truth, generator kwargs) for each blind case; `outside`: add, per seed, a joint spring, a
+    shorter shank and a longer sole (effects outside the candidate list)."""
     small_set = [
         ({"effect": "none", "joint": None}, {}),
         ({"effect": "joint_friction", "joint": "knee_r"}, {"joint": "knee_r", "friction": 3.0, "damping": 2.0}),
@@ -87,6 +121,7 @@ def cases(small: bool, seeds: int = 1) -> list:
     if small:
         return small_set
     rng = np.random.default_rng(7)
+    rng_o = np.random.default_rng(11)    # its own stream: the in-list cases keep their values
     out = []
     for s in range(seeds):
         out.append(({"effect": "none", "joint": None}, {"noise_seed": 100 + s}))
@@ -104,6 +139,15 @@ def cases(small: bool, seeds: int = 1) -> list:
         for jn in rng.choice(JOINTS, 2, replace=False):
             out.append(({"effect": "joint_backlash", "joint": str(jn)},
                         {"backlash": (str(jn), float(rng.uniform(0.015, 0.04)))}))
+        if outside:   # effects outside the candidate list: the right verdict is unexplained, localised
+            jn = str(rng_o.choice(["knee_r", "knee_l", "hip_r", "hip_l"]))
+            out.append(({"effect": "unexplained", "joint": jn}, {"spring": (jn, float(rng_o.uniform(25.0, 50.0)))}))
+            seg = str(rng_o.choice(["shank_r", "shank_l"]))
+            out.append(({"effect": "unexplained", "joint": None, "segment": seg},
+                        {"shorten": (seg, float(rng_o.uniform(0.02, 0.04)))}))
+            side = str(rng_o.choice(["r", "l"]))
+            out.append(({"effect": "unexplained", "joint": None, "segment": f"foot_{side}"},
+                        {"foot": (side, float(rng_o.uniform(1.25, 1.45)))}))
     return out
 
 
@@ -120,10 +164,10 @@ def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 
     kw = dict(truth_kw)
     kw.pop("noise_seed", None)
     model = None
-    if any(k in kw for k in ("joint", "body", "solref", "mu")):
+    if any(k in kw for k in ("joint", "body", "solref", "mu", "spring", "shorten", "foot")):
         model = _mjcf(robot_model.default_model_path(), out_dir / "modified.xml",
-                      **{k: kw[k] for k in ("joint", "friction", "damping", "body", "mass_scale", "solref", "mu")
-                         if k in kw})
+                      **{k: kw[k] for k in ("joint", "friction", "damping", "body", "mass_scale", "solref", "mu",
+                                            "spring", "shorten", "foot") if k in kw})
     backlash = [0.0] * len(JOINTS)
     if "backlash" in kw:
         backlash[JOINTS.index(kw["backlash"][0])] = kw["backlash"][1]
@@ -161,6 +205,13 @@ def _match(truth, verdict) -> tuple:
     elif truth.get("segment"):
         loc_ok = eff_ok and got.get("segment") == truth["segment"]
     return eff_ok, loc_ok
+
+
+def unexplained_accuracy(rows) -> dict:
+    """Share of the outside-list cases that came out unexplained, and localised right."""
+    u = [r for r in rows if r["truth"]["effect"] == "unexplained"]
+    return {"n": len(u), "unexplained": float(np.mean([r["effect_ok"] for r in u])) if u else None,
+            "localised": float(np.mean([bool(r["location_ok"]) for r in u])) if u else None}
 
 
 def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float | None = None,
@@ -208,12 +259,16 @@ def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float 
             "location_accuracy": float(np.mean(loc)) if loc else None,
             "median_gap_closed_angle": float(np.median(gca)) if gca else None,
             "median_gap_closed_energy": float(np.median(gce)) if gce else None,
+            "outside_list": unexplained_accuracy(rows),
+            "accuracy_per_class": {t: float(np.mean([r["effect_ok"] for r in rows if r["truth"]["effect"] == t]))
+                                   for t in sorted({r["truth"]["effect"] for r in rows})},
             "goals": {"effect_accuracy": 0.9, "joint_accuracy": 0.9},
             "duration_s": dur, "n_cases": len(rows), "skipped": skipped}
 
 
 def format_benchmark(b: dict) -> str:
     short = {"none": "none", "joint_friction": "fric", "mass_error": "mass", "ground_compliance": "ground",
+             "unexplained": "unexpl",
              "supply_pressure_droop": "droop", "line_compliance": "line", "calibration_only": "calib"}
     labs = b["labels"]
     lines = ["confusion (rows: truth, columns: verdict)",
@@ -224,6 +279,10 @@ def format_benchmark(b: dict) -> str:
     lines.append(f"effect accuracy {f(b['effect_accuracy'])} (goal 0.90), joint accuracy {f(b['joint_accuracy'])} "
                  f"(goal 0.90), joint or segment {f(b['location_accuracy'])}; cases {b['n_cases']}"
                  + (f", skipped {len(b['skipped'])} (generator run fell)" if b.get("skipped") else ""))
+    ol = b.get("outside_list") or {}
+    if ol.get("n"):
+        lines.append(f"outside the candidate list: {ol['n']} cases, unexplained {f(ol['unexplained'])}, "
+                     f"localised right {f(ol['localised'])}")
     lines.append(f"median gap closed on held-out cycles (correct verdicts): angle {f(b['median_gap_closed_angle'])}, "
                  f"supply energy {f(b['median_gap_closed_energy'])}")
     return "\n".join(lines)
