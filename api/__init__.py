@@ -1,5 +1,16 @@
 """mckibben_biped: a planar hydraulic biped on variable-recruitment McKibben bundles.
 
+The Python API (README, "Python API")::
+
+    from mckibben_biped import walk, compare, RunConfig
+    res = walk(RunConfig(gait="walk", actuation="bundle", duration_s=5.0))
+    res.summary["cot"], res.series("knee_r.angle_rad")
+
+`walk`, `compare`, `RunConfig`, `WalkResult` and `CompareResult` are imported on first
+use, so that importing a subpackage (e.g. `mckibben_biped.actuators`, which has no MuJoCo
+in it) does not load MuJoCo and numba. `mckibben_biped.env` holds the dm_control
+environment.
+
 The repository's top-level folders install as subpackages of this one
 (`mckibben_biped.actuators`, `.robot`, `.gaits`, `.mjcf`, `.tools`).
 
@@ -7,9 +18,37 @@ Data: the OpenSim Gait10dof18musc subject01 walking trial ships in
 `mckibben_biped/gaits/data/opensim-walk-subject01/` under CC BY 3.0; credit Delp, Loan,
 Hoy, Zajac, Topp, Rosen, Thelen, Anderson, Seth and the OpenSim project.
 """
+import logging as _logging
 from importlib.metadata import PackageNotFoundError, version as _version
 
 try:
     __version__ = _version("mckibben-biped")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
+
+# A library logs, the application decides where it goes (tools/cli.py sets it up).
+_logging.getLogger(__name__).addHandler(_logging.NullHandler())
+
+_LAZY = {
+    "walk": ("mckibben_biped.runs", "walk"),
+    "compare": ("mckibben_biped.runs", "compare"),
+    "WalkResult": ("mckibben_biped.runs", "WalkResult"),
+    "CompareResult": ("mckibben_biped.runs", "CompareResult"),
+    "RunConfig": ("mckibben_biped.robot.run", "RunConfig"),
+    "InputError": ("mckibben_biped.actuators.errors", "InputError"),
+}
+__all__ = ["walk", "compare", "RunConfig", "WalkResult", "CompareResult", "InputError", "__version__"]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+        mod, attr = _LAZY[name]
+        value = getattr(importlib.import_module(mod), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'mckibben_biped' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_LAZY))

@@ -4,7 +4,8 @@ User gain/bias/dynamics become fixed gain, affine bias and a first-order filter 
 same act dimension and time constant as the pressure state). The cylinder actuators
 become native PD position servos holding the gait's first pose, so the robot stands
 on its feet with contacts like a walking one; the muscle actuators stay at zero. No
-callback and no Python runs per step.
+callback and no Python runs per step. robot/native_model.py builds the stand-alone
+variant (muscles fitted, keyframe ctrl) from the same servo conversion.
 """
 from __future__ import annotations
 
@@ -15,22 +16,36 @@ from mckibben_biped.gaits import JOINTS
 from mckibben_biped.robot.run import GAINS
 
 
+def servo(act) -> None:
+    """Turn one MjsActuator (a `<joint>_cylinder`) into a native PD position servo.
+
+    Length = gear q, so gain kp/r^2 and bias (-kp/r^2, -kd/r^2) give a joint torque
+    kp (q_target - q) - kd qdot for ctrl = gear q_target: the run's PD gains (robot/run.GAINS).
+    """
+    joint = act.name[: -len("_cylinder")]
+    kp, kd = GAINS[joint.split("_")[0]]
+    r = float(act.gear[0])
+    gain, bias = np.zeros(10), np.zeros(10)
+    gain[0] = kp / r ** 2
+    bias[1], bias[2] = -kp / r ** 2, -kd / r ** 2
+    act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+    act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+    act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+    act.gainprm = gain
+    act.biasprm = bias
+
+
 def native_model(path: str) -> mujoco.MjModel:
     spec = mujoco.MjSpec.from_file(path)
     for act in spec.actuators:
+        if act.name.endswith("_cylinder"):
+            servo(act)
+            continue
         act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
         act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
         act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-        gain = np.zeros(10)
-        bias = np.zeros(10)
-        if act.name.endswith("_cylinder"):
-            joint = act.name[: -len("_cylinder")]
-            kp, kd = GAINS[joint.split("_")[0]]
-            r = float(act.gear[0])
-            gain[0] = kp / r ** 2
-            bias[1], bias[2] = -kp / r ** 2, -kd / r ** 2
-        act.gainprm = gain
-        act.biasprm = bias
+        act.gainprm = np.zeros(10)
+        act.biasprm = np.zeros(10)
     return spec.compile()
 
 

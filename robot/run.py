@@ -36,6 +36,41 @@ CHUNK_STEPS = 500
 
 @dataclass(frozen=True)
 class RunConfig:
+    """Everything one run needs; `run.json` stores it so that the run can be replayed.
+
+    Parameters
+    ----------
+    gait : str
+        ``"walk"`` (0.8 m/s), ``"walk-slow"``, ``"walk-fast"``, ``"opensim"``, or a path to a
+        CSV / .mot / .sto gait file.
+    actuation : str
+        ``"bundle"`` (variable recruitment), ``"single"`` (one equivalent muscle per side) or
+        ``"cylinder"`` (throttled double-acting cylinder).
+    fibers : int
+        Fibers per bundle, 1 to 16 (``single`` uses 1; ``cylinder`` ignores it).
+    supply_psi : float
+        Supply pressure, psi (10 to 400; the fibers are rated 400 psi). The only non-SI
+        field: it is what the user types; the run converts it to Pa.
+    duration_s : float or None
+        Simulated time, s, in (0, 600]; None: long enough to cover 10 m.
+    speed_scale : float or None
+        Playback speed factor of the gait, 0.25 to 4; None: the gait's own default.
+    hysteresis_band : float
+        De-recruit only when the lower level has this fraction of capacity to spare, [0, 0.9).
+    valve_tau_s : float
+        Time constant of the pressure's first-order lag behind its command (valve + line), s.
+    model : str or None
+        An MJCF replacing the built-in robot (same joint, tendon and actuator names).
+    seed : int
+        Recorded for replay (the run itself is deterministic).
+    compiled : bool
+        Compiled callbacks (True) or the plain-Python reference callbacks (slow; for checking).
+    supply_droop_Pa_s_m3, line_compliance_m3_Pa, joint_backlash_rad
+        Effects for making "real" data for the diagnosis: supply pressure droop per unit
+        flow (Pa s/m^3), line compliance per muscle (m^3/Pa), play before each joint's
+        encoder (rad, six values in JOINTS order). 0 is the nominal, ideal hydraulics.
+    """
+
     gait: str = "walk"
     actuation: str = "bundle"
     fibers: int = 4

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 
 from mckibben_biped.actuators.errors import InputError
@@ -20,6 +21,7 @@ COMMANDS = (
     "mckibben_biped.tools.energetics",
     "mckibben_biped.tools.diagnosis.cli",
     "mckibben_biped.tools.sweep",
+    "mckibben_biped.tools.mjcf_cmd",
 )
 
 
@@ -27,6 +29,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mckibben",
         description="Hydraulic McKibben-bundle biped: dynamometer, walking, energy, diagnosis.")
+    from mckibben_biped import __version__
+    parser.add_argument("--version", action="version", version=f"mckibben-biped {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log what the library does (to stderr)")
+    parser.add_argument("-q", "--quiet", action="store_true", help="log errors only")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(name).register(sub)
@@ -36,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    level = logging.DEBUG if args.verbose else logging.ERROR if args.quiet else logging.WARNING
+    logging.basicConfig(level=level, format="mckibben: %(levelname)s: %(name)s: %(message)s")
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -204,6 +204,7 @@ class Recording:
         series names and styles."""
         rec = rr.RecordingStream(APP_ID, send_properties=False)
         rec.save(self._tmp, default_blueprint=blueprint(self.config.actuation))
+        _send_properties(rec, rr, self.config)
         self._rec = rec
         yield True
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -252,6 +253,22 @@ class Recording:
             self._ctx.__exit__(type(exc), exc, None)
         except BaseException:
             pass
+
+
+def _send_properties(rec, rr, config):
+    """What run this is, readable in the viewer's recording panel and by `rr.dataframe`:
+    a recording name ("walk bundle 4 fibers 300 psi") and a `run` property holding the run's
+    gait, scheme, fibers, supply and its whole RunConfig as JSON (docs/formats.md)."""
+    import dataclasses
+    import json
+
+    from mckibben_biped.tools.run_io import FORMAT_VERSION
+    fibers = "" if config.actuation == "cylinder" else f" {1 if config.actuation == 'single' else config.fibers} fibers"
+    rec.send_recording_name(f"{config.gait} {config.actuation}{fibers} {config.supply_psi:g} psi")
+    rec.send_property("run", rr.AnyValues(
+        gait=str(config.gait), actuation=config.actuation, fibers=int(config.fibers),
+        supply_psi=float(config.supply_psi), format_version=int(FORMAT_VERSION),
+        config_json=json.dumps(dataclasses.asdict(config), default=str)))
 
 
 def _static_styles(rec, rr, robot, actuation: str):

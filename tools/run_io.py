@@ -20,7 +20,11 @@ from mckibben_biped.robot import results
 from mckibben_biped.robot.run import RunResult
 from mckibben_biped.tools.fileio import atomic_path, write_json
 
+# The version of every file this package writes (run.json, timeseries.parquet, summary.json,
+# compare.json, results.parquet; docs/formats.md). Raise it when a column or key changes meaning.
 FORMAT_VERSION = 1
+PARQUET_META_VERSION = b"mckibben_biped.format_version"
+PARQUET_META_RUN = b"mckibben_biped.run"
 
 
 def run_record(res: RunResult) -> dict:
@@ -46,12 +50,33 @@ def write_run(res: RunResult, out_dir) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cols = results.timeseries(res)
+    record = run_record(res)
     table = pa.table({k: pa.array(np.asarray(v, dtype=np.float64)) for k, v in cols.items()})
+    # the file says what it is without run.json beside it: format version and the run record
+    table = table.replace_schema_metadata(parquet_metadata(record))
     with atomic_path(out / "timeseries.parquet") as tmp:
         pq.write_table(table, tmp, compression="zstd")
-    write_json(out / "run.json", run_record(res))
-    write_json(out / "summary.json", results.summary(res))
+    write_json(out / "run.json", record)
+    write_json(out / "summary.json", {"format_version": FORMAT_VERSION, **results.summary(res)})
     return out
+
+
+def parquet_metadata(record: dict | None = None) -> dict:
+    """Parquet key-value metadata: the format version and, for a run, its run.json record."""
+    meta = {PARQUET_META_VERSION: str(FORMAT_VERSION).encode()}
+    if record is not None:
+        meta[PARQUET_META_RUN] = json.dumps(record, default=str).encode()
+    return meta
+
+
+def read_parquet_metadata(path) -> dict:
+    """{"format_version": int, "run": dict or None} from a Parquet file this package wrote."""
+    meta = pq.read_schema(path).metadata or {}
+    if PARQUET_META_VERSION not in meta:
+        raise InputError("parquet metadata", sorted(k.decode(errors="replace") for k in meta),
+                         f"a key {PARQUET_META_VERSION.decode()} (a file written by mckibben-biped)", str(path))
+    run = meta.get(PARQUET_META_RUN)
+    return {"format_version": int(meta[PARQUET_META_VERSION]), "run": json.loads(run) if run else None}
 
 
 def read_run(run_dir) -> tuple[dict, dict]:

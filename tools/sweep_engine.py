@@ -246,7 +246,9 @@ def consolidate(out_dir, points: list[dict] | None = None) -> pa.Table:
     if points is not None:
         ids = [point_id(p) for p in points]
         rows = {i: rows[i] for i in ids if i in rows}
+    from mckibben_biped.tools.run_io import parquet_metadata
     table = pa.Table.from_pylist(list(rows.values()), schema=SCHEMA)
+    table = table.replace_schema_metadata(parquet_metadata())   # format version (docs/formats.md)
     with atomic_path(Path(out_dir) / "results.parquet", ".parquet") as tmp:
         pq.write_table(table, tmp)
     return table

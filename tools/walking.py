@@ -6,7 +6,9 @@ compiling the callbacks costs about 2 s, a run of 15 s of walking about 0.2 s.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
+import time
 
 import numpy as np
 
@@ -14,6 +16,7 @@ import mckibben_biped.gaits as gaits
 from mckibben_biped.robot import model as robot_model, results
 from mckibben_biped.robot.run import SCHEMES, RunConfig, RunResult, Runner
 
+log = logging.getLogger(__name__)
 _RUNNERS: dict = {}
 TARGET_DISTANCE_M = 10.0
 
@@ -21,7 +24,10 @@ TARGET_DISTANCE_M = 10.0
 def runner(model_path: str | None = None, compiled: bool = True) -> Runner:
     key = (str(model_path or robot_model.default_model_path()), compiled)
     if key not in _RUNNERS:
+        t0 = time.perf_counter()
         _RUNNERS[key] = Runner(robot_model.load(model_path), compiled=compiled)
+        log.info("loaded %s and built its %s callbacks in %.1f s", key[0], "compiled" if compiled else "Python",
+                 time.perf_counter() - t0)
     return _RUNNERS[key]
 
 
@@ -38,7 +44,11 @@ def walk(cfg: RunConfig, progress: bool = False, on_chunk=None) -> RunResult:
     if cfg.duration_s is None:
         cfg = dataclasses.replace(cfg, duration_s=default_duration(cycle, cfg.speed_scale))
     cfg.validate()
-    return runner(cfg.model, cfg.compiled).run(cycle, cfg, progress=progress, on_chunk=on_chunk)
+    log.debug("walk %s", cfg)
+    res = runner(cfg.model, cfg.compiled).run(cycle, cfg, progress=progress, on_chunk=on_chunk)
+    log.info("%s %s: %.1f s simulated in %.2f s wall%s", cfg.gait, cfg.actuation, len(res.log) * res.dt, res.wall_s,
+             f", fell at {res.fall_time_s:.2f} s" if res.fell else "")
+    return res
 
 
 def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:
@@ -46,7 +56,8 @@ def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:
     runs = {s: walk(dataclasses.replace(base, actuation=s), progress) for s in SCHEMES}
     table = {s: results.summary(r) for s, r in runs.items()}
     cyl, bun = table["cylinder"]["supply_J"], table["bundle"]["supply_J"]
-    out = {"gait": base.gait, "fibers": base.fibers, "supply_psi": base.supply_psi,
+    from mckibben_biped.tools.run_io import FORMAT_VERSION
+    out = {"format_version": FORMAT_VERSION, "gait": base.gait, "fibers": base.fibers, "supply_psi": base.supply_psi,
            "duration_s": runs["bundle"].config.duration_s,
            "schemes": table,
            "bundle_saving_vs_cylinder_pct": 100.0 * (1.0 - bun / cyl) if cyl > 0 else float("nan"),
