@@ -19,12 +19,21 @@ Data: the OpenSim Gait10dof18musc subject01 walking trial ships in
 Hoy, Zajac, Topp, Rosen, Thelen, Anderson, Seth and the OpenSim project.
 """
 import logging as _logging
+import os as _os
+import sys as _sys
 from importlib.metadata import PackageNotFoundError, version as _version
 
 try:
     __version__ = _version("mckibben-biped")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
+
+# MuJoCo reads MUJOCO_GL once, when it is imported (which every subpackage but actuators does,
+# after this file runs). On a headless Linux machine its default (GLFW) cannot render offscreen,
+# so choose EGL there, and only when the user has not chosen (tools/video.py).
+if (_sys.platform.startswith("linux") and "MUJOCO_GL" not in _os.environ
+        and not _os.environ.get("DISPLAY") and not _os.environ.get("WAYLAND_DISPLAY")):
+    _os.environ["MUJOCO_GL"] = "egl"
 
 # A library logs, the application decides where it goes (tools/cli.py sets it up).
 _logging.getLogger(__name__).addHandler(_logging.NullHandler())

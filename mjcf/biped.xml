@@ -32,9 +32,17 @@
     <tendon rgba="0.9 0.3 0.2 1"/>
   </default>
 
+  <!-- Looks only (viewers and video): a 0.5 m checker on the floor shows the robot's progress. -->
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.85 0.85 0.8" rgb2="0.72 0.72 0.68" width="256" height="256"/>
+    <material name="floor_grid" texture="grid" texuniform="true" texrepeat="2 2"/>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.6 0.7 0.85" rgb2="0.95 0.95 0.95" width="256" height="256"/>
+  </asset>
+
   <worldbody>
     <light pos="0 -2 3" dir="0 1 -1" directional="true"/>
-    <geom name="floor" type="plane" size="50 2 0.1" pos="20 0 0" contype="1" conaffinity="6" rgba="0.85 0.85 0.8 1"/>
+    <geom name="floor" type="plane" size="50 2 0.1" pos="20 0 0" contype="1" conaffinity="6" rgba="0.85 0.85 0.8 1"
+          material="floor_grid"/>
 
     <!-- Torso: 20 kg, hips 0.90 m above the floor when the legs are straight. -->
     <body name="torso" pos="0 0 0.90">

@@ -33,6 +33,9 @@ def register(sub):
     w.add_argument("--actuation", default="bundle", choices=SCHEMES)
     w.add_argument("--out", default=None, help="run folder: run.json, timeseries.parquet, summary.json")
     w.add_argument("--rerun", default=None, metavar="FILE.rrd", help="write a rerun recording")
+    w.add_argument("--video", default=None, metavar="FILE.mp4",
+                   help="render an MP4 offscreen from the run's logged poses (tracking camera)")
+    w.add_argument("--fps", type=float, default=25.0, help="video frames per second (default 25)")
     w.set_defaults(func=run_walk)
     c = sub.add_parser("compare", help="cylinder vs single muscle vs bundle on one gait: COT table")
     _common(c)
@@ -53,6 +56,15 @@ def run_walk(args) -> int:
     from mckibben_biped.robot import results
     from mckibben_biped.tools import run_io
     cfg = _cfg(args, args.actuation)
+    if args.video:
+        from mckibben_biped.tools import video
+        if not str(args.video).lower().endswith(".mp4"):
+            from mckibben_biped.actuators.errors import InputError
+            raise InputError("--video", args.video, "a file name ending in .mp4")
+        video.check_backend()   # before the run: no GL backend is one line, not a lost simulation
+        if not (video.FPS_RANGE[0] <= args.fps <= video.FPS_RANGE[1]):
+            from mckibben_biped.actuators.errors import InputError
+            raise InputError("--fps", args.fps, f"[{video.FPS_RANGE[0]:g}, {video.FPS_RANGE[1]:g}] frames per second")
     if args.rerun:
         from mckibben_biped.tools import recording
         res = recording.walk_recorded(cfg, args.rerun, progress=True)
@@ -66,6 +78,9 @@ def run_walk(args) -> int:
         print(f"wrote {run_io.write_run(res, args.out)}")
     if args.rerun:
         print(f"wrote {args.rerun}")
+    if args.video:
+        from mckibben_biped.tools import video
+        print(f"wrote {video.write_video(res, args.video, fps=args.fps)}")
     return 0
 
 
