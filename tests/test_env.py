@@ -1,0 +1,120 @@
+"""The dm_control environment: dm_env's own conformance checks, and what the task claims."""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from absl.testing import absltest
+from dm_control.rl import control
+from dm_env import test_utils
+
+from mckibben_biped import env as E
+from mckibben_biped.actuators.ledger import closure_rel
+from mckibben_biped.robot import layout as L
+from mckibben_biped.robot.run import RunConfig
+from mckibben_biped.tools import walking
+
+_SHARED: dict = {}
+
+
+def _physics():
+    """One physics for the conformance tests: building one compiles its callbacks (~2 s)."""
+    if "p" not in _SHARED:
+        _SHARED["p"] = E.load(time_limit=0.3).physics
+    return _SHARED["p"]
+
+
+class WalkEnvConformance(test_utils.EnvironmentTestMixin, absltest.TestCase):
+    """dm_env's interface contract: FIRST/MID/LAST, specs, reset and step."""
+
+    def make_object_under_test(self):
+        cfg = RunConfig(actuation="bundle", duration_s=0.3)
+        return control.Environment(_physics(), E.WalkTask(cfg, "residual"), control_timestep=0.01,
+                                   time_limit=0.3, legacy_step=False)
+
+    def make_action_sequence(self):
+        spec = self.environment.action_spec()
+        rng = np.random.default_rng(0)
+        for _ in range(70):   # past the 30-step time limit: the contract at LAST is checked too
+            yield 0.2 * rng.uniform(spec.minimum, spec.maximum)
+
+
+@pytest.fixture(scope="module")
+def residual_env():
+    return E.load(action="residual", control_timestep=0.01, time_limit=3.0)
+
+
+def test_zero_residual_walks_like_mckibben_walk(residual_env):
+    """A zero residual is the gait's own controller: the env must reproduce walk()'s distance and
+    supply energy (same step, same ledger, another driver), and the summed reward must be
+    d - E/(m g) from walk()'s summary."""
+    env = residual_env
+    ts = env.reset()
+    rewards = []
+    while not ts.last():
+        ts = env.step(np.zeros(6))
+        rewards.append(ts.reward)
+    assert ts.discount == 1.0 and len(rewards) == 300   # the time limit, not a fall
+    ph = env.physics
+    ref = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=3.0))
+    from mckibben_biped.robot import results
+    s = results.summary(ref)
+    x = float(ph.data.qpos[0])
+    # the log row of a step is written before MuJoCo integrates it: the end state is the runner's
+    assert x == pytest.approx(float(walking.runner(None).d.qpos[0]), rel=1e-6)
+    assert ph.supply_energy() == pytest.approx(s["supply_J"], rel=1e-6)
+    assert closure_rel(ph.ledger()) < 1e-12
+    mg = ph.robot.mass_kg * 9.81
+    assert sum(rewards) * 0.01 == pytest.approx(x - ph.supply_energy() / mg, rel=1e-9, abs=1e-9)
+    # walk()'s distance ends one step earlier (its last log row): 1 mm covers that step's travel
+    assert sum(rewards) * 0.01 == pytest.approx(s["distance_m"] * (1 - s["cot"]), abs=1e-3)
+
+
+def test_observations_and_binding_release(residual_env):
+    env = residual_env
+    ts = env.reset()
+    for _ in range(20):
+        ts = env.step(np.zeros(6))
+    obs = ts.observation
+    spec = env.observation_spec()
+    assert set(obs) == set(spec) == {"joint_angles", "joint_velocities", "pressures", "active_fibers",
+                                      "foot_forces", "torso_velocity", "torso_height", "gait_phase"}
+    for k, v in obs.items():
+        assert v.shape == spec[k].shape and np.all(np.isfinite(v)), k
+    assert obs["pressures"].shape == (12,) and obs["pressures"].min() >= -1.0   # Pa, gauge
+    assert obs["pressures"].max() > 1e5                                          # something is pressurised
+    f = obs["active_fibers"]
+    assert np.all(f == np.round(f)) and f.min() >= 0 and f.max() <= 4 and f.max() >= 1
+    assert obs["foot_forces"].sum() > 0.5 * env.physics.robot.mass_kg * 9.81     # it stands on its feet
+    # the callbacks are installed only while the physics steps
+    assert mujoco.get_mjcb_control() is None and mujoco.get_mjcb_act_bias() is None
+    walking.walk(RunConfig(duration_s=0.2))   # another binding in between is fine
+    ts = env.step(np.zeros(6))
+    assert ts.mid()
+
+
+def test_torque_action_is_the_demand_and_unpowered_falls():
+    env = E.load(actuation="cylinder", action="torque", control_timestep=0.01, time_limit=5.0)
+    spec = env.action_spec()
+    assert spec.shape == (6,) and np.all(spec.maximum > 50.0)
+    env.reset()
+    a = np.array([20.0, -30.0, 5.0, 1e6, 0.0, -1e6])
+    env.step(a)
+    logged = env.physics.buffers.LOG[0, L.L_TAU_DEM:L.L_TAU_DEM + 6]   # the last sub-step's demand
+    assert np.allclose(logged, np.clip(a, spec.minimum, spec.maximum))
+    assert "active_fibers" not in env.observation_spec()
+    # no torque: nothing holds the robot up, so an episode ends on a fall with discount 0
+    ts = env.reset()
+    n = 0
+    while not ts.last():
+        ts = env.step(np.zeros(6))
+        n += 1
+    assert ts.discount == 0.0 and n < 500 and env.physics.fallen()
+
+
+def test_bad_arguments_are_one_line_errors():
+    from mckibben_biped.actuators.errors import InputError
+    for kw, field in (({"task": "run"}, "task"), ({"action": "force"}, "action"),
+                      ({"actuation": "motor"}, "actuation"), ({"fibers": 40}, "--fibers")):
+        with pytest.raises(InputError, match=field):
+            E.load(**kw)
