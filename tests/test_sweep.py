@@ -7,10 +7,10 @@ import pytest
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.tools import cli, sweep_engine as E
 
-SPEC6 = """
+SPEC5 = """
 [grid]
 fibers = [1, 2, 4]
-actuation = ["bundle", "cylinder"]
+actuation = ["bundle", "cylinder", "single"]
 
 [fixed]
 duration = 1.0
@@ -23,20 +23,20 @@ def _rows(out):
 
 def test_local_sweep_writes_rows_and_resumes(tmp_path):
     spec = tmp_path / "s.toml"
-    spec.write_text(SPEC6)
+    spec.write_text(SPEC5)
     out = tmp_path / "out"
     assert cli.main(["sweep", str(spec), "--workers", "2", "--out", str(out)]) == 0
     first = _rows(out)
-    assert len(first) == 6
+    assert len(first) == 5     # fibers vary the bundle only: the cylinder and the single muscle run once
     assert all(r["error"] == "" for r in first.values())
     assert all(r["cot"] > 0 and r["distance_m"] > 0 and r["tracking_rms_rad"] > 0 for r in first.values())
-    assert {(r["actuation"], r["fibers"]) for r in first.values()} == {
-        (a, f) for a in ("bundle", "cylinder") for f in (1, 2, 4)}
+    assert sorted((r["actuation"], r["fibers"] or 0) for r in first.values()) == [
+        ("bundle", 1), ("bundle", 2), ("bundle", 4), ("cylinder", 0), ("single", 1)]
     assert (out / "cot_vs_fibers.png").stat().st_size > 0 and (out / "pareto.png").stat().st_size > 0
 
     # nothing left to do: no run, rows identical (wall_s and worker unchanged)
     rep = E.run_sweep(spec, out, workers=2, plots=False)
-    assert (rep["skipped"], rep["ran"]) == (6, 0)
+    assert (rep["skipped"], rep["ran"]) == (5, 0)
     assert _rows(out) == first
 
     # interruption: two part files and the consolidated table lost; only those two rerun
@@ -45,9 +45,9 @@ def test_local_sweep_writes_rows_and_resumes(tmp_path):
         (out / "parts" / f"{pid}.parquet").unlink()
     (out / "results.parquet").unlink()
     rep = E.run_sweep(spec, out, workers=1, plots=False)
-    assert (rep["skipped"], rep["ran"], rep["failed"]) == (4, 2, 0)
+    assert (rep["skipped"], rep["ran"], rep["failed"]) == (3, 2, 0)
     again = _rows(out)
-    assert len(again) == 6
+    assert len(again) == 5
     for pid, r in first.items():
         if pid not in lost:
             assert again[pid] == r                    # not recomputed
@@ -58,8 +58,15 @@ def test_local_sweep_writes_rows_and_resumes(tmp_path):
     for p in (out / "parts").glob("*.parquet"):
         p.unlink()
     rep = E.run_sweep(spec, out, workers=1, plots=False)
-    assert (rep["skipped"], rep["ran"]) == (6, 0)
+    assert (rep["skipped"], rep["ran"]) == (5, 0)
     assert _rows(out) == again
+
+
+def test_fibers_vary_the_bundle_only():
+    pts = E.points_from_spec({"grid": {"fibers": [1, 2, 4, 8], "actuation": ["bundle", "single", "cylinder"]}})
+    by = sorted((p["actuation"], p["fibers"] or 0) for p in pts)
+    assert by == [("bundle", 1), ("bundle", 2), ("bundle", 4), ("bundle", 8), ("cylinder", 0), ("single", 1)]
+    assert E.to_config(next(p for p in pts if p["actuation"] == "cylinder")).validate()
 
 
 def test_failed_point_recorded_via_cluster_address(tmp_path):

@@ -133,6 +133,12 @@ def points_from_spec(spec: dict, source: str | None = None, base: Path | None = 
             key = str(e.field).lstrip("-").replace("-", "_")
             at = where if key in own or key not in fixed else "fixed"
             raise InputError(f"{at}.{key}", e.value, e.accepted, source=source) from None
+        # fibers are a property of the bundle: one muscle is one fiber and a cylinder has none, so
+        # those points are the same run whatever "fibers" says (run once, plotted flat)
+        if point["actuation"] == "single":
+            point["fibers"] = 1
+        elif point["actuation"] == "cylinder":
+            point["fibers"] = None
         pid = point_id(point)
         if pid not in seen:
             seen.add(pid)
@@ -154,7 +160,8 @@ def load_spec(path) -> list[dict]:
 
 
 def to_config(point: dict) -> RunConfig:
-    return RunConfig(**{KEYS[k][0]: v for k, v in point.items()})
+    # a cylinder point has no fibers (None): RunConfig keeps its default, which a cylinder ignores
+    return RunConfig(**{KEYS[k][0]: v for k, v in point.items() if not (k == "fibers" and v is None)})
 
 
 def point_id(point: dict) -> str:
@@ -370,12 +377,20 @@ def plot_results(table: pa.Table, out_dir) -> list[Path]:
     # COT against fibers, one line per (actuation, supply); mean over any other varied keys
     fig, ax = plt.subplots(figsize=(7, 4.5))
     groups: dict = {}
+    flat: dict = {}   # the cylinder and the single muscle have no fiber count: one level each
     for r in rows:
-        groups.setdefault((r["actuation"], r["supply_psi"]), {}).setdefault(r["fibers"], []).append(r["cot"])
+        if r["actuation"] == "bundle":
+            groups.setdefault((r["actuation"], r["supply_psi"]), {}).setdefault(r["fibers"], []).append(r["cot"])
+        else:
+            flat.setdefault((r["actuation"], r["supply_psi"]), []).append(r["cot"])
     for (act, psi), byf in sorted(groups.items()):
         f = sorted(byf)
         ax.plot(f, [sum(byf[x]) / len(byf[x]) for x in f], "o-", label=f"{act}, {psi:g} psi")
-    ax.set_xticks(sorted({f for byf in groups.values() for f in byf}))
+    xs = sorted({f for byf in groups.values() for f in byf}) or [1]
+    for (act, psi), cots in sorted(flat.items()):
+        ax.hlines(sum(cots) / len(cots), xs[0] - 0.3, xs[-1] + 0.3, linestyles="--",
+                  colors="grey" if act == "cylinder" else "k", label=f"{act} (no fibers), {psi:g} psi")
+    ax.set_xticks(xs)
     ax.set_xlabel("fibers per bundle")
     ax.set_ylabel("cost of transport (supply)")
     ax.set_title("COT against fibers")
