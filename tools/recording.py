@@ -263,7 +263,7 @@ def _send_properties(rec, rr, config):
     import json
 
     from mckibben_biped.tools.run_io import FORMAT_VERSION
-    fibers = "" if config.actuation == "cylinder" else f" {1 if config.actuation == 'single' else config.fibers} fibers"
+    fibers = f" {config.fibers} fibers" if config.actuation == "bundle" else ""
     rec.send_recording_name(f"{config.gait} {config.actuation}{fibers} {config.supply_psi:g} psi")
     rec.send_property("run", rr.AnyValues(
         gait=str(config.gait), actuation=config.actuation, fibers=int(config.fibers),

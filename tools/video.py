@@ -163,7 +163,7 @@ def render_frames(res: RunResult, fps: float = 25.0, width: int = 640, height: i
         cols = [L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE for a, _ in labels]
         colours = D.pressure_colors(res.log[rows][:, cols], supply)
     cot = D.cot_so_far(res, rows)
-    fibers = "" if not muscles else f", {1 if res.config.actuation == 'single' else res.config.fibers} fibers"
+    fibers = f", {res.config.fibers} fibers" if res.config.actuation == "bundle" else ""
     title = f"{res.config.gait}: {res.config.actuation}{fibers}, {res.config.supply_psi:g} psi"
     legend = f"muscle pressure: blue 0 .. red {Pa_to_psi(supply):.0f} psi" if muscles else "cylinders (not drawn)"
     text = _Text(max(10, height // 32))
