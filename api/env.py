@@ -214,6 +214,8 @@ class WalkTask(control.Task):
             self._ff[:] = 0.0
         buf.T[:, L.T_FF:L.T_FF + 6] = self._ff
         self._ff_view = buf.T[:, L.T_FF:L.T_FF + 6]
+        P = buf.P
+        self._table = (int(P[L.TABLE_N]), float(P[L.DT]), float(P[L.RATE]), float(P[L.PHASE0]))
         if self.power_weight is None:
             self.power_weight = 1.0 / (physics.robot.mass_kg * G)
         self._last = (float(physics._d.qpos[0]), physics.supply_energy(), physics._d.time)
@@ -227,9 +229,30 @@ class WalkTask(control.Task):
     def before_step(self, action, physics: BipedPhysics):
         lim = self._limits(physics)
         a = np.minimum(np.maximum(action, -lim), lim)
-        # the step reads its feedforward from the phase table: a constant over the table is
-        # this action for every sub-step (plus the gait's own table for "residual")
-        np.add(self._ff, a, out=self._ff_view)
+        # The step reads its feedforward from the phase table (interpolating rows i, i + 1 at its
+        # phase): the action goes into the rows the coming sub-steps read (a few of the 400; all
+        # of them when the number of sub-steps is unknown), on top of the gait's own table for
+        # "residual" and of zeros for "torque".
+        rows = self._rows_ahead(physics)
+        if rows is None:
+            np.add(self._ff, a, out=self._ff_view)
+        else:
+            self._ff_view[rows] = self._ff[rows] + a
+
+    sub_steps: int | None = None   # physics steps per environment step (load() sets it)
+
+    def _rows_ahead(self, physics: BipedPhysics):
+        """The table rows the coming sub-steps interpolate between, as a slice (None: all)."""
+        if not self.sub_steps:
+            return None
+        n, dt, rate, phase0 = self._table
+        p0 = phase0 + rate * float(physics.buffers.S[L.S_STEP]) * dt
+        p0 -= math.floor(p0)
+        i0 = int(p0 * n) - 1                                          # a row of margin each side
+        i1 = int((p0 + rate * (self.sub_steps - 1) * dt) * n) + 2
+        if i0 < 0 or i1 >= n:
+            return None     # the window wraps around the cycle's end: write the whole table
+        return slice(i0, i1 + 1)
 
     def after_step(self, physics: BipedPhysics):
         x0, e0, t0 = self._last
@@ -315,6 +338,8 @@ def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque
     if key not in _PHYSICS:   # one robot model per file: loading validates it and sizes the muscles
         _PHYSICS[key] = robot_model.load(model)
     physics = BipedPhysics.from_robot(_PHYSICS[key], compiled=compiled)
-    return control.Environment(physics, WalkTask(cfg, action, power_weight, random),
-                               control_timestep=control_timestep, time_limit=time_limit,
-                               flat_observation=flat_observation, legacy_step=False)
+    task = WalkTask(cfg, action, power_weight, random)
+    env = control.Environment(physics, task, control_timestep=control_timestep, time_limit=time_limit,
+                              flat_observation=flat_observation, legacy_step=False)
+    task.sub_steps = int(round(env.control_timestep() / physics.timestep()))
+    return env

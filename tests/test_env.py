@@ -118,3 +118,28 @@ def test_bad_arguments_are_one_line_errors():
                       ({"actuation": "motor"}, "actuation"), ({"fibers": 40}, "--fibers")):
         with pytest.raises(InputError, match=field):
             E.load(**kw)
+
+
+def test_action_rows_cover_every_row_the_step_reads(residual_env):
+    """The action is written only into the table rows the coming sub-steps interpolate between
+    (robot/step_logic._table reads rows floor(phase n) and the next): check that window against
+    the phases of every sub-step, over more than a whole cycle."""
+    env = residual_env
+    env.reset()
+    task, buf = env.task, env.physics.buffers
+    n, dt, rate, phase0 = task._table
+    wrote_all = 0
+    for start in range(0, 1500, 10):   # 1.5 s of env steps of 10 sub-steps
+        buf.S[L.S_STEP] = start
+        rows = task._rows_ahead(env.physics)
+        if rows is None:
+            wrote_all += 1
+            continue
+        for k in range(start, start + task.sub_steps):
+            ph = phase0 + rate * k * dt
+            ph -= np.floor(ph)
+            i = int(np.floor(ph * n))
+            for r in (i % n, (i + 1) % n):
+                assert rows.start <= r < rows.stop, (start, k, r, rows)
+    assert 0 < wrote_all < 10   # the cycle's end, where the window wraps, writes the whole table
+    env.reset()
