@@ -30,10 +30,13 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 
 # MuJoCo reads MUJOCO_GL once, when it is imported (which every subpackage but actuators does,
 # after this file runs). On a headless Linux machine its default (GLFW) cannot render offscreen,
-# so choose EGL there, and only when the user has not chosen (tools/video.py).
+# so choose EGL there, and only when the user has not chosen and libEGL is there (dm_control,
+# imported by mckibben_biped.env, refuses to import with a MUJOCO_GL it cannot load).
 if (_sys.platform.startswith("linux") and "MUJOCO_GL" not in _os.environ
         and not _os.environ.get("DISPLAY") and not _os.environ.get("WAYLAND_DISPLAY")):
-    _os.environ["MUJOCO_GL"] = "egl"
+    import ctypes.util as _cu
+    if _cu.find_library("EGL"):
+        _os.environ["MUJOCO_GL"] = "egl"
 
 # A library logs, the application decides where it goes (tools/cli.py sets it up).
 _logging.getLogger(__name__).addHandler(_logging.NullHandler())

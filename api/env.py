@@ -282,7 +282,7 @@ class WalkTask(control.Task):
         return 0.0 if physics.fallen() else None
 
 
-_PHYSICS: dict = {}
+_ROBOTS: dict = {}   # one validated RobotModel per (file, compiled): loading sizes the muscles
 
 
 def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque", gait: str = "walk",
@@ -335,9 +335,9 @@ def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque
     if not (0.0 < control_timestep <= 1.0):
         raise InputError("control_timestep", control_timestep, "(0, 1] s, a multiple of the physics step")
     key = (str(model or robot_model.default_model_path()), compiled)
-    if key not in _PHYSICS:   # one robot model per file: loading validates it and sizes the muscles
-        _PHYSICS[key] = robot_model.load(model)
-    physics = BipedPhysics.from_robot(_PHYSICS[key], compiled=compiled)
+    if key not in _ROBOTS:
+        _ROBOTS[key] = robot_model.load(model)
+    physics = BipedPhysics.from_robot(_ROBOTS[key], compiled=compiled)
     task = WalkTask(cfg, action, power_weight, random)
     env = control.Environment(physics, task, control_timestep=control_timestep, time_limit=time_limit,
                               flat_observation=flat_observation, legacy_step=False)

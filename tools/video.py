@@ -9,7 +9,7 @@ supply, red the supply, as in the rerun recording), and the time and the cost of
 so far are written onto each frame with matplotlib's FreeType (no figure, no new dependency).
 
 OpenGL: MuJoCo picks its backend from MUJOCO_GL when it is imported. The package sets
-MUJOCO_GL=egl only when it is unset and no display is there (api/__init__.py); set
+MUJOCO_GL=egl only when it is unset, no display is there and libEGL is (api/__init__.py); set
 MUJOCO_GL=osmesa for software rendering. Where no backend works the error is one line
 (exit 2 in the CLI), raised before any simulation starts (`check_backend`).
 """
