@@ -1,6 +1,7 @@
 """The dm_control environment: dm_env's own conformance checks, and what the task claims."""
 from __future__ import annotations
 
+import mckibben_biped  # noqa: F401 - first: it picks MuJoCo's GL backend before mujoco is imported
 import mujoco
 import numpy as np
 import pytest

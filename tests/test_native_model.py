@@ -1,6 +1,7 @@
 """The model outside the project: the static keyframe, the tracking camera, the native variant."""
 from __future__ import annotations
 
+import mckibben_biped  # noqa: F401 - first: it picks MuJoCo's GL backend before mujoco is imported
 import mujoco
 import numpy as np
 import pytest
