@@ -330,8 +330,10 @@ def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque
         raise InputError("action", action, " | ".join(ACTIONS))
     if actuation not in SCHEMES:
         raise InputError("actuation", actuation, " | ".join(SCHEMES))
+    if not (0.0 < time_limit <= 3600.0):
+        raise InputError("time_limit", time_limit, "(0, 3600] s")
     cfg = RunConfig(gait=gait, actuation=actuation, fibers=fibers, supply_psi=supply_psi, model=model,
-                    compiled=compiled, duration_s=float(time_limit)).validate()
+                    compiled=compiled).validate()
     if not (0.0 < control_timestep <= 1.0):
         raise InputError("control_timestep", control_timestep, "(0, 1] s, a multiple of the physics step")
     key = (str(model or robot_model.default_model_path()), compiled)
@@ -339,7 +341,11 @@ def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque
         _ROBOTS[key] = robot_model.load(model)
     physics = BipedPhysics.from_robot(_ROBOTS[key], compiled=compiled)
     task = WalkTask(cfg, action, power_weight, random)
-    env = control.Environment(physics, task, control_timestep=control_timestep, time_limit=time_limit,
-                              flat_observation=flat_observation, legacy_step=False)
+    try:
+        env = control.Environment(physics, task, control_timestep=control_timestep, time_limit=time_limit,
+                                  flat_observation=flat_observation, legacy_step=False)
+    except ValueError as e:   # dm_control: not a multiple of the physics step
+        raise InputError("control_timestep", control_timestep,
+                         f"a multiple of the physics step {physics.timestep():g} s", hint=str(e)) from None
     task.sub_steps = int(round(env.control_timestep() / physics.timestep()))
     return env

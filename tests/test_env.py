@@ -116,7 +116,9 @@ def test_torque_action_is_the_demand_and_unpowered_falls():
 def test_bad_arguments_are_one_line_errors():
     from mckibben_biped.actuators.errors import InputError
     for kw, field in (({"task": "run"}, "task"), ({"action": "force"}, "action"),
-                      ({"actuation": "motor"}, "actuation"), ({"fibers": 40}, "--fibers")):
+                      ({"actuation": "motor"}, "actuation"), ({"fibers": 40}, "--fibers"),
+                      ({"time_limit": 0.0}, "time_limit"), ({"control_timestep": 0.0}, "control_timestep"),
+                      ({"control_timestep": 0.0105}, "control_timestep")):
         with pytest.raises(InputError, match=field):
             E.load(**kw)
 
