@@ -16,19 +16,23 @@ One header row, then one row per sample, comma-separated:
   without it the first 60% of the cycle is taken as stance.
 - Optional `speed_m_s` (one value repeated on every row): the forward speed
   the gait should produce; without it speed_m_s and step_length_m are NaN.
-- Any other column is ignored. No comment lines.
+- Any other column is ignored; a column named twice is refused. No comment lines.
+- A UTF-8 byte-order mark is ignored. NaN and Inf are refused alike.
+- The period must lie in gaits.checks.PERIOD_RANGE_S, the speed in (0, 3] m/s, and the
+  angles within the model's joint ranges (checked when the gait meets a model).
 """
 from __future__ import annotations
 
 import csv
+import io
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.tools.fileio import csv_table, finite_column, read_text, write_text
+from .checks import check_cycle
 from .reference import JOINTS, GaitCycle
 
 CLOSED_TOL_RAD = 1e-5
@@ -37,31 +41,18 @@ DEFAULT_DUTY = 0.6
 
 
 def _floats(rows, idx, field, src):
-    vals = []
-    for r, row in enumerate(rows, start=2):  # row 1 is the header
-        cell = row[idx].strip() if idx < len(row) else ""
-        try:
-            v = float(cell)
-        except ValueError:
-            raise InputError(field, cell, "a number", source=src, hint=f"line {r}") from None
-        if not math.isfinite(v):
-            raise InputError(field, cell, "a finite number (no NaN or inf)", source=src, hint=f"line {r}")
-        vals.append(v)
-    return np.array(vals)
+    """A column's floats (row 1 is the header); NaN and Inf refused alike, with the line."""
+    return finite_column([row[idx] if idx < len(row) else "" for row in rows], field, src, row0=2)
 
 
 def read_gait_csv(path) -> GaitCycle:
     path = Path(path)
     src = str(path)
-    try:
-        with open(path, newline="") as f:
-            rows = [r for r in csv.reader(f) if any(c.strip() for c in r)]
-    except OSError as e:
-        raise InputError("path", src, "a readable gait CSV file", source=src, hint=str(e)) from None
-    if not rows:
+    # one reader hygiene for every table: BOM stripped, decoding and permission errors named,
+    # duplicate columns refused (tools/fileio)
+    header, data = csv_table(read_text(path, "path", "a readable UTF-8 gait CSV file"), src)
+    if not header:
         raise InputError("header", "empty file", "a header row: time_s," + ",".join(JOINTS), source=src)
-    header = [h.strip() for h in rows[0]]
-    data = rows[1:]
     for col in ("time_s",) + JOINTS:
         if col not in header:
             raise InputError(col, "missing", "a column named " + col + " (header: time_s," + ",".join(JOINTS) + ")",
@@ -106,9 +97,9 @@ def read_gait_csv(path) -> GaitCycle:
     phase = (t - t[0]) / period
     if stance is None:
         stance = phase < DEFAULT_DUTY
-    return GaitCycle(name=path.stem, source=src, period_s=period, speed_m_s=speed,
-                     step_length_m=speed * period / 2.0, phase=phase, q_rad=q, right_stance=stance,
-                     meta={"csv_layout": "closed" if len(t) < len(data) else "open"})
+    return check_cycle(GaitCycle(name=path.stem, source=src, period_s=period, speed_m_s=speed,
+                                 step_length_m=speed * period / 2.0, phase=phase, q_rad=q, right_stance=stance,
+                                 meta={"csv_layout": "closed" if len(t) < len(data) else "open"}), src)
 
 
 def write_gait_csv(cycle: GaitCycle, path) -> Path:
@@ -121,20 +112,13 @@ def write_gait_csv(cycle: GaitCycle, path) -> Path:
     with_speed = math.isfinite(cycle.speed_m_s)
     if with_speed:
         cols.append("speed_m_s")
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(cols)
-            for i in range(len(t)):
-                # repr-precision floats: reading back gives the same doubles.
-                row = [repr(float(t[i]))] + [repr(float(v)) for v in q[i]] + [int(stance[i])]
-                if with_speed:
-                    row.append(repr(cycle.speed_m_s))
-                w.writerow(row)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(cols)
+    for i in range(len(t)):
+        # repr-precision floats: reading back gives the same doubles.
+        row = [repr(float(t[i]))] + [repr(float(v)) for v in q[i]] + [int(stance[i])]
+        if with_speed:
+            row.append(repr(cycle.speed_m_s))
+        w.writerow(row)
+    return write_text(path, buf.getvalue())

@@ -10,7 +10,8 @@ Mapping to the robot (see gaits.reference for the robot's signs):
     ankle_angle_r/l -> ankle_r/l (+)
 
 The cycle runs right heel strike to right heel strike. Heel strikes come from
-the ground reaction file beside the kinematics when there is one (right
+the ground reaction file, named with --grf or else exactly `NAME_grf.mot` beside
+`NAME_IK.mot` (grf_name), when there is one (right
 vertical force rising through 20 N), else from the kinematics (the right
 ankle's most forward point relative to the hip, about 15 ms early on the
 shared trial). Linear drift between the two ends is removed so the cycle is
@@ -35,6 +36,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.tools.fileio import read_text
+from .checks import check_cycle
 from .reference import JOINTS, GaitCycle
 
 TRIAL_NAME = "opensim-walk-subject01"
@@ -66,10 +69,7 @@ def read_storage(path):
     """
     path = Path(path)
     src = str(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as e:
-        raise InputError("path", src, "a readable OpenSim .mot/.sto file", source=src, hint=str(e)) from None
+    lines = read_text(path, "path", "a readable UTF-8 OpenSim .mot/.sto file").splitlines()
     header = {}
     end = None
     for i, raw in enumerate(lines):
@@ -88,14 +88,27 @@ def read_storage(path):
     if len(body) < 2:
         raise InputError("rows", max(len(body) - 1, 0), "a column-name row and at least one data row", source=src)
     columns = body[0].split()
-    try:
-        data = np.array([[float(x) for x in ln.split()] for ln in body[1:]])
-    except ValueError as e:
-        raise InputError("data", "non-numeric cell", "numbers only below the column row", source=src,
-                         hint=str(e)) from None
-    if data.ndim != 2 or data.shape[1] != len(columns):
-        raise InputError("columns", len(columns), "the same number of values on every row as column names",
-                         source=src)
+    dup = [c for i, c in enumerate(columns) if c in columns[:i]]
+    if dup:
+        raise InputError("columns", dup[0], "each column named once", source=src, hint="duplicate column")
+    first = end + 2    # the file's line number of body[1] if no blank lines come between
+    rows = []
+    for k, ln in enumerate(body[1:]):
+        cells = ln.split()
+        if len(cells) != len(columns):
+            raise InputError("columns", len(cells), f"{len(columns)} values per row, one per column name",
+                             source=src, hint=f"data row {k + 1}")
+        try:
+            rows.append([float(x) for x in cells])
+        except ValueError as e:
+            raise InputError("data", "non-numeric cell", "numbers only below the column row", source=src,
+                             hint=f"data row {k + 1}: {e}") from None
+    data = np.array(rows, dtype=float)
+    bad = ~np.isfinite(data)
+    if bad.any():   # NaN and Inf alike: the splines below would spread them over the whole cycle
+        k, c = (int(v[0]) for v in np.nonzero(bad))
+        raise InputError(columns[c], str(data[k, c]), "a finite number (no NaN or inf)", source=src,
+                         hint=f"data row {k + 1} (about line {first + k})")
     return header, columns, data
 
 
@@ -133,11 +146,22 @@ def _upward_crossings(t, f, threshold):
     return t[i] + w * (t[i + 1] - t[i])
 
 
+def grf_name(kin_path) -> str:
+    """The one ground-reaction file name taken beside a kinematics file without --grf.
+
+    OpenSim's naming: `NAME_IK.mot` -> `NAME_grf.mot`; any other `NAME.ext` -> `NAME_grf.mot`.
+    Nothing else beside the file is ever read (a stray `*grf*.mot` is ignored).
+    """
+    stem = Path(kin_path).stem
+    base = stem[:-3] if stem.endswith("_IK") else stem
+    return f"{base}_grf.mot"
+
+
 def find_grf(kin_path):
-    """The ground reaction file beside a kinematics file, or None."""
+    """The ground reaction file beside a kinematics file (exactly `grf_name`), or None."""
     kin_path = Path(kin_path)
-    found = sorted(p for p in kin_path.parent.glob("*grf*.mot") if p != kin_path)
-    return found[0] if found else None
+    p = kin_path.with_name(grf_name(kin_path))
+    return p if p.is_file() and p != kin_path else None
 
 
 def _leg_x(thigh_abs, knee_os, l1, l2):
@@ -149,8 +173,9 @@ def load_opensim(path, grf_path=None, *, thigh_m=SUBJECT01_THIGH_M, shank_m=SUBJ
                  include_pelvis_tilt=False, name="opensim") -> GaitCycle:
     """One right-heel-strike-to-right-heel-strike cycle from an OpenSim IK file.
 
-    grf_path: ground reactions for the heel strikes and stance; None looks
-    for a `*grf*.mot` beside `path` and falls back to kinematics.
+    grf_path: ground reactions for the heel strikes and stance; None takes the
+    file named exactly `grf_name(path)` beside `path` if there is one, else the
+    heel strikes come from the kinematics. meta["grf_path"] records which.
     thigh_m, shank_m: the subject's segment lengths, used only for the speed
     estimate and kinematic events (defaults: subject01).
     include_pelvis_tilt: add pelvis_tilt to the hips, i.e. keep each thigh's
@@ -210,14 +235,15 @@ def load_opensim(path, grf_path=None, *, thigh_m=SUBJECT01_THIGH_M, shank_m=SUBJ
     xs = CubicSpline(t, x_r)
     tm = np.linspace(t0 + 0.25 * duty * period, t0 + 0.75 * duty * period, 50)
     speed = -float(np.polyfit(tm, xs(tm), 1)[0])
-    meta = {"t_start_s": t0, "t_end_s": t1, "events_from": events, "grf_path": str(grf_path) if grf_path else None,
+    meta = {"t_start_s": t0, "t_end_s": t1, "events_from": events,
+            "grf_path": str(Path(grf_path).resolve()) if grf_path else None,
             "drift_removed_rad": dict(zip(JOINTS, drift.tolist())), "in_degrees": deg,
             "thigh_m": thigh_m, "shank_m": shank_m, "include_pelvis_tilt": include_pelvis_tilt}
     if tx is not None:
         meta["pelvis_tx_speed_m_s"] = float((np.interp(t1, t, tx) - np.interp(t0, t, tx)) / period)
-    return GaitCycle(name=name, source=src, period_s=period, speed_m_s=speed,
-                     step_length_m=speed * period / 2.0, phase=phase, q_rad=q,
-                     right_stance=stance, meta=meta)
+    return check_cycle(GaitCycle(name=name, source=src, period_s=period, speed_m_s=speed,
+                                 step_length_m=speed * period / 2.0, phase=phase, q_rad=q,
+                                 right_stance=stance, meta=meta), src)
 
 
 def _kinematic_strikes(t, x_r):

@@ -45,6 +45,7 @@ class RunConfig:
     hysteresis_band: float = DEFAULT_BAND
     valve_tau_s: float = 0.010
     model: str | None = None
+    grf: str | None = None             # an OpenSim gait's ground-reaction file (None: gaits.grf_name)
     seed: int = 0
     compiled: bool = True
     # Effects for making "real" data (tools/diagnosis); 0 is the nominal, ideal hydraulics.

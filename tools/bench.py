@@ -122,6 +122,12 @@ def register(sub):
 
 
 def run(args) -> int:
+    from mckibben_biped.tools.outputs import claim_outputs
+    with claim_outputs(getattr(args, "force", False), files={"--json": None if args.json == "-" else args.json}):
+        return _run(args)
+
+
+def _run(args) -> int:
     out = run_bench(quick=args.quick, include_sweep=not args.no_sweep, include_diagnosis=not args.no_diagnosis)
     if args.json == "-":
         import json

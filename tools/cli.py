@@ -2,7 +2,10 @@
 
 Each subcommand lives in a module with `register(subparsers)` that sets
 `func=run`. Bad input anywhere raises `InputError`, printed here as one line
-with exit status 2 and no traceback.
+with exit status 2 and no traceback. Ctrl-C and SIGTERM are honoured at any moment
+(tools/interrupts.py): one line, exit 130 or 143, temporary files removed. Every
+command that writes gets `--force` (tools/outputs.py: outputs are never replaced
+without it).
 """
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ import importlib
 import sys
 
 from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.tools import interrupts
 
 # Subcommand modules, in the order `mckibben --help` lists them.
 COMMANDS = (
@@ -23,6 +27,18 @@ COMMANDS = (
 )
 
 
+def _add_force(parser: argparse.ArgumentParser):
+    """--force on every leaf command (a nested one like `dyno spring` takes it after its case)."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if subs:
+        for a in subs:
+            for p in set(a.choices.values()):
+                _add_force(p)
+    elif "--force" not in parser._option_string_actions:
+        parser.add_argument("--force", action="store_true",
+                            help="replace existing outputs (otherwise an existing output is refused)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mckibben",
@@ -30,23 +46,48 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(name).register(sub)
+    for p in set(sub.choices.values()):
+        _add_force(p)
     return parser
 
 
+def _stopped(command) -> int:
+    sig = interrupts.pending()
+    print(f"mckibben {command or ''}: {interrupts.name(sig)}".replace("  ", " "), file=sys.stderr)
+    return interrupts.exit_status(sig)
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+    interrupts.install()
+    command = None
     try:
-        return int(args.func(args) or 0)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = args.command
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
+        status = int(args.func(args) or 0)
+        interrupts.check()   # a signal swallowed on the way still counts
+        return status
     except InputError as e:
-        print(f"mckibben {args.command}: error: {e}", file=sys.stderr)
+        if interrupts.pending():
+            return _stopped(command)
+        print(f"mckibben {command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"mckibben {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return _stopped(command)
+    except (OSError, UnicodeError) as e:
+        if interrupts.pending():
+            return _stopped(command)
+        # A file the readers did not anticipate (a full disk, a vanished folder...): one line.
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        print(f"mckibben {command}: error: {where}{getattr(e, 'strerror', None) or e}", file=sys.stderr)
+        return 2
+    except BaseException:
+        if interrupts.pending():   # e.g. an import or a compile that wrapped the KeyboardInterrupt
+            return _stopped(command)
+        raise
 
 
 if __name__ == "__main__":

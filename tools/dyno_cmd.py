@@ -21,6 +21,13 @@ def register(sub):
 
 
 def run(args) -> int:
+    from mckibben_biped.tools.outputs import claim_outputs
+    plots = [f"{args.plots}_fig7.png", f"{args.plots}_fig8.png"] if args.plots else None
+    with claim_outputs(args.force, files={"--json": args.json, "--plots": plots}):
+        return _run(args)
+
+
+def _run(args) -> int:
     if args.dyno_case == "spring":
         out = dyno_report.spring()
     else:

@@ -220,6 +220,12 @@ def format_table(report: dict) -> str:
 
 
 def run(args) -> int:
+    from mckibben_biped.tools.outputs import claim_outputs
+    with claim_outputs(getattr(args, "force", False), files={"--json": args.json, "--plot": args.plot}):
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         pressures = parse_pressures(args.pressures_psi)
         fluids = ("hydraulic", "pneumatic") if args.fluid == "both" else (args.fluid,)

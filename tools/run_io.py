@@ -6,7 +6,7 @@ that the time series and run.json agree.
 from __future__ import annotations
 
 import dataclasses
-import json
+import os
 import platform
 from pathlib import Path
 
@@ -18,12 +18,58 @@ import pyarrow.parquet as pq
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.robot import results
 from mckibben_biped.robot.run import RunResult
-from mckibben_biped.tools.fileio import atomic_path, write_json
+from mckibben_biped.tools.fileio import atomic_path, csv_table, read_json, read_text, sha256, write_json
 
 FORMAT_VERSION = 1
+GAIT_FILE_SUFFIXES = (".csv", ".mot", ".sto")
 
 
-def run_record(res: RunResult) -> dict:
+def _file_ref(path, run_dir) -> dict:
+    """A file input as run.json keeps it: its path relative to the run folder and its content hash."""
+    p = Path(path).resolve()
+    return {"path": os.path.relpath(p, Path(run_dir).resolve()), "sha256": sha256(p)}
+
+
+def input_refs(res: RunResult, run_dir) -> dict:
+    """The run's file inputs (gait, its ground reactions, the model), for replay and its check."""
+    refs = {}
+    g = str(res.config.gait)
+    if Path(g).suffix.lower() in GAIT_FILE_SUFFIXES and Path(g).is_file():
+        refs["gait"] = _file_ref(g, run_dir)
+    grf = res.cycle.meta.get("grf_path") if isinstance(res.cycle.meta, dict) else None
+    if grf and "gait" in refs:
+        refs["grf"] = _file_ref(grf, run_dir)
+    if res.robot.path and Path(str(res.robot.path)).is_file():
+        refs["model"] = _file_ref(res.robot.path, run_dir)
+    return refs
+
+
+def resolve_input(record: dict, key: str, run_dir, source: str) -> Path | None:
+    """The file run.json's inputs[key] names, relative to the run folder, checked against its hash.
+
+    None when run.json records no such input. A missing or changed file is refused: replaying
+    another gait than the one that was run would diagnose the wrong thing."""
+    refs = record.get("inputs")
+    if refs is None:
+        return None
+    if not isinstance(refs, dict):
+        raise InputError("inputs", type(refs).__name__, "an object of {path, sha256} entries", source)
+    ref = refs.get(key)
+    if ref is None:
+        return None
+    if not (isinstance(ref, dict) and isinstance(ref.get("path"), str) and isinstance(ref.get("sha256"), str)):
+        raise InputError(f"inputs.{key}", ref, '{"path": relative to the run folder, "sha256": hex}', source)
+    p = Path(run_dir) / ref["path"]
+    if not p.is_file():
+        raise InputError(f"inputs.{key}.path", ref["path"], "a file that exists, relative to the run folder",
+                         source, f"{p} not found")
+    if sha256(p) != ref["sha256"]:
+        raise InputError(f"inputs.{key}.sha256", ref["sha256"][:12] + "...", f"the content hash of {p}", source,
+                         "the file changed since the run")
+    return p
+
+
+def run_record(res: RunResult, run_dir=None) -> dict:
     """Every input needed to replay the run."""
     from importlib.metadata import PackageNotFoundError, version
     try:
@@ -36,6 +82,8 @@ def run_record(res: RunResult) -> dict:
         "model_path": res.robot.path,
         "gait": {"name": res.cycle.name, "source": res.cycle.source, "period_s": res.cycle.period_s,
                  "speed_m_s": res.cycle.speed_m_s},
+        "grf_path": (res.cycle.meta.get("grf_path") if isinstance(res.cycle.meta, dict) else None),
+        "inputs": input_refs(res, run_dir) if run_dir is not None else {},
         "timestep_s": res.dt,
         "versions": {"mckibben-biped": own, "mujoco": mujoco.__version__, "numpy": np.__version__,
                      "python": platform.python_version()},
@@ -49,7 +97,7 @@ def write_run(res: RunResult, out_dir) -> Path:
     table = pa.table({k: pa.array(np.asarray(v, dtype=np.float64)) for k, v in cols.items()})
     with atomic_path(out / "timeseries.parquet") as tmp:
         pq.write_table(table, tmp, compression="zstd")
-    write_json(out / "run.json", run_record(res))
+    write_json(out / "run.json", run_record(res, out))
     write_json(out / "summary.json", results.summary(res))
     return out
 
@@ -60,20 +108,30 @@ def read_run(run_dir) -> tuple[dict, dict]:
     rj = d / "run.json"
     if not rj.is_file():
         raise InputError("run.json", str(rj), "an existing file in the run folder", str(d))
-    try:
-        record = json.loads(rj.read_text())
-    except json.JSONDecodeError as e:
-        raise InputError("run.json", str(e), "valid JSON", str(rj)) from None
+    record = read_json(rj, "run.json")
+    if not isinstance(record, dict):
+        raise InputError("run.json", type(record).__name__, "a JSON object", str(rj))
     pqf, csvf = d / "timeseries.parquet", d / "timeseries.csv"
     if pqf.is_file():
-        cols = {k: v.to_numpy() for k, v in zip(pq.read_table(pqf).column_names, pq.read_table(pqf).columns)}
+        try:
+            table = pq.read_table(pqf)
+            cols = {k: np.asarray(v.to_numpy(), dtype=np.float64) for k, v in zip(table.column_names, table.columns)}
+        except (pa.ArrowException, OSError, ValueError, TypeError) as e:
+            raise InputError("timeseries.parquet", type(e).__name__, "a readable Parquet file of numeric columns",
+                             str(pqf), str(e).splitlines()[0][:120] if str(e) else "") from None
     elif csvf.is_file():
-        import csv
-        with open(csvf, newline="") as fh:
-            rows = list(csv.DictReader(fh))
+        header, rows = csv_table(read_text(csvf, "timeseries.csv"), str(csvf))
         if not rows:
             raise InputError("timeseries.csv", "empty", "a header and rows", str(csvf))
-        cols = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+        cols = {}
+        for j, k in enumerate(header):
+            vals = np.empty(len(rows))
+            for i, r in enumerate(rows):
+                try:
+                    vals[i] = float(r[j]) if j < len(r) else float("nan")
+                except ValueError:
+                    raise InputError(f"column {k}", r[j], "numbers", str(csvf), f"line {i + 2}") from None
+            cols[k] = vals
     else:
         raise InputError("timeseries", str(d), "timeseries.parquet or timeseries.csv in the run folder", str(d))
     if "time_s" not in cols:

@@ -21,6 +21,8 @@ def register(sub):
                    help="an existing Dask scheduler, tcp://host:port (default: a local cluster)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: <spec stem>_sweep/ beside SPEC)")
     p.add_argument("--no-retry-failed", action="store_true", help="on resume, keep failed points as they are")
+    p.add_argument("--yes", action="store_true",
+                   help="run a spec of more than 10,000 points (refused without it)")
     p.set_defaults(func=run)
 
 
@@ -29,10 +31,22 @@ def run(args) -> int:
     from mckibben_biped.tools import sweep_engine as E
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", args.workers, "an integer >= 1")
+    from mckibben_biped.tools.outputs import claim_outputs
     out = Path(args.out) if args.out else default_out(args.spec)
-    points = E.load_spec(args.spec)
-    rep = E.run_sweep(points, out, workers=args.workers, address=args.address,
-                      retry_failed=not args.no_retry_failed)
+    points = E.load_spec(args.spec, max_points=None if args.yes else E.MAX_POINTS)
+    # a sweep folder is resumed (its parts/ kept); any other non-empty folder is refused
+    from mckibben_biped.tools import interrupts
+    try:
+        with claim_outputs(getattr(args, "force", False), folders={"--out": out}, resumable={"--out": "parts"}):
+            rep = E.run_sweep(points, out, workers=args.workers, address=args.address,
+                              retry_failed=not args.no_retry_failed)
+    except KeyboardInterrupt:
+        sig = interrupts.pending()
+        interrupts.clear()   # this is the one line; the CLI adds none
+        done = len(E.read_parts(out))
+        print(f"mckibben sweep: {interrupts.name(sig)}; {done} of {len(points)} points done are kept in {out} "
+              "(run the same command to resume)", file=sys.stderr)
+        return interrupts.exit_status(sig)
     print(f"{rep['points']} points: {rep['skipped']} already done, {rep['ran']} run, {rep['failed']} failed "
           f"({rep['wall_s']:.1f} s)")
     print(f"wrote {rep['results']}")

@@ -39,6 +39,10 @@ KEYS = {
     "model": ("model", (str,), None),
 }
 TABLES = ("grid", "fixed", "points")
+# A spec that expands to more points than this is run only when confirmed (`--yes`): the
+# expansion alone of a million points takes tens of seconds and a gigabyte, and each
+# point is a walk of seconds to minutes.
+MAX_POINTS = 10_000
 GAIT_FILE_SUFFIXES = (".csv", ".mot", ".sto")
 
 SCHEMA = pa.schema([
@@ -96,8 +100,18 @@ def _check_keys(table: dict, where: str, source):
                              hint="unknown key")
 
 
-def points_from_spec(spec: dict, source: str | None = None, base: Path | None = None) -> list[dict]:
-    """Expand a parsed spec into validated points (full dicts over KEYS), duplicates dropped."""
+def count_points(spec: dict) -> int:
+    """How many points a spec expands to (before duplicates are dropped), without expanding it."""
+    grid, explicit = spec.get("grid", {}), spec.get("points", [])
+    n = math.prod(len(v) for v in grid.values()) if grid or not explicit else 0
+    return n + len(explicit)
+
+
+def points_from_spec(spec: dict, source: str | None = None, base: Path | None = None,
+                     max_points: int | None = MAX_POINTS) -> list[dict]:
+    """Expand a parsed spec into validated points (full dicts over KEYS), duplicates dropped.
+
+    More than max_points (None: no limit) is refused before anything is expanded."""
     for k in spec:
         if k not in TABLES:
             raise InputError(k, spec[k], "tables [grid], [fixed], [[points]]", source=source, hint="unknown table")
@@ -112,6 +126,10 @@ def points_from_spec(spec: dict, source: str | None = None, base: Path | None = 
             raise InputError(f"grid.{k}", v, "a non-empty list of values", source=source)
         if k in fixed:
             raise InputError(f"fixed.{k}", fixed[k], "a key in [grid] or in [fixed], not both", source=source)
+    n = count_points(spec)
+    if max_points is not None and n > max_points:
+        raise InputError("points", n, f"at most {max_points:,} points", source=source,
+                         hint="add --yes to run them all")
     raw: list[tuple[str, dict]] = []
     if grid or not explicit:
         keys = list(grid)
@@ -142,15 +160,15 @@ def points_from_spec(spec: dict, source: str | None = None, base: Path | None = 
     return out
 
 
-def load_spec(path) -> list[dict]:
+def load_spec(path, max_points: int | None = MAX_POINTS) -> list[dict]:
+    from mckibben_biped.tools.fileio import read_text
     path = Path(path)
+    text = read_text(path, "SPEC", "an existing, readable UTF-8 TOML file")
     try:
-        spec = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError("SPEC", str(path), "an existing TOML file") from None
+        spec = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError("TOML", str(e), "valid TOML", source=str(path)) from None
-    return points_from_spec(spec, str(path), path.parent.resolve())
+    return points_from_spec(spec, str(path), path.parent.resolve(), max_points)
 
 
 def to_config(point: dict) -> RunConfig:
@@ -278,9 +296,18 @@ def _client(workers: int | None, address: str | None):
         except (OSError, TimeoutError) as e:
             raise InputError("--address", address, "a reachable Dask scheduler (tcp://host:port)",
                              hint=str(e)) from None
-    cluster = LocalCluster(n_workers=max(1, int(workers or os.cpu_count() or 1)), threads_per_worker=1,
-                           processes=True, dashboard_address=None, silence_logs=40)
-    return Client(cluster), cluster
+    # Worker processes start with SIGINT ignored (they inherit it): a Ctrl-C at the terminal
+    # reaches the whole process group, and only this process should handle it (consolidate,
+    # print one line), not every worker with its own traceback.
+    import signal
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        cluster = LocalCluster(n_workers=max(1, int(workers or os.cpu_count() or 1)), threads_per_worker=1,
+                               processes=True, dashboard_address=None, silence_logs=40)
+        client = Client(cluster)
+    finally:
+        signal.signal(signal.SIGINT, old)
+    return client, cluster
 
 
 def _bar(total, enabled):

@@ -17,6 +17,8 @@ def _common(p):
     p.add_argument("--speed-scale", type=float, default=None, help="playback speed factor (default: the gait's)")
     p.add_argument("--hysteresis-band", type=float, default=0.10, help="recruitment hysteresis (default 0.10)")
     p.add_argument("--model", default=None, help="an MJCF replacing the built-in robot")
+    p.add_argument("--grf", default=None, metavar="FILE.mot",
+                   help="ground reactions of an OpenSim gait (default: exactly NAME_grf.mot beside NAME_IK.mot)")
     p.add_argument("--reference-callbacks", action="store_true",
                    help="use the plain-Python callbacks instead of the compiled ones (slow; for checking)")
 
@@ -24,7 +26,7 @@ def _common(p):
 def _cfg(args, actuation) -> RunConfig:
     return RunConfig(gait=args.gait, actuation=actuation, fibers=args.fibers, supply_psi=args.supply_psi,
                      duration_s=args.duration, speed_scale=args.speed_scale, hysteresis_band=args.hysteresis_band,
-                     model=args.model, compiled=not args.reference_callbacks)
+                     model=args.model, grf=args.grf, compiled=not args.reference_callbacks)
 
 
 def register(sub):
@@ -50,6 +52,12 @@ def _record(res, path):
 
 
 def run_walk(args) -> int:
+    from mckibben_biped.tools.outputs import claim_outputs
+    with claim_outputs(args.force, folders={"--out": args.out}, files={"--rerun": args.rerun}):
+        return _walk(args)
+
+
+def _walk(args) -> int:
     from mckibben_biped.robot import results
     from mckibben_biped.tools import run_io
     cfg = _cfg(args, args.actuation)
@@ -70,6 +78,14 @@ def run_walk(args) -> int:
 
 
 def run_compare(args) -> int:
+    from mckibben_biped.tools.outputs import claim_outputs
+    plots = [f"{args.plots}_energy.png", f"{args.plots}_joint_power.png"] if args.plots else None
+    with claim_outputs(args.force, folders={"--out": args.out, "--rerun": args.rerun},
+                       files={"--json": args.json, "--plots": plots}):
+        return _compare(args)
+
+
+def _compare(args) -> int:
     runs, out = walking.compare(_cfg(args, "bundle"), progress=True)
     for line in walking.table_lines(out):
         print(line)

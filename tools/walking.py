@@ -13,6 +13,7 @@ import numpy as np
 import mckibben_biped.gaits as gaits
 from mckibben_biped.robot import model as robot_model, results
 from mckibben_biped.robot.run import SCHEMES, RunConfig, RunResult, Runner
+from mckibben_biped.tools import interrupts
 
 _RUNNERS: dict = {}
 TARGET_DISTANCE_M = 10.0
@@ -34,11 +35,22 @@ def default_duration(cycle: gaits.GaitCycle, speed_scale: float | None) -> float
 
 def walk(cfg: RunConfig, progress: bool = False, on_chunk=None) -> RunResult:
     """One run of cfg (defaults filled in); on_chunk: see robot.run.Runner.run."""
-    cycle = gaits.load_gait(cfg.gait)
+    cycle = gaits.load_gait(cfg.gait, grf=cfg.grf)
     if cfg.duration_s is None:
         cfg = dataclasses.replace(cfg, duration_s=default_duration(cycle, cfg.speed_scale))
     cfg.validate()
-    return runner(cfg.model, cfg.compiled).run(cycle, cfg, progress=progress, on_chunk=on_chunk)
+    r = runner(cfg.model, cfg.compiled)
+    gaits.check_joint_ranges(cycle, r.robot.joint_range, r.robot.path)
+
+    def chunk(log_so_far):
+        # numba's compile (in runner()) can swallow a Ctrl-C: honour it at every chunk boundary
+        interrupts.check()
+        if on_chunk is not None:
+            on_chunk(log_so_far)
+
+    res = r.run(cycle, cfg, progress=progress, on_chunk=chunk)
+    interrupts.check()
+    return res
 
 
 def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:

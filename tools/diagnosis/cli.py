@@ -56,8 +56,16 @@ def register(subparsers):
 
 
 def run(args) -> int:
+    from mckibben_biped.tools.outputs import claim_outputs
+    force = getattr(args, "force", False)
     if getattr(args, "diagnosis_command", "diagnose") == "synth":
-        return _run_synth(args)
+        with claim_outputs(force, folders={"OUTDIR": args.outdir}):
+            return _run_synth(args)
+    with claim_outputs(force, folders={"--report": args.report}, files={"--json": args.json}):
+        return _run(args)
+
+
+def _run(args) -> int:
     kind = getattr(args, "blind_benchmark", None)
     if kind is not None:
         if kind == "robot":

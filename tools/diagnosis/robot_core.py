@@ -52,7 +52,7 @@ class Problem:
     def __init__(self, log: D.RobotLog, nominal_model=None, max_cycles: int = MAX_CYCLES):
         import mckibben_biped.gaits as gaits
         self.log = log
-        self.cycle = gaits.load_gait(log.cfg.gait)
+        self.cycle = gaits.load_gait(log.cfg.gait, grf=log.cfg.grf)
         n_log = int(math.floor((log.cols["time_s"][-1] + log.dt) / log.period_s + 1e-6))
         self.n_cycles = max(D.MIN_CYCLES, min(n_log, int(max_cycles)))
         self.n_train = max(2, min(self.n_cycles - 1, int(round(TRAIN_FRACTION * self.n_cycles))))

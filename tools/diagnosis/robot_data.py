@@ -114,6 +114,9 @@ def load_log(run_dir) -> RobotLog:
     if not (dt > 0) or np.any(dts <= 0) or np.max(np.abs(dts - dt)) > 0.01 * dt:
         raise InputError("column time_s", "non-uniform or non-increasing", "uniformly sampled, increasing", str(ts))
     ts_rec = record.get("timestep_s")
+    if ts_rec is not None and (isinstance(ts_rec, bool) or not isinstance(ts_rec, (int, float))
+                               or not math.isfinite(ts_rec)):
+        raise InputError("timestep_s", ts_rec, "a number of seconds", rj)
     if ts_rec is not None and abs(float(ts_rec) - dt) > 1e-3 * dt:
         raise InputError("timestep_s", ts_rec, f"the time series' sample interval {dt:g} s", rj)
     # unknown joints: a joint-like column the model does not have
@@ -174,6 +177,7 @@ def load_log(run_dir) -> RobotLog:
             raise InputError("config.duration_s", d, f"the time series' length, {t_end:g} s "
                              "(shorter only for a run that fell, per summary.json)", rj)
     kw["duration_s"] = t_end
+    kw.update(_replay_inputs(record, conf, folder, rj, notices))
     try:
         cfg = RunConfig(**kw).validate()
     except InputError as e:
@@ -181,7 +185,7 @@ def load_log(run_dir) -> RobotLog:
     # the gait and its period
     import mckibben_biped.gaits as gaits
     try:
-        cycle = gaits.load_gait(cfg.gait)
+        cycle = gaits.load_gait(cfg.gait, grf=cfg.grf)
     except InputError as e:
         raise InputError("config.gait", cfg.gait, e.accepted, rj, e.args[0]) from None
     s = cfg.speed_scale if cfg.speed_scale is not None else float(cycle.meta.get("default_speed_scale", 1.0))
@@ -198,6 +202,32 @@ def load_log(run_dir) -> RobotLog:
                          "for a train / held-out split", rj)
     return RobotLog(folder, ts, record, cols, cfg, period, dt, muscles, has_flow, has_power, has_fibers,
                     has_force, notices, summ if isinstance(summ, dict) else None)
+
+
+def _replay_inputs(record: dict, conf: dict, folder: Path, rj: str, notices: list) -> dict:
+    """The gait (and its GRF file) to replay: the files run.json names relative to the run
+    folder, verified by their content hashes (tools/run_io.resolve_input); never a path
+    resolved against the current folder."""
+    from mckibben_biped.tools.run_io import GAIT_FILE_SUFFIXES, resolve_input
+    out = {}
+    gait = conf.get("gait")
+    if not isinstance(gait, str):
+        raise InputError("config.gait", gait, "a gait name or file", rj)
+    p = resolve_input(record, "gait", folder, rj)
+    if p is not None:
+        out["gait"] = str(p)
+        g = resolve_input(record, "grf", folder, rj)
+        out["grf"] = str(g) if g is not None else None
+    elif Path(gait).suffix.lower() in GAIT_FILE_SUFFIXES:
+        gp = Path(gait)
+        if not gp.is_absolute():
+            gp = folder / gp
+        if not gp.is_file():
+            raise InputError("config.gait", gait, "a gait file recorded in run.json's inputs, or a path "
+                             "relative to the run folder", rj, f"{gp} not found")
+        notices.append(f"run.json records no content hash for its gait: {gp} is replayed unverified")
+        out["gait"] = str(gp)
+    return out
 
 
 def _cfg_field(f: str) -> str:

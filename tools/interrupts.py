@@ -1,0 +1,57 @@
+"""Ctrl-C and SIGTERM, honoured at any moment.
+
+`install()` (called first thing by the CLI) makes SIGINT and SIGTERM raise
+`Interrupted`, a KeyboardInterrupt, so that every `finally` and every temporary-file
+cleanup runs for SIGTERM exactly as for Ctrl-C. The signal is also remembered:
+numba's compiler, MuJoCo's model loading and some imports can swallow or wrap a
+KeyboardInterrupt raised inside them, so `check()` re-raises a remembered signal and
+long operations call it at their boundaries (after the callbacks compile, after each
+simulated chunk, before outputs are written). The CLI then prints one line and exits
+with 130 (SIGINT) or 143 (SIGTERM), the shells' 128 + signal number.
+"""
+from __future__ import annotations
+
+import signal
+
+_pending: list[int] = []
+
+
+class Interrupted(KeyboardInterrupt):
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _handler(signum, frame):
+    _pending.append(signum)
+    raise Interrupted(signum)
+
+
+def install():
+    """Main thread only. Replaces an inherited SIG_IGN too: a user's Ctrl-C is always meant."""
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, _handler)
+
+
+def pending() -> int | None:
+    """The first signal received, or None."""
+    return _pending[0] if _pending else None
+
+
+def check():
+    """Raise again for a signal that arrived while something swallowed the exception."""
+    if _pending:
+        raise Interrupted(_pending[0])
+
+
+def clear():
+    """The signal has been reported and acted on (e.g. a sweep printed its own line)."""
+    _pending.clear()
+
+
+def exit_status(signum: int | None) -> int:
+    return 128 + int(signum or signal.SIGINT)
+
+
+def name(signum: int | None) -> str:
+    return "terminated (SIGTERM)" if signum == signal.SIGTERM else "interrupted"

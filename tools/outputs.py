@@ -1,0 +1,158 @@
+"""Output paths are claimed before any work starts: checked, locked, never silently replaced.
+
+    with claim_outputs(args.force, folders={"--out": args.out}, files={"--json": args.json}):
+        ...  # simulate, then write
+
+Before anything runs, every output path named on the command line is checked:
+- a file output must not be a folder, a folder output must not be a file;
+- the nearest existing folder above it must be a folder we may write in;
+- an existing file, or a folder holding anything, is refused unless --force is given
+  (the refusal says what exists and how to keep both). A `resumable` folder (a sweep's)
+  is accepted when it already holds that kind of output: it is resumed, not replaced.
+Then each output is locked: a folder by `FOLDER/.mckibben.lock`, a file by
+`.NAME.lock` beside it, created exclusively and holding the owner's process id. A
+second command on the same output is refused while the first runs; a lock left by a
+process that is gone is taken over. Stale temporary files from a crashed writer are
+removed (tools/fileio.sweep_stale). On leaving, the locks are removed, and a folder
+this claim created is removed again if the command failed before writing into it.
+"""
+from __future__ import annotations
+
+import os
+from contextlib import contextmanager
+from pathlib import Path
+
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.tools.fileio import _pid_alive, is_temp_name, sweep_stale
+
+LOCK_NAME = ".mckibben.lock"
+
+
+def _nearest_existing(p: Path) -> Path:
+    q = p.absolute()
+    while not q.exists() and q != q.parent:
+        q = q.parent
+    return q
+
+
+def _check_parent(flag: str, p: Path):
+    """Every existing folder above p must be a folder, and the nearest one writable."""
+    anc = _nearest_existing(p.parent)
+    if not anc.is_dir():
+        raise InputError(flag, str(p), "a path whose parent is a folder", hint=f"{anc} is a file")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise InputError(flag, str(p), "a path in a folder you may write in", hint=f"{anc} is not writable")
+
+
+def _contents(d: Path) -> list[str]:
+    """What a folder holds, less our lock and our temporary files."""
+    try:
+        return sorted(n for n in os.listdir(d) if n != LOCK_NAME and not is_temp_name(n))
+    except OSError as e:
+        raise InputError("output folder", str(d), "a readable folder", hint=e.strerror) from None
+
+
+def check_file(flag: str, path, force: bool) -> Path:
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(flag, str(p), "a file path", hint="it is a folder")
+    _check_parent(flag, p)
+    if p.exists() and not force:
+        raise InputError(flag, str(p), "a path that does not exist yet",
+                         hint=f"{p} exists: use --force to replace it, or another {flag} to keep both")
+    if p.exists() and not os.access(p.parent, os.W_OK | os.X_OK):
+        raise InputError(flag, str(p), "a path in a folder you may write in", hint=f"{p.parent} is not writable")
+    return p
+
+
+def check_folder(flag: str, path, force: bool, resumable: str | None = None) -> Path:
+    """resumable: a name inside the folder that marks a resumable output of this kind."""
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        raise InputError(flag, str(d), "a folder path", hint="it is a file")
+    if d.is_dir():
+        if not os.access(d, os.W_OK | os.X_OK):
+            raise InputError(flag, str(d), "a folder you may write in", hint="permission denied")
+        held = _contents(d)
+        if held and not force and not (resumable and (d / resumable).exists()):
+            shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
+            raise InputError(flag, str(d), "a new or empty folder",
+                             hint=f"it already holds {shown}: use --force to replace it, or another {flag} "
+                                  "to keep both")
+    else:
+        _check_parent(flag, d)
+    return d
+
+
+def _take_lock(lock: Path, what: Path):
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or "0")
+            except (OSError, ValueError):
+                pid = 0
+            if pid and _pid_alive(pid):
+                raise InputError("output", str(what), "an output no other command is writing",
+                                 hint=f"in use by process {pid} (lock {lock}); wait for it or choose another path"
+                                 ) from None
+            try:
+                lock.unlink()      # left by a process that is gone
+            except FileNotFoundError:
+                pass
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(f"{os.getpid()}\n")
+        return
+    raise InputError("output", str(what), "an output no other command is writing", hint=f"could not take {lock}")
+
+
+@contextmanager
+def claim_outputs(force: bool = False, folders: dict | None = None, files: dict | None = None,
+                  resumable: dict | None = None):
+    """folders / files: {flag: path or None or [paths]}; resumable: {flag: marker name}."""
+    force = bool(force)
+    resumable = resumable or {}
+    fol, fil = [], []
+    for flag, v in (folders or {}).items():
+        for p in ([] if v is None else v if isinstance(v, (list, tuple)) else [v]):
+            fol.append(check_folder(flag, p, force, resumable.get(flag)))
+    for flag, v in (files or {}).items():
+        for p in ([] if v is None else v if isinstance(v, (list, tuple)) else [v]):
+            fil.append(check_file(flag, p, force))
+    created, locks = [], []
+    ok = False
+    try:
+        for d in fol:
+            if not d.exists():
+                top = _nearest_existing(d)
+                d.mkdir(parents=True)
+                q = d.absolute()
+                while q != top:     # every folder this claim made, deepest first
+                    created.append(q)
+                    q = q.parent
+            lock = d / LOCK_NAME
+            _take_lock(lock, d)
+            locks.append(lock)
+            sweep_stale(d)
+        for f in fil:
+            if f.parent.is_dir():
+                lock = f.parent / f".{f.name}.lock"
+                _take_lock(lock, f)
+                locks.append(lock)
+                sweep_stale(f.parent)
+        yield
+        ok = True
+    finally:
+        for lock in reversed(locks):
+            try:
+                lock.unlink()
+            except OSError:
+                pass
+        if not ok:
+            for d in created:
+                try:
+                    d.rmdir()          # only if still empty: nothing written is removed
+                except OSError:
+                    pass
