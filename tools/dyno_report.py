@@ -5,7 +5,6 @@ comparisons, the JSON summary and printed tables. No physics here.
 """
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -62,26 +61,54 @@ def spring() -> dict:
 
 
 def read_profile_csv(path) -> tuple:
-    """Columns stroke_m, force_N and optionally time_s (else 1 ms per sample)."""
+    """Columns stroke_m, force_N and optionally time_s (else 1 ms per sample).
+
+    Table hygiene as for every input (tools/fileio: BOM stripped, a column named twice
+    refused, NaN and Inf refused with the line). Then physics: the profile must be one
+    the muscle can do at the rig's supply (`check_capability`).
+    """
+    from mckibben_biped.tools.fileio import csv_table, finite_column, read_text
     p = Path(path)
-    if not p.is_file():
-        raise InputError("profile file", str(p), "an existing CSV file", str(p))
-    with open(p, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    if not rows:
-        raise InputError("rows", 0, ">= 2 data rows under a header", str(p))
-    cols = rows[0].keys()
+    src = str(p)
+    header, rows = csv_table(read_text(p, "profile file", "an existing, readable UTF-8 CSV file"), src)
+    if len(rows) < 2:
+        raise InputError("rows", len(rows), ">= 2 data rows under a header", src)
     for c in ("stroke_m", "force_N"):
-        if c not in cols:
-            raise InputError("column", c, f"present (found: {', '.join(cols)})", str(p), "required column missing")
+        if c not in header:
+            raise InputError("column", c, f"present (found: {', '.join(header)})", src, "required column missing")
+
     def col(name):
-        try:
-            return np.array([float(r[name]) for r in rows])
-        except (TypeError, ValueError) as e:
-            raise InputError(name, "non-numeric entry", "numbers", str(p)) from e
+        j = header.index(name)
+        return finite_column([r[j] if j < len(r) else "" for r in rows], name, src, row0=2)
     x, F = col("stroke_m"), col("force_N")
-    t = col("time_s") if "time_s" in cols else np.arange(x.size) * 1e-3
+    t = col("time_s") if "time_s" in header else np.arange(x.size) * 1e-3
+    check_capability(x, F, src)
     return t, x, F
+
+
+def check_capability(x, F, src, fiber=presets.SINGLE, supply_Pa: float = presets.SUPPLY.supply_Pa):
+    """Refuse what the muscle cannot do at the supply: a push, a contraction past its free
+    stroke, a pull above its tension at that stroke. (The N-fiber bundle has the single
+    equivalent muscle's total area, so both have the same capability.)"""
+    from mckibben_biped.actuators import kernels as K
+    from mckibben_biped.actuators.units import Pa_to_psi
+    l0 = fiber.l0_m
+    free = float(fiber.free_strain_fit(supply_Pa)) * l0
+    psi = f"{Pa_to_psi(supply_Pa):g} psi"
+    if np.any(F < 0):
+        i = int(np.argmax(F < 0))
+        raise InputError("force_N", float(F[i]), ">= 0 N (a muscle only pulls)", src, f"line {i + 2}")
+    if np.any(x > free):
+        i = int(np.argmax(x > free))
+        raise InputError("stroke_m", float(x[i]), f"<= the free stroke {free:.4g} m ({m_to_in(free):.2f} in) "
+                         f"at {psi}", src, f"line {i + 2}: the muscle cannot contract further")
+    fc, ec = fiber.blocked_force_fit.as_array(), fiber.free_strain_fit.as_array()
+    cap = np.array([K.tuned_force(supply_Pa, xi / l0, fiber.r0_m, fiber.alpha0_rad, fc, ec) for xi in x])
+    over = F > cap * (1 + 1e-9) + 1e-9
+    if np.any(over):
+        i = int(np.argmax(over))
+        raise InputError("force_N", float(F[i]), f"<= the muscle's tension at stroke {x[i]:.4g} m at {psi}, "
+                         f"{cap[i]:.4g} N ({N_to_lbf(cap[i]):.0f} lbf)", src, f"line {i + 2}: beyond its capability")
 
 
 def summary_lines(out: dict) -> list[str]:

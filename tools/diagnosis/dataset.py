@@ -11,12 +11,8 @@ Every bad input raises InputError naming the file and the field.
 """
 from __future__ import annotations
 
-import csv
 import io
-import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,6 +21,7 @@ import numpy as np
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.fiber import FiberParams, validate_fiber
 from mckibben_biped.actuators.params import PolyFit
+from mckibben_biped.tools.fileio import csv_table, read_json, read_text, write_json, write_text
 
 from .model import Rig
 
@@ -65,10 +62,7 @@ def load_rig(folder: Path):
     if not rig_path.is_file():
         raise InputError("rig.json", "missing", "a rig.json file in the trial-set folder", str(folder))
     src = str(rig_path)
-    try:
-        raw = json.loads(rig_path.read_text())
-    except json.JSONDecodeError as e:
-        raise InputError("rig.json", f"line {e.lineno}: {e.msg}", "valid JSON", src) from e
+    raw = read_json(rig_path, "rig.json")
     if not isinstance(raw, dict):
         raise InputError("rig.json", type(raw).__name__, "a JSON object", src)
     fb = raw.get("fiber")
@@ -86,6 +80,9 @@ def load_rig(folder: Path):
         kw[key] = PolyFit.from_json(fb[key], "fiber." + key, src, "N" if key.startswith("blocked") else "1")
     kw["fit_min_Pa"] = _num(fb, "fit_min_Pa", src, "fiber.") if "fit_min_Pa" in fb else min(34473.8, 0.05 * supply)
     kw["rating_Pa"] = _num(fb, "rating_Pa", src, "fiber.") if "rating_Pa" in fb else 1.25 * supply
+    if supply > kw["rating_Pa"]:
+        raise InputError("supply_pressure_Pa", supply, f"<= fiber.rating_Pa = {kw['rating_Pa']:g} Pa", src,
+                         "above the fiber's pressure rating")
     try:
         fiber = validate_fiber(FiberParams(**kw), src)
     except InputError as e:
@@ -106,12 +103,9 @@ def load_rig(folder: Path):
 
 def read_csv(path: Path, rig: Rig, notices: list) -> dict:
     src = str(path)
-    text = path.read_text()
-    rows = list(csv.reader(io.StringIO(text)))
-    rows = [r for r in rows if any(c.strip() for c in r)]
-    if not rows:
+    header, data = csv_table(read_text(path, "trial file", "a readable UTF-8 CSV file"), src)
+    if not header:
         raise InputError("header", "empty file", "a header row then data rows", src)
-    header = [h.strip() for h in rows[0]]
     for col in REQUIRED:
         if col not in header:
             raise InputError(col, "missing", f"columns {', '.join(REQUIRED)} (optional: {', '.join(OPTIONAL)})",
@@ -119,7 +113,6 @@ def read_csv(path: Path, rig: Rig, notices: list) -> dict:
     extra = [h for h in header if h not in REQUIRED + OPTIONAL]
     if extra:
         notices.append(f"{src}: ignored columns {', '.join(extra)}")
-    data = rows[1:]
     if len(data) < MIN_ROWS:
         raise InputError("rows", len(data), f">= {MIN_ROWS} data rows", src)
     cols = {}
@@ -166,7 +159,48 @@ def read_csv(path: Path, rig: Rig, notices: list) -> dict:
     if float(np.max(np.abs(x))) >= rig.l0_m:
         raise InputError("contraction_m", float(np.max(np.abs(x))), f"|l0 - l| < l0 = {rig.l0_m:g} m", src,
                          "units look wrong: is it in mm?")
+    check_signs(cols, rig, src, notices)
     return cols
+
+
+def check_signs(cols: dict, rig: Rig, src: str, notices: list):
+    """Negated or implausible signals. A muscle only pulls and gauge pressure is >= 0 (sensor
+    noise gives small negatives, so the test is on the median and on the loaded samples): a
+    channel that is mostly negative was logged with the wrong sign and would be diagnosed
+    as a model gap. Tension rising against pressure is flagged, not refused: a trial can
+    legitimately hold pressure while the stroke changes."""
+    f, p = cols["force_N"], cols["pressure_Pa"]
+    for name, v in (("force_N", f), ("pressure_Pa", p)):
+        scale = float(np.max(np.abs(v)))
+        if scale > 0 and np.median(v) < 0 and np.mean(v < -0.05 * scale) > 0.5:
+            raise InputError(name, f"median {np.median(v):.4g}", "mostly >= 0 (tension and gauge pressure)", src,
+                             "the signal looks negated")
+    loaded = (cols["active_fibers"] > 0) & (p > 0.1 * rig.supply_Pa)
+    if loaded.sum() >= 8 and np.std(f[loaded]) > 0 and np.std(p[loaded]) > 0:
+        r = float(np.corrcoef(f[loaded], p[loaded])[0, 1])
+        if r < -0.5:
+            notices.append(f"{src}: force_N falls as pressure_Pa rises (correlation {r:.2f}): "
+                           "is one of them negated or swapped?")
+    # the most a bundle of n fibers could pull: its blocked force at the supply, with margin for
+    # a load cell's dynamics; far above it is a units or scale error, not a model gap
+    from mckibben_biped.actuators import kernels as K
+    fmax = rig.n_fibers * float(K.poly(np.asarray(rig.fcoef, dtype=float), rig.supply_Pa))
+    if fmax > 0 and float(np.max(f)) > 3.0 * fmax:
+        raise InputError("force_N", float(np.max(f)), f"<= about {fmax:.4g} N (n_fibers x the blocked force at "
+                         "supply_pressure_Pa)", src, "implausible: units or scale wrong?")
+
+
+def _contained(folder: Path, name, field: str, src: str) -> Path:
+    """A trial file named in rig.json, which must resolve inside the trial-set folder: a
+    dataset never makes the program read (or print a line of) a file outside it."""
+    if not isinstance(name, str) or not name.strip():
+        raise InputError(field, name, "a CSV file name inside the trial-set folder", src)
+    root = folder.resolve()
+    p = (folder / name).resolve()
+    if Path(name).is_absolute() or not p.is_relative_to(root):
+        raise InputError(field, name, "a file inside the trial-set folder", src,
+                         "absolute paths, '..' and links leading out of the folder are refused")
+    return p
 
 
 def load_dataset(folder) -> Dataset:
@@ -183,7 +217,7 @@ def load_dataset(folder) -> Dataset:
         split = tr.get("split")
         if split not in SPLITS:
             raise InputError(f"trials[{i}].split", split, '"train" or "heldout"', src)
-        path = folder / str(tr["file"])
+        path = _contained(folder, tr["file"], f"trials[{i}].file", src)
         if not path.is_file():
             raise InputError(f"trials[{i}].file", str(tr["file"]), "an existing CSV file in the trial-set folder",
                              src, f"{path} does not exist")
@@ -197,48 +231,10 @@ def load_dataset(folder) -> Dataset:
 
 # --- writing -------------------------------------------------------------------------------
 
-def atomic_write_text(path, text: str):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_json(path, obj):
-    atomic_write_text(path, json.dumps(_finite(obj), indent=2, default=_jsonable, allow_nan=False) + "\n")
-
-
-def _finite(o):
-    """Strict JSON: non-finite floats become null."""
-    if isinstance(o, dict):
-        return {str(k): _finite(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite(v) for v in o]
-    if isinstance(o, (float, np.floating)):
-        return float(o) if math.isfinite(o) else None
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
-
-
-def _jsonable(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+# the project's one atomic writer and strict JSON encoder (tools/fileio), under the names
+# the diagnosis modules import
+atomic_write_text = write_text
+atomic_write_json = write_json
 
 
 def write_trial_csv(path, cols: dict):

@@ -186,13 +186,26 @@ def _lib_params(effect: str, m: float, rig: M.Rig, fmax_supply: float) -> dict:
     raise KeyError(effect)
 
 
+# The largest knob a synthetic set may be made with (0 is the effect off). Beyond these the
+# "effect" is no longer a perturbation of a working rig: a braid friction force above half
+# the pressure force on the end area, damping, wall stiffness or delay ten times the "large"
+# case, fluid softer than a half-air mixture, a calibration off by half.
+MAGNITUDE_MAX = {"braid_friction": 0.5, "viscous_damping": 0.12, "bladder_elasticity": 0.2,
+                 "fluid_compressibility": 0.5, "sensor_delay": 0.06, "valve_dynamics": 0.15, "calibration": 0.5}
+
+
 def magnitude_value(effect: str, magnitude) -> float:
     if isinstance(magnitude, str):
         try:
             return MAGNITUDES[effect][magnitude]
         except KeyError:
             raise InputError("--magnitude", magnitude, "small, large or a number (the effect's knob)") from None
-    return float(magnitude)
+    m = float(magnitude)
+    hi = MAGNITUDE_MAX.get(effect)
+    if not math.isfinite(m) or m < 0 or (hi is not None and m > hi):
+        raise InputError("--magnitude", magnitude, f"small, large or a number in [0, {hi:g}] for {effect}"
+                         if hi is not None else "a finite number >= 0")
+    return m
 
 
 def simulate(rig: TrueRig, designs: list, effects: dict, form: str = "library", rng=None,
@@ -284,6 +297,13 @@ def make_trial_set(outdir, effect: str | None = None, magnitude="small", form: s
     calibration_error: extra fractional error of the fits (with a random sign), for any effect.
     """
     outdir = Path(outdir)
+    cmax = MAGNITUDE_MAX["calibration"]
+    if not (math.isfinite(calibration_error) and 0.0 <= calibration_error <= cmax):
+        raise InputError("--calibration-error", calibration_error, f"a fraction in [0, {cmax:g}]")
+    for eid, kv in (params or {}).items():
+        for k, v in kv.items():
+            if not math.isfinite(float(v)):
+                raise InputError("--param", f"{k}={v}", "a finite number")
     rng = np.random.default_rng(seed)
     rig = random_rig(rng, vary_rig)
     effects = {}
