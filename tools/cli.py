@@ -53,13 +53,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _stopped(command) -> int:
     sig = interrupts.pending()
-    print(f"mckibben {command or ''}: {interrupts.name(sig)}".replace("  ", " "), file=sys.stderr)
+    print(f"mckibben{' ' + command if command else ''}: {interrupts.name(sig)}", file=sys.stderr)
     return interrupts.exit_status(sig)
 
 
 def main(argv=None) -> int:
     interrupts.install()
-    command = None
+    words = sys.argv[1:] if argv is None else list(argv)
+    command = next((w for w in words if not w.startswith("-")), None)  # until the parser says
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

@@ -65,11 +65,17 @@ def sweep_stale(folder) -> list[Path]:
     return removed
 
 
+# (path, existed before) of every file renamed into place, in order: tools/outputs.py removes
+# the new ones again when the command that claimed their folder fails or is stopped.
+WRITTEN: list[tuple[Path, bool]] = []
+
+
 @contextmanager
 def atomic_path(path, suffix: str = ""):
     """Yield a temporary path in the target's folder; rename it over `path` on success."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    existed = path.exists()
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.tmp", suffix=suffix or path.suffix,
                                dir=path.parent)
     os.close(fd)
@@ -79,6 +85,7 @@ def atomic_path(path, suffix: str = ""):
     try:
         yield Path(tmp)
         os.replace(tmp, path)
+        WRITTEN.append((path.absolute(), existed))
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -12,6 +12,7 @@ with 130 (SIGINT) or 143 (SIGTERM), the shells' 128 + signal number.
 from __future__ import annotations
 
 import signal
+import sys
 
 _pending: list[int] = []
 
@@ -27,10 +28,24 @@ def _handler(signum, frame):
     raise Interrupted(signum)
 
 
+def _quiet_unraisable(hook):
+    """llvmlite calls back into Python through ctypes while numba compiles; a Ctrl-C landing
+    there cannot propagate and Python would print it as an 'Exception ignored' traceback.
+    It is remembered (check() raises it at the next boundary), so it is not printed."""
+    def unraisable(u):
+        if isinstance(u.exc_value, KeyboardInterrupt) and _pending:
+            return
+        hook(u)
+    unraisable.quiet = True
+    return unraisable
+
+
 def install():
     """Main thread only. Replaces an inherited SIG_IGN too: a user's Ctrl-C is always meant."""
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _handler)
+    if not getattr(sys.unraisablehook, "quiet", False):
+        sys.unraisablehook = _quiet_unraisable(sys.unraisablehook)
 
 
 def pending() -> int | None:

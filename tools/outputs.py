@@ -13,8 +13,10 @@ Then each output is locked: a folder by `FOLDER/.mckibben.lock`, a file by
 `.NAME.lock` beside it, created exclusively and holding the owner's process id. A
 second command on the same output is refused while the first runs; a lock left by a
 process that is gone is taken over. Stale temporary files from a crashed writer are
-removed (tools/fileio.sweep_stale). On leaving, the locks are removed, and a folder
-this claim created is removed again if the command failed before writing into it.
+removed (tools/fileio.sweep_stale). On leaving, the locks are removed. If the command
+failed or was stopped, the files it newly wrote into its outputs are removed again, and
+the folders it created: a stopped command leaves no half-made output (a file it replaced
+under --force stays replaced, whole). A resumable output (a sweep) keeps what it wrote.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.tools import fileio
 from mckibben_biped.tools.fileio import _pid_alive, is_temp_name, sweep_stale
 
 LOCK_NAME = ".mckibben.lock"
@@ -108,6 +111,14 @@ def _take_lock(lock: Path, what: Path):
     raise InputError("output", str(what), "an output no other command is writing", hint=f"could not take {lock}")
 
 
+def _flag_of(d: Path, folders: dict | None) -> str | None:
+    for flag, v in (folders or {}).items():
+        for p in ([] if v is None else v if isinstance(v, (list, tuple)) else [v]):
+            if Path(p) == d:
+                return flag
+    return None
+
+
 @contextmanager
 def claim_outputs(force: bool = False, folders: dict | None = None, files: dict | None = None,
                   resumable: dict | None = None):
@@ -123,6 +134,7 @@ def claim_outputs(force: bool = False, folders: dict | None = None, files: dict 
             fil.append(check_file(flag, p, force))
     created, locks = [], []
     ok = False
+    journal = len(fileio.WRITTEN)
     try:
         for d in fol:
             if not d.exists():
@@ -151,6 +163,21 @@ def claim_outputs(force: bool = False, folders: dict | None = None, files: dict 
             except OSError:
                 pass
         if not ok:
+            keep = [d.absolute() for d in fol if resumable.get(_flag_of(d, folders))]
+            for path, existed in fileio.WRITTEN[journal:]:
+                inside = any(path.is_relative_to(d.absolute()) for d in fol) or path in [f.absolute() for f in fil]
+                if inside and not existed and not any(path.is_relative_to(k) for k in keep):
+                    try:
+                        path.unlink()
+                    except OSError:
+                        pass
+                    q = path.parent       # and the subfolders the writes made, once empty
+                    while any(q != d.absolute() and q.is_relative_to(d.absolute()) for d in fol):
+                        try:
+                            q.rmdir()
+                        except OSError:
+                            break
+                        q = q.parent
             for d in created:
                 try:
                     d.rmdir()          # only if still empty: nothing written is removed
