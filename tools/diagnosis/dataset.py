@@ -130,7 +130,8 @@ def read_csv(path: Path, rig: Rig, notices: list) -> dict:
         bad = ~np.isfinite(vals)
         if bad.any():
             i = int(np.argmax(bad))
-            raise InputError(col, "NaN" if not data[i][j].strip() or np.isnan(vals[i]) else vals[i],
+            cell = data[i][j].strip() if j < len(data[i]) else ""
+            raise InputError(col, "NaN" if not cell or np.isnan(vals[i]) else vals[i],
                              "finite values", src, f"row {i + 2}")
         cols[col] = vals
     t = cols["time_s"]
