@@ -374,3 +374,15 @@ def test_json_outputs_are_strict(tmp_path):
     from mckibben_biped.tools.fileio import write_json
     p = write_json(tmp_path / "x.json", {"a": float("nan"), "b": [np.float64("inf"), np.int64(3)], "c": np.bool_(1)})
     assert json.loads(p.read_text(), parse_constant=lambda c: pytest.fail(c)) == {"a": None, "b": [None, 3], "c": True}
+
+
+def test_negated_pressure_in_a_run_folder_flagged(capsys, tmp_path, run_dir):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    d = tmp_path / "neg"
+    shutil.copytree(run_dir, d)
+    t = pq.read_table(d / "timeseries.parquet")
+    cols = {k: v.to_numpy() for k, v in zip(t.column_names, t.columns)}
+    cols["knee_r.flexor.pressure_Pa"] = -cols["knee_r.flexor.pressure_Pa"]
+    pq.write_table(pa.table(cols), d / "timeseries.parquet")
+    refused(capsys, "diagnose", d, names=("knee_r.flexor.pressure_Pa", "negated"))

@@ -173,8 +173,9 @@ def check_signs(cols: dict, rig: Rig, src: str, notices: list):
     f, p = cols["force_N"], cols["pressure_Pa"]
     for name, v in (("force_N", f), ("pressure_Pa", p)):
         scale = float(np.max(np.abs(v)))
-        if scale > 0 and np.median(v) < 0 and np.mean(v < -0.05 * scale) > 0.5:
-            raise InputError(name, f"median {np.median(v):.4g}", "mostly >= 0 (tension and gauge pressure)", src,
+        big = np.abs(v) > 0.05 * scale   # above the noise: the signal's sign shows
+        if big.sum() >= 10 and np.mean(v[big] < 0) > 0.5:
+            raise InputError(name, f"{np.mean(v[big] < 0):.0%} of the loaded samples < 0", "mostly >= 0 (tension and gauge pressure)", src,
                              "the signal looks negated")
     loaded = (cols["active_fibers"] > 0) & (p > 0.1 * rig.supply_Pa)
     if loaded.sum() >= 8 and np.std(f[loaded]) > 0 and np.std(p[loaded]) > 0:

@@ -106,6 +106,7 @@ def load_log(run_dir) -> RobotLog:
         if not np.all(np.isfinite(v)):
             raise InputError(f"column {k}", "non-finite value", "finite numbers", str(ts))
         cols[k] = v
+    _check_signs(cols, str(ts))
     t = cols["time_s"]
     if t.size < 100:
         raise InputError("rows", int(t.size), ">= 100 samples", str(ts))
@@ -202,6 +203,18 @@ def load_log(run_dir) -> RobotLog:
                          "for a train / held-out split", rj)
     return RobotLog(folder, ts, record, cols, cfg, period, dt, muscles, has_flow, has_power, has_fibers,
                     has_force, notices, summ if isinstance(summ, dict) else None)
+
+
+def _check_signs(cols: dict, src: str):
+    """Gauge pressures and foot normal forces are >= 0 (noise gives small negatives): a column
+    that is mostly negative was logged with the wrong sign and would read as a model gap."""
+    for k, v in cols.items():
+        if k.endswith(".pressure_Pa") or k.endswith(".normal_force_N"):
+            scale = float(np.max(np.abs(v))) if v.size else 0.0
+            big = np.abs(v) > 0.05 * scale   # above the noise: the signal's sign shows
+            if big.sum() >= 10 and np.mean(v[big] < 0) > 0.5:
+                raise InputError(f"column {k}", f"{np.mean(v[big] < 0):.0%} of the loaded samples < 0", "mostly >= 0", src,
+                                 "the signal looks negated")
 
 
 def _replay_inputs(record: dict, conf: dict, folder: Path, rj: str, notices: list) -> dict:
