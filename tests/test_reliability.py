@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mckibben_biped.gaits import JOINTS, load_gait, write_gait_csv
+from mckibben_biped.gaits import load_gait, write_gait_csv
 from mckibben_biped.tools.cli import main
 
 

@@ -175,8 +175,8 @@ def check_signs(cols: dict, rig: Rig, src: str, notices: list):
         scale = float(np.max(np.abs(v)))
         big = np.abs(v) > 0.05 * scale   # above the noise: the signal's sign shows
         if big.sum() >= 10 and np.mean(v[big] < 0) > 0.5:
-            raise InputError(name, f"{np.mean(v[big] < 0):.0%} of the loaded samples < 0", "mostly >= 0 (tension and gauge pressure)", src,
-                             "the signal looks negated")
+            raise InputError(name, f"{np.mean(v[big] < 0):.0%} of the loaded samples < 0",
+                             "mostly >= 0 (tension and gauge pressure)", src, "the signal looks negated")
     loaded = (cols["active_fibers"] > 0) & (p > 0.1 * rig.supply_Pa)
     if loaded.sum() >= 8 and np.std(f[loaded]) > 0 and np.std(p[loaded]) > 0:
         r = float(np.corrcoef(f[loaded], p[loaded])[0, 1])

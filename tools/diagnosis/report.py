@@ -1,8 +1,6 @@
 """The diagnosis report: Markdown plus PNGs (matplotlib Agg), every file written atomically."""
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -13,6 +11,7 @@ import numpy as np  # noqa: E402
 
 from . import fit as F  # noqa: E402
 from . import model as M  # noqa: E402
+from mckibben_biped.tools.fileio import save_figure  # noqa: E402
 from .dataset import atomic_write_text  # noqa: E402
 from .effects import CALIBRATION_ONLY, REGISTRY  # noqa: E402
 
@@ -20,16 +19,7 @@ BANDS = ((0.0, 1 / 3, "P < 0.33 Ps"), (1 / 3, 2 / 3, "0.33-0.67 Ps"), (2 / 3, np
 
 
 def _save(fig, path: Path):
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=90)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    save_figure(fig, path, dpi=90, tight=False)   # the project's one atomic writer (tools/fileio)
     return path.name
 
 

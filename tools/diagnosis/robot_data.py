@@ -7,7 +7,6 @@ run.json["config"] are used to rebuild the nominal simulation (REPLAY_FIELDS); i
 """
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -167,10 +166,11 @@ def load_log(run_dir) -> RobotLog:
     summ = None
     sp = folder / "summary.json"
     if sp.is_file():
+        from mckibben_biped.tools.fileio import read_json
         try:
-            summ = json.loads(sp.read_text())
-        except json.JSONDecodeError:
-            notices.append("summary.json is not valid JSON: ignored")
+            summ = read_json(sp, "summary.json")
+        except InputError:
+            notices.append("summary.json is not valid UTF-8 JSON: ignored")
     fell = bool(summ.get("fell")) if isinstance(summ, dict) else False
     if "duration_s" in kw:
         d = kw["duration_s"]
@@ -213,8 +213,8 @@ def _check_signs(cols: dict, src: str):
             scale = float(np.max(np.abs(v))) if v.size else 0.0
             big = np.abs(v) > 0.05 * scale   # above the noise: the signal's sign shows
             if big.sum() >= 10 and np.mean(v[big] < 0) > 0.5:
-                raise InputError(f"column {k}", f"{np.mean(v[big] < 0):.0%} of the loaded samples < 0", "mostly >= 0", src,
-                                 "the signal looks negated")
+                raise InputError(f"column {k}", f"{np.mean(v[big] < 0):.0%} of the loaded samples < 0",
+                                 "mostly >= 0", src, "the signal looks negated")
 
 
 def _replay_inputs(record: dict, conf: dict, folder: Path, rj: str, notices: list) -> dict:
