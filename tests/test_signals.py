@@ -111,3 +111,17 @@ def test_ctrl_c_inside_the_numba_compile_is_honoured(monkeypatch, capsys):
         interrupts.clear()
         for s, h in saved.items():
             signal.signal(s, h)
+
+
+def test_two_walks_into_one_folder_at_once(tmp_path):
+    """One writes its run; the other is refused (locked, or finding the first's run), exit 2."""
+    procs = [subprocess.Popen(MCKIBBEN + ["walk", "--duration", "2", "--fibers", str(n), "--out", "r"], cwd=tmp_path,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for n in (2, 4)]
+    errs = [p.communicate(timeout=120)[1] for p in procs]
+    res = [(p.returncode, e) for p, e in zip(procs, errs)]
+    assert sorted(rc for rc, _ in res) == [0, 2], res
+    err = next(e for rc, e in res if rc == 2)
+    assert len(err.strip().splitlines()) == 1 and ("in use" in err or "already holds" in err), err
+    fibers = next(n for (rc, _), n in zip(res, (2, 4)) if rc == 0)
+    assert json.loads((tmp_path / "r" / "run.json").read_text())["config"]["fibers"] == fibers
+    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["run.json", "summary.json", "timeseries.parquet"]

@@ -125,13 +125,15 @@ def claim_outputs(force: bool = False, folders: dict | None = None, files: dict 
     """folders / files: {flag: path or None or [paths]}; resumable: {flag: marker name}."""
     force = bool(force)
     resumable = resumable or {}
-    fol, fil = [], []
+    fol, fil, flags = [], [], {}
     for flag, v in (folders or {}).items():
         for p in ([] if v is None else v if isinstance(v, (list, tuple)) else [v]):
             fol.append(check_folder(flag, p, force, resumable.get(flag)))
+            flags[fol[-1]] = flag
     for flag, v in (files or {}).items():
         for p in ([] if v is None else v if isinstance(v, (list, tuple)) else [v]):
             fil.append(check_file(flag, p, force))
+            flags[fil[-1]] = flag
     created, locks = [], []
     ok = False
     journal = len(fileio.WRITTEN)
@@ -139,20 +141,26 @@ def claim_outputs(force: bool = False, folders: dict | None = None, files: dict 
         for d in fol:
             if not d.exists():
                 top = _nearest_existing(d)
-                d.mkdir(parents=True)
-                q = d.absolute()
-                while q != top:     # every folder this claim made, deepest first
-                    created.append(q)
-                    q = q.parent
+                try:
+                    d.mkdir(parents=True)
+                    q = d.absolute()
+                    while q != top:     # every folder this claim made, deepest first
+                        created.append(q)
+                        q = q.parent
+                except FileExistsError:  # another command made it a moment ago: the lock decides
+                    pass
             lock = d / LOCK_NAME
             _take_lock(lock, d)
             locks.append(lock)
+            # checked again under the lock: a command that held it may have just written here
+            check_folder(flags[d], d, force, resumable.get(flags[d]))
             sweep_stale(d)
         for f in fil:
             if f.parent.is_dir():
                 lock = f.parent / f".{f.name}.lock"
                 _take_lock(lock, f)
                 locks.append(lock)
+                check_file(flags[f], f, force)
                 sweep_stale(f.parent)
         yield
         ok = True
