@@ -96,6 +96,7 @@ class RunConfig:
     min_dwell_s: float = BundleParams.min_dwell_s
     demand_filter_s: float = BundleParams.demand_filter_s
     model: str | None = None
+    grf: str | None = None             # an OpenSim gait's ground-reaction file (None: gaits.grf_name)
     seed: int = 0
     compiled: bool = True
     # Effects for making "real" data (tools/diagnosis); 0 is the nominal, ideal hydraulics.
@@ -115,7 +116,7 @@ class RunConfig:
     def gait_options(self) -> dict:
         """The keyword arguments of gaits.load_gait that this config sets."""
         kw = {"speed_m_s": self.speed_m_s, "step_length_m": self.step_length_m, "thigh_m": self.thigh_m,
-              "shank_m": self.shank_m}
+              "shank_m": self.shank_m, "grf": self.grf}
         kw = {k: v for k, v in kw.items() if v is not None}
         if self.pelvis_tilt != "auto":
             kw["pelvis_tilt"] = self.pelvis_tilt

@@ -63,11 +63,19 @@ def _run_from_run(args) -> int:
 
 
 def run(args) -> int:
+    from mckibben_biped.tools.outputs import claim_outputs
     if args.dyno_case == "profile" and args.from_run is not None:
-        return _run_from_run(args)
+        with claim_outputs(args.force, files={"--json": args.json}):
+            return _run_from_run(args)
     if args.dyno_case == "profile" and args.file is None:
         from mckibben_biped.actuators.errors import InputError
         raise InputError("profile", None, "a CSV file (stroke_m, force_N[, time_s]) or --from-run RUN --joint J")
+    plots = [f"{args.plots}_fig7.png", f"{args.plots}_fig8.png"] if args.plots else None
+    with claim_outputs(args.force, files={"--json": args.json, "--plots": plots}):
+        return _run(args)
+
+
+def _run(args) -> int:
     if args.dyno_case == "spring":
         out = dyno_report.spring()
     else:

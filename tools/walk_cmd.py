@@ -38,6 +38,8 @@ def _common(p):
                    help="human trials: add pelvis_tilt to the hips (auto: when the file has it)")
     p.add_argument("--thigh-m", type=float, default=None, help="human trials: the subject's thigh (default 0.455 m)")
     p.add_argument("--shank-m", type=float, default=None, help="human trials: the subject's shank (default 0.425 m)")
+    p.add_argument("--grf", default=None, metavar="FILE.mot",
+                   help="ground reactions of an OpenSim gait (default: exactly NAME_grf.mot beside NAME_IK.mot)")
     p.add_argument("--reference-callbacks", action="store_true",
                    help="use the plain-Python callbacks instead of the compiled ones (slow; for checking)")
 
@@ -48,7 +50,7 @@ def _cfg(args, actuation) -> RunConfig:
                      tank_Pa=psi_to_Pa(args.tank_psi), switch_time_s=args.switch_time, min_dwell_s=args.min_dwell,
                      model=args.model, compiled=not args.reference_callbacks, boom_pitch=args.boom_pitch,
                      speed_m_s=args.speed, step_length_m=args.step_length, pelvis_tilt=args.pelvis_tilt,
-                     thigh_m=args.thigh_m, shank_m=args.shank_m)
+                     thigh_m=args.thigh_m, shank_m=args.shank_m, grf=args.grf)
 
 
 def register(sub):
@@ -83,6 +85,12 @@ def _record(res, path):
 
 
 def run_walk(args) -> int:
+    from mckibben_biped.tools.outputs import claim_outputs
+    with claim_outputs(args.force, folders={"--out": args.out}, files={"--rerun": args.rerun}):
+        return _walk(args)
+
+
+def _walk(args) -> int:
     from mckibben_biped.robot import results
     from mckibben_biped.tools import run_io
     cfg = _cfg(args, args.actuation)
@@ -118,6 +126,14 @@ def run_walk(args) -> int:
 
 
 def run_compare(args) -> int:
+    from mckibben_biped.tools.outputs import claim_outputs
+    plots = [f"{args.plots}_energy.png", f"{args.plots}_joint_power.png"] if args.plots else None
+    with claim_outputs(args.force, folders={"--out": args.out, "--rerun": args.rerun},
+                       files={"--json": args.json, "--plots": plots}):
+        return _compare(args)
+
+
+def _compare(args) -> int:
     runs, out = walking.compare(_cfg(args, "bundle"), progress=True)
     for line in walking.table_lines(out):
         print(line)

@@ -15,6 +15,7 @@ import numpy as np
 import mckibben_biped.gaits as gaits
 from mckibben_biped.robot import model as robot_model, results
 from mckibben_biped.robot.run import SCHEMES, RunConfig, RunResult, Runner
+from mckibben_biped.tools import interrupts
 
 log = logging.getLogger(__name__)
 _RUNNERS: dict = {}
@@ -47,7 +48,17 @@ def walk(cfg: RunConfig, progress: bool = False, on_chunk=None) -> RunResult:
         cfg = dataclasses.replace(cfg, duration_s=default_duration(cycle, cfg.speed_scale))
     cfg.validate()
     log.debug("walk %s", cfg)
-    res = runner(cfg.model, cfg.compiled).run(cycle, cfg, progress=progress, on_chunk=on_chunk)
+    r = runner(cfg.model, cfg.compiled)
+    gaits.check_joint_ranges(cycle, r.robot.joint_range, r.robot.path)
+
+    def chunk(log_so_far):
+        # numba's compile (in runner()) can swallow a Ctrl-C: honour it at every chunk boundary
+        interrupts.check()
+        if on_chunk is not None:
+            on_chunk(log_so_far)
+
+    res = r.run(cycle, cfg, progress=progress, on_chunk=chunk)
+    interrupts.check()
     log.info("%s %s: %.1f s simulated in %.2f s wall%s", cfg.gait, cfg.actuation, len(res.log) * res.dt, res.wall_s,
              f", fell at {res.fall_time_s:.2f} s" if res.fell else "")
     return res

@@ -7,7 +7,6 @@ run.json["config"] are used to rebuild the nominal simulation (REPLAY_FIELDS); i
 """
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -107,6 +106,7 @@ def load_log(run_dir) -> RobotLog:
         if not np.all(np.isfinite(v)):
             raise InputError(f"column {k}", "non-finite value", "finite numbers", str(ts))
         cols[k] = v
+    _check_signs(cols, str(ts))
     t = cols["time_s"]
     if t.size < 100:
         raise InputError("rows", int(t.size), ">= 100 samples", str(ts))
@@ -115,6 +115,9 @@ def load_log(run_dir) -> RobotLog:
     if not (dt > 0) or np.any(dts <= 0) or np.max(np.abs(dts - dt)) > 0.01 * dt:
         raise InputError("column time_s", "non-uniform or non-increasing", "uniformly sampled, increasing", str(ts))
     ts_rec = record.get("timestep_s")
+    if ts_rec is not None and (isinstance(ts_rec, bool) or not isinstance(ts_rec, (int, float))
+                               or not math.isfinite(ts_rec)):
+        raise InputError("timestep_s", ts_rec, "a number of seconds", rj)
     if ts_rec is not None and abs(float(ts_rec) - dt) > 1e-3 * dt:
         raise InputError("timestep_s", ts_rec, f"the time series' sample interval {dt:g} s", rj)
     # unknown joints: a joint-like column the model does not have
@@ -164,10 +167,11 @@ def load_log(run_dir) -> RobotLog:
     summ = None
     sp = folder / "summary.json"
     if sp.is_file():
+        from mckibben_biped.tools.fileio import read_json
         try:
-            summ = json.loads(sp.read_text())
-        except json.JSONDecodeError:
-            notices.append("summary.json is not valid JSON: ignored")
+            summ = read_json(sp, "summary.json")
+        except InputError:
+            notices.append("summary.json is not valid UTF-8 JSON: ignored")
     fell = bool(summ.get("fell")) if isinstance(summ, dict) else False
     if "duration_s" in kw:
         d = kw["duration_s"]
@@ -175,6 +179,7 @@ def load_log(run_dir) -> RobotLog:
             raise InputError("config.duration_s", d, f"the time series' length, {t_end:g} s "
                              "(shorter only for a run that fell, per summary.json)", rj)
     kw["duration_s"] = t_end
+    kw.update(_replay_inputs(record, conf, folder, rj, notices))
     try:
         cfg = RunConfig(**kw).validate()
     except InputError as e:
@@ -199,6 +204,44 @@ def load_log(run_dir) -> RobotLog:
                          "for a train / held-out split", rj)
     return RobotLog(folder, ts, record, cols, cfg, period, dt, muscles, has_flow, has_power, has_fibers,
                     has_force, notices, summ if isinstance(summ, dict) else None)
+
+
+def _check_signs(cols: dict, src: str):
+    """Gauge pressures and foot normal forces are >= 0 (noise gives small negatives): a column
+    that is mostly negative was logged with the wrong sign and would read as a model gap."""
+    for k, v in cols.items():
+        if k.endswith(".pressure_Pa") or k.endswith(".normal_force_N"):
+            scale = float(np.max(np.abs(v))) if v.size else 0.0
+            big = np.abs(v) > 0.05 * scale   # above the noise: the signal's sign shows
+            if big.sum() >= 10 and np.mean(v[big] < 0) > 0.5:
+                raise InputError(f"column {k}", f"{np.mean(v[big] < 0):.0%} of the loaded samples < 0",
+                                 "mostly >= 0", src, "the signal looks negated")
+
+
+def _replay_inputs(record: dict, conf: dict, folder: Path, rj: str, notices: list) -> dict:
+    """The gait (and its GRF file) to replay: the files run.json names relative to the run
+    folder, verified by their content hashes (tools/run_io.resolve_input); never a path
+    resolved against the current folder."""
+    from mckibben_biped.tools.run_io import GAIT_FILE_SUFFIXES, resolve_input
+    out = {}
+    gait = conf.get("gait")
+    if not isinstance(gait, str):
+        raise InputError("config.gait", gait, "a gait name or file", rj)
+    p = resolve_input(record, "gait", folder, rj)
+    if p is not None:
+        out["gait"] = str(p)
+        g = resolve_input(record, "grf", folder, rj)
+        out["grf"] = str(g) if g is not None else None
+    elif Path(gait).suffix.lower() in GAIT_FILE_SUFFIXES:
+        gp = Path(gait)
+        if not gp.is_absolute():
+            gp = folder / gp
+        if not gp.is_file():
+            raise InputError("config.gait", gait, "a gait file recorded in run.json's inputs, or a path "
+                             "relative to the run folder", rj, f"{gp} not found")
+        notices.append(f"run.json records no content hash for its gait: {gp} is replayed unverified")
+        out["gait"] = str(gp)
+    return out
 
 
 def _cfg_field(f: str) -> str:
