@@ -66,7 +66,7 @@ def balance_step(qpos, qvel, xpos, sdata, P, JP, T, S, TAU, LOG, row, log):
         return
     phase = P[L.PHASE0] + P[L.RATE] * S[L.S_STEP] * P[L.DT]
     phase -= math.floor(phase)
-    tau_r, tau_l = hip_torques(qpos, qvel, xpos, sdata, P, JP, T, phase)
+    tau_r, tau_l = hip_torques(qpos, qvel, xpos, sdata, P, JP, T, S, phase)
     TAU[0] = tau_r
     TAU[3] = tau_l
     if log:
@@ -81,7 +81,7 @@ def balance_col(nu, nbody):
 
 
 @jit
-def hip_torques(qpos, qvel, xpos, sdata, P, JP, T, phase):
+def hip_torques(qpos, qvel, xpos, sdata, P, JP, T, S, phase):
     """(tau_hip_r, tau_hip_l), N m, for a pitch-free torso."""
     n = int(P[L.TABLE_N])
     rate = P[L.RATE]
@@ -100,8 +100,8 @@ def hip_torques(qpos, qvel, xpos, sdata, P, JP, T, phase):
         d = qpos[0] - x_ank
         d_ref = -(w_r * _lerp(T, n, phase, L.T_DREF) + w_l * _lerp(T, n, phase, L.T_DREF + 1))
         corr = P[L.BAL_CD] * (d - d_ref) + P[L.BAL_CV] * (qvel[0] - P[L.BAL_VNOM])
-    tau_pd_r, ff_r = _hip_pd(qpos, qvel, JP, T, n, phase, rate, 0, pitch, omega, (1.0 - w_r) * corr)
-    tau_pd_l, ff_l = _hip_pd(qpos, qvel, JP, T, n, phase, rate, 3, pitch, omega, (1.0 - w_l) * corr)
+    tau_pd_r, ff_r = _hip_pd(qpos, qvel, P, JP, T, S, n, phase, rate, 0, pitch, omega, (1.0 - w_r) * corr)
+    tau_pd_l, ff_l = _hip_pd(qpos, qvel, P, JP, T, S, n, phase, rate, 3, pitch, omega, (1.0 - w_l) * corr)
     torso = ff_r + ff_l - P[L.BAL_KP] * pitch - P[L.BAL_KD] * omega
     # Saturation: the hips can give +-tau_max each. The torso comes first: a swing demand
     # that would push the stance hip past its limit is cut back (in single support the
@@ -124,13 +124,15 @@ def _clip(x, lim):
 
 
 @jit
-def _hip_pd(qpos, qvel, JP, T, n, phase, rate, j, pitch, omega, corr):
+def _hip_pd(qpos, qvel, P, JP, T, S, n, phase, rate, j, pitch, omega, corr):
     """PD + feedforward on hip j towards its reference thigh angle in the world frame."""
     q_ref = _lerp(T, n, phase, L.T_Q + j) + pitch + corr
     qd_ref = _lerp(T, n, phase, L.T_QD + j) * rate + omega
     ff = _lerp(T, n, phase, L.T_FF + j)
     q = qpos[int(JP[j, L.J_QADR])]
     qd = qvel[int(JP[j, L.J_DOFADR])]
+    if P[L.BACKLASH0 + j] > 0.0:
+        q = S[L.S_QENC + j]   # what the encoder reads behind its play (controller_step keeps it)
     return JP[j, L.J_KP] * (q_ref - q) + JP[j, L.J_KD] * (qd_ref - qd) + ff, ff
 
 
