@@ -171,7 +171,7 @@ class WalkTask(control.Task):
                  random=None):
         self.config = config
         self.action = action
-        self.cycle = load_gait(config.gait)
+        self.cycle = load_gait(config.gait, **config.gait_options())
         self.speed_scale = (config.speed_scale if config.speed_scale is not None
                             else float(self.cycle.meta.get("default_speed_scale", 1.0)))
         self.power_weight = power_weight
