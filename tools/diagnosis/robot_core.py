@@ -188,65 +188,88 @@ def screen(pb: Problem, Ynom):
     return out
 
 
-def fit(pb: Problem, eff, tgt, u0):
-    """Bounded 1-2 parameter fit on the train cycles, re-simulating each trial.
-
-    A scan first (multiples of the screen estimate, and the mirror for a two-sided parameter;
-    for 2 parameters also each one alone): the objective is rough (recruitment steps, contact)
-    and the screen's linear estimate is biased for saturating effects, so a local method needs
-    a start near the optimum. Then `mujoco.sysid.optimize` (bounded least squares, scipy
-    backend, 5 evaluations, finite-difference steps of 0.05 in the scaled parameter) from the
-    best scan point, and `mujoco.sysid.calculate_intervals` on its Jacobian for 95 % intervals.
-    The evaluated point with the lowest train RSS is kept. Returns (u, info)."""
-    from mujoco import sysid
+def _fit_scipy(pb: Problem, eff, tgt, u0):
+    """Bounded 1-2 parameter fit on the train cycles, re-simulating each trial."""
+    from scipy.optimize import least_squares, minimize_scalar
     lo, hi = _ubounds(eff)
+
+    def Yof(u):
+        return pb.features(eff.apply(Setup(), tgt, _vals(eff, u)))[0]
+
+    if len(eff.params) == 1:
+        f = lambda x: pb.rss(Yof([x]), "train")
+        # the objective is not smooth (recruitment steps) and the screen's linear estimate is biased
+        # for saturating effects: scan multiples of it first, then Brent around the best point
+        base = u0[0] if abs(u0[0]) > 0.05 else 0.25
+        ks = (0.5, 1.0, 1.5, 2.0, 3.0) + ((-1.0,) if len(_sides(eff)[0]) > 1 else ())   # and the mirror
+        pts = sorted({float(np.clip(base * k, lo[0], hi[0])) for k in ks})
+        vals = [(f(x), x) for x in pts]
+        fb, xb = min(vals)
+        a, b = sorted((xb / 1.5, xb * 1.5))
+        a, b = max(lo[0], a), min(hi[0], b)
+        r = minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 0.01 * (b - a), "maxiter": 10})
+        best = min([(r.fun, r.x), (fb, xb)])
+        return np.array([best[1]])
+    # 2 parameters: the same scan along the screen's direction (its linear estimate is often short,
+    # e.g. for contact), a scan of each parameter alone, then trf from the best point; every point
+    # evaluated on the way (scans, Jacobian steps, iterates) is a candidate, and the one with the
+    # lowest train RSS is returned (the contact objective is rough: trf alone stalls near its start)
     seen = []
 
     def r_of(u):
         u = np.clip(np.asarray(u, dtype=float), lo, hi)
-        r = pb.resid(pb.features(eff.apply(Setup(), tgt, _vals(eff, u)))[0], "train").ravel()
+        r = pb.resid(Yof(u), "train").ravel()
         seen.append((float(r @ r), tuple(u)))
         return r
 
     u0 = np.clip(np.asarray(u0, dtype=float), lo, hi)
-    base = np.where(np.abs(u0) > 0.05, u0, 0.25)
-    ks = (0.5, 1.0, 1.5, 2.0, 3.0) + ((-1.0,) if len(eff.params) == 1 and len(_sides(eff)[0]) > 1 else ())
-    for k in ks:
+    base = u0 if np.max(np.abs(u0)) > 0.05 else np.full(len(u0), 0.25)
+    for k in (0.5, 1.0, 1.5, 2.0, 3.0):
         r_of(base * k)
-    if len(eff.params) > 1:
-        xb = np.array(min(seen)[1])
-        for i in range(len(xb)):
-            for k in (0.5, 1.5, 2.0):
-                x = xb.copy()
-                x[i] = x[i] * k if abs(x[i]) > 0.05 else 0.25 * k
-                r_of(x)
-    start = np.clip(np.array(min(seen)[1]), lo + 1e-9, hi - 1e-9)
-    pd = sysid.ParameterDict()
-    for i, p in enumerate(eff.params):
-        pd.add(sysid.Parameter(f"u_{p.name}", nominal=float(start[i]), min_value=float(lo[i]), max_value=float(hi[i])))
-    info = {"optimizer": "mujoco.sysid.optimize (scipy backend) after a scan", "interval_95": None}
+    xb = np.array(min(seen)[1])
+    for i in range(len(xb)):        # then each parameter alone from the best scan point
+        for k in (0.5, 1.5, 2.0):
+            x = xb.copy()
+            x[i] = x[i] * k if abs(x[i]) > 0.05 else 0.25 * k
+            r_of(x)
+    least_squares(r_of, np.array(min(seen)[1]), bounds=(lo, hi), diff_step=0.05, x_scale=1.0, max_nfev=5,
+                  method="trf")
+    return np.array(min(seen)[1])
+
+
+def fit(pb: Problem, eff, tgt, u0):
+    """The bounded re-simulation fit (`_fit_scipy`: a scan, then Brent for one parameter or trf for
+    two, the lowest train RSS seen kept), then 95 % intervals from `mujoco.sysid.calculate_intervals`
+    on a forward-difference Jacobian (step 0.05 in the scaled parameter) at that point.
+
+    Why scipy for the search and sysid only for the intervals: with `mujoco.sysid.optimize` (scipy
+    backend, 5 evaluations) in place of Brent / trf, the small benchmark's ground-contact case was
+    named mass_error (7/8); the contact objective is rough and the scan-then-Brent search is what
+    finds its minimum. Returns (u, info)."""
+    from mujoco import sysid
+    u = _fit_scipy(pb, eff, tgt, u0)
+    lo, hi = _ubounds(eff)
+
+    def r_of(x):
+        x = np.clip(np.asarray(x, dtype=float), lo, hi)
+        return pb.resid(pb.features(eff.apply(Setup(), tgt, _vals(eff, x)))[0], "train").ravel()
+
+    info = {"optimizer": "scan + scipy (Brent / trf) on re-simulations; intervals mujoco.sysid.calculate_intervals",
+            "interval_95": None}
     try:
-        import contextlib
-        import io
-        import logging
-        # the scipy backend's own verbosity cannot be passed through optimize(): keep its table off
-        # stdout; its "starts at a bound" warning is expected (a scan point may sit on a bound)
-        absl = logging.getLogger("absl")
-        level = absl.level
-        absl.setLevel(logging.ERROR)
-        with contextlib.redirect_stdout(io.StringIO()):
-            try:
-                _, sol = sysid.optimize(pd, lambda x, params: ([r_of(x)], None, None), optimizer="scipy",
-                                        verbose=False, max_iters=5, diff_step=0.05, x_scale=1.0)
-            finally:
-                absl.setLevel(level)
-        r_star = r_of(sol.x)
-        _, hw = sysid.calculate_intervals([r_star], np.asarray(sol.jac))
+        r0 = r_of(u)
+        cols = []
+        for i in range(len(u)):
+            h = 0.05 if u[i] + 0.05 <= hi[i] else -0.05
+            x = np.array(u, dtype=float)
+            x[i] += h
+            cols.append((r_of(x) - r0) / h)
+        _, hw = sysid.calculate_intervals([r0], np.stack(cols, axis=1))
         scale = np.array([abs(p.ref - p.nominal) for p in eff.params])
-        info["interval_95"] = {p.name: float(h * sc) for p, h, sc in zip(eff.params, np.atleast_1d(hw), scale)}
-    except (ValueError, np.linalg.LinAlgError) as e:   # a flat objective at the bounds: no interval
+        info["interval_95"] = {p.name: float(hh * sc) for p, hh, sc in zip(eff.params, np.atleast_1d(hw), scale)}
+    except (ValueError, np.linalg.LinAlgError) as e:
         info["error"] = str(e)
-    return np.array(min(seen)[1]), info
+    return u, info
 
 
 def _bic(rss, n, k):
