@@ -67,15 +67,15 @@ def test_idle_fiber_drag_is_unexplained_and_scales_with_idle_fibers(tmp_path):
 
 
 def test_train_only_gap_is_reported(tmp_path):
-    # a clip just above every held-out force: only the train trials see it (seed 3: the first seed
-    # of 0..4 whose held-out peak is far enough below the train peak, see rig_sim.make_set)
+    # a clip just above every held-out force, exact fits: only the train trials see a gap (seed 3:
+    # one of the seeds 0..4 whose held-out peak is far enough below the train peak, see make_set)
     d = tmp_path / "clip"
-    rig_sim.make_set(d, "sensor_saturation", 0, seed=3, clip_N="train_only")
+    rig_sim.make_set(d, "sensor_saturation", 0, seed=3, clip_N="train_only", cal_error=0.0)
     res = core.diagnose(d)
     g = res["gap_by_split"]["force"]
-    assert g["train"]
-    assert res["verdict"] != "none"
-    # the train trials hold the excess
+    assert g["train"] and not g["heldout"]
+    assert res["train_only_gap"] == ["force"]
+    assert res["verdict"] == "unexplained"          # reported, never dropped to none
     u = res["unexplained"][0]
     share = sum(x["excess_share"] for x in u["where"]["trials"] if x["split"] == "train")
     assert share > 0.8
