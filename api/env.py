@@ -45,8 +45,10 @@ from mckibben_biped.gaits import JOINTS, load_gait
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import model as robot_model
 from mckibben_biped.robot.binding import Binding
+from mckibben_biped.actuators import ledger as LG
+from mckibben_biped.actuators.bundle import BS_N_ACT
 from mckibben_biped.robot.run import (CAPSULE_RADIUS_M, FALL_TORSO_Z_M, SCHEMES, RunConfig, fill_buffers,
-                                      initial_state)
+                                      initial_state, is_cylinder)
 
 TASKS = ("walk",)
 ACTIONS = ("torque", "residual")
@@ -130,11 +132,11 @@ class BipedPhysics(dm_mujoco.Physics):
     def pressures(self, actuation: str) -> np.ndarray:
         """Muscle manifold pressures (12, Pa, joint then flexor/extensor), or cylinder pressure
         differences (6, Pa): the actuators' `act` state."""
-        return self._d.act[self._act_cyl if actuation == "cylinder" else self._act_muscle]
+        return self._d.act[self._act_cyl if is_cylinder(actuation) else self._act_muscle]
 
     def active_fibers(self) -> np.ndarray:
         """Fibers recruited per muscle (12), joint then flexor/extensor."""
-        return self.buffers.S[L.S_NACT:L.S_NACT + 12].copy()
+        return self.buffers.SB[:, BS_N_ACT].copy()
 
     def foot_forces(self) -> np.ndarray:
         """Normal ground force on the right and left foot, N (the touch sensors)."""
@@ -154,7 +156,12 @@ class BipedPhysics(dm_mujoco.Physics):
 
     def ledger(self) -> dict:
         """The ledger since the episode began, J, over all actuators (robot/layout.ACC_NAMES)."""
-        tot = self.buffers.ACC.sum(axis=0)
+        buf = self.buffers
+        tot = buf.ACC.sum(axis=0)
+        # The step books MuJoCo's applied work a step late (robot/step_logic.mujoco_work): the
+        # last step's force x velocity is still pending, as at the end of a run (robot/run.py).
+        nu = self._d.actuator_force.shape[0]
+        tot[LG.A_MECH_MJ] += float(np.dot(self._d.actuator_force, buf.S[L.S_AVEL0:L.S_AVEL0 + nu])) * buf.P[L.DT]
         return {name: float(tot[i]) for i, name in enumerate(L.ACC_NAMES)}
 
     def fallen(self) -> bool:
@@ -208,9 +215,10 @@ class WalkTask(control.Task):
                 np.copyto(v, self._fresh[k])
         initial_state(physics.robot, physics._d, self.cycle, cfg, hip)
         self._ff = buf.T[:, L.T_FF:L.T_FF + 6].copy()     # the gait's feedforward table
-        if self.action == "torque":                        # the policy is the whole controller
-            buf.JP[:, L.J_KP] = 0.0
+        if self.action == "torque":                        # the policy is the whole controller,
+            buf.JP[:, L.J_KP] = 0.0                        # balance of the free torso included
             buf.JP[:, L.J_KD] = 0.0
+            buf.P[L.BAL_ON] = 0.0
             self._ff[:] = 0.0
         buf.T[:, L.T_FF:L.T_FF + 6] = self._ff
         self._ff_view = buf.T[:, L.T_FF:L.T_FF + 6]
@@ -266,7 +274,7 @@ class WalkTask(control.Task):
         obs["joint_angles"] = physics.joint_angles()
         obs["joint_velocities"] = physics.joint_velocities()
         obs["pressures"] = physics.pressures(self.config.actuation)
-        if self.config.actuation != "cylinder":
+        if not is_cylinder(self.config.actuation):
             obs["active_fibers"] = physics.active_fibers()
         obs["foot_forces"] = physics.foot_forces()
         obs["torso_velocity"] = physics.torso_velocity()

@@ -6,6 +6,7 @@ that the time series and run.json agree.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import platform
 from pathlib import Path
@@ -18,7 +19,7 @@ import pyarrow.parquet as pq
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.robot import results
 from mckibben_biped.robot.run import RunResult
-from mckibben_biped.tools.fileio import atomic_path, csv_table, read_json, read_text, sha256, write_json
+from mckibben_biped.tools.fileio import atomic_path, csv_table, read_json, read_text, sha256, to_json, write_json
 
 # The version of every file this package writes (run.json, timeseries.parquet, summary.json,
 # compare.json, results.parquet; docs/formats.md). Raise it when a column or key changes meaning.
@@ -113,7 +114,7 @@ def parquet_metadata(record: dict | None = None) -> dict:
     """Parquet key-value metadata: the format version and, for a run, its run.json record."""
     meta = {PARQUET_META_VERSION: str(FORMAT_VERSION).encode()}
     if record is not None:
-        meta[PARQUET_META_RUN] = json.dumps(record, default=str).encode()
+        meta[PARQUET_META_RUN] = to_json(record).encode()   # the same strict encoder as run.json
     return meta
 
 

@@ -196,9 +196,13 @@ def check_signs(cols: dict, rig: Rig, src: str, notices: list):
             notices.append(f"{src}: force_N falls as pressure_Pa rises (correlation {r:.2f}): "
                            "is one of them negated or swapped?")
     # the most a bundle of n fibers could pull: its blocked force at the supply, with margin for
-    # a load cell's dynamics; far above it is a units or scale error, not a model gap
+    # a load cell's dynamics; far above it is a units or scale error, not a model gap. A fiber
+    # characterization (mckibben fiber fit) reads the same CSVs before any fit exists: no check.
+    fcoef = getattr(rig, "fcoef", None)
+    if fcoef is None:
+        return
     from mckibben_biped.actuators import kernels as K
-    fmax = rig.n_fibers * float(K.poly(np.asarray(rig.fcoef, dtype=float), rig.supply_Pa))
+    fmax = rig.n_fibers * float(K.poly(np.asarray(fcoef, dtype=float), rig.supply_Pa))
     if fmax > 0 and float(np.max(f)) > 3.0 * fmax:
         raise InputError("force_N", float(np.max(f)), f"<= about {fmax:.4g} N (n_fibers x the blocked force at "
                          "supply_pressure_Pa)", src, "implausible: units or scale wrong?")
