@@ -23,6 +23,10 @@ kinematics). Output: a robot GaitCycle that plays at its own, Froude-scaled spee
    foot pitch after toe-off (30 deg toes down and more) belongs to a foot that rolls over its
    toes, which the robot's flat foot does not; played, the robot's ankle (half the PD gain of
    the others) lagged it by 10 deg RMS.
+   A flat sole late in a crouched stance can ask for more dorsiflexion than the robot's ankle
+   has (the subject01 trial: 0.96 rad against the joint's 0.8); there the reference saturates
+   smoothly inside the joint range (`soft_limit`), i.e. the heel rises and the foot rolls on
+   its toes, as a human foot does at terminal stance.
 5. The robot is symmetric: its left leg plays the right leg's cycle half a period later.
 """
 from __future__ import annotations
@@ -50,6 +54,29 @@ def _hermite(s, p0, v0, p1, v1):
     s2, s3 = s * s, s * s * s
     return ((2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * v0 + (-2 * s3 + 3 * s2) * p1
             + (s3 - s2) * v1)
+
+
+ANKLE_LIMIT_MARGIN_RAD = 0.05   # the reference stays this far inside the joint's range
+SOFT_LIMIT_KNEE = 0.9            # below this fraction of the limit the angle passes unchanged
+
+
+def robot_joint_limit_rad(joint: str) -> float:
+    """The symmetric range limit of a joint of the shipped MJCF (mjcf/biped.xml), rad."""
+    import re
+    from importlib import resources
+    # read as text: the file's comments are MuJoCo's, not strict XML; gaits/ needs no MuJoCo
+    text = resources.files("mckibben_biped.mjcf").joinpath("biped.xml").read_text()
+    lo, hi = (float(v) for v in re.search(rf'<joint name="{joint}"[^>]*range="([^"]+)"', text).group(1).split())
+    return min(-lo, hi)
+
+
+def soft_limit(a, limit: float):
+    """a unchanged up to SOFT_LIMIT_KNEE x limit, then saturating smoothly (C1, tanh) at +-limit."""
+    a = np.asarray(a, dtype=float)
+    a0 = SOFT_LIMIT_KNEE * limit
+    over = np.abs(a) - a0
+    sat = a0 + (limit - a0) * np.tanh(np.maximum(over, 0.0) / (limit - a0))
+    return np.where(over > 0, np.sign(a) * sat, a)
 
 
 def to_robot(human: GaitCycle, geometry: LegGeometry | None = None, clearance_m: float | None = None,
@@ -126,6 +153,7 @@ def to_robot(human: GaitCycle, geometry: LegGeometry | None = None, clearance_m:
     flat = knee_q - hip_q
     ankle = flat + np.where(stance, 0.0, _lift_bump(np.clip((phase - duty) / fs, 0, 1))
                             * swing_foot_pitch(hip_q - knee_q))
+    ankle = soft_limit(ankle, robot_joint_limit_rad("ankle_r") - ANKLE_LIMIT_MARGIN_RAD)
     right = np.column_stack([hip_q, knee_q, ankle])
     left = np.roll(right, -n // 2, axis=0)
     meta = dict(human.meta)

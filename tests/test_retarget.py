@@ -110,7 +110,13 @@ def test_retargeted_stance_does_not_slip_and_swing_clears(human):
     # the periodic spline rounds the corners at lift-off and touch-down: 2 % of the cycle left out
     np.testing.assert_allclose(vx, -c.speed_m_s, rtol=0.02)
     np.testing.assert_allclose(z, -(g.hip_height_m - g.ankle_height_m), atol=2e-3)
-    np.testing.assert_allclose(pitch, 0.0, atol=0.02)
+    # the sole is level wherever the ankle can keep it so; beyond the joint's range the heel
+    # rises (retarget.soft_limit), and the reference stays inside the range
+    lim = retarget.robot_joint_limit_rad("ankle_r") - retarget.ANKLE_LIMIT_MARGIN_RAD
+    level = np.abs(q[:, 1] - q[:, 0]) < retarget.SOFT_LIMIT_KNEE * lim
+    assert level.mean() > 0.3      # this synthetic subject crouches deep: 41 % level
+    np.testing.assert_allclose(pitch[level], 0.0, atol=0.02)
+    assert np.all(np.abs(q[:, 2]) <= lim + 1e-9)
     ph = np.linspace(duty + 0.35 * (1 - duty), duty + 0.65 * (1 - duty), 50) * c.period_s
     qs, _, _ = c.sample(ph)
     _, zs, _ = leg_fk(qs[:, 0], qs[:, 1], qs[:, 2], g)
