@@ -61,7 +61,7 @@ def test_walk_result_reads_by_name():
 
 def test_compare_result():
     cmp = compare(duration_s=1.0)
-    assert set(cmp.runs) == {"cylinder", "single", "bundle"}
+    assert set(cmp.runs) == {"cylinder", "cylinder_independent", "single", "bundle"}
     assert cmp["bundle"].summary["supply_J"] == cmp.summary["schemes"]["bundle"]["supply_J"]
     assert cmp.summary["format_version"] == 1
 

@@ -100,5 +100,20 @@ def main(argv=None) -> int:
         raise
 
 
+def entry():
+    """The console script: main(), then an exit that no late signal can turn into a lie.
+
+    Once main() has returned, its outputs are complete (or cleaned up) and its status is
+    final. A signal arriving while the interpreter shuts down (rerun's and numba's exit
+    hooks, or after Python has restored the default handlers) would otherwise kill the
+    process with a status that says "interrupted" about finished work, or -SIGINT."""
+    try:
+        status = main()
+    except KeyboardInterrupt:   # landed in the instant between main's return and this line
+        status = interrupts.exit_status(interrupts.pending())
+    interrupts.ignore()
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

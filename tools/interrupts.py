@@ -48,6 +48,12 @@ def install():
         sys.unraisablehook = _quiet_unraisable(sys.unraisablehook)
 
 
+def ignore():
+    """From here on SIGINT and SIGTERM are ignored: the command's work is done."""
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_IGN)
+
+
 def pending() -> int | None:
     """The first signal received, or None."""
     return _pending[0] if _pending else None
