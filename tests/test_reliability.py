@@ -370,6 +370,38 @@ def test_unreadable_input(capsys, tmp_path):
     refused(capsys, "walk", "--gait", g, names=(str(g), "permission"))
 
 
+def test_unreadable_input_as_the_os_reports_it(capsys, tmp_path, monkeypatch):
+    # Root reads any file whatever its mode, so the skip above always applies in CI: here the
+    # OS's own answer for an unreadable file (EACCES) is given to the reader at the read itself.
+    import errno
+    g = _gait_csv(tmp_path / "g.csv")
+    real = Path.read_bytes
+
+    def denied(self):
+        if self == g:
+            raise PermissionError(errno.EACCES, "Permission denied", str(self))
+        return real(self)
+    monkeypatch.setattr(Path, "read_bytes", denied)
+    refused(capsys, "walk", "--gait", g, names=(str(g), "permission"))
+
+
+def test_unwritable_output_as_the_os_reports_it(capsys, tmp_path, monkeypatch):
+    # The same for a folder that refuses new files: the temporary file cannot be created.
+    import errno
+    import tempfile
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    real = tempfile.mkstemp
+
+    def denied(*a, **k):
+        if Path(k.get("dir", "")) == ro:
+            raise PermissionError(errno.EACCES, "Permission denied", str(ro))
+        return real(*a, **k)
+    monkeypatch.setattr(tempfile, "mkstemp", denied)
+    refused(capsys, "dyno", "spring", "--json", ro / "x.json", names=("--json", "writ"))
+    assert list(ro.iterdir()) == []
+
+
 def test_json_outputs_are_strict(tmp_path):
     from mckibben_biped.tools.fileio import write_json
     p = write_json(tmp_path / "x.json", {"a": float("nan"), "b": [np.float64("inf"), np.int64(3)], "c": np.bool_(1)})

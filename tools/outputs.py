@@ -38,12 +38,25 @@ def _nearest_existing(p: Path) -> Path:
     return q
 
 
+def _may_write(d: Path) -> bool:
+    """Whether a file can be created in folder d, asked of the OS itself: os.access answers
+    for the mode bits only (always yes for root), not for read-only mounts or ACLs."""
+    import tempfile
+    try:
+        fd, name = tempfile.mkstemp(dir=d, prefix=f".mckibben-probe.{os.getpid()}.tmp")
+    except OSError:
+        return False
+    os.close(fd)
+    os.unlink(name)
+    return True
+
+
 def _check_parent(flag: str, p: Path):
     """Every existing folder above p must be a folder, and the nearest one writable."""
     anc = _nearest_existing(p.parent)
     if not anc.is_dir():
         raise InputError(flag, str(p), "a path whose parent is a folder", hint=f"{anc} is a file")
-    if not os.access(anc, os.W_OK | os.X_OK):
+    if not _may_write(anc):
         raise InputError(flag, str(p), "a path in a folder you may write in", hint=f"{anc} is not writable")
 
 
@@ -63,7 +76,7 @@ def check_file(flag: str, path, force: bool) -> Path:
     if p.exists() and not force:
         raise InputError(flag, str(p), "a path that does not exist yet",
                          hint=f"{p} exists: use --force to replace it, or another {flag} to keep both")
-    if p.exists() and not os.access(p.parent, os.W_OK | os.X_OK):
+    if p.exists() and not _may_write(p.parent):
         raise InputError(flag, str(p), "a path in a folder you may write in", hint=f"{p.parent} is not writable")
     return p
 
@@ -74,7 +87,7 @@ def check_folder(flag: str, path, force: bool, resumable: str | None = None) -> 
     if d.exists() and not d.is_dir():
         raise InputError(flag, str(d), "a folder path", hint="it is a file")
     if d.is_dir():
-        if not os.access(d, os.W_OK | os.X_OK):
+        if not _may_write(d):
             raise InputError(flag, str(d), "a folder you may write in", hint="permission denied")
         held = _contents(d)
         if held and not force and not (resumable and (d / resumable).exists()):
