@@ -151,6 +151,35 @@ def test_replay_ignores_model_and_effect_fields(nominal_run, tmp_path):
     assert log.cfg.model is None and log.cfg.supply_droop_Pa_s_m3 == 0.0
 
 
+def test_replay_carries_the_circuit_and_boom(nominal_run, tmp_path):
+    """The circuit's settings and the boom are part of the run as designed: a replay without them
+    is another circuit (its recruitment switches at other instants), so run.json's values are
+    replayed, and a non-number among them is refused naming the field."""
+    d = _copy(nominal_run, tmp_path / "r")
+    circuit = {"tank_Pa": 2.0e5, "bulk_modulus_Pa": 1.0e9, "switch_time_s": 0.012, "min_dwell_s": 0.05,
+               "demand_filter_s": 0.02}
+    _edit_json(d, lambda r: r["config"].update(boom_pitch="locked", **circuit))
+    from mckibben_biped.tools.diagnosis.robot_data import load_log
+    log = load_log(d)
+    assert log.cfg.boom_pitch == "locked"
+    assert {k: getattr(log.cfg, k) for k in circuit} == circuit
+    d2 = _copy(nominal_run, tmp_path / "r2")
+    _edit_json(d2, lambda r: r["config"].update(switch_time_s="fast"))
+    with pytest.raises(InputError) as e:
+        load_log(d2)
+    assert e.value.field == "config.switch_time_s" and e.value.source.endswith("run.json")
+
+
+@pytest.mark.parametrize("scheme", ["cylinder", "cylinder_independent"])
+def test_cylinder_runs_load(scheme, tmp_path):
+    """Both cylinder schemes log one signed pressure difference per joint: read as a cylinder run
+    (not refused as a negated gauge pressure, not as a muscle scheme missing its columns)."""
+    from mckibben_biped.tools.diagnosis.robot_data import load_log
+    run_io.write_run(walking.walk(RunConfig(actuation=scheme, duration_s=4.0)), tmp_path)
+    log = load_log(tmp_path)
+    assert log.cfg.actuation == scheme and log.muscles == ("cylinder",) and not log.has_fibers
+
+
 def test_screen_is_two_sided_where_bounds_allow():
     """A mass or supply error may go either way and the response is not odd (recruitment steps):
     the screen simulates both directions there; friction, droop, line compliance start at 0."""

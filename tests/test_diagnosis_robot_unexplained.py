@@ -7,6 +7,8 @@ ankle) as the known answer for the localisation alone.
 """
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from mckibben_biped.robot import model as RM
@@ -35,8 +37,14 @@ def test_inverse_dynamics_residual_finds_the_joint(tmp_path):
 
 @pytest.mark.slow
 def test_knee_spring_is_unexplained_at_the_knee(tmp_path):
-    """A 40 N m/rad return spring at knee_l (issue 15's case): not `none`, `unexplained` at knee_l."""
-    d = make_real_run(tmp_path / "spring", {"spring": ("knee_l", 40.0)}, 9.0, noise_seed=5)
+    """A 30 N m/rad return spring at knee_l: not `none`, `unexplained` at knee_l.
+
+    Issue 15's case was 40 N m/rad. Since the torso's pitch is free (balance in the step) and the
+    retargeted gaits crouch deeper, a return spring that stiff fells the robot: 40 falls at 3.7 s,
+    33 at 5.8 s (three to five cycles, the swing phases no longer repeat), 30 walks the 9 s. A
+    fallen run is another question than this test's; the run's walking is checked here first."""
+    d = make_real_run(tmp_path / "spring", {"spring": ("knee_l", 30.0)}, 9.0, noise_seed=5)
+    assert not json.loads((d / "summary.json").read_text())["fell"]
     r = C.diagnose_run(d)
     v = r["verdict"]
     assert v != "none"

@@ -17,11 +17,15 @@ import numpy as np
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.gaits import JOINTS
-from mckibben_biped.robot.run import RunConfig, SCHEMES
+from mckibben_biped.robot.run import RunConfig, SCHEMES, is_cylinder
 
+# The circuit's settings (return pressure, oil stiffness, fiber valve switching time and dwell,
+# the recruitment's demand filter) are part of the run as designed, not effects: a replay
+# without them is another circuit, whose recruitment switches at other instants.
+CIRCUIT_FIELDS = ("tank_Pa", "bulk_modulus_Pa", "switch_time_s", "min_dwell_s", "demand_filter_s")
 REPLAY_FIELDS = ("gait", "actuation", "fibers", "supply_psi", "duration_s", "speed_scale",
                  "hysteresis_band", "seed", "boom_pitch", "speed_m_s", "step_length_m", "pelvis_tilt",
-                 "thigh_m", "shank_m")
+                 "thigh_m", "shank_m") + CIRCUIT_FIELDS
 NOT_REPLAYED = ("model", "supply_droop_Pa_s_m3", "line_compliance_m3_Pa", "valve_tau_s", "compiled")
 SIDES = ("flexor", "extensor")
 LEGS = {"r": ("hip_r", "knee_r", "ankle_r"), "l": ("hip_l", "knee_l", "ankle_l")}
@@ -89,7 +93,7 @@ def load_log(run_dir) -> RobotLog:
             if isinstance(kw[k], bool) or not isinstance(kw[k], (int, float)) or int(kw[k]) != kw[k]:
                 raise InputError(f"config.{k}", kw[k], "an integer", rj)
             kw[k] = int(kw[k])
-    for k in ("supply_psi", "duration_s", "speed_scale", "hysteresis_band"):
+    for k in ("supply_psi", "duration_s", "speed_scale", "hysteresis_band") + CIRCUIT_FIELDS:
         if k in kw:
             if isinstance(kw[k], bool) or not isinstance(kw[k], (int, float)) or not math.isfinite(kw[k]):
                 raise InputError(f"config.{k}", kw[k], "a finite number", rj)
@@ -128,8 +132,9 @@ def load_log(run_dir) -> RobotLog:
                              "unknown joint")
     # actuation vs columns
     act = conf["actuation"]
-    muscles = ("cylinder",) if act == "cylinder" else SIDES
-    other = SIDES if act == "cylinder" else ("cylinder",)
+    cyl = is_cylinder(act)   # both cylinder schemes log the one cylinder per joint
+    muscles = ("cylinder",) if cyl else SIDES
+    other = SIDES if cyl else ("cylinder",)
     for jn in JOINTS:
         need = [f"{jn}.angle_rad"] + [f"{jn}.{s}.pressure_Pa" for s in muscles]
         for c in need:
@@ -137,11 +142,11 @@ def load_log(run_dir) -> RobotLog:
                 has_other = any(f"{jn}.{s}.pressure_Pa" in cols for s in other)
                 if has_other and c.endswith("pressure_Pa"):
                     raise InputError("config.actuation", act, f"the scheme whose pressure columns the time series "
-                                     f"holds ({'cylinder' if act != 'cylinder' else 'bundle or single'})", rj,
+                                     f"holds ({'cylinder' if not cyl else 'bundle or single'})", rj,
                                      f"{ts.name} has no column {c}")
                 raise InputError("column", c, "present (required: <joint>.angle_rad and "
                                  "<joint>.<flexor|extensor|cylinder>.pressure_Pa for the run's actuation)", str(ts))
-    has_fibers = act != "cylinder"
+    has_fibers = not cyl
     if has_fibers:
         nmax = 1 if act == "single" else int(kw.get("fibers", dflt.fibers))
         for jn in JOINTS:
@@ -208,9 +213,10 @@ def load_log(run_dir) -> RobotLog:
 
 def _check_signs(cols: dict, src: str):
     """Gauge pressures and foot normal forces are >= 0 (noise gives small negatives): a column
-    that is mostly negative was logged with the wrong sign and would read as a model gap."""
+    that is mostly negative was logged with the wrong sign and would read as a model gap. A
+    cylinder's pressure is the difference across its piston (actuators/cylinder.py): signed."""
     for k, v in cols.items():
-        if k.endswith(".pressure_Pa") or k.endswith(".normal_force_N"):
+        if (k.endswith(".pressure_Pa") and not k.endswith(".cylinder.pressure_Pa")) or k.endswith(".normal_force_N"):
             scale = float(np.max(np.abs(v))) if v.size else 0.0
             big = np.abs(v) > 0.05 * scale   # above the noise: the signal's sign shows
             if big.sum() >= 10 and np.mean(v[big] < 0) > 0.5:

@@ -34,8 +34,15 @@ from mckibben_biped.gaits import JOINTS
 
 from . import robot_data as D
 
+# One Savitzky-Golay window for every coordinate, base and joints alike. A joint's torque mixes
+# the base's acceleration (the hip's, and the free torso pitch's) with the joints' own: filtered
+# with different windows, the high-frequency part of one is left uncancelled by the other. Under
+# the free pitch's balance (a 0.05 s natural period, robot/balance.py) that part is large: with
+# the torso x at 0.10 s and the joints at 0.05 s the nominal replay's own swing residual was
+# 17-33 N m RMS at the hips, 9-15 N m with the windows matched. The torso x's 1 mm noise costs
+# less at 0.05 s than the mismatch did.
 JOINT_WINDOW_S = 0.05
-BASE_WINDOW_S = 0.10       # torso x carries 1 mm noise: a wider window for its acceleration
+BASE_WINDOW_S = {"rootx": JOINT_WINDOW_S, "rootz": JOINT_WINDOW_S, "rooty": JOINT_WINDOW_S}
 EDGE_BINS = 2
 ID_CHI2_MIN = 9.0
 SYS_FRACTION = 0.1          # of the replay's own residual, counted as uncertainty of the reference
@@ -64,11 +71,16 @@ def id_residuals(model_path, cols: dict, dt: float):
     qd = np.zeros((n, m.nv))
     qdd = np.zeros((n, m.nv))
     base = {"rootx": cols["torso.x_m"], "rootz": cols["torso.z_m"] - 0.90}
+    # the torso's pitch hinge (free pitch, robot/balance.py): its angle moves every body below it
+    # and its acceleration enters every joint's torque; a log without it (a locked boom of an
+    # older run) had the torso held level
+    if "torso.pitch_rad" in cols and mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rooty") >= 0:
+        base["rooty"] = np.asarray(cols["torso.pitch_rad"], dtype=float)
     for name, x in list(base.items()) + [(j, cols[f"{j}.angle_rad"]) for j in JOINTS]:
         jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
         qa, va = m.jnt_qposadr[jid], m.jnt_dofadr[jid]
-        win = BASE_WINDOW_S if name in base else JOINT_WINDOW_S
-        q[:, qa] = _deriv(x, dt, win, 0) if name in base else x
+        win = BASE_WINDOW_S.get(name, JOINT_WINDOW_S)
+        q[:, qa] = _deriv(x, dt, win, 0) if name in BASE_WINDOW_S else x
         qd[:, va] = _deriv(x, dt, win, 1)
         qdd[:, va] = _deriv(x, dt, win, 2)
     dof = [m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS]
