@@ -1,6 +1,8 @@
 """Shared fixtures. Runs are expensive only the first time in a process (callback compile)."""
 from __future__ import annotations
 
+import signal
+
 import pytest
 
 
@@ -11,3 +13,12 @@ def walk_compare():
     from mckibben_biped.tools import walking
     runs, out = walking.compare(RunConfig(gait="walk"))
     return runs, out
+
+
+@pytest.fixture(autouse=True)
+def _restore_signals():
+    """The CLI's main() installs its own SIGINT/SIGTERM handlers; give pytest its own back."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for s, h in saved.items():
+        signal.signal(s, h)

@@ -15,7 +15,6 @@ well inside its time budget on two cores; the seeds vary from run to run in CI.
 from __future__ import annotations
 
 import json
-import signal
 import tempfile
 from pathlib import Path
 
@@ -30,13 +29,6 @@ HOSTILE = ["", " ", "nan", "NaN", "inf", "-inf", "1e308", "-1e308", "1e-320", "a
 FUZZ = settings(max_examples=25, deadline=None, derandomize=False,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
-
-@pytest.fixture(autouse=True)
-def _restore_signals():
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    yield
-    for s, h in saved.items():
-        signal.signal(s, h)
 
 
 def _snapshot(d: Path, skip: Path | None = None) -> dict:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import shutil
 from pathlib import Path
 
@@ -18,14 +17,6 @@ import pytest
 from mckibben_biped.gaits import load_gait, write_gait_csv
 from mckibben_biped.tools.cli import main
 
-
-@pytest.fixture(autouse=True)
-def _restore_signals():
-    """main() installs its SIGINT/SIGTERM handlers; give pytest its own back."""
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    yield
-    for s, h in saved.items():
-        signal.signal(s, h)
 
 
 def cli(capsys, *argv):
