@@ -48,7 +48,7 @@ from mckibben_biped.robot.binding import Binding
 from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.bundle import BS_N_ACT
 from mckibben_biped.robot.run import (CAPSULE_RADIUS_M, FALL_TORSO_Z_M, SCHEMES, RunConfig, fill_buffers,
-                                      initial_state, is_cylinder)
+                                      initial_state, is_cylinder, pending_mujoco_work)
 
 TASKS = ("walk",)
 ACTIONS = ("torque", "residual")
@@ -158,10 +158,7 @@ class BipedPhysics(dm_mujoco.Physics):
         """The ledger since the episode began, J, over all actuators (robot/layout.ACC_NAMES)."""
         buf = self.buffers
         tot = buf.ACC.sum(axis=0)
-        # The step books MuJoCo's applied work a step late (robot/step_logic.mujoco_work): the
-        # last step's force x velocity is still pending, as at the end of a run (robot/run.py).
-        nu = self._d.actuator_force.shape[0]
-        tot[LG.A_MECH_MJ] += float(np.dot(self._d.actuator_force, buf.S[L.S_AVEL0:L.S_AVEL0 + nu])) * buf.P[L.DT]
+        tot[LG.A_MECH_MJ] += float(pending_mujoco_work(self._d, buf).sum())   # as at a run's end
         return {name: float(tot[i]) for i, name in enumerate(L.ACC_NAMES)}
 
     def fallen(self) -> bool:

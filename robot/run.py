@@ -344,8 +344,7 @@ class Runner:
                     on_chunk(log[:done])   # after a fall, log ends at the fall
                 if fell:
                     break
-            # the last step's applied force and its velocity (the step books each one a step late)
-            buf.ACC[:, LG.A_MECH_MJ] += d.actuator_force * buf.S[L.S_AVEL0:L.S_AVEL0 + m.nu] * dt
+            buf.ACC[:, LG.A_MECH_MJ] += pending_mujoco_work(d, buf)
         wall = _time.perf_counter() - t0
         energy1 = _mechanical_energy(m, d)
         if bar:
@@ -354,6 +353,14 @@ class Runner:
         return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), buf.SB.copy(), active, fell, t_fall, wall, dt,
                          {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt),
                           "energy_start_J": energy0, "energy_end_J": energy1})
+
+
+def pending_mujoco_work(d, buf) -> np.ndarray:
+    """Per actuator, J: the work of the last step's applied force, which the step books a step
+    late (robot/step_logic.mujoco_work reads MjData's force after MuJoCo computed it). Add it
+    to the ledger's mechanical_applied wherever the stepping stops."""
+    nu = d.actuator_force.shape[0]
+    return d.actuator_force * buf.S[L.S_AVEL0:L.S_AVEL0 + nu] * buf.P[L.DT]
 
 
 def _mechanical_energy(m, d) -> dict:
