@@ -166,25 +166,29 @@ def regimes(inp: M.Inputs, r: np.ndarray, signal: str, sigma: float, exc: dict |
     else:
         omitted.append("strain_band: the strain spans no more than its noise")
     if st["moves"] and ed.size:
-        thr = max(0.05 * float(np.max(np.abs(ed))), st["rate_threshold"])
-        keys = [ed > thr, ed < -thr, np.abs(ed) <= thr]
+        keys, thr = _direction(ed, st["rate_threshold"])
         out["direction"] = _bins(rr, *keep(keys, ["shortening", "lengthening", "holding"]), sigma)
-        a = np.abs(ed[np.abs(ed) > thr])
         mv = np.abs(ed) > thr
-        q = np.quantile(a, [1 / 3, 2 / 3])
+        q = np.quantile(np.abs(ed[mv]), [1 / 3, 2 / 3])
         keys = [mv & (np.abs(ed) < q[0]), mv & (np.abs(ed) >= q[0]) & (np.abs(ed) < q[1]), mv & (np.abs(ed) >= q[1])]
         out["speed"] = _bins(rr, *keep(keys, [f"moving, |deps/dt| < {q[0]:.3g}/s", f"{q[0]:.3g}-{q[1]:.3g}/s",
                                               f"> {q[1]:.3g}/s"]), sigma)
     else:
         omitted.append("direction, speed: the strain does not move above its noise")
     if pe["moves"] and pd.size:
-        thr = max(0.05 * float(np.max(np.abs(pd))), pe["rate_threshold"])
-        keys = [pd > thr, pd < -thr, np.abs(pd) <= thr]
+        keys, _ = _direction(pd, pe["rate_threshold"])
         out["pressure_direction"] = _bins(rr, *keep(keys, ["pressurising", "depressurising", "steady"]), sigma)
     else:
         omitted.append("pressure_direction: the pressure does not move above its noise")
     out["omitted"] = omitted
     return out
+
+
+def _direction(rate: np.ndarray, noise_threshold: float):
+    """Samples rising, falling and holding: a rate counts as motion above 5 % of its largest
+    value and above its noise. Returns the three masks and the threshold used."""
+    thr = max(0.05 * float(np.max(np.abs(rate))), noise_threshold)
+    return [rate > thr, rate < -thr, np.abs(rate) <= thr], thr
 
 
 def hysteresis(inp: M.Inputs, r: np.ndarray, exc: dict | None = None) -> list:
