@@ -63,9 +63,11 @@ def test_local_sweep_writes_rows_and_resumes(tmp_path):
 
 
 def test_fibers_vary_the_bundle_only():
-    pts = E.points_from_spec({"grid": {"fibers": [1, 2, 4, 8], "actuation": ["bundle", "single", "cylinder"]}})
+    pts = E.points_from_spec({"grid": {"fibers": [1, 2, 4, 8],
+                                       "actuation": ["bundle", "single", "cylinder", "cylinder_independent"]}})
     by = sorted((p["actuation"], p["fibers"] or 0) for p in pts)
-    assert by == [("bundle", 1), ("bundle", 2), ("bundle", 4), ("bundle", 8), ("cylinder", 0), ("single", 1)]
+    assert by == [("bundle", 1), ("bundle", 2), ("bundle", 4), ("bundle", 8), ("cylinder", 0),
+                  ("cylinder_independent", 0), ("single", 1)]
     assert E.to_config(next(p for p in pts if p["actuation"] == "cylinder")).validate()
 
 

@@ -24,7 +24,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.robot.run import RunConfig
+from mckibben_biped.robot.run import RunConfig, is_cylinder
 from mckibben_biped.tools.fileio import atomic_path, save_figure
 
 # spec key -> (RunConfig field, accepted python types, default)
@@ -168,7 +168,7 @@ def points_from_spec(spec: dict, source: str | None = None, base: Path | None = 
         # those points are the same run whatever "fibers" says (run once, plotted flat)
         if point["actuation"] == "single":
             point["fibers"] = 1
-        elif point["actuation"] == "cylinder":
+        elif is_cylinder(point["actuation"]):
             point["fibers"] = None
         pid = point_id(point)
         if pid not in seen:
@@ -438,7 +438,7 @@ def plot_results(table: pa.Table, out_dir) -> list[Path]:
     xs = sorted({f for byf in groups.values() for f in byf}) or [1]
     for (act, psi), cots in sorted(flat.items()):
         ax.hlines(sum(cots) / len(cots), xs[0] - 0.3, xs[-1] + 0.3, linestyles="--",
-                  colors="grey" if act == "cylinder" else "k", label=f"{act} (no fibers), {psi:g} psi")
+                  colors="grey" if is_cylinder(act) else "k", label=f"{act} (no fibers), {psi:g} psi")
     ax.set_xticks(xs)
     ax.set_xlabel("fibers per bundle")
     ax.set_ylabel("cost of transport (supply)")

@@ -26,7 +26,7 @@ from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import results
-from mckibben_biped.robot.run import RunResult
+from mckibben_biped.robot.run import RunResult, is_cylinder
 from mckibben_biped.tools import recording_data as D
 
 log = logging.getLogger(__name__)
@@ -155,7 +155,7 @@ def render_frames(res: RunResult, fps: float = 25.0, width: int = 640, height: i
         raise InputError("camera", CAMERA, "a camera of that name in the MJCF (tracking the robot)", res.robot.path)
     xpos, xquat, xmat = D.fk(res, rows)
     qpos = qpos_from_poses(m, xpos, xquat)
-    muscles = res.config.actuation != "cylinder"
+    muscles = not is_cylinder(res.config.actuation)
     labels = results.actuator_labels(res)
     supply = psi_to_Pa(res.config.supply_psi)
     if muscles:
