@@ -127,7 +127,7 @@ def _polyval(coef, P):
 
 
 def fiber_block(f: FiberParams) -> dict:
-    """The `fiber` block of rig.json (tools/diagnosis/dataset.py reads it)."""
+    """The `fiber` block of rig.json (tools/diagnosis/dyno/trial_set.py reads it)."""
     return {"r0_m": f.r0_m, "l0_m": f.l0_m, "alpha0_deg": f.alpha0_deg,
             "blocked_force_fit": {"kind": "poly", "coef": list(f.blocked_force_fit.coef)},
             "free_strain_fit": {"kind": "poly", "coef": list(f.free_strain_fit.coef)},

@@ -38,7 +38,7 @@ if (_sys.platform.startswith("linux") and "MUJOCO_GL" not in _os.environ
     if _cu.find_library("EGL"):
         _os.environ["MUJOCO_GL"] = "egl"
 
-# A library logs, the application decides where it goes (tools/cli.py sets it up).
+# A library logs, the application decides where it goes (tools/cli/main.py sets it up).
 _logging.getLogger(__name__).addHandler(_logging.NullHandler())
 
 _LAZY = {

@@ -180,7 +180,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     out = run(args.control_timestep)
     if args.json:
-        from mckibben_biped.tools.fileio import write_json
+        from mckibben_biped.tools.io.files import write_json
         write_json(args.json, out)
     print(json.dumps(out, indent=1))
     return 0

@@ -28,7 +28,7 @@ class WalkResult:
     ----------
     run : robot.run.RunResult
         The raw result (log array, ledger accumulators, model); other library functions
-        (`tools.run_io.write_run`, `tools.recording.write_rrd`, `tools.video.write_video`)
+        (`tools.io.run_dir.write_run`, `tools.recording.rrd.write_rrd`, `tools.recording.video.write_video`)
         take it.
     config : RunConfig
         The configuration the run used, defaults filled in (duration, speed scale).
@@ -90,17 +90,17 @@ class WalkResult:
 
     def save(self, out_dir) -> Path:
         """Write the run folder (`run.json`, `timeseries.parquet`, `summary.json`); returns it."""
-        from mckibben_biped.tools import run_io
+        from mckibben_biped.tools.io import run_dir as run_io
         return run_io.write_run(self.run, out_dir)
 
     def save_rerun(self, path) -> Path:
         """Write a rerun recording (.rrd) of the run (docs/recording.md)."""
-        from mckibben_biped.tools import recording
+        from mckibben_biped.tools.recording import rrd as recording
         return recording.write_rrd(self.run, path)
 
     def save_video(self, path, fps: float = 25.0, width: int = 640, height: int = 480) -> Path:
-        """Render the run offscreen to an MP4 (tools/video.py), from the logged poses."""
-        from mckibben_biped.tools import video
+        """Render the run offscreen to an MP4 (tools/recording/video.py), from the logged poses."""
+        from mckibben_biped.tools.recording import video
         return video.write_video(self.run, path, fps=fps, width=width, height=height)
 
     def __repr__(self):

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.tools.fileio import csv_table, finite_column, read_text, write_text
+from mckibben_biped.tools.io.files import csv_table, finite_column, read_text, write_text
 from .checks import check_cycle
 from .reference import JOINTS, GaitCycle
 

@@ -36,7 +36,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.tools.fileio import read_text
+from mckibben_biped.tools.io.files import read_text
 from .checks import check_cycle
 from .reference import JOINTS, GaitCycle
 

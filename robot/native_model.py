@@ -107,7 +107,7 @@ def native_spec(path=None, supply_psi: float = DEFAULT_SUPPLY_PSI, gait: str = "
 
 def write_native_mjcf(out_path, path=None, supply_psi: float = DEFAULT_SUPPLY_PSI, gait: str = "walk") -> dict:
     """Write the native variant as one MJCF file (atomically); returns the muscle fit report."""
-    from mckibben_biped.tools.fileio import atomic_path
+    from mckibben_biped.tools.io.files import atomic_path
     spec, fits = native_spec(path, supply_psi, gait)
     spec.compile()
     xml = spec.to_xml()

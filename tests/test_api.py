@@ -80,7 +80,7 @@ def test_importing_actuators_does_not_load_mujoco():
 
 
 def test_version_flag(capsys):
-    from mckibben_biped.tools.cli import main
+    from mckibben_biped.tools.cli.main import main
     with pytest.raises(SystemExit) as e:
         main(["--version"])
     assert e.value.code == 0 and capsys.readouterr().out.strip() == f"mckibben-biped {mckibben_biped.__version__}"

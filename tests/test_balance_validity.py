@@ -10,7 +10,7 @@ from mckibben_biped.robot import balance, layout as L, results, validity
 from mckibben_biped.robot.model import default_model_path, load
 from mckibben_biped.robot.run import SCHEMES, RunConfig
 from mckibben_biped.tools import walking
-from mckibben_biped.tools.cli import main
+from mckibben_biped.tools.cli.main import main
 
 
 def test_balance_column_matches_layout():

@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.tools.diagnosis import synth
-from mckibben_biped.tools.diagnosis.blind import CLASSES, blind_benchmark
-from mckibben_biped.tools.diagnosis.core import diagnose
-from mckibben_biped.tools.diagnosis.effects import CALIBRATION_ONLY, REGISTRY
+from mckibben_biped.tools.diagnosis.dyno import synthetic_trials as synth
+from mckibben_biped.tools.diagnosis.dyno.blind_benchmark import CLASSES, blind_benchmark
+from mckibben_biped.tools.diagnosis.dyno.diagnose import diagnose
+from mckibben_biped.tools.diagnosis.dyno.effects import CALIBRATION_ONLY, REGISTRY
 
 ROOT = Path(__file__).resolve().parents[1]
 IDS = ("braid_friction", "viscous_damping", "bladder_elasticity", "fluid_compressibility", "sensor_delay",
@@ -42,8 +42,8 @@ def _copy(src: Path, tmp_path: Path) -> Path:
 
 def test_registry_ids_and_apply_touches_one_signal(clean_set):
     assert set(REGISTRY) == set(IDS)
-    from mckibben_biped.tools.diagnosis import model as M
-    from mckibben_biped.tools.diagnosis.dataset import load_dataset
+    from mckibben_biped.tools.diagnosis.dyno import nominal_model as M
+    from mckibben_biped.tools.diagnosis.dyno.trial_set import load_dataset
     ds = load_dataset(clean_set[0])
     inp = M.build_inputs(ds.rig, ds.trials[:1])
     nom = M.nominal(inp)
@@ -221,7 +221,7 @@ def test_run_folder_goes_to_the_robot_diagnosis(tmp_path):
     (tmp_path / "run.json").write_text("{}")
     with pytest.raises(InputError, match="rig.json"):
         diagnose(tmp_path)
-    r = subprocess.run([sys.executable, "-m", "mckibben_biped.tools.cli", "diagnose", str(tmp_path)],
+    r = subprocess.run([sys.executable, "-m", "mckibben_biped.tools.cli.main", "diagnose", str(tmp_path)],
                        cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     err = r.stderr.strip().splitlines()
@@ -229,14 +229,14 @@ def test_run_folder_goes_to_the_robot_diagnosis(tmp_path):
 
 
 def test_cli_exit_2_one_line(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "mckibben_biped.tools.cli", "diagnose", str(tmp_path / "nope")],
+    r = subprocess.run([sys.executable, "-m", "mckibben_biped.tools.cli.main", "diagnose", str(tmp_path / "nope")],
                        cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1 and "DATASET" in r.stderr
 
 
 def test_cli_synth_then_diagnose(tmp_path):
-    from mckibben_biped.tools.cli import main
+    from mckibben_biped.tools.cli.main import main
     assert main(["diagnose-synth", str(tmp_path / "s"), "--effect", "sensor_delay", "--magnitude", "0.004",
                  "--seed", "1"]) == 0
     assert main(["diagnose", str(tmp_path / "s"), "--json", str(tmp_path / "o.json")]) == 0

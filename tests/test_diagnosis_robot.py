@@ -14,9 +14,11 @@ import pytest
 
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.robot.run import RunConfig
-from mckibben_biped.tools import run_io, walking
-from mckibben_biped.tools.diagnosis import robot_blind, robot_core
-from mckibben_biped.tools.diagnosis.robot_effects import Edit, write_modified_mjcf
+from mckibben_biped.tools import walking
+from mckibben_biped.tools.io import run_dir as run_io
+from mckibben_biped.tools.diagnosis.robot import blind_benchmark as robot_blind
+from mckibben_biped.tools.diagnosis.robot import diagnose as robot_core
+from mckibben_biped.tools.diagnosis.robot.effects import Edit, write_modified_mjcf
 
 DUR = 6 * 1.125
 
@@ -43,7 +45,7 @@ def test_self_diagnosis_is_none_at_noise_floor(self_result, tmp_path):
     assert not any(e["significant"] for e in r["ranking"])
     # the floor estimate recovers the injected encoder noise (1e-4 rad) within 30 %
     assert r["noise_floor"]["per_kind_sigma"]["angle"] == pytest.approx(1e-4, rel=0.3)
-    from mckibben_biped.tools.diagnosis.robot_report import write_report
+    from mckibben_biped.tools.diagnosis.robot.report import write_report
     paths = write_report(r, tmp_path / "rep")
     assert all(p.is_file() for p in paths)
     assert "Verdict" in (tmp_path / "rep" / "report.md").read_text()
@@ -134,7 +136,7 @@ def test_cli_bad_input_exit_2(nominal_run, tmp_path, capsys):
     """Through `mckibben diagnose RUN_DIR`: a run folder whose time series lacks a column."""
     import pyarrow.parquet as pq
 
-    from mckibben_biped.tools.cli import main
+    from mckibben_biped.tools.cli.main import main
     d = _copy(nominal_run, tmp_path / "r")
     t = pq.read_table(d / "timeseries.parquet")
     pq.write_table(t.drop(["knee_l.angle_rad"]), d / "timeseries.parquet")
@@ -146,7 +148,7 @@ def test_cli_bad_input_exit_2(nominal_run, tmp_path, capsys):
 def test_replay_ignores_model_and_effect_fields(nominal_run, tmp_path):
     d = _copy(nominal_run, tmp_path / "r")
     _edit_json(d, lambda r: r["config"].update(model="/nonexistent.xml", supply_droop_Pa_s_m3=5e9))
-    from mckibben_biped.tools.diagnosis.robot_data import load_log
+    from mckibben_biped.tools.diagnosis.robot.run_folder import load_log
     log = load_log(d)
     assert log.cfg.model is None and log.cfg.supply_droop_Pa_s_m3 == 0.0
 
@@ -159,7 +161,7 @@ def test_replay_carries_the_circuit_and_boom(nominal_run, tmp_path):
     circuit = {"tank_Pa": 2.0e5, "bulk_modulus_Pa": 1.0e9, "switch_time_s": 0.012, "min_dwell_s": 0.05,
                "demand_filter_s": 0.02}
     _edit_json(d, lambda r: r["config"].update(boom_pitch="locked", **circuit))
-    from mckibben_biped.tools.diagnosis.robot_data import load_log
+    from mckibben_biped.tools.diagnosis.robot.run_folder import load_log
     log = load_log(d)
     assert log.cfg.boom_pitch == "locked"
     assert {k: getattr(log.cfg, k) for k in circuit} == circuit
@@ -174,7 +176,7 @@ def test_replay_carries_the_circuit_and_boom(nominal_run, tmp_path):
 def test_cylinder_runs_load(scheme, tmp_path):
     """Both cylinder schemes log one signed pressure difference per joint: read as a cylinder run
     (not refused as a negated gauge pressure, not as a muscle scheme missing its columns)."""
-    from mckibben_biped.tools.diagnosis.robot_data import load_log
+    from mckibben_biped.tools.diagnosis.robot.run_folder import load_log
     run_io.write_run(walking.walk(RunConfig(actuation=scheme, duration_s=4.0)), tmp_path)
     log = load_log(tmp_path)
     assert log.cfg.actuation == scheme and log.muscles == ("cylinder",) and not log.has_fibers
@@ -183,7 +185,7 @@ def test_cylinder_runs_load(scheme, tmp_path):
 def test_screen_is_two_sided_where_bounds_allow():
     """A mass or supply error may go either way and the response is not odd (recruitment steps):
     the screen simulates both directions there; friction, droop, line compliance start at 0."""
-    from mckibben_biped.tools.diagnosis.robot_effects import REGISTRY
+    from mckibben_biped.tools.diagnosis.robot.effects import REGISTRY
     sides = {eid: robot_core._sides(e) for eid, e in REGISTRY.items()}
     assert sides["mass_error"] == [(1.0, -1.0)] and sides["calibration_only"] == [(1.0, -1.0)]
     assert sides["joint_friction"] == [(1.0,), (1.0,)]

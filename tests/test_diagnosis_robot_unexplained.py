@@ -12,11 +12,11 @@ import json
 import pytest
 
 from mckibben_biped.robot import model as RM
-from mckibben_biped.tools.diagnosis import robot_core as C
-from mckibben_biped.tools.diagnosis import robot_data as D
-from mckibben_biped.tools.diagnosis import robot_id as RID
-from mckibben_biped.tools.diagnosis.robot_blind import make_real_run
-from mckibben_biped.tools.diagnosis.robot_effects import Setup
+from mckibben_biped.tools.diagnosis.robot import diagnose as C
+from mckibben_biped.tools.diagnosis.robot import run_folder as D
+from mckibben_biped.tools.diagnosis.robot import inverse_dynamics as RID
+from mckibben_biped.tools.diagnosis.robot.blind_benchmark import make_real_run
+from mckibben_biped.tools.diagnosis.robot.effects import Setup
 
 
 @pytest.mark.slow

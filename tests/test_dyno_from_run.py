@@ -6,9 +6,10 @@ import pytest
 
 from mckibben_biped.gaits import JOINTS
 from mckibben_biped.robot.run import RunConfig
-from mckibben_biped.tools import dyno_from_run as D
-from mckibben_biped.tools import run_io, walking
-from mckibben_biped.tools.cli import main
+from mckibben_biped.tools.rig import dyno_from_run as D
+from mckibben_biped.tools import walking
+from mckibben_biped.tools.io import run_dir as run_io
+from mckibben_biped.tools.cli.main import main
 
 
 @pytest.fixture(scope="module")

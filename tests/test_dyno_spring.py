@@ -4,8 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from mckibben_biped.tools import dyno_report
-from mckibben_biped.tools.cli import main
+from mckibben_biped.tools.report import dyno as dyno_report
+from mckibben_biped.tools.cli.main import main
 
 
 @pytest.fixture(scope="module")

@@ -233,7 +233,7 @@ def test_bad_inputs_raise_input_error_naming_field(make, field):
 # -- the command ---------------------------------------------------------------
 
 def _parse(argv):
-    import mckibben_biped.tools.energetics as cmd
+    import mckibben_biped.tools.cli.energetics as cmd
     p = argparse.ArgumentParser()
     s = p.add_subparsers()
     cmd.register(s)

@@ -4,9 +4,10 @@ import json
 import pytest
 
 from mckibben_biped.actuators.fiber import FiberParams
-from mckibben_biped.tools import fiber_cmd, fiber_synth
-from mckibben_biped.tools.cli import main
-from mckibben_biped.tools.diagnosis.dataset import load_rig
+from mckibben_biped.tools.cli import fiber as fiber_cmd
+from mckibben_biped.tools.rig import fiber_synth
+from mckibben_biped.tools.cli.main import main
+from mckibben_biped.tools.diagnosis.dyno.trial_set import load_rig
 
 TRUE = FiberParams()   # the preset fiber: the truth every synthetic set is made from
 TRUTH = {"blocked_force_fit.c0": 0.0, "blocked_force_fit.c1": TRUE.blocked_force_fit.coef[1],
@@ -163,8 +164,9 @@ def test_fitted_block_closes_the_calibration_gap_in_diagnose(tmp_path):
     # must leave a calibration gap (so the check can fail).
     import numpy as np
 
-    from mckibben_biped.tools.diagnosis import diagnose, synth
-    from mckibben_biped.tools.diagnosis.dataset import write_dataset
+    from mckibben_biped.tools.diagnosis import diagnose
+    from mckibben_biped.tools.diagnosis.dyno import synthetic_trials as synth
+    from mckibben_biped.tools.diagnosis.dyno.trial_set import write_dataset
     rng = np.random.default_rng(4)
     rig = synth.random_rig(rng)
     real = rig.fiber

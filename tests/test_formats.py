@@ -11,8 +11,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from mckibben_biped.robot.run import RunConfig
-from mckibben_biped.tools import run_io, walking
-from mckibben_biped.tools.cli import main
+from mckibben_biped.tools import walking
+from mckibben_biped.tools.io import run_dir as run_io
+from mckibben_biped.tools.cli.main import main
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "formats.md"
 
@@ -69,14 +70,14 @@ def test_every_column_and_key_is_documented(run_dir, tmp_path):
     comp = json.loads((tmp_path / "c.json").read_text())
     assert comp["format_version"] == run_io.FORMAT_VERSION
     assert not [k for k in comp if k not in names and not any(n.startswith(k + ".") for n in names)]
-    from mckibben_biped.tools.sweep_engine import SCHEMA
+    from mckibben_biped.tools.sweep.engine import SCHEMA
     assert not [f.name for f in SCHEMA if f.name not in names]
 
 
 def test_recording_carries_the_run_properties(tmp_path):
     from rerun.chunk import RrdReader
 
-    from mckibben_biped.tools import recording
+    from mckibben_biped.tools.recording import rrd as recording
     res = walking.walk(RunConfig(gait="walk", actuation="single", supply_psi=250.0, duration_s=0.3))
     path = recording.write_rrd(res, tmp_path / "r.rrd")
     props = {}

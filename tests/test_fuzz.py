@@ -22,7 +22,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mckibben_biped.tools.cli import main
+from mckibben_biped.tools.cli.main import main
 
 HOSTILE = ["", " ", "nan", "NaN", "inf", "-inf", "1e308", "-1e308", "1e-320", "abc", "0x10", "1,5", "\x00",
            "é", "1e6", "-3", "0", "3.14159", "\"", "1e", "+", "∞"]
@@ -137,7 +137,7 @@ def test_fuzz_gait_csv(capsys, gait_text, muts, existing):
 
 @pytest.fixture(scope="module")
 def trial_set(tmp_path_factory):
-    from mckibben_biped.tools.diagnosis import synth
+    from mckibben_biped.tools.diagnosis.dyno import synthetic_trials as synth
     d = tmp_path_factory.mktemp("fuzzset") / "set"
     synth.make_trial_set(d, "sensor_delay", "large", seed=2)
     return d
@@ -207,7 +207,7 @@ TOML_VALUES = ['0', '-1', '1e9', 'nan', 'inf', '"x"', '"../x.csv"', '"/etc/passw
 @pytest.fixture
 def fake_engine(monkeypatch):
     """run_sweep without Dask: every point must build and validate a RunConfig."""
-    from mckibben_biped.tools import sweep_engine as E
+    from mckibben_biped.tools.sweep import engine as E
     seen = []
 
     def fake(points, out, **kw):

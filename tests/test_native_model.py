@@ -10,7 +10,7 @@ from mckibben_biped.actuators import kernels as K
 from mckibben_biped.gaits import JOINTS
 from mckibben_biped.robot import model as robot_model
 from mckibben_biped.robot import native_model as N
-from mckibben_biped.tools.cli import main
+from mckibben_biped.tools.cli.main import main
 
 
 @pytest.fixture(scope="module")

@@ -38,7 +38,7 @@ def test_installs_beside_packages_named_robot_and_tools(tmp_path):
     for name in ("robot", "tools", "gaits", "actuators", "mjcf"):
         assert (site / name / "__init__.py").read_text() == f"OWNER = 'other-{name}'\n"
     env = dict(os.environ, PYTHONPATH=str(site))
-    code = ("import robot, tools, mckibben_biped.tools.cli as cli, mckibben_biped.robot.run as run;"
+    code = ("import robot, tools, mckibben_biped.tools.cli.main as cli, mckibben_biped.robot.run as run;"
             "assert robot.OWNER == 'other-robot' and tools.OWNER == 'other-tools';"
             "assert 'site' in run.__file__;"
             "import sys; sys.exit(cli.main(['dyno', 'spring']))")

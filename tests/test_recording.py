@@ -11,7 +11,10 @@ from rerun.chunk import RrdReader  # noqa: E402
 from mckibben_biped.gaits import JOINTS  # noqa: E402
 from mckibben_biped.robot import layout as L, results  # noqa: E402
 from mckibben_biped.robot.run import RunConfig  # noqa: E402
-from mckibben_biped.tools import recording, recording_data, recording_snapshot, walking  # noqa: E402
+from mckibben_biped.tools import walking  # noqa: E402
+from mckibben_biped.tools.recording import rrd as recording
+from mckibben_biped.tools.recording import content as recording_data
+from mckibben_biped.tools.recording import snapshot as recording_snapshot
 
 
 def _read(path):

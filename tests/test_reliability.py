@@ -1,6 +1,6 @@
 """Nothing lost, nothing read that was not asked for (issue 17): each reproduction of the issue.
 
-Every case runs the real command line in-process (`tools.cli.main`) in a fresh folder and
+Every case runs the real command line in-process (`tools.cli.main.main`) in a fresh folder and
 checks what a user would see: exit status 2 and exactly one line naming the file and the
 field, or the earlier output still there byte for byte, or the right input used.
 """
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from mckibben_biped.gaits import load_gait, write_gait_csv
-from mckibben_biped.tools.cli import main
+from mckibben_biped.tools.cli.main import main
 
 
 
@@ -63,7 +63,7 @@ def test_synth_never_replaces_a_trial_set(capsys, tmp_path):
 
 
 def test_a_lock_refuses_a_second_writer_and_a_stale_lock_is_taken_over(capsys, tmp_path):
-    from mckibben_biped.tools.outputs import LOCK_NAME
+    from mckibben_biped.tools.io.outputs import LOCK_NAME
     out = tmp_path / "r"
     out.mkdir()
     (out / LOCK_NAME).write_text(f"{os.getppid()}\n")     # a live process holds it
@@ -113,7 +113,7 @@ def test_unwritable_output_folder(capsys, tmp_path):
 # ----------------------------------------------------------------------------- contained inputs
 
 def _synth(tmp_path) -> Path:
-    from mckibben_biped.tools.diagnosis import synth
+    from mckibben_biped.tools.diagnosis.dyno import synthetic_trials as synth
     d = tmp_path / "set"
     synth.make_trial_set(d, None, seed=3)
     return d
@@ -187,13 +187,13 @@ def test_walk_records_the_grf_file_with_its_hash(capsys, tmp_path):
     rec = json.loads((out / "run.json").read_text())
     assert rec["grf_path"] == str(grf.resolve())
     assert (out / rec["inputs"]["grf"]["path"]).resolve() == grf.resolve()
-    from mckibben_biped.tools.fileio import sha256
+    from mckibben_biped.tools.io.files import sha256
     assert rec["inputs"]["grf"]["sha256"] == sha256(grf) and rec["inputs"]["gait"]["sha256"] == sha256(ik)
 
 
 def test_diagnose_run_replays_the_run_folders_gait_not_the_current_folders(capsys, tmp_path, monkeypatch):
-    from mckibben_biped.tools.diagnosis import robot_data
-    from mckibben_biped.tools.fileio import sha256
+    from mckibben_biped.tools.diagnosis.robot import run_folder as robot_data
+    from mckibben_biped.tools.io.files import sha256
     work = tmp_path / "work"
     work.mkdir()
     write_gait_csv(load_gait("walk"), work / "g.csv")
@@ -332,7 +332,8 @@ def test_mot_with_nan_refused(capsys, tmp_path):
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     from mckibben_biped.robot.run import RunConfig
-    from mckibben_biped.tools import run_io, walking
+    from mckibben_biped.tools import walking
+    from mckibben_biped.tools.io import run_dir as run_io
     d = tmp_path_factory.mktemp("runs") / "r"
     run_io.write_run(walking.walk(RunConfig(duration_s=4.0)), d)
     return d
@@ -394,7 +395,7 @@ def test_unwritable_output_as_the_os_reports_it(capsys, tmp_path, monkeypatch):
 
 
 def test_json_outputs_are_strict(tmp_path):
-    from mckibben_biped.tools.fileio import write_json
+    from mckibben_biped.tools.io.files import write_json
     p = write_json(tmp_path / "x.json", {"a": float("nan"), "b": [np.float64("inf"), np.int64(3)], "c": np.bool_(1)})
     assert json.loads(p.read_text(), parse_constant=lambda c: pytest.fail(c)) == {"a": None, "b": [None, 3], "c": True}
 

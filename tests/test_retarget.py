@@ -8,7 +8,7 @@ import pytest
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.gaits import JOINTS, load_gait, opensim as osim, retarget
 from mckibben_biped.gaits.generator import LegGeometry, leg_fk
-from mckibben_biped.tools.cli import main
+from mckibben_biped.tools.cli.main import main
 
 DEG = math.pi / 180
 COLS = ["hip_flexion_r", "knee_angle_r", "ankle_angle_r", "hip_flexion_l", "knee_angle_l", "ankle_angle_l"]

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-MCKIBBEN = [sys.executable, "-m", "mckibben_biped.tools.cli"]
+MCKIBBEN = [sys.executable, "-m", "mckibben_biped.tools.cli.main"]
 
 
 def _run_and_signal(argv, cwd, sig, delay):
@@ -88,7 +88,8 @@ def test_ctrl_c_inside_the_numba_compile_is_honoured(monkeypatch, capsys):
     swallow a KeyboardInterrupt): the walk must still stop, before stepping, without a traceback."""
     from mckibben_biped.robot import binding
     from mckibben_biped.robot.run import RunConfig
-    from mckibben_biped.tools import interrupts, walking
+    from mckibben_biped.tools import walking
+    from mckibben_biped.tools.io import interrupts
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     real = binding._compile
 

@@ -5,7 +5,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.tools import cli, sweep_engine as E
+from mckibben_biped.tools.cli import main as cli
+from mckibben_biped.tools.sweep import engine as E
 
 SPEC5 = """
 [grid]

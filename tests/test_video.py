@@ -10,9 +10,10 @@ import pytest
 
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot.run import RunConfig
-from mckibben_biped.tools import recording_data as D
-from mckibben_biped.tools import video, walking
-from mckibben_biped.tools.cli import main
+from mckibben_biped.tools.recording import content as D
+from mckibben_biped.tools import walking
+from mckibben_biped.tools.recording import video
+from mckibben_biped.tools.cli.main import main
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +66,7 @@ def test_no_gl_backend_is_one_line_and_exit_2(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     env["MUJOCO_GL"] = "glfw"   # GLFW needs a display: none here
     out = tmp_path / "x.mp4"
-    p = subprocess.run([sys.executable, "-m", "mckibben_biped.tools.cli", "walk", "--duration", "0.2",
+    p = subprocess.run([sys.executable, "-m", "mckibben_biped.tools.cli.main", "walk", "--duration", "0.2",
                         "--video", str(out)], env=env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 2, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and "MUJOCO_GL" in p.stderr and "Traceback" not in p.stderr

@@ -4,7 +4,7 @@ import pytest
 
 from mckibben_biped.gaits import JOINTS
 from mckibben_biped.robot.model import default_model_path
-from mckibben_biped.tools.cli import main
+from mckibben_biped.tools.cli.main import main
 
 
 def _gait_csv(path, q=None, t=None):

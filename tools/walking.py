@@ -15,7 +15,7 @@ import numpy as np
 import mckibben_biped.gaits as gaits
 from mckibben_biped.robot import model as robot_model, results
 from mckibben_biped.robot.run import SCHEMES, RunConfig, RunResult, Runner
-from mckibben_biped.tools import interrupts
+from mckibben_biped.tools.io import interrupts
 
 log = logging.getLogger(__name__)
 _RUNNERS: dict = {}
@@ -72,7 +72,7 @@ def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:
     """The four schemes on one gait: ({scheme: RunResult}, the comparison dict)."""
     runs = {s: walk(dataclasses.replace(base, actuation=s), progress) for s in SCHEMES}
     table = {s: results.summary(r) for s, r in runs.items()}
-    from mckibben_biped.tools.run_io import FORMAT_VERSION
+    from mckibben_biped.tools.io.run_dir import FORMAT_VERSION
     bun = table["bundle"]["supply_J"]
     best = min(("cylinder", "cylinder_independent"), key=lambda s: table[s]["supply_J"])
     # A saving counts only between two runs that both walked their gait: otherwise it is not
@@ -149,7 +149,7 @@ def plots(runs: dict, out: dict, prefix) -> list:
     import matplotlib.pyplot as plt
     from pathlib import Path
 
-    from mckibben_biped.tools.fileio import save_figure
+    from mckibben_biped.tools.io.files import save_figure
 
     prefix = Path(prefix)
     paths = []

@@ -1,0 +1,1 @@
+"""`mckibben bench`: speed as ratios measured in one run."""

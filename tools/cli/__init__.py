@@ -1,0 +1,1 @@
+"""The `mckibben` command line: one module per command (parse, call the library, print)."""

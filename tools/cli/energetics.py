@@ -1,0 +1,256 @@
+"""`energetics`: transduction efficiency of isobaric contraction cycles (paper Figs. 1 and 3).
+
+Registered by the lead's CLI as `module.register(subparsers)`; `run(args)` returns the
+exit status (2 on bad input, printed in one line). The physics lives in
+`actuators/energetics.py`, `actuators/bladder.py` and `actuators/fluid.py`. This module
+only converts units at the edge, writes the files and prints the table.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import asdict
+
+from mckibben_biped.actuators import energetics as E
+from mckibben_biped.actuators.bladder import LatexBladder, LdpeBladder
+from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.fluid import HydraulicFluid, PneumaticFluid
+from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
+from mckibben_biped.tools.io.files import save_figure, write_json
+
+# SI prefixes for the what-if options (psi goes through actuators.units).
+_MM, _UM, _MPA, _GPA = 1e-3, 1e-6, 1e6, 1e9
+
+DEFAULT_PSI = "15,20,25,30,35,40,45,50,55,60,65,70,75,80,85,90,95,100"
+
+
+def register(subparsers):
+    lat, ldp, hyd = LatexBladder(), LdpeBladder(), HydraulicFluid()
+    p = subparsers.add_parser(
+        "energetics",
+        help="transduction efficiency of isobaric contraction cycles: oil vs air, latex vs LDPE",
+        description="Efficiency = muscle work over one isobaric contraction (eps = 0 to free strain at "
+                    "constant pressure) / fluid energy in (p dV + compression energy lost at the vent). "
+                    "The 75 psi comparison with the paper always uses both fluids.")
+    p.add_argument("--json", metavar="FILE", help="write points, the 75 psi comparison and gains as JSON")
+    p.add_argument("--plot", metavar="FILE.png", help="write efficiency vs pressure and the 75 psi energy split")
+    p.add_argument("--pressures-psi", nargs="+", default=[DEFAULT_PSI], metavar="P",
+                   help=f"gauge pressures, space or comma separated (default {DEFAULT_PSI})")
+    p.add_argument("--fluid", choices=("hydraulic", "pneumatic", "both"), default="both",
+                   help="fluids to sweep (default both)")
+    p.add_argument("--latex-thickness-mm", type=float, default=lat.thickness_m / _MM,
+                   help="latex wall (default 1/16 in = 1.5875 mm)")
+    p.add_argument("--latex-modulus-MPa", type=float, default=lat.modulus_Pa / _MPA,
+                   help="latex Young's modulus (default 1.5 MPa; literature 1-2)")
+    p.add_argument("--latex-clearance-mm", type=float, default=lat.clearance_m / _MM,
+                   help="radial gap tube-to-braid at rest (default 0.3875 mm: 7/8 in OD tube, 23 mm braid)")
+    p.add_argument("--ldpe-thickness-um", type=float, default=ldp.thickness_m / _UM,
+                   help="LDPE film (default 2 mil = 50.8 um)")
+    p.add_argument("--friction", type=float, default=0.0,
+                   help="fraction of the ideal force lost to braid friction, both bladders (default 0)")
+    p.add_argument("--air-process", choices=PneumaticFluid.PROCESSES, default="isothermal",
+                   help="air compression: isothermal (default) or adiabatic compressor, aftercooled")
+    p.add_argument("--bulk-modulus-GPa", type=float, default=hyd.bulk_modulus_Pa / _GPA,
+                   help="effective oil (+ line) bulk modulus (default 1.5 GPa mineral oil)")
+    p.add_argument("--air-fraction", type=float, default=0.0,
+                   help="entrained free air in the oil, volume fraction at atmospheric (default 0)")
+    p.add_argument("--dead-volume-m3", type=float, default=0.0,
+                   help="line and fitting volume charged and vented with the muscle (default 0)")
+    p.set_defaults(func=run)
+    return p
+
+
+def parse_pressures(items) -> list[float]:
+    """'15,25 50' -> [15.0, 25.0, 50.0] psi; InputError names the option."""
+    out = []
+    for item in items:
+        for tok in str(item).replace(",", " ").split():
+            try:
+                v = float(tok)
+            except ValueError:
+                raise InputError("--pressures-psi", tok, "numbers in psi gauge, > 0") from None
+            if not (v > 0.0) or math.isinf(v):
+                raise InputError("--pressures-psi", v, "> 0 psi gauge")
+            out.append(v)
+    if not out:
+        raise InputError("--pressures-psi", items, "at least one pressure")
+    return out
+
+
+def setup_from_args(args) -> E.Setup:
+    fr = args.friction
+    return E.Setup(
+        latex=LatexBladder(modulus_Pa=args.latex_modulus_MPa * _MPA, thickness_m=args.latex_thickness_mm * _MM,
+                           clearance_m=args.latex_clearance_mm * _MM, friction=fr),
+        ldpe=LdpeBladder(thickness_m=args.ldpe_thickness_um * _UM, friction=fr),
+        hydraulic=HydraulicFluid(bulk_modulus_Pa=args.bulk_modulus_GPa * _GPA, air_fraction=args.air_fraction),
+        pneumatic=PneumaticFluid(process=args.air_process),
+        dead_volume_m3=args.dead_volume_m3,
+    )
+
+
+def _finite(x):
+    return x if isinstance(x, (int, float)) and math.isfinite(x) else None
+
+
+def build_report(setup: E.Setup, pressures_psi, fluids) -> dict:
+    """Everything the JSON holds, psi added beside Pa at this edge."""
+    pts = E.sweep([psi_to_Pa(p) for p in pressures_psi], setup, fluids)
+    points = []
+    for pt in pts:
+        d = pt.as_dict()
+        d["pressure_psi"] = Pa_to_psi(pt.pressure_Pa)
+        points.append(d)
+    cmp_ = E.comparison(setup)
+    cmp_["pressure_psi"] = Pa_to_psi(cmp_["pressure_Pa"])
+    for k in ("ratio_ldpe_hydraulic_over_latex_pneumatic", "improvement_percent", "free_contraction_gain",
+              "blocked_force_gain"):
+        cmp_[k] = _finite(cmp_[k])
+    th = E.thresholds(setup)
+    act = {
+        "activation_strain": th["activation_strain"],
+        "activation_psi": {k: _finite(Pa_to_psi(v)) for k, v in th["activation_Pa"].items()},
+        "latex_contact_psi": Pa_to_psi(th["latex_contact_Pa"]),
+        "ldpe_fold_psi": Pa_to_psi(th["ldpe_fold_Pa"]),
+    }
+    act["activation_pressure_reduction_psi"] = (
+        None if None in act["activation_psi"].values()
+        else act["activation_psi"]["latex"] - act["activation_psi"]["ldpe"])
+    return {
+        "command": "energetics",
+        "definition": "efficiency = int F dx over an isobaric contraction from eps=0 to free strain / "
+                      "(P dV + latex inflation + compression energy of the final charge, lost at vent)",
+        "setup": _jsonable(asdict(setup)),
+        "points": points,
+        "comparison_75psi": cmp_,
+        "gains_75psi": {"free_contraction": cmp_["free_contraction_gain"],
+                        "blocked_force": cmp_["blocked_force_gain"]},
+        "activation": act,
+    }
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+_STYLE = {("hydraulic", "ldpe"): ("C0", "-", "LDPE, hydraulic"),
+          ("hydraulic", "latex"): ("C1", "-", "latex, hydraulic"),
+          ("pneumatic", "ldpe"): ("C0", "--", "LDPE, pneumatic"),
+          ("pneumatic", "latex"): ("C1", "--", "latex, pneumatic")}
+
+
+def write_plot(path: str, report: dict, setup: E.Setup):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for key, (c, ls, label) in _STYLE.items():
+        sel = [p for p in report["points"] if (p["fluid"], p["bladder"]) == key]
+        if sel:
+            ax.plot([p["pressure_psi"] for p in sel], [p["efficiency"] for p in sel], color=c, ls=ls,
+                    marker="o", ms=3, label=f"model: {label}")
+    paper = report["comparison_75psi"]["paper"]
+    ax.plot([75], [paper["hydraulic_latex"]], "s", color="C1", mfc="none", ms=9, label="paper: latex, hydraulic")
+    ax.plot([75], [paper["pneumatic_latex"]], "^", color="C1", mfc="none", ms=9, label="paper: latex, pneumatic")
+    ax.plot([75], [paper["pneumatic_latex"] * paper["ratio_ldpe_hydraulic_over_latex_pneumatic"]], "D",
+            color="C0", mfc="none", ms=9, label="paper: LDPE, hydraulic (2.9 x)")
+    ax.set_xlabel("gauge pressure (psi)")
+    ax.set_ylabel("transduction efficiency (-)")
+    ax.set_ylim(0.0, 1.05)
+    ax.set_title("Isobaric contraction cycle (cf. paper Figs. 1, 3)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
+
+    models, fl = setup.models(), setup.fluids()
+    keys = list(_STYLE)
+    terms = (("mechanical_J", "work out", "C2"), ("elastic_J", "latex strain energy", "C1"),
+             ("charge_J", "compression energy vented", "C3"), ("friction_J", "friction", "C7"),
+             ("fold_J", "LDPE folds", "C0"))
+    bottoms = [0.0] * len(keys)
+    cycles = [E.contraction_cycle(models[b], fl[f], E.COMPARE_PA, setup.dead_volume_m3) for f, b in keys]
+    for attr, label, c in terms:
+        vals = [getattr(cy, attr) for cy in cycles]
+        bx.bar(range(len(keys)), vals, bottom=bottoms, color=c, label=label)
+        bottoms = [b + v for b, v in zip(bottoms, vals)]
+    bx.set_xticks(range(len(keys)), [_STYLE[k][2].replace(", ", "\n") for k in keys], fontsize=8)
+    bx.set_ylabel("fluid energy in per cycle (J)")
+    bx.set_title("Where the fluid energy goes at 75 psi")
+    bx.legend(fontsize=7)
+    bx.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def format_table(report: dict) -> str:
+    keys = list(_STYLE)
+    ps = sorted({p["pressure_psi"] for p in report["points"]})
+    eff = {(p["fluid"], p["bladder"], p["pressure_psi"]): p["efficiency"] for p in report["points"]}
+    head = "P (psi)  " + "  ".join(f"{_STYLE[k][2]:>17}" for k in keys)
+    lines = ["transduction efficiency, isobaric contraction cycle", head]
+    for pr in ps:
+        cells = [eff.get((f, b, pr)) for f, b in keys]
+        lines.append(f"{pr:7.1f}  " + "  ".join(f"{c:17.3f}" if c is not None else f"{'-':>17}" for c in cells))
+    c = report["comparison_75psi"]
+    e = c["efficiency"]
+    pa = c["paper"]
+    ratio = c["ratio_ldpe_hydraulic_over_latex_pneumatic"]
+    a = report["activation"]
+    lines += [
+        "at 75 psi        model   paper",
+        f"  latex, oil    {e['hydraulic_latex']:6.3f}   ~{pa['hydraulic_latex']:.2f} (\"just over 60 %\")",
+        f"  latex, air    {e['pneumatic_latex']:6.3f}   ~{pa['pneumatic_latex']:.2f} (\"just under 30 %\")",
+        f"  LDPE, oil     {e['hydraulic_ldpe']:6.3f}   ~{pa['pneumatic_latex'] * pa['ratio_ldpe_hydraulic_over_latex_pneumatic']:.2f} (implied)",
+        f"  LDPE, oil, the robot's fiber (tuned fit + braid friction)  {c['robot_fiber_hydraulic']['efficiency']:6.3f}",
+        f"  LDPE oil / latex air  {ratio:.2f} (+{c['improvement_percent']:.0f} %); paper "
+        f"{pa['ratio_ldpe_hydraulic_over_latex_pneumatic']:.1f} (+190 %)" if ratio is not None else
+        "  LDPE oil / latex air  n/a",
+        f"  LDPE over latex: free contraction x{c['free_contraction_gain']:.3f}, "
+        f"blocked force x{c['blocked_force_gain']:.3f}",
+        f"activation ({a['activation_strain']:.0%} free strain): latex {a['activation_psi']['latex']:.2f} psi, "
+        f"LDPE {a['activation_psi']['ldpe']:.2f} psi; latex reaches the braid at {a['latex_contact_psi']:.2f} psi",
+    ]
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from mckibben_biped.tools.io.outputs import claim_outputs
+    with claim_outputs(getattr(args, "force", False), files={"--json": args.json, "--plot": args.plot}):
+        return _run(args)
+
+
+def _run(args) -> int:
+    try:
+        pressures = parse_pressures(args.pressures_psi)
+        fluids = ("hydraulic", "pneumatic") if args.fluid == "both" else (args.fluid,)
+        setup = setup_from_args(args)
+        report = build_report(setup, pressures, fluids)
+    except InputError as e:
+        print(f"mckibben energetics: error: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        write_json(args.json, report)
+    if args.plot:
+        write_plot(args.plot, report, setup)
+    print(format_table(report))
+    return 0
+
+
+def main(argv=None) -> int:
+    """Stand-alone entry: `python -m tools.cli.energetics ...`."""
+    parser = argparse.ArgumentParser(prog="energetics")
+    sub = parser.add_subparsers(required=True)
+    register(sub)
+    args = parser.parse_args(["energetics", *(argv if argv is not None else sys.argv[1:])])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,524 @@
+"""Sim-to-real gap diagnosis on walking-robot run folders: where the gap is, which effect, how far.
+
+    diagnose_run(run_dir, nominal_model=None) -> dict
+
+Method (docs/diagnosis_robot.md):
+1. Replay the run's documented config (robot_data.REPLAY_FIELDS) on the nominal MJCF for
+   the first min(N, max_cycles) whole gait cycles of the log.
+2. Features: every channel (joint angle, muscle pressures, flows, active fibers, per-joint
+   supply power, foot normal forces) as means over 2 % bins of each cycle. A channel's
+   residual is divided by its scale s = sqrt(sigma_bin^2 + (RES * spread)^2): sigma_bin is
+   the measurement noise of a bin mean (from the log's own high-frequency content), spread
+   the channel's 1-99 % range, RES = 0.5 % a resolution floor so that a noise-free log
+   still gives finite weights and no signal kind swamps the others.
+3. Train = the first 60 % of the cycles, held out = the rest.
+4. Screen: each candidate simulated once per parameter at a reference magnitude, and at its
+   mirror (-ref) where the bounds allow an error either way (mass, supply offset, ground
+   friction); the train residual is projected on the changes it produces (bounded linear
+   least squares, one linear piece per side) = a signature match with a linear estimate.
+5. Fit: the best TOP_K of the screen are re-fitted on train with a bounded optimiser on
+   re-simulations (a scan along the screen estimate, then minimize_scalar for 1 parameter,
+   least_squares for 2). Every other candidate is scored at its screened estimate from the
+   linear prediction.
+6. Score on held-out cycles: BIC-equivalent n ln(RSS/n) + k ln(n) with n the number of
+   held-out (cycle, bin) pairs (the channels of one bin are strongly correlated, so a bin
+   counts as one observation). Significant: dBIC > 10 vs the nominal, combined gap closed
+   >= 0.25 and the nominal held-out gap above 1.5x the noise floor.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from mckibben_biped.gaits import JOINTS
+from . import run_folder as D
+from . import inverse_dynamics as RID
+from .effects import REGISTRY, Setup, Simulator
+
+RES = 0.005
+TRAIN_FRACTION = 0.6
+MAX_CYCLES = 8
+TOP_K = 3
+SIG_DBIC = 10.0
+SIG_GAP_CLOSED = 0.25
+SIG_ABOVE_FLOOR = 1.5
+# An explanation must close this share of the combined held-out gap (the significance rule's own
+# SIG_GAP_CLOSED); below it the verdict is `unexplained`. The right answers of the robot benchmark
+# closed 0.43-1.0 (median 0.77) before sysid, and the fragile ground-contact case 0.3-0.5 since;
+# the outside-list spring, shank and sole of this version closed 0.09, 0.03 and 0.05.
+EXPLAIN_MIN = SIG_GAP_CLOSED
+KINDS = ("angle", "pressure", "flow", "fibers", "power", "force")
+
+
+class Problem:
+    """Everything fixed for one diagnosis: the log's features, scales, the simulator."""
+
+    def __init__(self, log: D.RobotLog, nominal_model=None, max_cycles: int = MAX_CYCLES):
+        import mckibben_biped.gaits as gaits
+        self.log = log
+        self.cycle = gaits.load_gait(log.cfg.gait, **log.cfg.gait_options())
+        n_log = int(math.floor((log.cols["time_s"][-1] + log.dt) / log.period_s + 1e-6))
+        self.n_cycles = max(D.MIN_CYCLES, min(n_log, int(max_cycles)))
+        self.n_train = max(2, min(self.n_cycles - 1, int(round(TRAIN_FRACTION * self.n_cycles))))
+        self.duration = self.n_cycles * log.period_s
+        self.chans = D.channels(log)
+        self.Y, cnt = D.binned(log.cols, self.chans, log, self.n_cycles)
+        nwin = int(round(self.duration / log.dt))
+        self.sigma = np.array([D.noise_sigma(D.channel_values(log.cols, c, log)[:nwin]) for c in self.chans])
+        n_bin = float(np.median(cnt))
+        self.sigma_bin = self.sigma / math.sqrt(max(n_bin, 1.0))
+        flat = self.Y.reshape(-1, len(self.chans))
+        spread = np.percentile(flat, 99, axis=0) - np.percentile(flat, 1, axis=0)
+        spread[spread <= 0] = 1.0
+        self.scale = np.sqrt(self.sigma_bin ** 2 + (RES * spread) ** 2)
+        self.kind = np.array([c.kind for c in self.chans])
+        self.joint = np.array([c.joint or "ground" for c in self.chans])
+        self.sim = Simulator(nominal_model, log.cfg, self.cycle, self.duration)
+        self.cache = {}
+
+    # -------------------------------------------------------------- simulation -> features
+    def features(self, setup: Setup):
+        key = (setup.edits, tuple(sorted(setup.cfg.items())), setup.supply_scale)
+        if key in self.cache:
+            return self.cache[key]
+        res, cols = self.sim.run(setup)
+        n = int(round(self.duration / self.log.dt))
+        if cols["time_s"].size < n:   # fell: hold the last sample, the gap shows it
+            pad = n - cols["time_s"].size
+            cols = {k: (np.arange(n) * self.log.dt if k == "time_s" else np.pad(v, (0, pad), mode="edge"))
+                    for k, v in cols.items()}
+        Y, _ = D.binned(cols, self.chans, self.log, self.n_cycles)
+        out = (Y, res, cols)
+        self.cache[key] = out
+        return out
+
+    def resid(self, Y, part=None):
+        r = (self.Y - Y) / self.scale
+        if part == "train":
+            return r[: self.n_train]
+        if part == "heldout":
+            return r[self.n_train:]
+        return r
+
+    def rss(self, Y, part):
+        return float(np.sum(self.resid(Y, part) ** 2))
+
+    def floor_rss(self, part):
+        n = self.n_train if part == "train" else self.n_cycles - self.n_train
+        return float(n * D.N_BINS * np.sum((self.sigma_bin / self.scale) ** 2))
+
+    # -------------------------------------------------------------- physical gaps
+    def angle_gap(self, Y, part="heldout"):
+        sl = slice(self.n_train, None) if part == "heldout" else slice(0, self.n_train)
+        m = self.kind == "angle"
+        return float(np.sqrt(np.mean((self.Y[sl][..., m] - Y[sl][..., m]) ** 2)))
+
+    def angle_floor(self):
+        return float(np.sqrt(np.mean(self.sigma_bin[self.kind == "angle"] ** 2)))
+
+    def energy(self, Y, part="heldout"):
+        """Supply energy (J) of the held-out cycles from the binned per-joint supply power."""
+        sl = slice(self.n_train, None) if part == "heldout" else slice(0, None)
+        m = self.kind == "power"
+        return float(np.sum(Y[sl][..., m]) * self.log.period_s / D.N_BINS)
+
+    def energy_floor(self, part="heldout"):
+        n = (self.n_cycles - self.n_train if part == "heldout" else self.n_cycles) * self.log.period_s / self.log.dt
+        m = self.kind == "power"
+        return float(math.sqrt(np.sum(self.sigma[m] ** 2) * n) * self.log.dt)
+
+
+def _vals(effect, u):
+    return {p.name: float(np.clip(p.nominal + ui * (p.ref - p.nominal), p.lo, p.hi)) for p, ui in zip(effect.params, u)}
+
+
+def _ubounds(effect):
+    lo, hi = [], []
+    for p in effect.params:
+        d = p.ref - p.nominal
+        a, b = (p.lo - p.nominal) / d, (p.hi - p.nominal) / d
+        lo.append(min(a, b)); hi.append(max(a, b))
+    return np.array(lo), np.array(hi)
+
+
+def _sides(eff):
+    """Per parameter, the signs of u screened: +1 always, -1 too where the bounds leave at least
+    half the reference step below the nominal (a mass or supply error may go either way, and
+    the response is not odd: recruitment steps and saturation make +ref a poor mirror of -ref)."""
+    lo, _ = _ubounds(eff)
+    return [(1.0, -1.0) if lo[i] <= -0.5 else (1.0,) for i in range(len(eff.params))]
+
+
+def screen(pb: Problem, Ynom):
+    """Signature match: one simulation per parameter and direction at its reference magnitude."""
+    import itertools
+    from scipy.optimize import lsq_linear
+    r0 = pb.resid(Ynom, "train").ravel()
+    rss0 = float(r0 @ r0)
+    out = []
+    for eid, eff in REGISTRY.items():
+        sides = _sides(eff)
+        lo, hi = _ubounds(eff)
+        for tgt in eff.targets():
+            sig = {}
+            for i, p in enumerate(eff.params):
+                for sgn in sides[i]:
+                    u = np.zeros(len(eff.params)); u[i] = sgn
+                    Y, _, _ = pb.features(eff.apply(Setup(), tgt, _vals(eff, u)))
+                    # residual = log - sim; the change the effect makes per unit u on that side
+                    sig[i, sgn] = (Y - Ynom) / pb.scale * sgn
+            best = None
+            for combo in itertools.product(*sides):      # one linear piece per side combination
+                full = np.stack([sig[i, sgn] for i, sgn in enumerate(combo)], axis=-1)   # (C, B, K, n)
+                A = full[: pb.n_train].reshape(-1, len(eff.params))
+                # a one-sided parameter keeps its full bounds; a two-sided one is split at u = 0
+                blo = np.array([lo[i] if len(sides[i]) == 1 or sg < 0 else 0.0 for i, sg in enumerate(combo)])
+                bhi = np.array([hi[i] if len(sides[i]) == 1 or sg > 0 else 0.0 for i, sg in enumerate(combo)])
+                sol = lsq_linear(A, r0, bounds=(blo, bhi))
+                rr = r0 - A @ sol.x
+                frac = float(rr @ rr) / max(rss0, 1e-300)
+                if best is None or frac < best[0]:
+                    corr = float(np.max(np.abs(A.T @ r0) / (np.linalg.norm(A, axis=0) * math.sqrt(rss0) + 1e-300)))
+                    best = (frac, sol.x, corr, full)
+            out.append({"effect": eid, "target": tgt, "u": best[1], "screen_rss_fraction": best[0],
+                        "signature_match": best[2], "signature": best[3]})
+    out.sort(key=lambda s: s["screen_rss_fraction"])
+    return out
+
+
+def _fit_scipy(pb: Problem, eff, tgt, u0):
+    """Bounded 1-2 parameter fit on the train cycles, re-simulating each trial."""
+    from scipy.optimize import least_squares, minimize_scalar
+    lo, hi = _ubounds(eff)
+
+    def Yof(u):
+        return pb.features(eff.apply(Setup(), tgt, _vals(eff, u)))[0]
+
+    if len(eff.params) == 1:
+        f = lambda x: pb.rss(Yof([x]), "train")
+        # the objective is not smooth (recruitment steps) and the screen's linear estimate is biased
+        # for saturating effects: scan multiples of it first, then Brent around the best point
+        base = u0[0] if abs(u0[0]) > 0.05 else 0.25
+        ks = (0.5, 1.0, 1.5, 2.0, 3.0) + ((-1.0,) if len(_sides(eff)[0]) > 1 else ())   # and the mirror
+        pts = sorted({float(np.clip(base * k, lo[0], hi[0])) for k in ks})
+        vals = [(f(x), x) for x in pts]
+        fb, xb = min(vals)
+        a, b = sorted((xb / 1.5, xb * 1.5))
+        a, b = max(lo[0], a), min(hi[0], b)
+        r = minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 0.01 * (b - a), "maxiter": 10})
+        best = min([(r.fun, r.x), (fb, xb)])
+        return np.array([best[1]])
+    # 2 parameters: the same scan along the screen's direction (its linear estimate is often short,
+    # e.g. for contact), a scan of each parameter alone, then trf from the best point; every point
+    # evaluated on the way (scans, Jacobian steps, iterates) is a candidate, and the one with the
+    # lowest train RSS is returned (the contact objective is rough: trf alone stalls near its start)
+    seen = []
+
+    def r_of(u):
+        u = np.clip(np.asarray(u, dtype=float), lo, hi)
+        r = pb.resid(Yof(u), "train").ravel()
+        seen.append((float(r @ r), tuple(u)))
+        return r
+
+    u0 = np.clip(np.asarray(u0, dtype=float), lo, hi)
+    base = u0 if np.max(np.abs(u0)) > 0.05 else np.full(len(u0), 0.25)
+    for k in (0.5, 1.0, 1.5, 2.0, 3.0):
+        r_of(base * k)
+    xb = np.array(min(seen)[1])
+    for i in range(len(xb)):        # then each parameter alone from the best scan point
+        for k in (0.5, 1.5, 2.0):
+            x = xb.copy()
+            x[i] = x[i] * k if abs(x[i]) > 0.05 else 0.25 * k
+            r_of(x)
+    least_squares(r_of, np.array(min(seen)[1]), bounds=(lo, hi), diff_step=0.05, x_scale=1.0, max_nfev=5,
+                  method="trf")
+    return np.array(min(seen)[1])
+
+
+def fit(pb: Problem, eff, tgt, u0):
+    """The bounded re-simulation fit (`_fit_scipy`: a scan, then Brent for one parameter or trf for
+    two, the lowest train RSS seen kept), then 95 % intervals from `mujoco.sysid.calculate_intervals`
+    on a forward-difference Jacobian (step 0.05 in the scaled parameter) at that point.
+
+    Why scipy for the search and sysid only for the intervals: with `mujoco.sysid.optimize` (scipy
+    backend, 5 evaluations) in place of Brent / trf, the small benchmark's ground-contact case was
+    named mass_error (7/8); the contact objective is rough and the scan-then-Brent search is what
+    finds its minimum. Returns (u, info)."""
+    from mujoco import sysid
+    u = _fit_scipy(pb, eff, tgt, u0)
+    lo, hi = _ubounds(eff)
+
+    def r_of(x):
+        x = np.clip(np.asarray(x, dtype=float), lo, hi)
+        return pb.resid(pb.features(eff.apply(Setup(), tgt, _vals(eff, x)))[0], "train").ravel()
+
+    info = {"optimizer": "scan + scipy (Brent / trf) on re-simulations; intervals mujoco.sysid.calculate_intervals",
+            "interval_95": None}
+    try:
+        r0 = r_of(u)
+        cols = []
+        for i in range(len(u)):
+            h = 0.05 if u[i] + 0.05 <= hi[i] else -0.05
+            x = np.array(u, dtype=float)
+            x[i] += h
+            cols.append((r_of(x) - r0) / h)
+        _, hw = sysid.calculate_intervals([r0], np.stack(cols, axis=1))
+        scale = np.array([abs(p.ref - p.nominal) for p in eff.params])
+        info["interval_95"] = {p.name: float(hh * sc) for p, hh, sc in zip(eff.params, np.atleast_1d(hw), scale)}
+    except (ValueError, np.linalg.LinAlgError) as e:
+        info["error"] = str(e)
+    return u, info
+
+
+def _bic(rss, n, k):
+    return n * math.log(max(rss, 1e-300) / n) + k * math.log(n)
+
+
+def _closed(before, after, floor):
+    d = before - floor
+    if not (d > 0) or before < 2.0 * floor and floor > 0:
+        return None
+    return float((before - after) / d)
+
+
+def where(pb: Problem, Ysim, label: str) -> dict:
+    """Share of the gap per joint, per signal kind, per stance / swing phase and per 2 % bin."""
+    r2 = pb.resid(Ysim) ** 2                      # (C, B, K)
+    tot = float(r2.sum()) or 1.0
+    per_joint = {}
+    for jn in list(JOINTS) + ["ground"]:
+        m = pb.joint == jn
+        if not m.any():
+            continue
+        ent = {"share": float(r2[..., m].sum() / tot), "signals": {}}
+        for k in KINDS:
+            mk = m & (pb.kind == k)
+            if mk.any():
+                dif = (pb.Y[..., mk] - Ysim[..., mk])
+                ent["signals"][k] = {"rms": float(np.sqrt(np.mean(dif ** 2))), "share": float(r2[..., mk].sum() / tot)}
+        per_joint[jn] = ent
+    stance = stance_bins(pb)
+    phase = {}
+    for jn in JOINTS:
+        m = pb.joint == jn
+        st = stance[D.leg_of(jn)]
+        e = r2[..., m].sum(axis=2)
+        phase[jn] = {"stance_share": float(e[st].sum() / tot), "swing_share": float(e[~st].sum() / tot),
+                     "stance_fraction_of_time": float(st.mean())}
+    leg = {}
+    for s in "rl":
+        m = np.isin(pb.joint, D.LEGS[s])
+        e = r2[..., m].sum(axis=2)
+        leg[s] = {"stance_share": float(e[stance[s]].sum() / tot), "swing_share": float(e[~stance[s]].sum() / tot)}
+    heat = np.zeros((len(JOINTS), D.N_BINS))
+    for j, jn in enumerate(JOINTS):
+        heat[j] = r2[..., pb.joint == jn].mean(axis=(0, 2))
+    return {"label": label, "per_joint": per_joint, "per_phase": phase, "per_leg": leg,
+            "cycle_bins_share": (r2.sum(axis=(0, 2)) / tot).tolist(),
+            "heatmap": heat.tolist(), "heatmap_rows": list(JOINTS),
+            "stance_source": "foot normal force > 20 N" if pb.log.has_force else "gait phase"}
+
+
+def stance_bins(pb: Problem) -> dict:
+    """(C, B) stance flags per leg from the log's binned foot force, else the gait's phase."""
+    out = {}
+    for s in "rl":
+        c = f"foot_{s}.normal_force_N"
+        names = [ch.name for ch in pb.chans]
+        if c in names:
+            out[s] = pb.Y[..., names.index(c)] > D.STANCE_FORCE_N
+        else:
+            ph = (np.arange(D.N_BINS) + 0.5) / D.N_BINS
+            if s == "l":
+                ph = (ph + 0.5) % 1.0
+            idx = np.searchsorted(pb.cycle.phase, ph, side="right") - 1
+            out[s] = np.tile(pb.cycle.right_stance[idx], (pb.n_cycles, 1))
+    return out
+
+
+def energy_block(pb: Problem, res_nom, cols_nom) -> dict:
+    from mckibben_biped.robot import results
+    log = pb.log
+    n = int(round(pb.duration / log.dt))
+    e_log = {jn: float(np.sum(D.supply_power(log.cols, jn, log.muscles, log.supply_Pa)[:n]) * log.dt) for jn in JOINTS}
+    e_sim = {jn: float(np.sum(D.supply_power(cols_nom, jn, log.muscles, log.supply_Pa)[:n]) * log.dt) for jn in JOINTS}
+    mass = float(res_nom.robot.mass_kg)
+    out = {"window_s": pb.duration, "log_supply_J": sum(e_log.values()), "sim_supply_J": sum(e_sim.values()),
+           "per_joint_log_J": e_log, "per_joint_sim_J": e_sim, "mass_kg": mass}
+    d_sim = float(cols_nom["torso.x_m"][min(n, cols_nom["torso.x_m"].size) - 1] - cols_nom["torso.x_m"][0])
+    out["sim_distance_m"] = d_sim
+    out["sim_cot"] = out["sim_supply_J"] / (mass * results.G * d_sim) if d_sim > 0 else None
+    if "torso.x_m" in log.cols:
+        x = log.cols["torso.x_m"]
+        d_log = float(x[min(n, x.size) - 1] - x[0])
+        out["log_distance_m"] = d_log
+        out["log_cot"] = out["log_supply_J"] / (mass * results.G * d_log) if d_log > 0 else None
+    else:
+        out["log_distance_m"] = out["log_cot"] = None
+    tot = sum(abs(e_log[j] - e_sim[j]) for j in JOINTS) or 1.0
+    out["gap_J"] = out["log_supply_J"] - out["sim_supply_J"]
+    out["gap_share_per_joint"] = {j: abs(e_log[j] - e_sim[j]) / tot for j in JOINTS}
+    return out
+
+
+def unexplained_verdict(pb: Problem, Ynom, ranking, idl, above, above_train) -> dict:
+    """{"effect": "unexplained", "joint" | "segment", ...}: where the missing torque lives (the
+    inverse-dynamics residuals, which hold up under gait divergence), else where the replay's
+    residual is largest (weak: a diverged gait spreads it), the best candidates and how little
+    each closes, and what the residual points to."""
+    v = {"effect": "unexplained", "joint": None}
+    if idl.get("available") and (idl.get("joint") or idl.get("segment")):
+        v["joint"] = idl.get("joint")
+        if idl.get("segment"):
+            v["segment"] = idl["segment"]
+        v["localised_by"] = "inverse-dynamics residual in swing (" + (idl.get("note") or "one joint") + ")"
+    else:
+        r2 = pb.resid(Ynom) ** 2
+        names = [c.name for c in pb.chans]
+        shares = {jn: float(r2[..., pb.joint == jn].sum()) for jn in JOINTS}
+        feet = {s_: float(r2[..., names.index(f"foot_{s_}.normal_force_N")].sum())
+                for s_ in "rl" if f"foot_{s_}.normal_force_N" in names}
+        jbest = max(shares, key=shares.get)
+        if feet and max(feet.values()) > shares[jbest]:
+            v["segment"] = f"foot_{max(feet, key=feet.get)}"
+        else:
+            v["joint"] = jbest
+        v["localised_by"] = ("largest share of the replay residual (weak: the inverse-dynamics residuals show "
+                             "nothing in swing, so the effect acts in stance or through the ground)")
+    v["best_candidates"] = [{"effect": r["effect"], "at": r["joint"] or r["segment"], "gap_closed": r["gap_closed"]}
+                            for r in ranking[:3]]
+    v["train_only"] = bool(above_train and not above)
+    words = []
+    jn = v.get("joint")
+    if idl.get("available") and jn and idl["per_joint"].get(jn, {}).get("chi2"):
+        e = idl["per_joint"][jn]
+        words.append(f"{jn} needs {e['rms_Nm']:.3g} N m RMS of torque in swing that the nominal model does not "
+                     f"have (energy {e['energy_J']:+.3g} J over the run: {'dissipated' if e['energy_J'] < 0 else 'supplied'})")
+        if e.get("angle_corr") is not None and abs(e["angle_corr"]) >= 0.8:
+            words.append(f"it follows the joint angle (correlation {e['angle_corr']:+.2f}, slope "
+                         f"{e['angle_slope_Nm_per_rad']:.3g} N m/rad): an elastic element (a spring) at the joint")
+        elif e.get("rate_corr") is not None and abs(e["rate_corr"]) >= 0.8:
+            words.append(f"it follows the joint rate (correlation {e['rate_corr']:+.2f}): damping of a form "
+                         "the list lacks")
+    if v.get("segment"):
+        words.append(f"a body property of {v['segment']} (mass distribution, length or contact shape) that no "
+                     "mass-scale or contact candidate reproduces")
+    v["points_to"] = words
+    return v
+
+
+def _stage(progress, t0, msg):
+    if progress:
+        progress(f"[{time.perf_counter() - t0:5.1f} s] {msg}")
+
+
+def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_k: int = TOP_K,
+                 log: D.RobotLog | None = None, progress=None) -> dict:
+    """progress: a callable taking one line per stage (the CLI prints them on stderr)."""
+    t0 = time.perf_counter()
+    log = log or D.load_log(run_dir)
+    _stage(progress, t0, f"read {log.folder}")
+    pb = Problem(log, nominal_model, max_cycles)
+    Ynom, res_nom, cols_nom = pb.features(Setup())
+    _stage(progress, t0, f"nominal replay of {pb.n_cycles} cycles")
+    n_ho = (pb.n_cycles - pb.n_train) * D.N_BINS
+    rss_nom = pb.rss(Ynom, "heldout")
+    floor_ho = pb.floor_rss("heldout")
+    bic_nom = _bic(rss_nom, n_ho, 0)
+    gap = lambda rss: math.sqrt(rss / (n_ho * len(pb.chans)))
+    g_floor = gap(floor_ho)
+    a_before, a_floor = pb.angle_gap(Ynom), pb.angle_floor()
+    E_log = pb.energy(pb.Y)
+    e_before, e_floor = abs(pb.energy(Ynom) - E_log), pb.energy_floor()
+    above = gap(rss_nom) > SIG_ABOVE_FLOOR * g_floor
+    n_tr_bins = pb.n_train * D.N_BINS
+    g_floor_tr = math.sqrt(pb.floor_rss("train") / (n_tr_bins * len(pb.chans)))
+    g_tr = math.sqrt(pb.rss(Ynom, "train") / (n_tr_bins * len(pb.chans)))
+    above_train = g_tr > SIG_ABOVE_FLOOR * g_floor_tr
+    scr = screen(pb, Ynom)
+    _stage(progress, t0, f"screened {len(scr)} candidate placements ({pb.sim.n_sims} simulations so far)")
+    ranking = []
+    fitted_feat = {}
+    for i, s in enumerate(scr):
+        eff = REGISTRY[s["effect"]]
+        info = None
+        if i < top_k:
+            u, info = fit(pb, eff, s["target"], s["u"])
+            Y = pb.features(eff.apply(Setup(), s["target"], _vals(eff, u)))[0]
+            _stage(progress, t0, f"fitted {i + 1}/{top_k}: {s['effect']} {s['target'] or ''}".rstrip())
+        else:   # not re-simulated: the screen's linear prediction at its estimate
+            u = s["u"]
+            Y = Ynom + (s["signature"] @ u) * pb.scale
+        rss = pb.rss(Y, "heldout")
+        k = len(eff.params)
+        dbic = bic_nom - _bic(rss, n_ho, k)
+        gc = _closed(gap(rss_nom), gap(rss), g_floor)
+        a_after = pb.angle_gap(Y)
+        e_after = abs(pb.energy(Y) - E_log)
+        entry = {"effect": s["effect"], "joint": s["target"] if eff.per == "joint" else None,
+                 "segment": s["target"] if eff.per == "segment" else None,
+                 "params": _vals(eff, u), "n_params": k, "fit": "optimised" if i < top_k else "screen (linear prediction, not re-simulated)",
+                 "screen_rss_fraction": s["screen_rss_fraction"], "signature_match": s["signature_match"],
+                 "train_rss": pb.rss(Y, "train"), "heldout_rss": rss,
+                 "heldout_gap_before": gap(rss_nom), "heldout_gap_after": gap(rss),
+                 "gap_closed": gc,
+                 "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": a_after,
+                 "gap_closed_angle": _closed(a_before, a_after, a_floor),
+                 "heldout_energy_gap_before_J": e_before, "heldout_energy_gap_after_J": e_after,
+                 "gap_closed_energy": _closed(e_before, e_after, e_floor),
+                 "delta_bic": dbic,
+                 "params_interval_95": (info or {}).get("interval_95"),
+                 "optimizer": (info or {}).get("optimizer")}
+        entry["significant"] = bool(above and dbic > SIG_DBIC and gc is not None and gc >= SIG_GAP_CLOSED)
+        ranking.append(entry)
+        fitted_feat[len(ranking) - 1] = Y
+    order = sorted(range(len(ranking)), key=lambda i: -ranking[i]["delta_bic"])
+    ranking = [ranking[i] for i in order]
+    best_Y = fitted_feat[order[0]]
+    idl = RID.localise(log, pb.sim.model_path, pb.n_cycles, cols_nom)
+    _stage(progress, t0, "inverse-dynamics residuals per joint")
+    verdict = "none"
+    b = ranking[0]
+    explained = bool(b["significant"] and b["gap_closed"] is not None and b["gap_closed"] >= EXPLAIN_MIN)
+    if explained:
+        verdict = {"effect": b["effect"], "joint": b["joint"]}
+        if b["segment"]:
+            verdict["segment"] = b["segment"]
+        verdict["params"] = b["params"]
+        if b.get("params_interval_95"):
+            verdict["params_interval_95"] = b["params_interval_95"]
+    elif above or above_train:
+        verdict = unexplained_verdict(pb, Ynom, ranking, idl, above, above_train)
+    out = {
+        "run": str(log.folder), "time_series": str(log.ts_file),
+        "nominal_model": str(pb.sim.model_path),
+        "replay": {k: getattr(log.cfg, k) for k in D.REPLAY_FIELDS} | {"duration_s": pb.duration},
+        "cycles": {"period_s": log.period_s, "analysed": pb.n_cycles, "train": list(range(pb.n_train)),
+                   "heldout": list(range(pb.n_train, pb.n_cycles))},
+        "verdict": verdict,
+        "ranking": ranking,
+        "noise_floor": {
+            "per_kind_sigma": {k: float(np.median(pb.sigma[pb.kind == k])) for k in KINDS if (pb.kind == k).any()},
+            "heldout_gap_floor": g_floor, "angle_floor_rad": a_floor, "energy_floor_J": e_floor,
+            "nominal_heldout_gap": gap(rss_nom), "nominal_gap_over_floor": gap(rss_nom) / g_floor if g_floor > 0 else None,
+            "method": "MAD of the residual from a 21-sample local cubic (Savitzky-Golay), per channel; "
+                      "per 2 % bin mean divided by sqrt(samples per bin)"},
+        "where": {"before": where(pb, Ynom, "nominal"),
+                  "after": where(pb, best_Y, f"{ranking[0]['effect']} {ranking[0]['joint'] or ranking[0]['segment'] or ''}".strip())},
+        "energy": energy_block(pb, res_nom, cols_nom) | {"heldout_log_J": E_log, "heldout_sim_J": pb.energy(Ynom)},
+        "candidates": {eid: {"per": e.per, "params": [vars(p) for p in e.params], "signature": e.signature}
+                       for eid, e in REGISTRY.items()},
+        "not_modelled": {"joint_backlash": "a hinge has no dead band in MJCF; an honest model needs a second "
+                                           "hinge per joint, which changes the DOF layout robot/model.py checks"},
+        "notices": log.notices,
+        "simulations": pb.sim.n_sims, "wall_s": time.perf_counter() - t0,
+        "inverse_dynamics": idl,
+        "train_gap": {"train_gap": g_tr, "train_floor": g_floor_tr, "significant": above_train,
+                      "heldout_significant": above, "train_only": bool(above_train and not above)},
+        "thresholds": {"delta_bic": SIG_DBIC, "gap_closed": SIG_GAP_CLOSED, "above_floor": SIG_ABOVE_FLOOR,
+                       "explain_min_gap_closed": EXPLAIN_MIN, "id_chi2_min": RID.ID_CHI2_MIN,
+                       "RES": RES, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles},
+    }
+    return out

@@ -1,0 +1,188 @@
+"""Per-joint inverse-dynamics residuals: localisation that survives gait divergence.
+
+A local effect (a spring at one knee, a shorter shank) shifts the whole gait, so the
+log-minus-replay residual spreads over every joint. The measured motion itself needs no
+re-simulation: run it through the nominal model (`mj_inverse`, contact, limits and friction
+loss disabled) and compare the generalised force it needs at each joint with the actuator
+torque the log records. Their difference is the torque the nominal model is missing, where
+it acts.
+
+Contact forces are not logged in full (normal force only, no tangential force or centre of
+pressure), so a joint is only judged while its own leg is in swing: a joint's torque is the
+dynamics of the bodies beyond it, and in swing none of those touches the ground, so the
+ground reaction does not enter. Bins next to touchdown and lift-off are dropped (impacts
+and the stance flag's 20 N threshold blur them).
+
+Per joint: the residual's phase-aligned cycle average (2 % bins, swing bins only), its
+standard error from the cycle-to-cycle scatter, chi2 = mean (bin mean / se)^2, the RMS of the
+bin means in N m, and the residual's energy (the integral of residual torque x joint rate).
+The localisation rule: the joint with the largest chi2 above ID_CHI2_MIN; if its parent joint
+in the leg (ankle -> knee -> hip) carries a residual of at least PARENT_SHARE of its RMS (and
+chi2 >= PARENT_CHI2_MIN), the
+missing torque comes from a body between them (a segment: mass, length or shape), else
+from the joint itself.
+"""
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+from scipy.signal import savgol_filter
+
+from mckibben_biped.gaits import JOINTS
+
+from . import run_folder as D
+
+# One Savitzky-Golay window for every coordinate, base and joints alike. A joint's torque mixes
+# the base's acceleration (the hip's, and the free torso pitch's) with the joints' own: filtered
+# with different windows, the high-frequency part of one is left uncancelled by the other. Under
+# the free pitch's balance (a 0.05 s natural period, robot/balance.py) that part is large: with
+# the torso x at 0.10 s and the joints at 0.05 s the nominal replay's own swing residual was
+# 17-33 N m RMS at the hips, 9-15 N m with the windows matched. The torso x's 1 mm noise costs
+# less at 0.05 s than the mismatch did.
+JOINT_WINDOW_S = 0.05
+BASE_WINDOW_S = {"rootx": JOINT_WINDOW_S, "rootz": JOINT_WINDOW_S, "rooty": JOINT_WINDOW_S}
+EDGE_BINS = 2
+ID_CHI2_MIN = 9.0
+SYS_FRACTION = 0.1          # of the replay's own residual, counted as uncertainty of the reference
+SYS_FLOOR_MIN_NM = 0.02
+PARENT_SHARE = 0.3
+PARENT_CHI2_MIN = 4.0       # the parent's residual need only be 2 sigma: its scatter is larger (longer lever)
+PARENT = {"knee_r": "hip_r", "ankle_r": "knee_r", "knee_l": "hip_l", "ankle_l": "knee_l"}
+SEGMENT_BELOW = {"hip_r": "thigh_r", "knee_r": "shank_r", "ankle_r": "foot_r",
+                 "hip_l": "thigh_l", "knee_l": "shank_l", "ankle_l": "foot_l"}
+SEGMENT_ABOVE = {"knee_r": "thigh_r", "ankle_r": "shank_r", "knee_l": "thigh_l", "ankle_l": "shank_l"}
+
+
+def _deriv(x, dt, seconds, order):
+    w = max(int(round(seconds / dt)) | 1, 7)
+    return savgol_filter(x, w, 3, deriv=order, delta=dt, mode="interp")
+
+
+def id_residuals(model_path, cols: dict, dt: float):
+    """(n, 6) residual torque tau_ID - tau_logged per joint, and the joint rates."""
+    m = mujoco.MjModel.from_xml_path(str(model_path))
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_LIMIT) \
+        | int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS)
+    d = mujoco.MjData(m)
+    n = cols["time_s"].size
+    q = np.zeros((n, m.nq))
+    qd = np.zeros((n, m.nv))
+    qdd = np.zeros((n, m.nv))
+    base = {"rootx": cols["torso.x_m"], "rootz": cols["torso.z_m"] - 0.90}
+    # the torso's pitch hinge (free pitch, robot/balance.py): its angle moves every body below it
+    # and its acceleration enters every joint's torque; a log without it (a locked boom of an
+    # older run) had the torso held level
+    if "torso.pitch_rad" in cols and mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rooty") >= 0:
+        base["rooty"] = np.asarray(cols["torso.pitch_rad"], dtype=float)
+    for name, x in list(base.items()) + [(j, cols[f"{j}.angle_rad"]) for j in JOINTS]:
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+        qa, va = m.jnt_qposadr[jid], m.jnt_dofadr[jid]
+        win = BASE_WINDOW_S.get(name, JOINT_WINDOW_S)
+        q[:, qa] = _deriv(x, dt, win, 0) if name in BASE_WINDOW_S else x
+        qd[:, va] = _deriv(x, dt, win, 1)
+        qdd[:, va] = _deriv(x, dt, win, 2)
+    dof = [m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS]
+    tau = np.zeros((n, len(JOINTS)))
+    for k in range(n):
+        d.qpos[:] = q[k]
+        d.qvel[:] = qd[k]
+        d.qacc[:] = qdd[k]
+        mujoco.mj_inverse(m, d)
+        tau[k] = d.qfrc_inverse[dof]
+    logged = np.stack([cols[f"{j}.torque_Nm"] for j in JOINTS], axis=1)
+    ba = [m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, b)] for b in base]
+    state = {"q": q[:, [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS]],
+             "qd": qd[:, dof], "qdd": qdd[:, dof], "base_acc": qdd[:, ba]}
+    return tau - logged, qd[:, dof], state
+
+
+def _bin(x, log: D.RobotLog, n_cycles):
+    """(cycles, bins) means of x over each 2 % bin of each cycle."""
+    t = log.cols["time_s"]
+    ph = t / log.period_s
+    c = np.floor(ph).astype(int)
+    b = np.minimum(((ph - c) * D.N_BINS).astype(int), D.N_BINS - 1)
+    out = np.full((n_cycles, D.N_BINS), np.nan)
+    for ci in range(n_cycles):
+        for bi in range(D.N_BINS):
+            k = (c == ci) & (b == bi)
+            if k.any():
+                out[ci, bi] = float(np.mean(x[k]))
+    return out
+
+
+def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None = None) -> dict:
+    """Per-joint swing inverse-dynamics residuals and where the missing torque lives.
+
+    ref_cols: the nominal replay's columns. The same pipeline run on them gives what it leaves on
+    a model that is right (derivative filters, the one-step offset between logged state and
+    torque, ...: measured here at 3-5 N m RMS at hips and knees in swing, cause not pinned
+    down), and that phase-aligned reference is subtracted bin by bin."""
+    if not all(f"{j}.torque_Nm" in log.cols for j in JOINTS) or "torso.z_m" not in log.cols:
+        return {"available": False, "reason": "the log lacks <joint>.torque_Nm or torso.z_m"}
+    if not log.has_force:
+        return {"available": False, "reason": "no foot normal forces: swing cannot be told from stance"}
+    res, rate, st = id_residuals(model_path, log.cols, log.dt)
+    ref = None
+    if ref_cols is not None:
+        n = min(ref_cols["time_s"].size, log.cols["time_s"].size)
+        rc = {k: np.asarray(v)[:n] for k, v in ref_cols.items()}
+        ref, _, _ = id_residuals(model_path, rc, log.dt)
+        if ref.shape[0] < res.shape[0]:
+            ref = np.pad(ref, ((0, res.shape[0] - ref.shape[0]), (0, 0)), mode="edge")
+    per = {}
+    for j, jn in enumerate(JOINTS):
+        fz = log.cols[f"foot_{D.leg_of(jn)}.normal_force_N"]
+        swing = (fz < D.STANCE_FORCE_N).astype(float)
+        B = _bin(res[:, j], log, n_cycles)
+        S = _bin(swing, log, n_cycles)
+        ok = np.nanmean(S, axis=0) > 0.95
+        if ref is not None:   # swing in the replay too: a stance bin of the replay carries ground reaction
+            fr = np.asarray(ref_cols[f"foot_{D.leg_of(jn)}.normal_force_N"])[: log.cols["time_s"].size]
+            fr = np.pad(fr, (0, log.cols["time_s"].size - fr.size), mode="edge")
+            ok &= np.nanmean(_bin((fr < D.STANCE_FORCE_N).astype(float), log, n_cycles), axis=0) > 0.95
+        ok &= np.convolve(ok, np.ones(2 * EDGE_BINS + 1), mode="same") >= 2 * EDGE_BINS + 1 - 1e-9
+        if ok.sum() < 3:
+            per[jn] = {"swing_bins": int(ok.sum()), "chi2": None}
+            continue
+        mu = np.nanmean(B[:, ok], axis=0)
+        sys_floor = SYS_FLOOR_MIN_NM
+        if ref is not None:
+            mref = np.nanmean(_bin(ref[:, j], log, n_cycles)[:, ok], axis=0)
+            mu = mu - mref
+            # the reference is taken at the same phase, not the same state: a share of it is uncertain
+            sys_floor = max(SYS_FRACTION * float(np.sqrt(np.mean(mref ** 2))), SYS_FLOOR_MIN_NM)
+        se = np.nanstd(B[:, ok], axis=0, ddof=1) / math.sqrt(n_cycles)
+        se = np.sqrt(se ** 2 + sys_floor ** 2)
+        e = float(np.sum(res[:, j] * rate[:, j] * (swing > 0)) * log.dt)
+        qb = np.nanmean(_bin(log.cols[f"{jn}.angle_rad"], log, n_cycles), axis=0)[ok]
+        qdb = np.nanmean(_bin(rate[:, j], log, n_cycles), axis=0)[ok]
+        ac = float(np.corrcoef(qb, mu)[0, 1]) if np.std(qb) > 0 and np.std(mu) > 0 else None
+        rcr = float(np.corrcoef(qdb, mu)[0, 1]) if np.std(qdb) > 0 and np.std(mu) > 0 else None
+        per[jn] = {"angle_corr": ac, "rate_corr": rcr,
+                   "angle_slope_Nm_per_rad": float(np.polyfit(qb, mu, 1)[0]) if np.std(qb) > 0 else None,
+                   "swing_bins": int(ok.sum()), "chi2": float(np.mean((mu / se) ** 2)),
+                   "rms_Nm": float(np.sqrt(np.mean(mu ** 2))), "se_Nm": float(np.sqrt(np.mean(se ** 2))),
+                   "mean_Nm": float(np.mean(mu)), "energy_J": e,
+                   "cycle_average_Nm": [float(x) if o else None for x, o in zip(np.nanmean(B, axis=0), ok)]}
+    scored = [(v["chi2"], jn) for jn, v in per.items() if v.get("chi2") is not None]
+    out = {"available": True, "per_joint": per, "thresholds": {"chi2_min": ID_CHI2_MIN, "parent_share": PARENT_SHARE},
+           "method": "mj_inverse of the logged motion (contact, limits, friction loss off) minus the logged "
+                     "actuator torque, swing bins of each joint's leg, phase-aligned over cycles"}
+    if not scored:
+        return out | {"joint": None, "segment": None}
+    chi, jn = max(scored)
+    if chi < ID_CHI2_MIN:
+        return out | {"joint": None, "segment": None, "note": "no joint's swing residual is above its scatter"}
+    par = PARENT.get(jn)
+    pv = per.get(par) if par else None
+    if jn.startswith("hip"):
+        # a hip alone: its own joint, or the thigh; the knee below carries nothing of a thigh effect
+        return out | {"joint": jn, "segment": None}
+    if pv and pv.get("rms_Nm") is not None and pv["rms_Nm"] >= PARENT_SHARE * per[jn]["rms_Nm"] \
+            and pv["chi2"] >= PARENT_CHI2_MIN:
+        return out | {"joint": None, "segment": SEGMENT_BELOW[jn],
+                      "note": f"{jn} and {par} both carry it: a body below {jn}"}
+    return out | {"joint": jn, "segment": None}

@@ -1,0 +1,1 @@
+"""Parameter sweeps of walking runs on Dask, and the cost-of-transport-against-speed sweep."""
