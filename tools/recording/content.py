@@ -225,7 +225,7 @@ def series_layout(robot, actuation: str) -> dict:
 def series_groups(res: RunResult, rows=slice(None)) -> dict:
     """{entity path: (series names, values (samples, k), step plot?)} at log rows `rows`.
 
-    The values are robot.results.timeseries() columns (tests/test_recording.py checks it),
+    The values are robot.results.timeseries() columns (tests/tools/recording/test_recording.py checks it),
     read straight from the log.
     """
     lg = res.log[rows]

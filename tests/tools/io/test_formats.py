@@ -15,7 +15,7 @@ from mckibben_biped.tools import walking
 from mckibben_biped.tools.io import run_dir as run_io
 from mckibben_biped.tools.cli.main import main
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "formats.md"
+DOC = Path(__file__).resolve().parents[3] / "docs" / "formats.md"
 
 
 @pytest.fixture(scope="module")

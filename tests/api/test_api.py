@@ -14,7 +14,7 @@ import pytest
 import mckibben_biped
 from mckibben_biped import RunConfig, compare, walk
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _readme_example():

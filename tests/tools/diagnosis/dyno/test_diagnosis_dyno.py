@@ -22,7 +22,7 @@ from mckibben_biped.tools.diagnosis.dyno.blind_benchmark import CLASSES, blind_b
 from mckibben_biped.tools.diagnosis.dyno.diagnose import diagnose
 from mckibben_biped.tools.diagnosis.dyno.effects import CALIBRATION_ONLY, REGISTRY
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[4]
 IDS = ("braid_friction", "viscous_damping", "bladder_elasticity", "fluid_compressibility", "sensor_delay",
        "valve_dynamics")
 
