@@ -70,8 +70,6 @@ class RunConfig:
         Time constant of the pressure's first-order lag behind its command (valve + line), s.
     model : str or None
         An MJCF replacing the built-in robot (same joint, tendon and actuator names).
-    seed : int
-        Recorded for replay (the run itself is deterministic).
     compiled : bool
         Compiled callbacks (True) or the plain-Python reference callbacks (slow; for checking).
     supply_droop_Pa_s_m3, line_compliance_m3_Pa, joint_backlash_rad
@@ -97,7 +95,6 @@ class RunConfig:
     demand_filter_s: float = BundleParams.demand_filter_s
     model: str | None = None
     grf: str | None = None             # an OpenSim gait's ground-reaction file (None: gaits.grf_name)
-    seed: int = 0
     compiled: bool = True
     # Effects for making "real" data (tools/diagnosis); 0 is the nominal, ideal hydraulics.
     supply_droop_Pa_s_m3: float = 0.0

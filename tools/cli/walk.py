@@ -8,6 +8,7 @@ from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.robot.run import DEFAULT_SUPPLY_PSI, SCHEMES, RunConfig
 from mckibben_biped.tools import walking
+from mckibben_biped.tools.sweep import cot_speed
 from mckibben_biped.tools.io.files import write_json
 
 
@@ -72,7 +73,8 @@ def register(sub):
     c.set_defaults(func=run_compare)
     v = sub.add_parser("cot-speed", help="cost of transport against speed, every scheme, generated gaits")
     _common(v)
-    v.add_argument("--speeds", default="0.5,0.8,1.0,1.25,1.5", help="m/s, comma-separated")
+    v.add_argument("--speeds", default=",".join(f"{s:g}" for s in cot_speed.DEFAULT_SPEEDS),
+                   help="m/s, comma-separated (default %(default)s)")
     v.add_argument("--json", default=None, help="write the rows as JSON")
     v.add_argument("--plot", default=None, metavar="FILE.png", help="COT against speed")
     v.set_defaults(func=run_cot_speed)
@@ -158,7 +160,6 @@ def _compare(args) -> int:
 
 
 def run_cot_speed(args) -> int:
-    from mckibben_biped.tools.sweep import cot_speed
     speeds = cot_speed.parse_speeds(args.speeds)
     if args.speed is not None:
         raise InputError("--speed", args.speed, "not with cot-speed (use --speeds)")

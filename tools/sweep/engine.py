@@ -82,7 +82,6 @@ SCHEMA = pa.schema([
     ("worker", pa.string()),
     ("error", pa.string()),
 ])
-OUTPUTS = [f.name for f in SCHEMA if f.name not in KEYS and f.name not in ("point_id", "error", "worker")]
 
 
 # ---------------------------------------------------------------- spec -> points

@@ -82,9 +82,6 @@ class Effect:
                 raise ValueError(f"{self.id}.{p.name} = {v} outside [{p.lo}, {p.hi}]")
         return self._apply(setup, target, values)
 
-    def nominal_values(self) -> dict:
-        return {p.name: p.nominal for p in self.params}
-
 
 def _friction(setup, joint, v):
     return setup.plus([Edit("joint", joint, "frictionloss", v["frictionloss_Nm"]),

@@ -52,7 +52,6 @@ PARENT_CHI2_MIN = 4.0       # the parent's residual need only be 2 sigma: its sc
 PARENT = {"knee_r": "hip_r", "ankle_r": "knee_r", "knee_l": "hip_l", "ankle_l": "knee_l"}
 SEGMENT_BELOW = {"hip_r": "thigh_r", "knee_r": "shank_r", "ankle_r": "foot_r",
                  "hip_l": "thigh_l", "knee_l": "shank_l", "ankle_l": "foot_l"}
-SEGMENT_ABOVE = {"knee_r": "thigh_r", "ankle_r": "shank_r", "knee_l": "thigh_l", "ankle_l": "shank_l"}
 
 
 def _deriv(x, dt, seconds, order):

@@ -24,9 +24,8 @@ from mckibben_biped.robot.run import RunConfig, SCHEMES, is_cylinder
 # without them is another circuit, whose recruitment switches at other instants.
 CIRCUIT_FIELDS = ("tank_Pa", "bulk_modulus_Pa", "switch_time_s", "min_dwell_s", "demand_filter_s")
 REPLAY_FIELDS = ("gait", "actuation", "fibers", "supply_psi", "duration_s", "speed_scale",
-                 "hysteresis_band", "seed", "boom_pitch", "speed_m_s", "step_length_m", "pelvis_tilt",
+                 "hysteresis_band", "boom_pitch", "speed_m_s", "step_length_m", "pelvis_tilt",
                  "thigh_m", "shank_m") + CIRCUIT_FIELDS
-NOT_REPLAYED = ("model", "supply_droop_Pa_s_m3", "line_compliance_m3_Pa", "valve_tau_s", "compiled")
 SIDES = ("flexor", "extensor")
 LEGS = {"r": ("hip_r", "knee_r", "ankle_r"), "l": ("hip_l", "knee_l", "ankle_l")}
 STANCE_FORCE_N = 20.0
@@ -88,7 +87,7 @@ def load_log(run_dir) -> RobotLog:
         if k not in conf:
             raise InputError(f"config.{k}", None, "present", rj)
     kw = {k: conf[k] for k in REPLAY_FIELDS if k in conf and conf[k] is not None}
-    for k in ("fibers", "seed"):
+    for k in ("fibers",):
         if k in kw:
             if isinstance(kw[k], bool) or not isinstance(kw[k], (int, float)) or int(kw[k]) != kw[k]:
                 raise InputError(f"config.{k}", kw[k], "an integer", rj)
@@ -323,14 +322,3 @@ def noise_sigma(x: np.ndarray, window: int = 21) -> float:
     h0 = float(savgol_coeffs(window, 3)[window // 2])
     mad = float(np.median(np.abs(r - np.median(r))))
     return 1.4826 * mad / math.sqrt(1.0 - h0)
-
-
-def stance_mask(cols: dict, log: RobotLog, leg: str, cycle_phase_stance=None) -> np.ndarray:
-    """Per-sample stance flag of one leg: foot normal force > 20 N, else the gait's own phase."""
-    c = f"foot_{leg}.normal_force_N"
-    if c in cols:
-        return cols[c] > STANCE_FORCE_N
-    ph = (cols["time_s"] / log.period_s) % 1.0
-    if leg == "l":
-        ph = (ph + 0.5) % 1.0
-    return cycle_phase_stance(ph)
