@@ -27,7 +27,8 @@ def _stance_weights(cycle: GaitCycle, phase: np.ndarray) -> np.ndarray:
     return np.stack([right / tot, left / tot], axis=1)
 
 
-def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_height_m: float) -> dict:
+def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_height_m: float,
+          torso_rest_z_m: float) -> dict:
     """Dense q, qd (per unit phase rate) and tau_ff (N m) over one cycle, JOINTS order."""
     model = pin.buildModelFromMJCF(mjcf_path)
     data = model.createData()
@@ -45,7 +46,7 @@ def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_heig
         q = pin.neutral(model)
         v = np.zeros(model.nv)
         a = np.zeros(model.nv)
-        q[1] = hip_height_m - 0.90  # rootz slide is relative to the torso's MJCF position
+        q[1] = hip_height_m - torso_rest_z_m  # rootz slide is relative to the torso's MJCF position
         v[0] = speed
         for j in range(6):
             q[idx_q[j]] = q_ref[k, j]

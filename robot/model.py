@@ -60,6 +60,12 @@ class RobotModel:
     leg_bodies: np.ndarray = None  # (6,) thigh/shank bodies whose origins mark hips and knees
     touch_adr: tuple = ()          # sensordata address of the right and left foot touch sensors
 
+    @property
+    def torso_rest_z_m(self) -> float:
+        """Where the MJCF puts the torso origin (the hips) above the floor, m: the rootz
+        slide measures from here, so torso height = rootz + this."""
+        return float(self.model.body_pos[self.torso_body, 2])
+
     def cylinder_area(self) -> np.ndarray:
         """Piston areas: design supply x area = margin x sizing force (actuators/cylinder.py)."""
         return np.array([size_area(self.sizing_torque_Nm[j] / self.moment_arm_m[j], self.design_supply_Pa,

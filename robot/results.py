@@ -24,38 +24,103 @@ def labels_for(r, actuation: str) -> list[tuple[int, str]]:
             for s, side in enumerate(("flexor", "extensor"))]
 
 
+def series_columns(robot, actuation: str) -> dict:
+    """{series name: log columns (a tuple, summed when longer than one)} of every per-joint
+    and per-actuator series, before a run exists. The names are timeseries()'s:
+    `<joint>.angle_rad`, `<joint>.supply_power_W` (summed over the joint's actuators),
+    `<joint>.<flexor|extensor|cylinder>.pressure_Pa`, ..."""
+    labels = labels_for(robot, actuation)
+    out = {}
+    for j, jn in enumerate(JOINTS):
+        for sig, col in (("angle_rad", L.L_Q), ("ref_angle_rad", L.L_QREF), ("velocity_rad_s", L.L_QD),
+                         ("ref_velocity_rad_s", L.L_QDREF), ("torque_demand_Nm", L.L_TAU_DEM),
+                         ("torque_Nm", L.L_TAU)):
+            out[f"{jn}.{sig}"] = (col + j,)
+        mine = [a for a, name in labels if name.startswith(jn + ".")]
+        for sig in JOINT_POWER_SIGNALS:
+            f = L.LA_NAMES.index(sig)
+            out[f"{jn}.{sig}"] = tuple(L.L_ACT0 + a * L.L_ACT_STRIDE + f for a in mine)
+    for a, name in labels:
+        for f, sig in enumerate(L.LA_NAMES):
+            out[f"{name}.{sig}"] = (L.L_ACT0 + a * L.L_ACT_STRIDE + f,)
+    return out
+
+
+# the per-actuator power signals also given per joint (summed over the joint's actuators)
+JOINT_POWER_SIGNALS = ("supply_power_W", "throttling_power_W", "meter_in_power_W", "meter_out_power_W",
+                       "fiber_loss_power_W", "mechanical_power_W")
+
+
+def read(log: np.ndarray, cols: tuple) -> np.ndarray:
+    """One series from its series_columns() entry: the column, or the sum of several."""
+    if len(cols) == 1:
+        return log[:, cols[0]]
+    return log[:, list(cols)].sum(axis=1) if cols else np.zeros(len(log))
+
+
+def pressures_Pa(log: np.ndarray, robot, actuation: str) -> np.ndarray:
+    """(rows, actuators): each actuator's pressure, in labels_for order."""
+    return log[:, [L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE for a, _ in labels_for(robot, actuation)]]
+
+
+def time_s(log: np.ndarray) -> np.ndarray:
+    return log[:, L.L_TIME]
+
+
+def torso_x_m(log: np.ndarray) -> np.ndarray:
+    return log[:, L.L_X]
+
+
+def torso_z_m(log: np.ndarray, robot) -> np.ndarray:
+    """Height of the torso origin (the hips) above the floor: the slide joint's value plus
+    where the MJCF puts the torso."""
+    return log[:, L.L_Z] + robot.torso_rest_z_m
+
+
+def body_poses(log: np.ndarray, nu: int, nbody: int) -> np.ndarray:
+    """(rows, nbody - 1, 7): xpos (3) and xquat (4, wxyz) of bodies 1 .. nbody-1, as MuJoCo
+    computed them in the step (the world body is not logged)."""
+    c0 = L.l_pose(nu)
+    return log[:, c0:c0 + (nbody - 1) * L.POSE_STRIDE].reshape(len(log), nbody - 1, L.POSE_STRIDE)
+
+
+def foot_normal_forces_N(log: np.ndarray, nu: int) -> np.ndarray:
+    """(rows, 2): the right and left feet's touch sensors (normal contact force summed over
+    each sole), as logged by the step one step late."""
+    c = L.l_touch(nu)
+    return log[:, c:c + 2]
+
+
+RUNNING_LEDGER = ("supply", "throttling", "delivered", "mechanical_positive")
+
+
+def running_ledger_J(log: np.ndarray, nu: int, nbody: int) -> dict:
+    """The ledger so far (J) at every logged step, over all actuators: the same accumulators
+    the run's totals come from."""
+    c = L.l_ledger(nu, nbody)
+    return {n: log[:, c + i] for i, n in enumerate(RUNNING_LEDGER)}
+
+
 def timeseries(res: RunResult) -> dict:
     """Columns named <thing>.<signal>_<unit> (CONVENTIONS.md), one row per step."""
     lg = res.log
-    cols = {"time_s": lg[:, L.L_TIME], "torso.x_m": lg[:, L.L_X], "torso.z_m": lg[:, L.L_Z] + 0.90}
-    b = L.l_balance(res.robot.model.nu, res.robot.model.nbody)
+    nu, nbody = res.robot.model.nu, res.robot.model.nbody
+    cols = {"time_s": time_s(lg), "torso.x_m": torso_x_m(lg), "torso.z_m": torso_z_m(lg, res.robot)}
+    b = L.l_balance(nu, nbody)
     cols["torso.pitch_rad"] = lg[:, b + L.LB_PITCH]
     cols["torso.pitch_rate_rad_s"] = lg[:, b + L.LB_PITCH_RATE]
     cols["torso.boom_moment_Nm"] = lg[:, b + L.LB_BOOM]
-    c = L.l_touch(res.robot.model.nu)
-    cols["foot_r.normal_force_N"] = lg[:, c]
-    cols["foot_l.normal_force_N"] = lg[:, c + 1]
-    labels = actuator_labels(res)
-    for j, jn in enumerate(JOINTS):
-        cols[f"{jn}.angle_rad"] = lg[:, L.L_Q + j]
-        cols[f"{jn}.ref_angle_rad"] = lg[:, L.L_QREF + j]
-        cols[f"{jn}.velocity_rad_s"] = lg[:, L.L_QD + j]
-        cols[f"{jn}.ref_velocity_rad_s"] = lg[:, L.L_QDREF + j]
-        cols[f"{jn}.torque_demand_Nm"] = lg[:, L.L_TAU_DEM + j]
-        cols[f"{jn}.torque_Nm"] = lg[:, L.L_TAU + j]
-        mine = [a for a, name in labels if name.startswith(jn + ".")]
-        for sig, field in (("supply_power_W", L.LA_SUPPLY), ("throttling_power_W", L.LA_THROTTLING),
-                           ("meter_in_power_W", L.LA_METER_IN), ("meter_out_power_W", L.LA_METER_OUT),
-                           ("fiber_loss_power_W", L.LA_FIBER_LOSS), ("mechanical_power_W", L.LA_MECH)):
-            cols[f"{jn}.{sig}"] = sum(lg[:, L.L_ACT0 + a * L.L_ACT_STRIDE + field] for a in mine)
-    for a, name in labels:
-        for f, sig in enumerate(L.LA_NAMES):
-            cols[f"{name}.{sig}"] = lg[:, L.L_ACT0 + a * L.L_ACT_STRIDE + f]
+    feet = foot_normal_forces_N(lg, nu)
+    cols["foot_r.normal_force_N"] = feet[:, 0]
+    cols["foot_l.normal_force_N"] = feet[:, 1]
+    for name, c in series_columns(res.robot, res.config.actuation).items():
+        cols[name] = read(lg, c)
     return cols
 
 
 def distance(res: RunResult) -> float:
-    return float(res.log[-1, L.L_X] - res.log[0, L.L_X]) if len(res.log) else 0.0
+    x = torso_x_m(res.log)
+    return float(x[-1] - x[0]) if len(x) else 0.0
 
 
 def tracking_rms(res: RunResult) -> dict:

@@ -203,7 +203,7 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     P[L.LINE_C] = line.compliance_m3_Pa
     P[L.BACKLASH0:L.BACKLASH0 + 6] = cfg.joint_backlash_rad
     tab_n = buf.T.shape[0]
-    ff = feedforward.table(robot.path, cycle, tab_n, cfg.speed_scale, hip_height)
+    ff = feedforward.table(robot.path, cycle, tab_n, cfg.speed_scale, hip_height, robot.torso_rest_z_m)
     P[L.RATE] = 1.0 / ff["period_s"]
     P[L.PHASE0] = 0.0
     P[L.USE_BIAS] = 0.0
@@ -264,7 +264,7 @@ def initial_state(robot: RobotModel, d: mujoco.MjData, cycle: GaitCycle, cfg: Ru
         d.qpos[robot.joint_qadr[j]] = q[j]
         d.qvel[robot.joint_dofadr[j]] = qd[j]
     d.qvel[0] = cycle.speed_m_s * cfg.speed_scale if math.isfinite(cycle.speed_m_s) else 0.0
-    d.qpos[1] = hip_height - 0.90
+    d.qpos[1] = hip_height - robot.torso_rest_z_m
     mujoco.mj_kinematics(m, d)
     # lower or raise the robot so that its lowest foot corner just touches the floor
     lowest = min(_foot_bottom(m, d, g) for g in robot.foot_geoms)
@@ -327,7 +327,7 @@ class Runner:
                 mujoco.mj_step(m, d, nstep=k)
                 log[done:done + k] = buf.LOG[:k]
                 seg = log[done:done + k]
-                bad = (seg[:, L.L_Z] + 0.90 < FALL_TORSO_Z_M) | (seg[:, legz:legz + 6][:, [0, 1, 3, 4]].min(axis=1)
+                bad = (seg[:, L.L_Z] + robot.torso_rest_z_m < FALL_TORSO_Z_M) | (seg[:, legz:legz + 6][:, [0, 1, 3, 4]].min(axis=1)
                                                                   < CAPSULE_RADIUS_M)
                 done += k
                 if bar:

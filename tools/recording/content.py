@@ -19,7 +19,6 @@ import mujoco
 import numpy as np
 
 from mckibben_biped.gaits import JOINTS
-from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import results
 from mckibben_biped.robot.model import RobotModel
 from mckibben_biped.robot.run import RunConfig, RunResult, is_cylinder
@@ -67,14 +66,12 @@ def muscle_path(joint: str, side: str):
 def fk(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Body xpos (F, nbody, 3), xquat wxyz (F, nbody, 4), xmat (F, nbody, 3, 3) at log rows.
 
-    The control step logs every body's pose as MuJoCo computed it (robot/layout.l_pose), so
-    nothing is replayed; the world body (0) is the identity.
+    The control step logs every body's pose as MuJoCo computed it (robot/results.body_poses),
+    so nothing is replayed; the world body (0) is the identity.
     """
     m = res.robot.model
-    lg = res.log[rows]
-    n = len(lg)
-    c0 = L.l_pose(m.nu)
-    poses = lg[:, c0:c0 + (m.nbody - 1) * L.POSE_STRIDE].reshape(n, m.nbody - 1, L.POSE_STRIDE)
+    poses = results.body_poses(res.log[rows], m.nu, m.nbody)
+    n = len(poses)
     xpos = np.zeros((n, m.nbody, 3))
     xquat = np.zeros((n, m.nbody, 4))
     xquat[:, 0, 0] = 1.0
@@ -101,10 +98,8 @@ def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
     the sole's centre on the floor; NaN while the foot carries under 1 N.
     """
     m = res.robot.model
-    lg = res.log[rows]
-    n = len(lg)
-    c = L.l_touch(m.nu)
-    fz = lg[:, c:c + 2]
+    fz = results.foot_normal_forces_N(res.log[rows], m.nu)
+    n = len(fz)
     force = np.zeros((n, 2, 3))
     force[:, :, 2] = fz
     xpos, _, xmat = fk(res, rows)
@@ -167,19 +162,18 @@ def muscle_points(res: RunResult, xpos, xmat) -> np.ndarray:
 def ledger_series(res: RunResult) -> dict:
     """The ledger so far (J) at every step: supply, throttling, delivered, mechanical_positive.
 
-    Read from the running totals the control step logs (robot/layout.l_ledger), which are the
-    same accumulators the run's totals come from.
+    Read from the running totals the control step logs (robot/results.running_ledger_J), which
+    are the same accumulators the run's totals come from.
     """
     m = res.robot.model
-    c = L.l_ledger(m.nu, m.nbody)
-    names = ("supply", "throttling", "delivered", "mechanical_positive")
-    return {n: res.log[:, c + i] for i, n in enumerate(names)}
+    return results.running_ledger_J(res.log, m.nu, m.nbody)
 
 
 def cot_so_far(res: RunResult, rows=slice(None)) -> np.ndarray:
     """Cumulative supply / (m g distance so far) at log rows `rows`; NaN until 0.5 m travelled."""
     supply_cum = ledger_series(res)["supply"][rows]
-    dist = res.log[rows, L.L_X] - res.log[0, L.L_X]
+    x = results.torso_x_m(res.log)
+    dist = x[rows] - x[0]
     with np.errstate(divide="ignore", invalid="ignore"):
         cot = supply_cum / (res.robot.mass_kg * G * dist)
     cot[dist < COT_MIN_DISTANCE_M] = np.nan
@@ -191,33 +185,32 @@ POWER_SERIES = ("supply", "throttling", "mechanical")
 
 
 def series_layout(robot, actuation: str) -> dict:
-    """{entity path: (series names, log columns, step plot?)}: what needs no run data.
+    """{entity path: (series names, robot.results series per name, step plot?)}: what needs
+    no run data.
 
     One entity per leg and quantity, its series named `<joint> <signal>`: rerun's cost is
     mostly per entity (~0.4 ms each), so grouping the six joints into two legs keeps a
-    recording cheap. Log columns are a list (one per series) or, for power, a list of lists
-    summed per series; `ledger` and `cot/so_far` are derived (None).
+    recording cheap. Each drawn series is one robot.results.timeseries() name; `ledger` and
+    `cot/so_far` are derived (None).
     """
-    labels = dict((name, a) for a, name in results.labels_for(robot, actuation))
     cyl = is_cylinder(actuation)
     sides = ("cylinder",) if cyl else ("flexor", "extensor")
     out = {}
     for leg, suffix in LEGS:
-        joints = [(j, jn) for j, jn in enumerate(JOINTS) if jn.endswith(suffix)]
-        out[f"joints/{leg}"] = ([f"{jn} {w}" for _, jn in joints for w in ("angle", "reference")],
-                                [c for j, _ in joints for c in (L.L_Q + j, L.L_QREF + j)], False)
-        act = [(jn, side, L.L_ACT0 + L.L_ACT_STRIDE * labels[f"{jn}.{side}"]) for _, jn in joints for side in sides]
-        names = [f"{jn} {side}" for jn, side, _ in act]
-        pressure = [c + L.LA_PRESSURE for *_, c in act]
+        joints = [jn for jn in JOINTS if jn.endswith(suffix)]
+        out[f"joints/{leg}"] = ([f"{jn} {w}" for jn in joints for w in ("angle", "reference")],
+                                [f"{jn}.{s}" for jn in joints for s in ("angle_rad", "ref_angle_rad")], False)
+        act = [(jn, side) for jn in joints for side in sides]
+        names = [f"{jn} {side}" for jn, side in act]
+        pressure = [f"{jn}.{side}.pressure_Pa" for jn, side in act]
         if cyl:
             out[f"cylinders/{leg}/pressure"] = (names, pressure, False)
         else:
             out[f"muscles/{leg}/pressure"] = (names, pressure, False)
-            out[f"muscles/{leg}/active_fibers"] = (names, [c + L.LA_NACT for *_, c in act], True)
-        out[f"power/{leg}"] = ([f"{jn} {sig}" for _, jn in joints for sig in POWER_SERIES],
-                               [[c + f for j2, _, c in act if j2 == jn]
-                                for _, jn in joints for f in (L.LA_SUPPLY, L.LA_THROTTLING, L.LA_MECH)], False)
-    out["ledger"] = (["supply", "throttling", "delivered", "mechanical_positive"], None, False)
+            out[f"muscles/{leg}/active_fibers"] = (names, [f"{jn}.{side}.active_fibers" for jn, side in act], True)
+        out[f"power/{leg}"] = ([f"{jn} {sig}" for jn in joints for sig in POWER_SERIES],
+                               [f"{jn}.{sig}_power_W" for jn in joints for sig in POWER_SERIES], False)
+    out["ledger"] = (list(results.RUNNING_LEDGER), None, False)
     out["cot/so_far"] = (["COT so far"], None, False)
     return out
 
@@ -225,19 +218,16 @@ def series_layout(robot, actuation: str) -> dict:
 def series_groups(res: RunResult, rows=slice(None)) -> dict:
     """{entity path: (series names, values (samples, k), step plot?)} at log rows `rows`.
 
-    The values are robot.results.timeseries() columns (tests/tools/recording/test_recording.py checks it),
-    read straight from the log.
+    The values are robot.results.timeseries() columns (tests/tools/recording/test_recording.py
+    checks it), read through robot.results.series_columns.
     """
     lg = res.log[rows]
+    where = results.series_columns(res.robot, res.config.actuation)
     out = {}
-    for ent, (names, cols, step) in series_layout(res.robot, res.config.actuation).items():
-        if cols is None:
+    for ent, (names, series, step) in series_layout(res.robot, res.config.actuation).items():
+        if series is None:
             continue
-        if isinstance(cols[0], list):
-            v = np.column_stack([lg[:, c].sum(axis=1) for c in cols])
-        else:
-            v = lg[:, cols]
-        out[ent] = (names, v, step)
+        out[ent] = (names, np.column_stack([results.read(lg, where[s]) for s in series]), step)
     led = ledger_series(res)
     out["ledger"] = (list(led), np.column_stack([v[rows] for v in led.values()]), False)
     out["cot/so_far"] = (["COT so far"], cot_so_far(res, rows)[:, None], False)

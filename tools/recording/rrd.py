@@ -30,7 +30,6 @@ import mujoco
 import numpy as np
 
 from mckibben_biped.actuators.units import psi_to_Pa
-from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import results
 from mckibben_biped.robot.run import RunResult, is_cylinder
 from mckibben_biped.tools.recording import content as D
@@ -288,7 +287,7 @@ def _send_rows(rec, rr, res, lo: int, hi: int, every_n: int, scalar_every: int):
     """Send log rows [lo, hi) of `res` (a RunResult or recording_data.LogView)."""
     m = res.robot.model
     lg = res.log
-    t = lg[:, L.L_TIME]
+    t = results.time_s(lg)
     rows3 = _rows(lo, hi, every_n)
     rowss = _rows(lo, hi, scalar_every)
     rowsg = _rows(lo, hi, max(every_n, _stride(m.opt.timestep, GRF_HZ)))
@@ -302,7 +301,7 @@ def _send_rows(rec, rr, res, lo: int, hi: int, every_n: int, scalar_every: int):
         if not is_cylinder(res.config.actuation):
             strips = D.muscle_points(res, xpos, xmat)                          # (F, 12, 2, 3)
             labels = results.labels_for(res.robot, res.config.actuation)
-            p = lg[rows3][:, [L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE for a, _ in labels]]
+            p = results.pressures_Pa(lg[rows3], res.robot, res.config.actuation)
             nf, nm = p.shape
             rec.send_columns("world/muscles", indexes=idx3, columns=rr.LineStrips3D.columns(
                 strips=_segments(rr, strips.reshape(nf * nm, 2, 3)),

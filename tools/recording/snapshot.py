@@ -9,7 +9,6 @@ import mujoco
 import numpy as np
 
 from mckibben_biped.actuators.units import psi_to_Pa
-from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import results
 from mckibben_biped.robot.run import RunResult, is_cylinder
 from mckibben_biped.tools.recording import content as D
@@ -26,7 +25,7 @@ def snapshot_png(res: RunResult, t_s: float, path) -> Path:
     from mckibben_biped.tools.io.files import save_figure
 
     lg = res.log
-    k = int(np.clip(np.searchsorted(lg[:, L.L_TIME], t_s), 0, len(lg) - 1))
+    k = int(np.clip(np.searchsorted(results.time_s(lg), t_s), 0, len(lg) - 1))
     rows = slice(k, k + 1)
     xpos, _, xmat = D.fk(res, rows)
     m = res.robot.model
@@ -55,8 +54,8 @@ def snapshot_png(res: RunResult, t_s: float, path) -> Path:
                         alpha=0.7, zorder=2)
     if not is_cylinder(res.config.actuation):
         pts = D.muscle_points(res, xpos, xmat)
-        for i, (a, _) in enumerate(results.actuator_labels(res)):
-            p = lg[k, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE]
+        pk = results.pressures_Pa(lg[k:k + 1], res.robot, res.config.actuation)[0]
+        for i, p in enumerate(pk):
             c = D.pressure_colors(np.array([p]), p_max)[0, :3] / 255
             e = pts[0, i]
             ax.plot(e[:, 0], e[:, 2], color=c, lw=3, zorder=3)
@@ -68,7 +67,7 @@ def snapshot_png(res: RunResult, t_s: float, path) -> Path:
     ax.set_aspect("equal")
     ax.set_xlim(x0 - 0.6, x0 + 0.6)
     ax.set_ylim(-0.1, 1.4)
-    ax.set_title(f"world (side view) at t = {lg[k, L.L_TIME]:.2f} s; muscles 0 (blue) to "
+    ax.set_title(f"world (side view) at t = {results.time_s(lg)[k]:.2f} s; muscles 0 (blue) to "
                  f"{res.config.supply_psi:.0f} psi (red), GRF green")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("z (m)")
@@ -80,15 +79,16 @@ def snapshot_png(res: RunResult, t_s: float, path) -> Path:
         axes[0].plot(tt, cols[f"{jn}.ref_angle_rad"], "--", color=ln.get_color(), lw=0.8)
     axes[0].set_ylabel("joints/*/angle (rad)")
     labels = results.actuator_labels(res)
-    for a, name in labels[:6]:
-        axes[1].plot(tt, lg[:, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE] / 1e6, label=name, lw=0.8)
+    pressures = results.pressures_Pa(lg, res.robot, res.config.actuation)
+    for i, (_, name) in enumerate(labels[:6]):
+        axes[1].plot(tt, pressures[:, i] / 1e6, label=name, lw=0.8)
     axes[1].set_ylabel("pressure (MPa)")
     for kk, v in D.ledger_series(res).items():
         axes[2].plot(tt, v, label=kk)
     axes[2].set_ylabel("ledger (J)")
     axes[2].set_xlabel("sim_time (s)")
     for a in axes:
-        a.axvline(lg[k, L.L_TIME], color="k", lw=0.8)
+        a.axvline(results.time_s(lg)[k], color="k", lw=0.8)
         a.legend(fontsize=7, loc="upper left", ncol=3)
     save_figure(fig, path)
     return Path(path)

@@ -24,7 +24,6 @@ import numpy as np
 
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
-from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import results
 from mckibben_biped.robot.run import RunResult, is_cylinder
 from mckibben_biped.tools.recording import content as D
@@ -156,12 +155,10 @@ def render_frames(res: RunResult, fps: float = 25.0, width: int = 640, height: i
     xpos, xquat, xmat = D.fk(res, rows)
     qpos = qpos_from_poses(m, xpos, xquat)
     muscles = not is_cylinder(res.config.actuation)
-    labels = results.actuator_labels(res)
     supply = psi_to_Pa(res.config.supply_psi)
     if muscles:
         ends = D.muscle_points(res, xpos, xmat)
-        cols = [L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_PRESSURE for a, _ in labels]
-        colours = D.pressure_colors(res.log[rows][:, cols], supply)
+        colours = D.pressure_colors(results.pressures_Pa(res.log[rows], res.robot, res.config.actuation), supply)
     cot = D.cot_so_far(res, rows)
     fibers = f", {res.config.fibers} fibers" if res.config.actuation == "bundle" else ""
     title = f"{res.config.gait}: {res.config.actuation}{fibers}, {res.config.supply_psi:g} psi"
@@ -182,7 +179,7 @@ def render_frames(res: RunResult, fps: float = 25.0, width: int = 640, height: i
                 _add_muscles(renderer.scene, ends[i], colours[i])
             img = renderer.render().copy()
             c = "-" if not np.isfinite(cot[i]) else f"{cot[i]:.2f}"
-            text.draw(img, [title, f"t = {res.log[row, L.L_TIME]:6.2f} s   COT so far {c}", legend])
+            text.draw(img, [title, f"t = {results.time_s(res.log)[row]:6.2f} s   COT so far {c}", legend])
             yield img
     finally:
         renderer.close()

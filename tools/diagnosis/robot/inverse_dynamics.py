@@ -69,7 +69,8 @@ def id_residuals(model_path, cols: dict, dt: float):
     q = np.zeros((n, m.nq))
     qd = np.zeros((n, m.nv))
     qdd = np.zeros((n, m.nv))
-    base = {"rootx": cols["torso.x_m"], "rootz": cols["torso.z_m"] - 0.90}
+    torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "torso")
+    base = {"rootx": cols["torso.x_m"], "rootz": cols["torso.z_m"] - m.body_pos[torso, 2]}  # rootz's zero
     # the torso's pitch hinge (free pitch, robot/balance.py): its angle moves every body below it
     # and its acceleration enters every joint's torque; a log without it (a locked boom of an
     # older run) had the torso held level
