@@ -22,6 +22,63 @@ def param(default, unit: str, lo=None, hi=None, doc: str = "", lo_open=False, hi
                                                 lo_open=lo_open, hi_open=hi_open))
 
 
+def param_from(cls, name: str, default=dataclasses.MISSING, lo=dataclasses.MISSING, hi=dataclasses.MISSING,
+               doc: str | None = None):
+    """The quantity `cls.name` declares (its unit, doc and range), used again in another
+    record: with another default and optionally a narrower range (a robot whose fibers are
+    rated 400 psi takes the supply pressure of actuators/valve.SupplyParams, bounded by that).
+    The quantity stays declared once; only what differs is written here."""
+    md = dict(spec(cls, name))
+    for key, v in (("lo", lo), ("hi", hi)):
+        if v is not dataclasses.MISSING:   # a bound written here is closed
+            md[key], md[key + "_open"] = v, False
+    if doc is not None:
+        md["doc"] = doc
+    if default is dataclasses.MISSING:
+        default = default_of(cls, name)
+    return field(default=default, metadata=md)
+
+
+def spec(cls, name: str) -> dict:
+    """The metadata (unit, lo, hi, doc, lo_open, hi_open) of the `param` field `name` of `cls`."""
+    for f in dataclasses.fields(cls):
+        if f.name == name and "unit" in f.metadata:
+            return f.metadata
+    raise KeyError(f"{cls.__name__}.{name} is not a param() field")
+
+
+def default_of(cls, name: str):
+    """The declared default of the field `name` of dataclass `cls`."""
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    return f.default
+
+
+def range_text(cls, name: str, to_user=None, unit: str | None = None) -> str:
+    """The valid range of `cls.name` as the CLI states it: in the user's unit when `to_user`
+    converts SI to it (psi at the edges), e.g. "[10, 400] psi"."""
+    md = spec(cls, name)
+    if to_user is None:
+        return _range_text(md)
+    conv = {k: (None if md.get(k) is None else float(to_user(md[k]))) for k in ("lo", "hi")}
+    return _range_text({**md, **conv, "unit": unit or ""})
+
+
+def check_value(cls, name: str, value, flag: str, to_user=None, unit: str | None = None, source=None):
+    """One value (SI) against the range `cls.name` declares; the error names `flag` and states
+    the value and the range in the user's unit when `to_user` is given."""
+    md = spec(cls, name)
+    shown = value if to_user is None else float(to_user(value))
+    text = range_text(cls, name, to_user, unit)
+    if isinstance(value, float) and math.isnan(value):
+        raise InputError(flag, shown, text, source, "NaN is not a value")
+    lo, hi = md.get("lo"), md.get("hi")
+    bad_lo = lo is not None and (value <= lo if md.get("lo_open") else value < lo)
+    bad_hi = hi is not None and (value >= hi if md.get("hi_open") else value > hi)
+    if bad_lo or bad_hi:
+        raise InputError(flag, shown, text, source, md.get("doc", ""))
+    return value
+
+
 def _range_text(md) -> str:
     lo, hi = md.get("lo"), md.get("hi")
     left = "(" if md.get("lo_open") else "["

@@ -41,6 +41,7 @@ from dm_control.rl import control
 from dm_env import specs
 
 from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.gaits import JOINTS, load_gait
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import model as robot_model
@@ -337,7 +338,7 @@ def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque
         raise InputError("actuation", actuation, " | ".join(SCHEMES))
     if not (0.0 < time_limit <= 3600.0):
         raise InputError("time_limit", time_limit, "(0, 3600] s")
-    cfg = RunConfig(gait=gait, actuation=actuation, fibers=fibers, supply_psi=supply_psi, model=model,
+    cfg = RunConfig(gait=gait, actuation=actuation, fibers=fibers, supply_Pa=psi_to_Pa(supply_psi), model=model,
                     compiled=compiled).validate()
     if not (0.0 < control_timestep <= 1.0):
         raise InputError("control_timestep", control_timestep, "(0, 1] s, a multiple of the physics step")

@@ -8,13 +8,14 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_biped import RunConfig, compare, walk
+from mckibben_biped.actuators.units import psi_to_Pa
 
 
 def main(out_dir: str = "example_out") -> int:
     out = Path(out_dir)
 
     # One walk: the default gait (0.8 m/s) on 4-fiber bundles at 300 psi, long enough for 10 m.
-    res = walk(RunConfig(gait="walk", actuation="bundle", fibers=4, supply_psi=300.0))
+    res = walk(RunConfig(gait="walk", actuation="bundle", fibers=4, supply_Pa=psi_to_Pa(300.0)))
     s = res.summary
     print(f"bundle: {s['distance_m']:.2f} m in {s['duration_s']:.1f} s, supply {s['supply_J']:.0f} J, "
           f"COT {s['cot']:.2f}, ledger closure {s['ledger_closure_rel']:.1e}, fell={s['fell']}")

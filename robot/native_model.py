@@ -25,11 +25,11 @@ import mujoco
 import numpy as np
 
 from mckibben_biped.actuators import kernels as K
-from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.gaits import JOINTS, load_gait
 from mckibben_biped.robot import model as robot_model
 from mckibben_biped.robot.native import servo, servo_ctrl
-from mckibben_biped.robot.run import DEFAULT_SUPPLY_PSI, RunConfig, initial_state
+from mckibben_biped.robot.model import DESIGN_SUPPLY_PA
+from mckibben_biped.robot.run import RunConfig, initial_state
 
 KEY_NAME = "gait_start"
 
@@ -69,10 +69,10 @@ def fit_muscle_gain(design, joint_range, supply_Pa: float, sign: float, n: int =
                "max_force_N": scale}
 
 
-def native_spec(path=None, supply_psi: float = DEFAULT_SUPPLY_PSI, gait: str = "walk"):
+def native_spec(path=None, supply_Pa: float = DESIGN_SUPPLY_PA, gait: str = "walk"):
     """(MjSpec of the native variant, fit report per muscle). See the module docstring."""
     robot = robot_model.load(path)
-    supply = psi_to_Pa(supply_psi)
+    supply = supply_Pa
     spec = mujoco.MjSpec.from_file(str(robot.path))
     fits = {}
     for act in spec.actuators:
@@ -105,10 +105,10 @@ def native_spec(path=None, supply_psi: float = DEFAULT_SUPPLY_PSI, gait: str = "
     return spec, fits
 
 
-def write_native_mjcf(out_path, path=None, supply_psi: float = DEFAULT_SUPPLY_PSI, gait: str = "walk") -> dict:
+def write_native_mjcf(out_path, path=None, supply_Pa: float = DESIGN_SUPPLY_PA, gait: str = "walk") -> dict:
     """Write the native variant as one MJCF file (atomically); returns the muscle fit report."""
     from mckibben_biped.tools.io.files import atomic_path
-    spec, fits = native_spec(path, supply_psi, gait)
+    spec, fits = native_spec(path, supply_Pa, gait)
     spec.compile()
     xml = spec.to_xml()
     with atomic_path(Path(out_path), ".xml") as tmp:

@@ -16,16 +16,17 @@ import mujoco
 import numpy as np
 
 from mckibben_biped.actuators import ledger as LG
-from mckibben_biped.actuators.bundle import MAX_FIBERS, BundleParams, bundle_row, check_bundle
+from mckibben_biped.actuators.bundle import BundleParams, bundle_row, check_bundle
 from mckibben_biped.actuators.cylinder import CIRCUIT_INDEPENDENT, CIRCUIT_SERVO4
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.actuators.params import check
+from mckibben_biped.actuators.fiber import FiberParams
+from mckibben_biped.actuators.params import check, check_value, param_from
 from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.actuators.valve import LineParams, SupplyParams, ValveParams
 from mckibben_biped.gaits import JOINTS, GaitCycle
 from mckibben_biped.robot import balance, feedforward, layout as L
 from mckibben_biped.robot.binding import Binding
-from mckibben_biped.robot.model import RobotModel
+from mckibben_biped.robot.model import DESIGN_SUPPLY_PA, RobotModel
 
 SCHEMES = ("cylinder", "cylinder_independent", "single", "bundle")
 CYLINDER_SCHEMES = ("cylinder", "cylinder_independent")
@@ -37,7 +38,6 @@ def is_cylinder(actuation: str) -> bool:
     return actuation in CYLINDER_SCHEMES
 FALL_TORSO_Z_M = 0.55        # torso origin (hip level) below this: fallen
 CAPSULE_RADIUS_M = 0.04      # a hip or knee origin closer to the floor than this: touching
-DEFAULT_SUPPLY_PSI = 300.0
 # PD gains per joint kind (N m/rad, N m s/rad): stiff enough to track the crouched gait.
 GAINS = {"hip": (400.0, 20.0), "knee": (400.0, 20.0), "ankle": (200.0, 10.0)}
 CHUNK_STEPS = 500
@@ -56,10 +56,13 @@ class RunConfig:
         ``"bundle"`` (variable recruitment), ``"single"`` (one equivalent muscle per side) or
         ``"cylinder"`` (throttled double-acting cylinder).
     fibers : int
-        Fibers per bundle, 1 to 16 (``single`` uses 1; ``cylinder`` ignores it).
-    supply_psi : float
-        Supply pressure, psi (10 to 400; the fibers are rated 400 psi). The only non-SI
-        field: it is what the user types; the run converts it to Pa.
+        Fibers per bundle (``single`` uses 1; ``cylinder`` ignores it); default and range are
+        actuators/bundle.BundleParams.n_fibers'.
+    supply_Pa : float
+        Supply pressure, Pa gauge: actuators/valve.SupplyParams.supply_Pa, from 10 psi up to
+        the fibers' rating (actuators/fiber.FiberParams.rating_Pa, 400 psi); default the
+        supply the robot is sized for (robot/model.DESIGN_SUPPLY_PA, 300 psi). The CLI takes
+        psi and converts at the edge.
     duration_s : float or None
         Simulated time, s, in (0, 600]; None: long enough to cover 10 m.
     speed_scale : float or None
@@ -80,8 +83,9 @@ class RunConfig:
 
     gait: str = "walk"
     actuation: str = "bundle"
-    fibers: int = 4
-    supply_psi: float = DEFAULT_SUPPLY_PSI
+    fibers: int = BundleParams.n_fibers
+    supply_Pa: float = param_from(SupplyParams, "supply_Pa", default=DESIGN_SUPPLY_PA, lo=psi_to_Pa(10.0),
+                                  hi=FiberParams.rating_Pa)
     duration_s: float | None = None    # None: long enough for 10 m (tools/walking.py)
     speed_scale: float | None = None   # None: the gait's own default (1.0 for most)
     hysteresis_band: float = BundleParams.hysteresis_band
@@ -122,10 +126,10 @@ class RunConfig:
     def validate(self):
         if self.actuation not in SCHEMES:
             raise InputError("--actuation", self.actuation, " | ".join(SCHEMES))
-        if not (1 <= int(self.fibers) <= MAX_FIBERS):
-            raise InputError("--fibers", self.fibers, f"an integer in [1, {MAX_FIBERS}]")
-        if not (10.0 <= self.supply_psi <= 400.0):
-            raise InputError("--supply-psi", self.supply_psi, "[10, 400] psi (the fibers' rating is 400 psi)")
+        if isinstance(self.fibers, bool) or int(self.fibers) != self.fibers:
+            raise InputError("--fibers", self.fibers, "an integer")
+        check_value(BundleParams, "n_fibers", int(self.fibers), "--fibers")
+        check_value(RunConfig, "supply_Pa", float(self.supply_Pa), "supply_Pa")
         if self.duration_s is not None and not (0.0 < self.duration_s <= 600.0):
             raise InputError("--duration", self.duration_s, "(0, 600] s")
         if self.speed_scale is not None and not (0.25 <= self.speed_scale <= 4.0):
@@ -151,8 +155,8 @@ class RunConfig:
         check(self.supply(), "run config")
         check(self.line(), "run config")
         check(ValveParams(tau_s=self.valve_tau_s), "run config")
-        if self.tank_Pa >= psi_to_Pa(self.supply_psi):
-            raise InputError("tank_Pa", self.tank_Pa, f"< the supply, {psi_to_Pa(self.supply_psi):g} Pa", "run config")
+        if self.tank_Pa >= self.supply_Pa:
+            raise InputError("tank_Pa", self.tank_Pa, f"< the supply, {self.supply_Pa:g} Pa", "run config")
         return self
 
     # The component records this run's circuit is made of (each declared once, in SI).
@@ -162,11 +166,23 @@ class RunConfig:
                             min_dwell_s=self.min_dwell_s, demand_filter_s=self.demand_filter_s)
 
     def supply(self) -> SupplyParams:
-        return SupplyParams(supply_Pa=psi_to_Pa(self.supply_psi), tank_Pa=self.tank_Pa,
+        return SupplyParams(supply_Pa=self.supply_Pa, tank_Pa=self.tank_Pa,
                             droop_Pa_s_m3=self.supply_droop_Pa_s_m3)
 
     def line(self) -> LineParams:
         return LineParams(bulk_modulus_Pa=self.bulk_modulus_Pa, compliance_m3_Pa=self.line_compliance_m3_Pa)
+
+
+def config_kwargs(record: dict) -> dict:
+    """A run.json `config` object as RunConfig keyword arguments. Records written before the
+    supply was held in Pa carry `supply_psi` (converted here) and `seed` (never read, dropped);
+    keys RunConfig does not have are left out."""
+    conf = dict(record)
+    if "supply_psi" in conf and "supply_Pa" not in conf:
+        v = conf.pop("supply_psi")
+        conf["supply_Pa"] = psi_to_Pa(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+    names = {f.name for f in dataclasses.fields(RunConfig)}
+    return {k: v for k, v in conf.items() if k in names}
 
 
 @dataclass
@@ -252,7 +268,7 @@ def _set_boom(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfi
     P[L.BAL_VNOM] = cycle.speed_m_s * cfg.speed_scale if math.isfinite(cycle.speed_m_s) else 0.0
     P[L.BAL_FMIN] = balance.F_STANCE_N
     hips = [j for j, jn in enumerate(JOINTS) if jn.startswith("hip")]
-    P[L.BAL_TAU_MAX] = min(robot.margin * robot.sizing_torque_Nm[j] for j in hips) * cfg.supply_psi / DEFAULT_SUPPLY_PSI
+    P[L.BAL_TAU_MAX] = min(robot.margin * robot.sizing_torque_Nm[j] for j in hips) * cfg.supply_Pa / DESIGN_SUPPLY_PA
 
 
 def initial_state(robot: RobotModel, d: mujoco.MjData, cycle: GaitCycle, cfg: RunConfig, hip_height: float):

@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 import mckibben_biped.gaits as gaits
+from mckibben_biped.actuators.units import Pa_to_psi
 from mckibben_biped.robot import model as robot_model, results
 from mckibben_biped.robot.run import SCHEMES, RunConfig, RunResult, Runner
 from mckibben_biped.tools.io import interrupts
@@ -84,7 +85,7 @@ def compare(base: RunConfig, progress: bool = False) -> tuple[dict, dict]:
         both = table["bundle"]["valid"] and table[other]["valid"]
         return _saving(bun, table[other]["supply_J"]) if both else None
 
-    out = {"format_version": FORMAT_VERSION, "gait": base.gait, "fibers": base.fibers, "supply_psi": base.supply_psi,
+    out = {"format_version": FORMAT_VERSION, "gait": base.gait, "fibers": base.fibers, "supply_psi": Pa_to_psi(base.supply_Pa),
            "tank_Pa": base.tank_Pa, "boom_pitch": base.boom_pitch,
            "duration_s": runs["bundle"].config.duration_s,
            "nominal_speed_m_s": table["bundle"]["nominal_speed_m_s"],

@@ -63,7 +63,7 @@ def test_compare_result():
     cmp = compare(duration_s=1.0)
     assert set(cmp.runs) == {"cylinder", "cylinder_independent", "single", "bundle"}
     assert cmp["bundle"].summary["supply_J"] == cmp.summary["schemes"]["bundle"]["supply_J"]
-    assert cmp.summary["format_version"] == 1
+    assert cmp.summary["format_version"] == 2
 
 
 def test_public_functions_document_their_units():

@@ -6,7 +6,9 @@ from pathlib import Path
 
 from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.robot.run import DEFAULT_SUPPLY_PSI, SCHEMES, RunConfig
+from mckibben_biped.actuators.bundle import BundleParams
+from mckibben_biped.actuators.params import check_value, range_text
+from mckibben_biped.robot.run import SCHEMES, RunConfig
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.sweep import cot_speed
 from mckibben_biped.tools.io.files import write_json
@@ -14,8 +16,11 @@ from mckibben_biped.tools.io.files import write_json
 
 def _common(p):
     p.add_argument("--gait", default="walk", help="walk | walk-slow | walk-fast | opensim | FILE.csv/.mot/.sto")
-    p.add_argument("--fibers", type=int, default=4, help="fibers per bundle (default 4)")
-    p.add_argument("--supply-psi", type=float, default=DEFAULT_SUPPLY_PSI, help="supply pressure (default 300 psi)")
+    p.add_argument("--fibers", type=int, default=RunConfig.fibers,
+                   help=f"fibers per bundle, {range_text(BundleParams, 'n_fibers')} (default %(default)s)")
+    p.add_argument("--supply-psi", type=float, default=Pa_to_psi(RunConfig.supply_Pa),
+                   help=f"supply pressure, {range_text(RunConfig, 'supply_Pa', Pa_to_psi, 'psi')} "
+                        f"(default {Pa_to_psi(RunConfig.supply_Pa):.0f} psi)")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: long enough for 10 m)")
     p.add_argument("--speed-scale", type=float, default=None, help="playback speed factor (default: the gait's)")
     p.add_argument("--hysteresis-band", type=float, default=RunConfig.hysteresis_band,
@@ -45,8 +50,13 @@ def _common(p):
                    help="use the plain-Python callbacks instead of the compiled ones (slow; for checking)")
 
 
+def supply_Pa(args) -> float:
+    """--supply-psi in Pa, checked against RunConfig.supply_Pa's range (stated in psi)."""
+    return check_value(RunConfig, "supply_Pa", psi_to_Pa(args.supply_psi), "--supply-psi", Pa_to_psi, "psi")
+
+
 def _cfg(args, actuation) -> RunConfig:
-    return RunConfig(gait=args.gait, actuation=actuation, fibers=args.fibers, supply_psi=args.supply_psi,
+    return RunConfig(gait=args.gait, actuation=actuation, fibers=args.fibers, supply_Pa=supply_Pa(args),
                      duration_s=args.duration, speed_scale=args.speed_scale, hysteresis_band=args.hysteresis_band,
                      tank_Pa=psi_to_Pa(args.tank_psi), switch_time_s=args.switch_time, min_dwell_s=args.min_dwell,
                      model=args.model, compiled=not args.reference_callbacks, boom_pitch=args.boom_pitch,

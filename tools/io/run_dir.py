@@ -23,7 +23,9 @@ from mckibben_biped.tools.io.files import atomic_path, csv_table, read_json, rea
 
 # The version of every file this package writes (run.json, timeseries.parquet, summary.json,
 # compare.json, results.parquet; docs/formats.md). Raise it when a column or key changes meaning.
-FORMAT_VERSION = 1
+# 2: run.json's config holds the supply in Pa (supply_Pa, was supply_psi) and no seed; the
+# readers (robot/run.config_kwargs) still take a version-1 config.
+FORMAT_VERSION = 2
 PARQUET_META_VERSION = b"mckibben_biped.format_version"
 PARQUET_META_RUN = b"mckibben_biped.run"
 GAIT_FILE_SUFFIXES = (".csv", ".mot", ".sto")

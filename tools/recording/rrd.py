@@ -29,7 +29,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mckibben_biped.actuators.units import psi_to_Pa
+from mckibben_biped.actuators.units import Pa_to_psi
 from mckibben_biped.robot import results
 from mckibben_biped.robot.run import RunResult, is_cylinder
 from mckibben_biped.tools.recording import content as D
@@ -223,7 +223,7 @@ class Recording:
         """Send the rest of the run, close the file and put it in place. Returns the path."""
         try:
             if (res.robot is not self.robot or res.config.actuation != self.config.actuation
-                    or res.config.supply_psi != self.config.supply_psi):
+                    or res.config.supply_Pa != self.config.supply_Pa):
                 raise ValueError("Recording.finish: the run is not the one the recording was opened for")
             self._final = res
             self._wake.set()
@@ -263,10 +263,10 @@ def _send_properties(rec, rr, config):
 
     from mckibben_biped.tools.io.run_dir import FORMAT_VERSION
     fibers = f" {config.fibers} fibers" if config.actuation == "bundle" else ""
-    rec.send_recording_name(f"{config.gait} {config.actuation}{fibers} {config.supply_psi:g} psi")
+    rec.send_recording_name(f"{config.gait} {config.actuation}{fibers} {Pa_to_psi(config.supply_Pa):g} psi")
     rec.send_property("run", rr.AnyValues(
         gait=str(config.gait), actuation=config.actuation, fibers=int(config.fibers),
-        supply_psi=float(config.supply_psi), format_version=int(FORMAT_VERSION),
+        supply_psi=float(Pa_to_psi(config.supply_Pa)), format_version=int(FORMAT_VERSION),
         config_json=json.dumps(dataclasses.asdict(config), default=str)))
 
 
@@ -305,7 +305,7 @@ def _send_rows(rec, rr, res, lo: int, hi: int, every_n: int, scalar_every: int):
             nf, nm = p.shape
             rec.send_columns("world/muscles", indexes=idx3, columns=rr.LineStrips3D.columns(
                 strips=_segments(rr, strips.reshape(nf * nm, 2, 3)),
-                colors=_packed(D.pressure_colors(p.reshape(-1), psi_to_Pa(res.config.supply_psi)))
+                colors=_packed(D.pressure_colors(p.reshape(-1), res.config.supply_Pa))
             ).partition([nm] * nf))
     if len(tg):
         force, point = D.grf(res, rowsg)

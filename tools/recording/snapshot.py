@@ -8,7 +8,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mckibben_biped.actuators.units import psi_to_Pa
+from mckibben_biped.actuators.units import Pa_to_psi
 from mckibben_biped.robot import results
 from mckibben_biped.robot.run import RunResult, is_cylinder
 from mckibben_biped.tools.recording import content as D
@@ -29,7 +29,7 @@ def snapshot_png(res: RunResult, t_s: float, path) -> Path:
     rows = slice(k, k + 1)
     xpos, _, xmat = D.fk(res, rows)
     m = res.robot.model
-    p_max = psi_to_Pa(res.config.supply_psi)
+    p_max = res.config.supply_Pa
     fig = plt.figure(figsize=(13, 6.5))
     ax = fig.add_axes([0.03, 0.08, 0.42, 0.85])
     x0 = xpos[0, 1, 0]
@@ -68,7 +68,7 @@ def snapshot_png(res: RunResult, t_s: float, path) -> Path:
     ax.set_xlim(x0 - 0.6, x0 + 0.6)
     ax.set_ylim(-0.1, 1.4)
     ax.set_title(f"world (side view) at t = {results.time_s(lg)[k]:.2f} s; muscles 0 (blue) to "
-                 f"{res.config.supply_psi:.0f} psi (red), GRF green")
+                 f"{Pa_to_psi(res.config.supply_Pa):.0f} psi (red), GRF green")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("z (m)")
     cols = results.timeseries(res)

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
+from mckibben_biped.actuators.units import Pa_to_psi
 from mckibben_biped.robot import results
 from mckibben_biped.robot.run import RunResult, is_cylinder
 from mckibben_biped.tools.recording import content as D
@@ -155,13 +155,13 @@ def render_frames(res: RunResult, fps: float = 25.0, width: int = 640, height: i
     xpos, xquat, xmat = D.fk(res, rows)
     qpos = qpos_from_poses(m, xpos, xquat)
     muscles = not is_cylinder(res.config.actuation)
-    supply = psi_to_Pa(res.config.supply_psi)
+    supply = res.config.supply_Pa
     if muscles:
         ends = D.muscle_points(res, xpos, xmat)
         colours = D.pressure_colors(results.pressures_Pa(res.log[rows], res.robot, res.config.actuation), supply)
     cot = D.cot_so_far(res, rows)
     fibers = f", {res.config.fibers} fibers" if res.config.actuation == "bundle" else ""
-    title = f"{res.config.gait}: {res.config.actuation}{fibers}, {res.config.supply_psi:g} psi"
+    title = f"{res.config.gait}: {res.config.actuation}{fibers}, {Pa_to_psi(res.config.supply_Pa):g} psi"
     legend = f"muscle pressure: blue 0 .. red {Pa_to_psi(supply):.0f} psi" if muscles else "cylinders (not drawn)"
     text = _Text(max(10, height // 32))
     m.vis.global_.offwidth = max(m.vis.global_.offwidth, width)

@@ -70,11 +70,12 @@ class Requirement:
 
 def _config(record: dict, src: str):
     """The run's RunConfig, rebuilt from run.json and validated by its own checks."""
-    from mckibben_biped.robot.run import SCHEMES, RunConfig
+    from mckibben_biped.robot.run import SCHEMES, RunConfig, config_kwargs
     cfg = record.get("config")
     if not isinstance(cfg, dict):
-        raise InputError("config", cfg, "an object with actuation, fibers, supply_psi (run.json)", src)
-    for key in ("actuation", "supply_psi"):
+        raise InputError("config", cfg, "an object with actuation, fibers, supply_Pa (run.json)", src)
+    cfg = config_kwargs(cfg)
+    for key in ("actuation", "supply_Pa"):
         if key not in cfg:
             raise InputError(f"config.{key}", "missing", "present in run.json", src)
     if cfg["actuation"] not in SCHEMES:

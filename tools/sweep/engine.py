@@ -24,6 +24,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
 from mckibben_biped.robot.run import RunConfig, is_cylinder
 from mckibben_biped.tools.io.files import atomic_path, save_figure
 
@@ -32,7 +33,7 @@ KEYS = {
     "gait": ("gait", (str,), "walk"),
     "actuation": ("actuation", (str,), "bundle"),
     "fibers": ("fibers", (int,), 4),
-    "supply_psi": ("supply_psi", (int, float), RunConfig.supply_psi),
+    "supply_psi": ("supply_Pa", (int, float), Pa_to_psi(RunConfig.supply_Pa)),   # psi in the spec, Pa in RunConfig
     "duration": ("duration_s", (int, float), None),
     "speed_scale": ("speed_scale", (int, float), None),
     "hysteresis_band": ("hysteresis_band", (int, float), RunConfig.hysteresis_band),
@@ -191,7 +192,10 @@ def load_spec(path, max_points: int | None = MAX_POINTS) -> list[dict]:
 
 def to_config(point: dict) -> RunConfig:
     # a cylinder point has no fibers (None): RunConfig keeps its default, which a cylinder ignores
-    return RunConfig(**{KEYS[k][0]: v for k, v in point.items() if not (k == "fibers" and v is None)})
+    kw = {KEYS[k][0]: v for k, v in point.items() if not (k == "fibers" and v is None)}
+    if "supply_Pa" in kw:
+        kw["supply_Pa"] = psi_to_Pa(kw["supply_Pa"])
+    return RunConfig(**kw)
 
 
 def point_id(point: dict) -> str:

@@ -10,6 +10,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.robot.run import RunConfig
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.io import run_dir as run_io
@@ -78,7 +79,7 @@ def test_recording_carries_the_run_properties(tmp_path):
     from rerun.chunk import RrdReader
 
     from mckibben_biped.tools.recording import rrd as recording
-    res = walking.walk(RunConfig(gait="walk", actuation="single", supply_psi=250.0, duration_s=0.3))
+    res = walking.walk(RunConfig(gait="walk", actuation="single", supply_Pa=psi_to_Pa(250.0), duration_s=0.3))
     path = recording.write_rrd(res, tmp_path / "r.rrd")
     props = {}
     for ch in RrdReader(str(path)).store().stream():
@@ -86,6 +87,7 @@ def test_recording_carries_the_run_properties(tmp_path):
             rb = ch.to_record_batch()
             props.update({n: rb.column(n).to_pylist()[0][0] for n in rb.schema.names if "RowId" not in n})
     assert props["RecordingInfo:name"] == "walk single 250 psi"
-    assert (props["gait"], props["actuation"], props["supply_psi"]) == ("walk", "single", 250.0)
+    assert (props["gait"], props["actuation"]) == ("walk", "single")
+    assert props["supply_psi"] == pytest.approx(250.0, rel=1e-12)   # psi -> Pa -> psi
     assert props["format_version"] == run_io.FORMAT_VERSION
-    assert json.loads(props["config_json"])["supply_psi"] == 250.0
+    assert json.loads(props["config_json"])["supply_Pa"] == psi_to_Pa(250.0)

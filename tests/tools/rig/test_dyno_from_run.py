@@ -110,7 +110,7 @@ def test_from_run_bad_inputs(runs, tmp_path, capsys):
     broken.mkdir()
     (broken / "run.json").write_text('{"config": {"actuation": "bundle"}}')
     (broken / "timeseries.csv").write_text("time_s,knee_r.angle_rad\n0,0\n")
-    one_line(["dyno", "profile", "--from-run", str(broken), "--joint", "knee_r"], "supply_psi")
+    one_line(["dyno", "profile", "--from-run", str(broken), "--joint", "knee_r"], "supply_Pa")
 
 
 def test_cli_all_joints_table(runs, tmp_path, capsys):

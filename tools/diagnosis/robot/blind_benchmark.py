@@ -17,7 +17,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.gaits import JOINTS
 
 NOISE = {"angle_rad": 1e-4, "velocity_rad_s": 1e-2, "pressure_frac_supply": 0.005, "flow_m3_s": 1e-6,
@@ -174,7 +173,7 @@ def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 
         backlash[JOINTS.index(kw["backlash"][0])] = kw["backlash"][1]
     cfg = dataclasses.replace(cfg, model=model, supply_droop_Pa_s_m3=kw.get("droop", 0.0),
                               line_compliance_m3_Pa=kw.get("line_c", 0.0), joint_backlash_rad=tuple(backlash),
-                              supply_psi=cfg.supply_psi * kw.get("supply_scale", 1.0))
+                              supply_Pa=cfg.supply_Pa * kw.get("supply_scale", 1.0))
     # a fresh Runner for a modified file: the walking cache is keyed by path and reused otherwise
     res = walking.walk(cfg)
     run_io.write_run(res, out_dir)
@@ -182,7 +181,7 @@ def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 
         import json
         rj = out_dir / "run.json"
         rec = json.loads(rj.read_text())
-        rec["config"]["supply_psi"] = (base_cfg or RunConfig()).supply_psi
+        rec["config"]["supply_Pa"] = (base_cfg or RunConfig()).supply_Pa
         write_json(rj, rec)
     if model is not None:
         walking._RUNNERS.pop((str(model), cfg.compiled), None)
@@ -191,7 +190,7 @@ def make_real_run(out_dir, truth_kw: dict, duration_s: float, noise_seed: int = 
     import pyarrow.parquet as pq
     from mckibben_biped.tools.io.files import atomic_path
     cols = run_io.read_run(out_dir)[1]
-    noisy = add_noise(cols, psi_to_Pa(RunConfig().supply_psi), np.random.default_rng(truth_kw.get("noise_seed", noise_seed)))
+    noisy = add_noise(cols, RunConfig().supply_Pa, np.random.default_rng(truth_kw.get("noise_seed", noise_seed)))
     with atomic_path(out_dir / "timeseries.parquet") as tmp:
         pq.write_table(pa.table({k: pa.array(v) for k, v in noisy.items()}), tmp)
     return out_dir

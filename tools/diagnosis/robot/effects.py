@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from mckibben_biped.actuators.params import spec
+from mckibben_biped.robot.run import RunConfig
 from mckibben_biped.gaits import JOINTS
 
 SEGMENTS = ("torso", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foot_l")
@@ -58,7 +60,7 @@ class Edit:
 class Setup:
     edits: tuple = ()
     cfg: dict = field(default_factory=dict)   # RunConfig fields to replace
-    supply_scale: float = 1.0                 # multiplies the replayed supply_psi
+    supply_scale: float = 1.0                 # multiplies the replayed supply_Pa
 
     def plus(self, edits=(), cfg=None, supply_scale=1.0):
         return Setup(self.edits + tuple(edits), {**self.cfg, **(cfg or {})}, self.supply_scale * supply_scale)
@@ -207,7 +209,8 @@ class Simulator:
     def _cfg(self, setup: Setup):
         c = dataclasses.replace(self.cfg, **setup.cfg)
         if setup.supply_scale != 1.0:
-            c = dataclasses.replace(c, supply_psi=float(np.clip(c.supply_psi * setup.supply_scale, 10.0, 400.0)))
+            lo, hi = spec(RunConfig, "supply_Pa")["lo"], spec(RunConfig, "supply_Pa")["hi"]
+            c = dataclasses.replace(c, supply_Pa=float(np.clip(c.supply_Pa * setup.supply_scale, lo, hi)))
         return c
 
     def run(self, setup: Setup):

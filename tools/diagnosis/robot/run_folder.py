@@ -15,15 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.gaits import JOINTS
-from mckibben_biped.robot.run import RunConfig, SCHEMES, is_cylinder
+from mckibben_biped.robot.run import RunConfig, SCHEMES, config_kwargs, is_cylinder
 
 # The circuit's settings (return pressure, oil stiffness, fiber valve switching time and dwell,
 # the recruitment's demand filter) are part of the run as designed, not effects: a replay
 # without them is another circuit, whose recruitment switches at other instants.
 CIRCUIT_FIELDS = ("tank_Pa", "bulk_modulus_Pa", "switch_time_s", "min_dwell_s", "demand_filter_s")
-REPLAY_FIELDS = ("gait", "actuation", "fibers", "supply_psi", "duration_s", "speed_scale",
+REPLAY_FIELDS = ("gait", "actuation", "fibers", "supply_Pa", "duration_s", "speed_scale",
                  "hysteresis_band", "boom_pitch", "speed_m_s", "step_length_m", "pelvis_tilt",
                  "thigh_m", "shank_m") + CIRCUIT_FIELDS
 SIDES = ("flexor", "extensor")
@@ -61,7 +60,7 @@ class RobotLog:
 
     @property
     def supply_Pa(self) -> float:
-        return psi_to_Pa(self.cfg.supply_psi)
+        return self.cfg.supply_Pa
 
 
 def _ts_name(folder: Path) -> Path:
@@ -86,13 +85,13 @@ def load_log(run_dir) -> RobotLog:
     for k in ("gait", "actuation"):
         if k not in conf:
             raise InputError(f"config.{k}", None, "present", rj)
-    kw = {k: conf[k] for k in REPLAY_FIELDS if k in conf and conf[k] is not None}
+    kw = {k: v for k, v in config_kwargs(conf).items() if k in REPLAY_FIELDS and v is not None}
     for k in ("fibers",):
         if k in kw:
             if isinstance(kw[k], bool) or not isinstance(kw[k], (int, float)) or int(kw[k]) != kw[k]:
                 raise InputError(f"config.{k}", kw[k], "an integer", rj)
             kw[k] = int(kw[k])
-    for k in ("supply_psi", "duration_s", "speed_scale", "hysteresis_band") + CIRCUIT_FIELDS:
+    for k in ("supply_Pa", "duration_s", "speed_scale", "hysteresis_band") + CIRCUIT_FIELDS:
         if k in kw:
             if isinstance(kw[k], bool) or not isinstance(kw[k], (int, float)) or not math.isfinite(kw[k]):
                 raise InputError(f"config.{k}", kw[k], "a finite number", rj)
@@ -250,7 +249,7 @@ def _replay_inputs(record: dict, conf: dict, folder: Path, rj: str, notices: lis
 
 
 def _cfg_field(f: str) -> str:
-    return {"--actuation": "actuation", "--fibers": "fibers", "--supply-psi": "supply_psi", "--duration": "duration_s",
+    return {"--actuation": "actuation", "--fibers": "fibers", "--duration": "duration_s",
             "--speed-scale": "speed_scale"}.get(f, f.lstrip("-"))
 
 
