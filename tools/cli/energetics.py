@@ -121,23 +121,13 @@ def build_report(setup: E.Setup, pressures_psi, fluids) -> dict:
         "command": "energetics",
         "definition": "efficiency = int F dx over an isobaric contraction from eps=0 to free strain / "
                       "(P dV + latex inflation + compression energy of the final charge, lost at vent)",
-        "setup": _jsonable(asdict(setup)),
+        "setup": asdict(setup),   # non-finite values become null in the one JSON encoder (tools/io/files.to_json)
         "points": points,
         "comparison_75psi": cmp_,
         "gains_75psi": {"free_contraction": cmp_["free_contraction_gain"],
                         "blocked_force": cmp_["blocked_force_gain"]},
         "activation": act,
     }
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 _STYLE = {("hydraulic", "ldpe"): ("C0", "-", "LDPE, hydraulic"),
