@@ -111,6 +111,7 @@ def test_calibration_only_when_fits_are_wrong(tmp_path):
     assert g["g_free_strain"] == pytest.approx(truth["calibration_gains"]["g_free_strain"], rel=0.01)
 
 
+@pytest.mark.slow
 def test_blind_benchmark_small_meets_goals():
     # the older generator (the diagnoser's kernels with truth.py's forms), kept as a regression check
     res = blind_benchmark(small=True, generator="synth")

@@ -66,6 +66,7 @@ def test_done_when_modified_model_names_effect_and_joint(tmp_path):
     assert top["gap_closed_angle"] > 0.5
 
 
+@pytest.mark.slow
 def test_small_blind_benchmark_meets_goals():
     b = robot_blind.blind_benchmark_robot(small=True)
     print(robot_blind.format_benchmark(b))
