@@ -13,19 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mckibben_biped.tools.diagnosis.plugins import Param, Registry
+
 from . import nominal_model as M
-
-
-@dataclass(frozen=True)
-class Param:
-    name: str
-    unit: str
-    lo: float
-    hi: float
-    init: float
-    doc: str = ""
-    log: bool = False       # fitted in log10 (spans decades)
-    grid: tuple = ()        # starting values tried before the local fit
 
 
 @dataclass(frozen=True)
@@ -37,7 +27,7 @@ class Effect:
     physics: str
 
     def defaults(self) -> dict:
-        return {p.name: p.init for p in self.params}
+        return {p.name: p.start for p in self.params}
 
     def apply(self, inputs: M.Inputs, nominal_prediction: dict, params: dict) -> dict:
         out = dict(nominal_prediction)
@@ -91,65 +81,61 @@ def _valve(inp, p, prm):
 _APPLY = {"braid_friction": _friction, "viscous_damping": _damping, "bladder_elasticity": _elasticity,
           "fluid_compressibility": _compressibility, "sensor_delay": _delay, "valve_dynamics": _valve}
 
-REGISTRY: dict = {}
-
-
-def register(effect: Effect) -> Effect:
-    if effect.id in REGISTRY:
-        raise ValueError(f"effect id {effect.id!r} registered twice")
-    REGISTRY[effect.id] = effect
-    return effect
+REGISTRY = Registry()
+register = REGISTRY.register
 
 
 register(Effect(
     "braid_friction", "force",
-    (Param("mu", "1", 0.0, 0.5, 0.02, "friction force per unit pressure x pi r0^2"),
-     Param("strain_rate_scale_per_s", "1/s", 1e-3, 0.3, 0.02, "tanh transition strain rate (Coulomb-like: "
-           "saturated well inside the stroke rates, so at most 0.3 /s)",
-           log=True, grid=(0.005, 0.02, 0.08))),
+    (Param(name="mu", unit="1", lo=0.0, hi=0.5, start=0.02, doc="friction force per unit pressure x pi r0^2"),
+     Param(name="strain_rate_scale_per_s", unit="1/s", lo=1e-3, hi=0.3, start=0.02,
+           doc="tanh transition strain rate (Coulomb-like: "
+           "saturated well inside the stroke rates, so at most 0.3 /s)", log=True, grid=(0.005, 0.02, 0.08))),
     "a hysteresis loop (force lower when shortening than when lengthening) whose width grows "
     "in proportion to pressure, with a step at each stroke reversal",
     "Coulomb-like friction in the braid: F -= n mu P pi r0^2 tanh(deps/dt / w)"))
 register(Effect(
     "viscous_damping", "force",
-    (Param("c_N_s_per_m", "N s/m", 0.0, 1e5, 50.0, "damping per active fiber"),),
+    (Param(name="c_N_s_per_m", unit="N s/m", lo=0.0, hi=1e5, start=50.0, doc="damping per active fiber"),),
     "a residual proportional to stroke velocity, against the motion, the same at every pressure; "
     "loops whose width grows with speed, not pressure",
     "linear viscous damping: F -= n c l0 deps/dt"))
 register(Effect(
     "bladder_elasticity", "force",
-    (Param("k1_N", "N", 0.0, 1e5, 10.0, "linear elastic term per active fiber"),
-     Param("k2_N", "N", -1e5, 1e5, 0.0, "quadratic elastic term per active fiber")),
+    (Param(name="k1_N", unit="N", lo=0.0, hi=1e5, start=10.0, doc="linear elastic term per active fiber"),
+     Param(name="k2_N", unit="N", lo=-1e5, hi=1e5, start=0.0, doc="quadratic elastic term per active fiber")),
     "a force deficit that grows with strain and is the same at every pressure (so it is a "
     "larger fraction of force at low pressure); no loop, no velocity dependence",
     "elastic bladder storing energy: F -= n (k1 eps + k2 eps^2), pressure-independent"))
 register(Effect(
     "fluid_compressibility", "flow",
-    (Param("bulk_modulus_Pa", "Pa", 1e5, 1e11, 1e8, "effective bulk modulus (fluid + hose)",
-           log=True, grid=(1e7, 1e8, 1e9)),
-     Param("line_volume_m3", "m^3", 0.0, 0.05, 1e-5, "line volume between flow meter and fibers")),
+    (Param(name="bulk_modulus_Pa", unit="Pa", lo=1e5, hi=1e11, start=1e8,
+           doc="effective bulk modulus (fluid + hose)", log=True, grid=(1e7, 1e8, 1e9)),
+     Param(name="line_volume_m3", unit="m^3", lo=0.0, hi=0.05, start=1e-5,
+           doc="line volume between flow meter and fibers")),
     "flow leads dV/dt: a flow residual coherent with dP/dt, largest at pressure steps",
     "q += (n V(eps) + V_line) / beta * dP/dt"))
 register(Effect(
     "sensor_delay", "force",
-    (Param("delay_s", "s", 0.0, 0.1, 0.005, "delay of the force channel",
-           grid=(0.001, 0.004, 0.012, 0.03)),),
+    (Param(name="delay_s", unit="s", lo=0.0, hi=0.1, start=0.005,
+           doc="delay of the force channel", grid=(0.001, 0.004, 0.012, 0.03)),),
     "a force residual proportional to -dF/dt (coherent with the rate of change of the nominal "
     "force, its sign set by whether force rises or falls, not by the stroke direction)",
     "F_measured(t) = F(t - tau), linear interpolation"))
 register(Effect(
     "valve_dynamics", "pressure",
-    (Param("tau_s", "s", 1e-4, 1.0, 0.01, "first-order time constant of pressure after command",
-           log=True, grid=(0.002, 0.006, 0.02, 0.06)),
-     Param("dead_time_s", "s", 0.0, 0.2, 0.0, "transport delay before the lag")),
+    (Param(name="tau_s", unit="s", lo=1e-4, hi=1.0, start=0.01,
+           doc="first-order time constant of pressure after command", log=True, grid=(0.002, 0.006, 0.02, 0.06)),
+     Param(name="dead_time_s", unit="s", lo=0.0, hi=0.2, start=0.0, doc="transport delay before the lag")),
     "measured pressure lags its command: the pressure residual follows -(tau + dead time) dP_cmd/dt "
     "and peaks at command steps",
     "tau dP/dt = P_cmd(t - dead time) - P (first order plus dead time)"))
 
 CALIBRATION = {
-    "force": (Param("g_blocked_force", "1", 0.6, 1.4, 1.0, "gain on the blocked-force fit"),
-              Param("g_free_strain", "1", 0.6, 1.4, 1.0, "gain on the free-strain fit")),
-    "flow": (Param("g_volume", "1", 0.6, 1.4, 1.0, "gain on the kinematic flow (volume geometry)"),),
-    "pressure": (Param("g_pressure", "1", 0.8, 1.25, 1.0, "pressure sensor gain"),),
+    "force": (Param(name="g_blocked_force", unit="1", lo=0.6, hi=1.4, start=1.0, doc="gain on the blocked-force fit"),
+              Param(name="g_free_strain", unit="1", lo=0.6, hi=1.4, start=1.0, doc="gain on the free-strain fit")),
+    "flow": (Param(name="g_volume", unit="1", lo=0.6, hi=1.4, start=1.0,
+                   doc="gain on the kinematic flow (volume geometry)"),),
+    "pressure": (Param(name="g_pressure", unit="1", lo=0.8, hi=1.25, start=1.0, doc="pressure sensor gain"),),
 }
 CALIBRATION_ONLY = "calibration_only"

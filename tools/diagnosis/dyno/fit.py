@@ -89,7 +89,7 @@ def fit(effect_id: str, signal: str, inp_tr: M.Inputs, inp_ho: M.Inputs, sigma: 
     def resid(x):
         return (predict(inp_tr, signal, effect_id, vals(x))[m_tr] - y_tr) / scale
 
-    x0 = np.array([_to_x(p, p.init) for p in plist])
+    x0 = np.array([_to_x(p, p.start) for p in plist])
     for j, p in enumerate(plist):  # coarse grid on the nonlinear parameters, one at a time
         if p.grid:
             best = None

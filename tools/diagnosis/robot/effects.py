@@ -29,21 +29,13 @@ import mujoco
 import numpy as np
 
 from mckibben_biped.actuators.params import spec
-from mckibben_biped.robot.run import RunConfig
 from mckibben_biped.gaits import JOINTS
+from mckibben_biped.robot.run import RunConfig
+from mckibben_biped.tools.diagnosis.plugins import Param, Registry
 
 SEGMENTS = ("torso", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foot_l")
 FOOT_GEOMS = ("foot_r_geom", "foot_l_geom")
 FLOOR_GEOM = "floor"
-
-
-@dataclass(frozen=True)
-class Param:
-    name: str
-    lo: float
-    hi: float
-    nominal: float     # the value that reproduces the nominal model
-    ref: float         # the screening magnitude
 
 
 @dataclass(frozen=True)
@@ -119,34 +111,36 @@ def _calib(setup, _t, v):
     return setup.plus(supply_scale=1.0 + v["supply_offset_frac"])
 
 
-REGISTRY: dict = {}
-
-
-def register(e: Effect) -> Effect:
-    REGISTRY[e.id] = e
-    return e
+REGISTRY = Registry()
+register = REGISTRY.register
 
 
 register(Effect("joint_friction", "joint",
-                (Param("frictionloss_Nm", 0.0, 10.0, 0.0, 1.5), Param("damping_Nms", 0.0, 10.0, 0.5, 2.5)),
+                (Param(name="frictionloss_Nm", unit="N m", lo=0.0, hi=10.0, nominal=0.0, ref=1.5),
+                 Param(name="damping_Nms", unit="N m s/rad", lo=0.0, hi=10.0, nominal=0.5, ref=2.5)),
                 "the joint's own tracking lag and its muscles' pressure and supply power rise; "
                 "Coulomb part at velocity reversals, viscous part at peak speed", _friction))
-register(Effect("joint_backlash", "joint", (Param("backlash_rad", 0.0, 0.1, 0.0, 0.02),),
+register(Effect("joint_backlash", "joint", (Param(name="backlash_rad", unit="rad", lo=0.0, hi=0.1,
+                                                  nominal=0.0, ref=0.02),),
                 "play between the joint and its encoder (RunConfig.joint_backlash_rad): the logged angle "
                 "stalls for b/q' after each velocity reversal of that joint, then the controller catches "
                 "up; a tracking error at reversals without the pressure rise friction needs", _backlash))
-register(Effect("mass_error", "segment", (Param("mass_scale", 0.6, 1.6, 1.0, 1.25),),
+register(Effect("mass_error", "segment", (Param(name="mass_scale", unit="1", lo=0.6, hi=1.6, nominal=1.0, ref=1.25),),
                 "gravity and inertia load (and the feed-forward) of the segment's joints; stance-phase "
                 "pressure level and foot force", _mass))
 register(Effect("ground_compliance", None,
-                (Param("timeconst_s", 0.002, 0.05, 0.004, 0.012), Param("friction", 0.2, 2.0, 1.0, 0.5)),
+                (Param(name="timeconst_s", unit="s", lo=0.002, hi=0.05, nominal=0.004, ref=0.012),
+                 Param(name="friction", unit="1", lo=0.2, hi=2.0, nominal=1.0, ref=0.5)),
                 "foot contact: normal-force peaks at heel strike, ankle angle and stance-phase sinkage", _ground))
-register(Effect("supply_pressure_droop", None, (Param("droop_Pa_s_m3", 0.0, 2e10, 0.0, 2e9),),
+register(Effect("supply_pressure_droop", None, (Param(name="droop_Pa_s_m3", unit="Pa s/m^3", lo=0.0, hi=2e10,
+                                                      nominal=0.0, ref=2e9),),
                 "all muscles lose capacity when the total flow is high: more fibers recruited, "
                 "tracking lag at flow peaks", _droop))
-register(Effect("line_compliance", None, (Param("compliance_m3_Pa", 0.0, 1e-10, 0.0, 5e-12),),
+register(Effect("line_compliance", None, (Param(name="compliance_m3_Pa", unit="m^3/Pa", lo=0.0, hi=1e-10,
+                                                nominal=0.0, ref=5e-12),),
                 "extra flow C dp/dt at every pressure change: supply energy up, pressure rise delayed", _line))
-register(Effect("calibration_only", None, (Param("supply_offset_frac", -0.2, 0.2, 0.0, 0.05),),
+register(Effect("calibration_only", None, (Param(name="supply_offset_frac", unit="1", lo=-0.2, hi=0.2,
+                                                 nominal=0.0, ref=0.05),),
                 "a supply-pressure calibration offset: capacity of every muscle scales together", _calib))
 
 

@@ -48,7 +48,7 @@ def test_registry_ids_and_apply_touches_one_signal(clean_set):
     inp = M.build_inputs(ds.rig, ds.trials[:1])
     nom = M.nominal(inp)
     for e in REGISTRY.values():
-        assert all(p.lo <= p.init <= p.hi for p in e.params), e.id
+        assert all(p.lo <= p.start <= p.hi for p in e.params), e.id
         out = e.apply(inp, nom, e.defaults())
         assert out is not nom
         for s in nom:
