@@ -7,9 +7,9 @@ Method (docs/diagnosis_robot.md):
    the first min(N, max_cycles) whole gait cycles of the log.
 2. Features: every channel (joint angle, muscle pressures, flows, active fibers, per-joint
    supply power, foot normal forces) as means over 2 % bins of each cycle. A channel's
-   residual is divided by its scale s = sqrt(sigma_bin^2 + (RES * spread)^2): sigma_bin is
+   residual is divided by its scale s = sqrt(sigma_bin^2 + (RESOLUTION_FLOOR * spread)^2): sigma_bin is
    the measurement noise of a bin mean (from the log's own high-frequency content), spread
-   the channel's 1-99 % range, RES = 0.5 % a resolution floor so that a noise-free log
+   the channel's 1-99 % range, RESOLUTION_FLOOR = 0.5 % a resolution floor so that a noise-free log
    still gives finite weights and no signal kind swamps the others.
 3. Train = the first 60 % of the cycles, held out = the rest.
 4. Screen: each candidate simulated once per parameter at a reference magnitude, and at its
@@ -37,7 +37,7 @@ from . import run_folder as D
 from . import inverse_dynamics as RID
 from .effects import REGISTRY, Setup, Simulator
 
-RES = 0.005
+RESOLUTION_FLOOR = 0.005
 TRAIN_FRACTION = 0.6
 MAX_CYCLES = 8
 TOP_K = 3
@@ -52,7 +52,7 @@ EXPLAIN_MIN = SIG_GAP_CLOSED
 KINDS = ("angle", "pressure", "flow", "fibers", "power", "force")
 
 
-class Problem:
+class BinnedRunGap:
     """Everything fixed for one diagnosis: the log's features, scales, the simulator."""
 
     def __init__(self, log: D.RobotLog, nominal_model=None, max_cycles: int = MAX_CYCLES):
@@ -72,7 +72,7 @@ class Problem:
         flat = self.Y.reshape(-1, len(self.chans))
         spread = np.percentile(flat, 99, axis=0) - np.percentile(flat, 1, axis=0)
         spread[spread <= 0] = 1.0
-        self.scale = np.sqrt(self.sigma_bin ** 2 + (RES * spread) ** 2)
+        self.scale = np.sqrt(self.sigma_bin ** 2 + (RESOLUTION_FLOOR * spread) ** 2)
         self.kind = np.array([c.kind for c in self.chans])
         self.joint = np.array([c.joint or "ground" for c in self.chans])
         self.sim = Simulator(nominal_model, log.cfg, self.cycle, self.duration)
@@ -151,7 +151,7 @@ def _sides(eff):
     return [(1.0, -1.0) if lo[i] <= -0.5 else (1.0,) for i in range(len(eff.params))]
 
 
-def screen(pb: Problem, Ynom):
+def screen(pb: BinnedRunGap, Ynom):
     """Signature match: one simulation per parameter and direction at its reference magnitude."""
     import itertools
     from scipy.optimize import lsq_linear
@@ -188,7 +188,7 @@ def screen(pb: Problem, Ynom):
     return out
 
 
-def _fit_scipy(pb: Problem, eff, tgt, u0):
+def _fit_scipy(pb: BinnedRunGap, eff, tgt, u0):
     """Bounded 1-2 parameter fit on the train cycles, re-simulating each trial."""
     from scipy.optimize import least_squares, minimize_scalar
     lo, hi = _ubounds(eff)
@@ -237,7 +237,7 @@ def _fit_scipy(pb: Problem, eff, tgt, u0):
     return np.array(min(seen)[1])
 
 
-def fit(pb: Problem, eff, tgt, u0):
+def fit(pb: BinnedRunGap, eff, tgt, u0):
     """The bounded re-simulation fit (`_fit_scipy`: a scan, then Brent for one parameter or trf for
     two, the lowest train RSS seen kept), then 95 % intervals from `mujoco.sysid.calculate_intervals`
     on a forward-difference Jacobian (step 0.05 in the scaled parameter) at that point.
@@ -283,7 +283,7 @@ def _closed(before, after, floor):
     return float((before - after) / d)
 
 
-def where(pb: Problem, Ysim, label: str) -> dict:
+def gap_shares(pb: BinnedRunGap, Ysim, label: str) -> dict:
     """Share of the gap per joint, per signal kind, per stance / swing phase and per 2 % bin."""
     r2 = pb.resid(Ysim) ** 2                      # (C, B, K)
     tot = float(r2.sum()) or 1.0
@@ -321,7 +321,7 @@ def where(pb: Problem, Ysim, label: str) -> dict:
             "stance_source": "foot normal force > 20 N" if pb.log.has_force else "gait phase"}
 
 
-def stance_bins(pb: Problem) -> dict:
+def stance_bins(pb: BinnedRunGap) -> dict:
     """(C, B) stance flags per leg from the log's binned foot force, else the gait's phase."""
     out = {}
     for s in "rl":
@@ -338,7 +338,7 @@ def stance_bins(pb: Problem) -> dict:
     return out
 
 
-def energy_block(pb: Problem, res_nom, cols_nom) -> dict:
+def energy_block(pb: BinnedRunGap, res_nom, cols_nom) -> dict:
     from mckibben_biped.robot import results
     log = pb.log
     n = int(round(pb.duration / log.dt))
@@ -363,7 +363,7 @@ def energy_block(pb: Problem, res_nom, cols_nom) -> dict:
     return out
 
 
-def unexplained_verdict(pb: Problem, Ynom, ranking, idl, above, above_train) -> dict:
+def unexplained_verdict(pb: BinnedRunGap, Ynom, ranking, idl, above, above_train) -> dict:
     """{"effect": "unexplained", "joint" | "segment", ...}: where the missing torque lives (the
     inverse-dynamics residuals, which hold up under gait divergence), else where the replay's
     residual is largest (weak: a diverged gait spreads it), the best candidates and how little
@@ -420,7 +420,7 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
     t0 = time.perf_counter()
     log = log or D.load_log(run_dir)
     _stage(progress, t0, f"read {log.folder}")
-    pb = Problem(log, nominal_model, max_cycles)
+    pb = BinnedRunGap(log, nominal_model, max_cycles)
     Ynom, res_nom, cols_nom = pb.features(Setup())
     _stage(progress, t0, f"nominal replay of {pb.n_cycles} cycles")
     n_ho = (pb.n_cycles - pb.n_train) * D.N_BINS
@@ -505,8 +505,8 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
             "nominal_heldout_gap": gap(rss_nom), "nominal_gap_over_floor": gap(rss_nom) / g_floor if g_floor > 0 else None,
             "method": "MAD of the residual from a 21-sample local cubic (Savitzky-Golay), per channel; "
                       "per 2 % bin mean divided by sqrt(samples per bin)"},
-        "where": {"before": where(pb, Ynom, "nominal"),
-                  "after": where(pb, best_Y, f"{ranking[0]['effect']} {ranking[0]['joint'] or ranking[0]['segment'] or ''}".strip())},
+        "where": {"before": gap_shares(pb, Ynom, "nominal"),
+                  "after": gap_shares(pb, best_Y, f"{ranking[0]['effect']} {ranking[0]['joint'] or ranking[0]['segment'] or ''}".strip())},
         "energy": energy_block(pb, res_nom, cols_nom) | {"heldout_log_J": E_log, "heldout_sim_J": pb.energy(Ynom)},
         "candidates": {eid: {"per": e.per, "params": [vars(p) for p in e.params], "signature": e.signature}
                        for eid, e in REGISTRY.items()},
@@ -519,6 +519,6 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
                       "heldout_significant": above, "train_only": bool(above_train and not above)},
         "thresholds": {"delta_bic": SIG_DBIC, "gap_closed": SIG_GAP_CLOSED, "above_floor": SIG_ABOVE_FLOOR,
                        "explain_min_gap_closed": EXPLAIN_MIN, "id_chi2_min": RID.ID_CHI2_MIN,
-                       "RES": RES, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles},
+                       "RES": RESOLUTION_FLOOR, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles},
     }
     return out

@@ -24,7 +24,7 @@ def test_inverse_dynamics_residual_finds_the_joint(tmp_path):
     """Friction loss 1.5 N m at ankle_l: the swing residual is at ankle_l and nowhere else."""
     d = make_real_run(tmp_path / "fric", {"joint": "ankle_l", "friction": 1.5}, 9.0, noise_seed=5)
     log = D.load_log(d)
-    pb = C.Problem(log, None, 8)
+    pb = C.BinnedRunGap(log, None, 8)
     _, _, cols = pb.features(Setup())
     r = RID.localise(log, RM.default_model_path(), pb.n_cycles, cols)
     assert r["joint"] == "ankle_l" and r["segment"] is None
