@@ -4,7 +4,7 @@ import json
 import pytest
 
 from mckibben_biped.actuators.fiber import FiberParams
-from mckibben_biped.tools.cli import fiber as fiber_cmd
+from mckibben_biped.tools.rig import fiber_tests
 from mckibben_biped.tools.rig import fiber_synth
 from mckibben_biped.tools.cli.main import main
 from mckibben_biped.tools.diagnosis.dyno.trial_set import load_rig
@@ -17,7 +17,7 @@ ZERO_NOISE = {"force_fs": 0.0, "pressure_fs": 0.0, "contraction_m": 0.0, "flow_p
 
 
 def _fit(folder):
-    out, tests, notices = fiber_cmd.fit_folder(folder)
+    out, tests, notices = fiber_tests.fit_folder(folder)
     return out
 
 

@@ -135,7 +135,7 @@ def _test_points(f: FiberParams, tests) -> list:
 
 def fit_plots(out: dict, tests: list, out_dir) -> list[Path]:
     """The fit's Figs. 4 and 5 with the tests drawn over them (needs a complete fiber block)."""
-    from mckibben_biped.tools.cli.fiber import fiber_from_block
+    from mckibben_biped.tools.rig.fiber_tests import fiber_from_block
     out_dir = Path(out_dir)
     if out["fiber"] is None:
         return []
