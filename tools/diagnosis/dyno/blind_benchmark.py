@@ -3,9 +3,9 @@ the rig's fits wrong alone (calibration_only), with nothing, and with four effec
 the library (right verdict: `unexplained`); the diagnoser reads each set from disk and is
 told nothing else.
 
-generator="independent" (the default): `rig_sim.py`, a rig simulator that shares no code
+generator="independent" (the default): `independent_rig.py`, a rig simulator that shares no code
 with the diagnoser's model or candidates. generator="synth": the older generator built on
-the diagnoser's own kernels with the forms of `truth.py` (kept for comparison; partly
+the diagnoser's own kernels with the forms of `real_rig_forms.py` (kept for comparison; partly
 circular, so not the benchmark of record).
 
 Every case draws its own rig (alpha0, r0, l0, supply, fiber count, both fits). Effect cases
@@ -47,18 +47,18 @@ def cases_independent(seeds: int = 3, small: bool = False, seed_offset: int = 0)
 
 def run_case_independent(case, root: str | None = None, cal_error: float = CAL_ERROR_IN_EFFECT_CASES,
                          scale: float = 1.0) -> dict:
-    from . import independent_rig as rig_sim
+    from . import independent_rig
     from .diagnose import diagnose
     cls, mag, seed, _ = case
     with tempfile.TemporaryDirectory(dir=root) as tmp:
         d = Path(tmp) / "set"
         mi = MAGS.index(mag)
-        knob = mi if scale == 1.0 or cls == "none" else rig_sim.MAGS[cls][mi] * scale
-        truth = rig_sim.make_set(d, cls, knob, seed=seed, cal_error=cal_error, write_truth=False)
+        knob = mi if scale == 1.0 or cls == "none" else independent_rig.MAGS[cls][mi] * scale
+        truth = independent_rig.make_set(d, cls, knob, seed=seed, cal_error=cal_error, write_truth=False)
         t0 = time.perf_counter()
         res = diagnose(d)
         elapsed = time.perf_counter() - t0
-    expected = "unexplained" if cls in rig_sim.OUTSIDE_CLASSES else cls
+    expected = "unexplained" if cls in independent_rig.OUTSIDE_CLASSES else cls
     row = next((r for r in res["ranking"] if r["effect"] == res["verdict"] and r.get("explains")), None)
     u = res["unexplained"]
     return {"class": cls, "magnitude": mag, "seed": seed, "verdict": res["verdict"], "expected": expected,

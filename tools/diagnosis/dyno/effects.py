@@ -2,10 +2,10 @@
 
 `apply(inputs, nominal_prediction, params)` returns a new prediction dict with the
 effect added to the one signal it acts on. The same effects generate synthetic
-data (`synth.py`, form="library"); the blind benchmark's generator uses model
-forms of its own (`truth.py`). Every force effect is per active fiber (a vented
+data (`synthetic_trials.py`, form="library"); the blind benchmark's generator uses model
+forms of its own (`real_rig_forms.py`). Every force effect is per active fiber (a vented
 fiber carries no pressure, so no braid load, no pressurised fluid and no bladder
-stretch) and uses the core's kernels through `model.py`.
+stretch) and uses the core's kernels through `nominal_model.py`.
 """
 from __future__ import annotations
 

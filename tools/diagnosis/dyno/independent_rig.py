@@ -1,6 +1,6 @@
 """An independent "real rig" for the blind benchmark: it shares no code with the diagnoser.
 
-Nothing here imports `model.py`, `effects.py`, `truth.py`, `synth.py` or `actuators.kernels`:
+Nothing here imports `nominal_model.py`, `effects.py`, `real_rig_forms.py`, `synthetic_trials.py` or `actuators.kernels`:
 the rig has its own force law, volume, fits, integration, effect forms and noise. Only the
 trial-set writer (`dataset.write_dataset`, file format, no physics) is shared.
 

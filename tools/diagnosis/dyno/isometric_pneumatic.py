@@ -2,7 +2,7 @@
 
 Stepped pressure loops (up in ten steps to 620 kPa, then down) at four fixed contractions,
 logging time, contraction, force and pressure only (no flow meter, no logged command). The
-muscle is the independent rig of `rig_sim.py` (its fiber law and noise), on air, with what
+muscle is the independent rig of `independent_rig.py` (its fiber law and noise), on air, with what
 such data hold and the library has no candidate for:
 - a force map of another form: at high pressure and small non-zero strain the force falls
   off with strain more steeply than any gain of the tuned curve can bend it;

@@ -14,7 +14,7 @@ library's simpler form can only approximate:
   anti-alias filter instead of a pure linear-interpolated delay;
 - valve dynamics: second order or rate-limited instead of first order.
 
-`magnitude` is the same dimensionless knob as the library presets in `synth.py`, so that
+`magnitude` is the same dimensionless knob as the library presets in `synthetic_trials.py`, so that
 "small" and "large" mean comparable effect sizes in both forms.
 """
 from __future__ import annotations

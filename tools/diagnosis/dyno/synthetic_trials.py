@@ -4,7 +4,7 @@ Each trial is an ideal quasi-static rig run (`dyno_run`) on one fiber (the rig's
 fiber with its *true* fits) along a prescribed stroke, with the load force set so that
 the valve throttles to a designed pressure-command waveform; the recorded
 force and flow are then scaled by the trial's active-fiber count. On top of that come
-the effects ("library" form: the registry's own `apply`; "real" form: `truth.py`) and
+the effects ("library" form: the registry's own `apply`; "real" form: `real_rig_forms.py`) and
 white sensor noise on every channel.
 
 The nine-trial design: strokes are two-tone sinusoids (0.5-2.5 Hz train, 0.7-2.2 Hz
@@ -25,7 +25,7 @@ from mckibben_biped.actuators.fiber import FiberParams, validate_fiber
 from mckibben_biped.actuators.params import PolyFit
 
 from . import nominal_model as M
-from . import real_rig_forms as truth
+from . import real_rig_forms
 from .trial_set import atomic_write_json, write_dataset
 from .effects import REGISTRY
 
@@ -226,7 +226,7 @@ def simulate(rig: TrueRig, designs: list, effects: dict, form: str = "library", 
             raise InputError("--effect", e, ", ".join(sorted(REGISTRY)) + ", none or calibration")
     tr = rig.true_rig()
     ps = rig.supply_Pa
-    fmax_s = truth.fmax_at(tr, ps)
+    fmax_s = real_rig_forms.fmax_at(tr, ps)
     dvde0 = float(K.dvolume_deps(0.0, tr.r0_m, tr.l0_m, tr.alpha0))
     sig = {"force": noise["force_fs"] * rig.n_fibers * fmax_s, "pressure": noise["pressure_supply"] * ps,
            "contraction": noise["contraction_m"], "flow": noise["flow_fs"] * rig.n_fibers * dvde0}
@@ -242,7 +242,7 @@ def simulate(rig: TrueRig, designs: list, effects: dict, form: str = "library", 
                 inp = _inputs(tr, t, eps, pcmd, pcmd, n)
                 p = REGISTRY["valve_dynamics"].apply(inp, {"pressure": pcmd}, prm)["pressure"]
             else:
-                p, prm = truth.valve(pcmd, t, m, rng, ps)
+                p, prm = real_rig_forms.valve(pcmd, t, m, rng, ps)
             applied["valve_dynamics"] = prm
         inp = _inputs(tr, t, eps, p, pcmd, n)
         f = M.nominal(inp, signals=("force",))["force"]
@@ -254,13 +254,13 @@ def simulate(rig: TrueRig, designs: list, effects: dict, form: str = "library", 
                 prm = params.get(e) or _lib_params(e, m, tr, fmax_s)
                 f = REGISTRY[e].apply(inp, {"force": f}, prm)["force"]
             elif e == "braid_friction":
-                f, prm = truth.friction(inp, f, m, rng)
+                f, prm = real_rig_forms.friction(inp, f, m, rng)
             elif e == "viscous_damping":
-                f, prm = truth.damping(inp, f, m, rng, fmax_s)
+                f, prm = real_rig_forms.damping(inp, f, m, rng, fmax_s)
             elif e == "bladder_elasticity":
-                f, prm = truth.elasticity(inp, f, m, rng, fmax_s)
+                f, prm = real_rig_forms.elasticity(inp, f, m, rng, fmax_s)
             else:
-                f, prm = truth.delay(inp, f, m, rng)
+                f, prm = real_rig_forms.delay(inp, f, m, rng)
             applied[e] = prm
         f = np.maximum(f, 0.0)
         if "fluid_compressibility" in effects:
@@ -269,7 +269,7 @@ def simulate(rig: TrueRig, designs: list, effects: dict, form: str = "library", 
                 prm = params.get("fluid_compressibility") or _lib_params("fluid_compressibility", m, tr, fmax_s)
                 q = REGISTRY["fluid_compressibility"].apply(inp, {"flow": q}, prm)["flow"]
             else:
-                q, prm = truth.compressibility(inp, q, m, rng, p, t)
+                q, prm = real_rig_forms.compressibility(inp, q, m, rng, p, t)
             applied["fluid_compressibility"] = prm
         trials.append({
             "file": f"t{k + 1:02d}.csv", "split": d.split,
