@@ -22,6 +22,8 @@ COMMANDS = (
     "mckibben_biped.tools.cli.dyno",
     "mckibben_biped.tools.cli.fiber",
     "mckibben_biped.tools.cli.walk",
+    "mckibben_biped.tools.cli.compare",
+    "mckibben_biped.tools.cli.cot_speed",
     "mckibben_biped.tools.bench.speed",
     "mckibben_biped.tools.cli.energetics",
     "mckibben_biped.tools.cli.diagnose",

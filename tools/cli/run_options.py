@@ -1,0 +1,63 @@
+"""The run options `walk`, `compare` and `cot-speed` share, and the RunConfig they describe.
+
+Defaults and ranges are the dataclass fields' (robot/run.RunConfig, actuators/bundle.BundleParams);
+psi is converted to Pa here, at the edge.
+"""
+from __future__ import annotations
+
+from mckibben_biped.actuators.bundle import BundleParams
+from mckibben_biped.actuators.params import check_value, range_text
+from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
+from mckibben_biped.robot.run import RunConfig
+
+
+def add_run_options(p):
+    """The options every walking command takes: gait, circuit, model, gait options."""
+    p.add_argument("--gait", default="walk", help="walk | walk-slow | walk-fast | opensim | FILE.csv/.mot/.sto")
+    p.add_argument("--fibers", type=int, default=RunConfig.fibers,
+                   help=f"fibers per bundle, {range_text(BundleParams, 'n_fibers')} (default %(default)s)")
+    p.add_argument("--supply-psi", type=float, default=Pa_to_psi(RunConfig.supply_Pa),
+                   help=f"supply pressure, {range_text(RunConfig, 'supply_Pa', Pa_to_psi, 'psi')} "
+                        f"(default {Pa_to_psi(RunConfig.supply_Pa):.0f} psi)")
+    p.add_argument("--duration", type=float, default=None, help="seconds (default: long enough for 10 m)")
+    p.add_argument("--speed-scale", type=float, default=None, help="playback speed factor (default: the gait's)")
+    p.add_argument("--hysteresis-band", type=float, default=RunConfig.hysteresis_band,
+                   help=f"recruitment hysteresis (default {RunConfig.hysteresis_band})")
+    p.add_argument("--tank-psi", type=float, default=Pa_to_psi(RunConfig.tank_Pa),
+                   help=f"return-line pressure; 0 vents idle fibers, which then go slack and pay their fill "
+                        f"(default {Pa_to_psi(RunConfig.tank_Pa):.0f} psi, a charged return)")
+    p.add_argument("--switch-time", type=float, default=RunConfig.switch_time_s,
+                   help=f"on/off fiber valve switching time, s (default {RunConfig.switch_time_s})")
+    p.add_argument("--min-dwell", type=float, default=RunConfig.min_dwell_s,
+                   help=f"least time a recruitment command is held, s (default {RunConfig.min_dwell_s})")
+    p.add_argument("--model", default=None, help="an MJCF replacing the built-in robot")
+    p.add_argument("--boom-pitch", default="free", choices=("free", "locked"),
+                   help="free: the robot carries its torso (default); locked: the boom holds its pitch "
+                        "(its moment is reported)")
+    p.add_argument("--speed", type=float, default=None, metavar="M_S",
+                   help="speed of a generated gait (walk, walk-slow, walk-fast), m/s (default: the preset's)")
+    p.add_argument("--step-length", type=float, default=None, metavar="M",
+                   help="step of a generated gait, m (default: from the speed, as in human walking)")
+    p.add_argument("--pelvis-tilt", default="auto", choices=("auto", "on", "off"),
+                   help="human trials: add pelvis_tilt to the hips (auto: when the file has it)")
+    p.add_argument("--thigh-m", type=float, default=None, help="human trials: the subject's thigh (default 0.455 m)")
+    p.add_argument("--shank-m", type=float, default=None, help="human trials: the subject's shank (default 0.425 m)")
+    p.add_argument("--grf", default=None, metavar="FILE.mot",
+                   help="ground reactions of an OpenSim gait (default: exactly NAME_grf.mot beside NAME_IK.mot)")
+    p.add_argument("--reference-callbacks", action="store_true",
+                   help="use the plain-Python callbacks instead of the compiled ones (slow; for checking)")
+
+
+def supply_Pa(args) -> float:
+    """--supply-psi in Pa, checked against RunConfig.supply_Pa's range (stated in psi)."""
+    return check_value(RunConfig, "supply_Pa", psi_to_Pa(args.supply_psi), "--supply-psi", Pa_to_psi, "psi")
+
+
+def config_from_args(args, actuation: str) -> RunConfig:
+    """The RunConfig the options describe, psi converted to Pa here."""
+    return RunConfig(gait=args.gait, actuation=actuation, fibers=args.fibers, supply_Pa=supply_Pa(args),
+                     duration_s=args.duration, speed_scale=args.speed_scale, hysteresis_band=args.hysteresis_band,
+                     tank_Pa=psi_to_Pa(args.tank_psi), switch_time_s=args.switch_time, min_dwell_s=args.min_dwell,
+                     model=args.model, compiled=not args.reference_callbacks, boom_pitch=args.boom_pitch,
+                     speed_m_s=args.speed, step_length_m=args.step_length, pelvis_tilt=args.pelvis_tilt,
+                     thigh_m=args.thigh_m, shank_m=args.shank_m, grf=args.grf)
