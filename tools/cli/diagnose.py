@@ -1,11 +1,10 @@
-"""CLI glue: `diagnose` and `diagnose-synth` subcommands (the lead's tools/cli/main.py calls register()).
+"""`mckibben diagnose`: the sim-to-real gap of a trial set or a run folder, or a blind benchmark.
 
     mckibben diagnose DATASET [--json OUT] [--report DIR]
     mckibben diagnose --blind-benchmark [dyno] [--seeds N] [--small] [--workers K] [--json OUT]
-    mckibben diagnose-synth OUTDIR --effect ID --magnitude small|large|X [--form library|real] [--seed N]
 
-Thin: parses, calls the library (core.diagnose, blind.blind_benchmark, synth.make_trial_set)
-and formats what they return. Bad input raises actuators.errors.InputError (exit 2 upstream;
+Thin: parses, calls the library (diagnosis/dyno/diagnose.diagnose, diagnosis/dyno/blind_benchmark,
+cli/diagnose_robot for a run folder) and formats what they return. Bad input raises actuators.errors.InputError (exit 2 upstream;
 `main` here does the same when the module is run on its own).
 """
 from __future__ import annotations
@@ -40,32 +39,12 @@ def register(subparsers):
     p.add_argument("--generator", choices=("independent", "synth"), default="independent",
                    help="dyno blind benchmark: the independent rig simulator (default) or the older "
                         "generator built on the diagnoser's kernels")
-    p.set_defaults(func=run, diagnosis_command="diagnose")
-
-    q = subparsers.add_parser(
-        "diagnose-synth", help="write a synthetic dynamometer trial set with chosen effects on",
-        description="Simulated dyno runs (nine trials, train and held-out) written in the trial-set format, "
-                    "with an effect switched on, sensor noise on every channel, and truth.json.")
-    q.add_argument("outdir", metavar="OUTDIR")
-    q.add_argument("--effect", default="none",
-                   help="a library effect id, 'none' or 'calibration' (the rig's fits wrong)")
-    q.add_argument("--magnitude", default="small", help="small, large or a number (the effect's knob)")
-    q.add_argument("--form", choices=("library", "real"), default="library",
-                   help="library: the registry's own model form; real: the blind benchmark's forms")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--calibration-error", type=float, default=0.0,
-                   help="extra fractional error of the declared fits, random sign")
-    q.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="exact library parameter of the effect (library form), repeatable")
-    q.set_defaults(func=run, diagnosis_command="synth")
+    p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from mckibben_biped.tools.io.outputs import claim_outputs
     force = getattr(args, "force", False)
-    if getattr(args, "diagnosis_command", "diagnose") == "synth":
-        with claim_outputs(force, folders={"OUTDIR": args.outdir}):
-            return _run_synth(args)
     with claim_outputs(force, folders={"--report": args.report}, files={"--json": args.json}):
         return _run(args)
 
@@ -164,43 +143,12 @@ def _run_blind(args) -> int:
     return 0
 
 
-def _run_synth(args) -> int:
-    from mckibben_biped.tools.diagnosis.dyno.effects import REGISTRY
-    from mckibben_biped.tools.diagnosis.dyno.synthetic_trials import make_trial_set
-    params = {}
-    for item in args.param:
-        if "=" not in item:
-            raise InputError("--param", item, "NAME=VALUE")
-        k, v = item.split("=", 1)
-        try:
-            params[k.strip()] = float(v)
-        except ValueError:
-            raise InputError("--param", item, "NAME=<number>") from None
-    if params:
-        e = REGISTRY.get(args.effect)
-        if e is None or args.form != "library":
-            raise InputError("--param", ",".join(args.param), "parameters of a library effect with --form library")
-        names = {p.name for p in e.params}
-        bad = set(params) - names
-        if bad:
-            raise InputError("--param", ",".join(sorted(bad)), ", ".join(sorted(names)))
-        params = {args.effect: {**e.defaults(), **params}}
-    mag = args.magnitude
-    try:
-        mag = float(mag)
-    except ValueError:
-        pass
-    truth = make_trial_set(Path(args.outdir), args.effect, mag, form=args.form, seed=args.seed,
-                           calibration_error=args.calibration_error, params=params or None)
-    print(f"wrote {args.outdir} (9 trials, effect {truth['effect']}, form {truth['form']})")
-    for k, v in truth["effects"].items():
-        print(f"  {k}: " + ", ".join(f"{a}={b:.4g}" if isinstance(b, float) else f"{a}={b}" for a, b in v.items()))
-    return 0
-
-
 def main(argv=None) -> int:
+    from mckibben_biped.tools.cli import diagnose_synth
     parser = argparse.ArgumentParser(prog="python -m tools.cli.diagnose")
-    register(parser.add_subparsers(dest="command", required=True))
+    sub = parser.add_subparsers(dest="command", required=True)
+    register(sub)
+    diagnose_synth.register(sub)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -1,6 +1,6 @@
 """`energetics`: transduction efficiency of isobaric contraction cycles (paper Figs. 1 and 3).
 
-Registered by the lead's CLI as `module.register(subparsers)`; `run(args)` returns the
+Registered by tools/cli/main.py as `module.register(subparsers)`; `run(args)` returns the
 exit status (2 on bad input, printed in one line). The physics lives in
 `actuators/energetics.py`, `actuators/bladder.py` and `actuators/fluid.py`, the report and
 figure in tools/report/energetics.py. This module parses, converts units at the edge and prints.

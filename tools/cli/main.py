@@ -27,6 +27,7 @@ COMMANDS = (
     "mckibben_biped.tools.bench.speed",
     "mckibben_biped.tools.cli.energetics",
     "mckibben_biped.tools.cli.diagnose",
+    "mckibben_biped.tools.cli.diagnose_synth",
     "mckibben_biped.tools.cli.sweep",
     "mckibben_biped.tools.cli.mjcf",
 )
