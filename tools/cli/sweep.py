@@ -28,12 +28,12 @@ def register(sub):
 
 def run(args) -> int:
     from mckibben_biped.actuators.errors import InputError
-    from mckibben_biped.tools.sweep import engine as E
+    from mckibben_biped.tools.sweep import engine as E, spec as S
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", args.workers, "an integer >= 1")
     from mckibben_biped.tools.io.outputs import claim_outputs
     out = Path(args.out) if args.out else default_out(args.spec)
-    points = E.load_spec(args.spec, max_points=None if args.yes else E.MAX_POINTS)
+    points = S.load_spec(args.spec, max_points=None if args.yes else S.MAX_POINTS)
     # a sweep folder is resumed (its parts/ kept); any other non-empty folder is refused
     from mckibben_biped.tools.io import interrupts
     try:

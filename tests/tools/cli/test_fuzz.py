@@ -207,12 +207,12 @@ TOML_VALUES = ['0', '-1', '1e9', 'nan', 'inf', '"x"', '"../x.csv"', '"/etc/passw
 @pytest.fixture
 def fake_engine(monkeypatch):
     """run_sweep without Dask: every point must build and validate a RunConfig."""
-    from mckibben_biped.tools.sweep import engine as E
+    from mckibben_biped.tools.sweep import engine as E, spec as S
     seen = []
 
     def fake(points, out, **kw):
         for p in points:
-            E.to_config(p).validate()
+            S.to_config(p).validate()
         seen.append(len(points))
         Path(out, "parts").mkdir(parents=True, exist_ok=True)
         return {"points": len(points), "skipped": 0, "ran": len(points), "failed": 0,

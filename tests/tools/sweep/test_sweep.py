@@ -6,7 +6,7 @@ import pytest
 
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.tools.cli import main as cli
-from mckibben_biped.tools.sweep import engine as E
+from mckibben_biped.tools.sweep import engine as E, figures, spec as S
 
 SPEC5 = """
 [grid]
@@ -64,12 +64,12 @@ def test_local_sweep_writes_rows_and_resumes(tmp_path):
 
 
 def test_fibers_vary_the_bundle_only():
-    pts = E.points_from_spec({"grid": {"fibers": [1, 2, 4, 8],
+    pts = S.points_from_spec({"grid": {"fibers": [1, 2, 4, 8],
                                        "actuation": ["bundle", "single", "cylinder", "cylinder_independent"]}})
     by = sorted((p["actuation"], p["fibers"] or 0) for p in pts)
     assert by == [("bundle", 1), ("bundle", 2), ("bundle", 4), ("bundle", 8), ("cylinder", 0),
                   ("cylinder_independent", 0), ("single", 1)]
-    assert E.to_config(next(p for p in pts if p["actuation"] == "cylinder")).validate()
+    assert S.to_config(next(p for p in pts if p["actuation"] == "cylinder")).validate()
 
 
 def test_failed_point_recorded_via_cluster_address(tmp_path):
@@ -125,7 +125,7 @@ def test_bad_spec_is_input_error(tmp_path, text, field):
     spec = tmp_path / "bad.toml"
     spec.write_text(text)
     with pytest.raises(InputError) as ei:
-        E.load_spec(spec)
+        S.load_spec(spec)
     assert ei.value.field == field
     assert str(spec) in str(ei.value)
     if field.endswith(("fibres", "colour")):
@@ -142,9 +142,9 @@ def test_bad_spec_cli_one_line(tmp_path, capsys):
 
 
 def test_point_id_stable_and_input_sensitive():
-    a = E.points_from_spec({"grid": {"fibers": [2]}, "fixed": {"supply_psi": 300}})[0]
-    b = E.points_from_spec({"points": [{"fibers": 2, "supply_psi": 300.0}]})[0]
-    assert E.point_id(a) == E.point_id(b) == E.point_id(dict(a))
-    c = E.points_from_spec({"points": [{"fibers": 3}]})[0]
-    assert E.point_id(c) != E.point_id(a)
-    assert E.pareto_front([1, 2, 3, 0.5], [3, 1, 2, 5]) == [3, 0, 1]
+    a = S.points_from_spec({"grid": {"fibers": [2]}, "fixed": {"supply_psi": 300}})[0]
+    b = S.points_from_spec({"points": [{"fibers": 2, "supply_psi": 300.0}]})[0]
+    assert S.point_id(a) == S.point_id(b) == S.point_id(dict(a))
+    c = S.points_from_spec({"points": [{"fibers": 3}]})[0]
+    assert S.point_id(c) != S.point_id(a)
+    assert figures.pareto_front([1, 2, 3, 0.5], [3, 1, 2, 5]) == [3, 0, 1]
