@@ -80,8 +80,8 @@ class BipedPhysics(dm_mujoco.Physics):
         physics.binding = Binding(m, d, physics.buffers, compiled=compiled)
         # index arrays, computed once: each reading is then one numpy take
         physics._qadr, physics._dadr = robot.joint_qadr.copy(), robot.joint_dofadr.copy()
-        physics._act_muscle = m.actuator_actadr[robot.muscle_act.ravel()].copy()
-        physics._act_cyl = m.actuator_actadr[robot.cylinder_act].copy()
+        physics._act_muscle = robot.muscle_act.ravel().copy()   # rows of buffers.PSTATE
+        physics._act_cyl = robot.cylinder_act.copy()
         physics._touch = np.array(robot.touch_adr)
         physics._legs = robot.leg_bodies[[0, 1, 3, 4]].copy()
         physics._root = robot.root_qadr.copy()
@@ -131,8 +131,8 @@ class BipedPhysics(dm_mujoco.Physics):
 
     def pressures(self, actuation: str) -> np.ndarray:
         """Muscle manifold pressures (12, Pa, joint then flexor/extensor), or cylinder pressure
-        differences (6, Pa): the actuators' `act` state."""
-        return self._d.act[self._act_cyl if is_cylinder(actuation) else self._act_muscle]
+        differences (6, Pa): the pressure states the control step integrates."""
+        return self.buffers.PSTATE[self._act_cyl if is_cylinder(actuation) else self._act_muscle]
 
     def active_fibers(self) -> np.ndarray:
         """Fibers recruited per muscle (12), joint then flexor/extensor."""

@@ -140,30 +140,33 @@
     <fixed name="ankle_l_extensor"><joint joint="ankle_l" coef="0.04"/></fixed>
   </tendon>
 
-  <!-- Actuators. The muscles: user gain, bias and dynamics on the tendons; act is the
-       bundle manifold pressure in Pa. The cylinders: user gain/bias/dynamics on the joint
-       with gear = the cylinder's crank radius (same as the muscles' moment arm); act is
-       the chamber pressure difference in Pa. robot/binding.py computes both through the
-       mjcb callbacks; the scheme not in use produces no force. -->
+  <!-- Actuators: MuJoCo's own force actuators, force = ctrl (gain 1, no bias, no
+       dynamics, no ctrl or force limits). robot/binding.py's one control callback
+       computes every actuator's force per step (the muscles on the tendons, the
+       cylinders on the joints with gear = the cylinder's crank radius, the same as the
+       muscles' moment arm) and writes it into ctrl; the pressure states (each bundle's
+       manifold pressure, each cylinder's pressure difference, Pa) are integrated in that
+       step (robot/layout.Buffers.PSTATE), not in MuJoCo's act. The scheme not in use
+       produces no force. -->
   <actuator>
-    <general name="hip_r_flexor" tendon="hip_r_flexor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="hip_r_extensor" tendon="hip_r_extensor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="knee_r_flexor" tendon="knee_r_flexor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="knee_r_extensor" tendon="knee_r_extensor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="ankle_r_flexor" tendon="ankle_r_flexor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="ankle_r_extensor" tendon="ankle_r_extensor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="hip_l_flexor" tendon="hip_l_flexor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="hip_l_extensor" tendon="hip_l_extensor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="knee_l_flexor" tendon="knee_l_flexor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="knee_l_extensor" tendon="knee_l_extensor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="ankle_l_flexor" tendon="ankle_l_flexor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="ankle_l_extensor" tendon="ankle_l_extensor" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="hip_r_cylinder" joint="hip_r" gear="0.05" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="knee_r_cylinder" joint="knee_r" gear="0.04" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="ankle_r_cylinder" joint="ankle_r" gear="0.04" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="hip_l_cylinder" joint="hip_l" gear="0.05" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="knee_l_cylinder" joint="knee_l" gear="0.04" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
-    <general name="ankle_l_cylinder" joint="ankle_l" gear="0.04" dyntype="user" gaintype="user" biastype="user" dynprm="0.01" actdim="1"/>
+    <general name="hip_r_flexor" tendon="hip_r_flexor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="hip_r_extensor" tendon="hip_r_extensor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="knee_r_flexor" tendon="knee_r_flexor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="knee_r_extensor" tendon="knee_r_extensor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="ankle_r_flexor" tendon="ankle_r_flexor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="ankle_r_extensor" tendon="ankle_r_extensor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="hip_l_flexor" tendon="hip_l_flexor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="hip_l_extensor" tendon="hip_l_extensor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="knee_l_flexor" tendon="knee_l_flexor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="knee_l_extensor" tendon="knee_l_extensor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="ankle_l_flexor" tendon="ankle_l_flexor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="ankle_l_extensor" tendon="ankle_l_extensor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="hip_r_cylinder" joint="hip_r" gear="0.05" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="knee_r_cylinder" joint="knee_r" gear="0.04" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="ankle_r_cylinder" joint="ankle_r" gear="0.04" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="hip_l_cylinder" joint="hip_l" gear="0.05" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="knee_l_cylinder" joint="knee_l" gear="0.04" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
+    <general name="ankle_l_cylinder" joint="ankle_l" gear="0.04" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
   </actuator>
 
   <sensor>

@@ -1,10 +1,22 @@
-"""Owns MuJoCo's process-global mjcb callbacks for one model and one MjData.
+"""Owns MuJoCo's process-global control callback for one model and one MjData.
 
-Two paths through the same callbacks:
-- compiled: numba cfuncs handed to mujoco.set_mjcb_* as ctypes function pointers. They
-  reach MjData's arrays through addresses fixed when the binding is built (MjData
+One callback per step: `mjcb_control` runs the whole control step (robot/step_logic.py),
+which writes every actuator's force into MjData's ctrl; the MJCF's actuators are MuJoCo's
+own force actuators (force = ctrl), so MuJoCo applies those forces with no further user
+callback (three per actuator before: 54 calls a step). The pressure states live in the
+binding's buffers (layout.Buffers.PSTATE) and are integrated inside the step.
+
+Two paths through the same step:
+- compiled: a numba cfunc handed to mujoco.set_mjcb_control as a ctypes function pointer.
+  It reaches MjData's arrays through addresses fixed when the binding is built (MjData
   never moves its buffers), so a step costs no Python at all;
-- reference: plain Python callables calling the interpreted twin of the same step.
+- reference: a plain Python callable calling the interpreted twin of the same step.
+
+The cfunc's arrays are the bound MjData's, whatever MjData MuJoCo passes, so it compares
+the MjData pointer it is called with against the bound one's address and refuses any
+other: it does nothing (that MjData gets no actuator force: its ctrl is left as it is)
+and counts the refusal in the buffers; the binding raises BindingError on `check()` and
+when its `with` block ends, and the run loop checks after every chunk.
 
 The callbacks are global to the process, so only one binding may be active: a second
 `with` is refused with a clear error, and leaving restores what was installed before.
@@ -21,7 +33,7 @@ from numba.extending import intrinsic
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot.step_logic import control_step
 
-_SETTERS = ("control", "act_dyn", "act_gain", "act_bias")
+_SETTERS = ("control",)
 
 
 class BindingError(RuntimeError):
@@ -38,67 +50,70 @@ def _f64ptr(typingctx, addr):
     return sig, codegen
 
 
+@intrinsic
+def _address(typingctx, ptr):
+    """void* -> int64: the address MuJoCo passed, to compare with the bound MjData's."""
+    sig = types.int64(types.voidptr)
+
+    def codegen(context, builder, signature, args):
+        return builder.ptrtoint(args[0], context.get_value_type(types.int64))
+    return sig, codegen
+
+
 def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
-    """Build the cfuncs around the addresses of this MjData's and these buffers' arrays."""
-    nq, nv, nu, na, nb = m.nq, m.nv, m.nu, m.na, m.nbody
-    a_qpos, a_qvel, a_act = d.qpos.ctypes.data, d.qvel.ctypes.data, d.act.ctypes.data
+    """Build the cfunc around the addresses of this MjData's and these buffers' arrays."""
+    nq, nv, nu, nb = m.nq, m.nv, m.nu, m.nbody
+    d_addr = int(d._address)
+    a_qpos, a_qvel, a_ctrl = d.qpos.ctypes.data, d.qvel.ctypes.data, d.ctrl.ctypes.data
     a_alen, a_avel = d.actuator_length.ctypes.data, d.actuator_velocity.ctypes.data
     a_aforce = d.actuator_force.ctypes.data
     a_bias, a_xpos = d.qfrc_bias.ctypes.data, d.xpos.ctypes.data
     a_xquat, a_sens, ns = d.xquat.ctypes.data, d.sensordata.ctypes.data, max(m.nsensordata, 1)
     a_P, a_JP, a_MP, a_T = buf.P.ctypes.data, buf.JP.ctypes.data, buf.MP.ctypes.data, buf.T.ctypes.data
-    a_S, a_ACC, a_F, a_AD = buf.S.ctypes.data, buf.ACC.ctypes.data, buf.FOUT.ctypes.data, buf.ADOT.ctypes.data
+    a_S, a_ACC, a_X, a_AD = buf.S.ctypes.data, buf.ACC.ctypes.data, buf.PSTATE.ctypes.data, buf.ADOT.ctypes.data
     a_LOG = buf.LOG.ctypes.data
     a_SB, a_PW, a_TAU = buf.SB.ctypes.data, buf.PW.ctypes.data, buf.TAU.ctypes.data
     sP, sJP, sMP, sT = buf.P.shape, buf.JP.shape, buf.MP.shape, buf.T.shape
     sS, sACC, sLOG = buf.S.shape, buf.ACC.shape, buf.LOG.shape
     sSB, sPW, sTAU = buf.SB.shape, buf.PW.shape, buf.TAU.shape
+    refused = L.S_REFUSED
     carray = numba.carray
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr))
     def c_control(m_ptr, d_ptr):
+        if _address(d_ptr) != d_addr:
+            _f64ptr(a_S)[refused] += 1.0   # not the bound MjData: refuse, visibly
+            return
         control_step(carray(_f64ptr(a_qpos), (nq,)), carray(_f64ptr(a_qvel), (nv,)),
-                     carray(_f64ptr(a_act), (na,)), carray(_f64ptr(a_alen), (nu,)),
-                     carray(_f64ptr(a_avel), (nu,)), carray(_f64ptr(a_aforce), (nu,)),
-                     carray(_f64ptr(a_bias), (nv,)),
+                     carray(_f64ptr(a_alen), (nu,)), carray(_f64ptr(a_avel), (nu,)),
+                     carray(_f64ptr(a_aforce), (nu,)), carray(_f64ptr(a_bias), (nv,)),
                      carray(_f64ptr(a_xpos), (nb, 3)), carray(_f64ptr(a_xquat), (nb, 4)),
-                     carray(_f64ptr(a_sens), (ns,)), carray(_f64ptr(a_P), sP),
+                     carray(_f64ptr(a_sens), (ns,)), carray(_f64ptr(a_ctrl), (nu,)), carray(_f64ptr(a_P), sP),
                      carray(_f64ptr(a_JP), sJP), carray(_f64ptr(a_MP), sMP), carray(_f64ptr(a_SB), sSB),
                      carray(_f64ptr(a_T), sT), carray(_f64ptr(a_S), sS), carray(_f64ptr(a_PW), sPW),
-                     carray(_f64ptr(a_TAU), sTAU), carray(_f64ptr(a_ACC), sACC), carray(_f64ptr(a_F), (nu,)),
+                     carray(_f64ptr(a_TAU), sTAU), carray(_f64ptr(a_ACC), sACC), carray(_f64ptr(a_X), (nu,)),
                      carray(_f64ptr(a_AD), (nu,)), carray(_f64ptr(a_LOG), sLOG))
 
-    @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32))
-    def c_dyn(m_ptr, d_ptr, i):
-        return _f64ptr(a_AD)[i]
-
-    @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32))
-    def c_gain(m_ptr, d_ptr, i):
-        return 0.0  # force = bias: the step computed it from pressure and strain
-
-    @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32))
-    def c_bias(m_ptr, d_ptr, i):
-        return _f64ptr(a_F)[i]
-
-    return {"control": c_control, "act_dyn": c_dyn, "act_gain": c_gain, "act_bias": c_bias}
+    return {"control": c_control}
 
 
 def _python(d: mujoco.MjData, buf: L.Buffers):
     step = control_step.py_func
+    d_addr = int(d._address)
 
     def control(m, dd):
-        step(dd.qpos, dd.qvel, dd.act, dd.actuator_length, dd.actuator_velocity, dd.actuator_force,
-             dd.qfrc_bias, dd.xpos, dd.xquat, dd.sensordata,
-             buf.P, buf.JP, buf.MP, buf.SB, buf.T, buf.S, buf.PW, buf.TAU, buf.ACC, buf.FOUT, buf.ADOT, buf.LOG)
+        if int(dd._address) != d_addr:
+            buf.S[L.S_REFUSED] += 1.0
+            return
+        step(dd.qpos, dd.qvel, dd.actuator_length, dd.actuator_velocity, dd.actuator_force,
+             dd.qfrc_bias, dd.xpos, dd.xquat, dd.sensordata, dd.ctrl,
+             buf.P, buf.JP, buf.MP, buf.SB, buf.T, buf.S, buf.PW, buf.TAU, buf.ACC, buf.PSTATE, buf.ADOT, buf.LOG)
 
-    return {"control": control,
-            "act_dyn": lambda m, dd, i: float(buf.ADOT[i]),
-            "act_gain": lambda m, dd, i: 0.0,
-            "act_bias": lambda m, dd, i: float(buf.FOUT[i])}
+    return {"control": control}
 
 
 class Binding:
-    """Context manager: installs the callbacks for (model, data, buffers); one at a time."""
+    """Context manager: installs the control callback for (model, data, buffers); one at a time."""
 
     _active: "Binding | None" = None
 
@@ -106,6 +121,19 @@ class Binding:
         self.m, self.d, self.buf, self.compiled = m, d, buf, compiled
         self._fns = _compile(d, m, buf) if compiled else _python(d, buf)
         self._saved = None
+
+    def refused(self) -> int:
+        """Control steps refused so far: MuJoCo called the callback with another MjData."""
+        return int(self.buf.S[L.S_REFUSED])
+
+    def check(self):
+        """Raise if any step of another MjData reached this binding's callback."""
+        n = self.refused()
+        if n:
+            self.buf.S[L.S_REFUSED] = 0.0
+            raise BindingError(f"MuJoCo stepped an MjData this binding is not bound to ({n} control "
+                               "step(s) refused: that MjData got no actuator forces); step the bound "
+                               "MjData, or bind the other one in its own `with Binding(...)` block")
 
     def __enter__(self):
         if Binding._active is not None:
@@ -118,8 +146,10 @@ class Binding:
         Binding._active = self
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, *exc):
         for k in _SETTERS:
             getattr(mujoco, f"set_mjcb_{k}")(self._saved[k])
         Binding._active = None
+        if exc_type is None:
+            self.check()
         return False

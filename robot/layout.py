@@ -48,7 +48,8 @@ T_COLS = 20
 S_STEP, S_LOG_BASE, S_LOG_CAP = 0, 1, 2
 S_QSUP = 3        # total supply flow of the previous step (m^3/s), for the droop
 S_QENC = 4        # 6 slots: encoder-side angle of each joint behind its backlash
-S_AVEL0 = 10      # nu slots: actuator_velocity of the previous step (MuJoCo-side work)
+S_REFUSED = 10    # steps the callback refused: MuJoCo called it with an MjData it is not bound to
+S_AVEL0 = 11      # nu slots: actuator_velocity of the previous step (MuJoCo-side work)
 
 
 def s_size(nu: int) -> int:
@@ -125,7 +126,10 @@ class Buffers:
         self.T = np.zeros((table_n, T_COLS))
         self.S = np.zeros(s_size(nu))
         self.ACC = np.zeros((nu, ACC_COLS))
-        self.FOUT = np.zeros(nu)
+        # Each actuator's pressure state (Pa): a bundle's manifold pressure, a cylinder's
+        # pressure difference. The control step integrates it (explicit Euler, as MuJoCo
+        # integrates act) from its rate ADOT (scratch); the forces go to MjData's ctrl.
+        self.PSTATE = np.zeros(nu)
         self.ADOT = np.zeros(nu)
         self.LOG = np.zeros((log_cap, log_cols(nu, nbody)))
         self.S[S_LOG_CAP] = log_cap

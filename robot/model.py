@@ -150,10 +150,17 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
 
 
 def _check_user(m, a, name, path):
-    if (m.actuator_gaintype[a] != mujoco.mjtGain.mjGAIN_USER or m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_USER
-            or m.actuator_dyntype[a] != mujoco.mjtDyn.mjDYN_USER):
-        raise InputError(f"actuator {name}", "not user-typed",
-                         'gaintype="user" biastype="user" dyntype="user"', path)
+    """Each actuator must be MuJoCo's plain force actuator, force = ctrl: the control step
+    (robot/step_logic.py) writes every force into ctrl, so any gain, bias, dynamics or limit
+    would change the force it computed (and the ledger would book a force never applied)."""
+    ok = (m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED and m.actuator_gainprm[a, 0] == 1.0
+          and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+          and m.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE and m.actuator_actnum[a] == 0
+          and not m.actuator_ctrllimited[a] and not m.actuator_forcelimited[a])
+    if not ok:
+        raise InputError(f"actuator {name}", "not a plain force actuator",
+                         'gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" '
+                         'forcelimited="false"', path)
 
 
 def design_muscles(robot: RobotModel, window, supply_Pa: float, margin: float) -> list:

@@ -12,8 +12,17 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from mckibben_biped.actuators.valve import ValveParams
 from mckibben_biped.gaits import JOINTS
 from mckibben_biped.robot.run import GAINS
+
+
+def filter_dynamics(act) -> None:
+    """A first-order filter state with the valve's time constant (the run's pressure lag)."""
+    act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+    dyn = np.zeros(10)
+    dyn[0] = ValveParams.tau_s
+    act.dynprm = dyn
 
 
 def servo(act) -> None:
@@ -28,7 +37,7 @@ def servo(act) -> None:
     gain, bias = np.zeros(10), np.zeros(10)
     gain[0] = kp / r ** 2
     bias[1], bias[2] = -kp / r ** 2, -kd / r ** 2
-    act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+    filter_dynamics(act)
     act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
     act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
     act.gainprm = gain
@@ -41,7 +50,7 @@ def native_model(path: str) -> mujoco.MjModel:
         if act.name.endswith("_cylinder"):
             servo(act)
             continue
-        act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+        filter_dynamics(act)
         act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
         act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
         act.gainprm = np.zeros(10)

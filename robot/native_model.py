@@ -28,7 +28,7 @@ from mckibben_biped.actuators import kernels as K
 from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.gaits import JOINTS, load_gait
 from mckibben_biped.robot import model as robot_model
-from mckibben_biped.robot.native import servo, servo_ctrl
+from mckibben_biped.robot.native import filter_dynamics, servo, servo_ctrl
 from mckibben_biped.robot.run import DEFAULT_SUPPLY_PSI, RunConfig, initial_state
 
 KEY_NAME = "gait_start"
@@ -86,7 +86,7 @@ def native_spec(path=None, supply_psi: float = DEFAULT_SUPPLY_PSI, gait: str = "
         fits[act.name] = {"g0_N_per_Pa": float(g[0]), "g1_N_per_Pa_m": float(g[1]), **err}
         gain = np.zeros(10)
         gain[0], gain[1] = -g[0], -g[1]   # a tendon actuator pulls with negative force
-        act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+        filter_dynamics(act)
         act.gaintype = mujoco.mjtGain.mjGAIN_AFFINE
         act.biastype = mujoco.mjtBias.mjBIAS_NONE
         act.gainprm = gain

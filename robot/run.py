@@ -236,8 +236,12 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.S[L.S_LOG_CAP] = buf.LOG.shape[0]
     buf.ACC[:] = 0.0
     buf.LOG[:] = 0.0   # the other scheme's columns are never written: no stale values
-    buf.FOUT[:] = 0.0
     buf.ADOT[:] = 0.0
+    # the pressure states: the muscles' manifolds start at the return pressure, the
+    # cylinders' pressure differences (and the muscles of a cylinder run) at 0
+    buf.PSTATE[:] = 0.0
+    if not is_cylinder(cfg.actuation):
+        buf.PSTATE[robot.muscle_act.ravel()] = supply.tank_Pa
 
 
 def _set_boom(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfig):
@@ -273,10 +277,6 @@ def initial_state(robot: RobotModel, d: mujoco.MjData, cycle: GaitCycle, cfg: Ru
     lowest = min(_foot_bottom(m, d, g) for g in robot.foot_geoms)
     d.qpos[1] -= lowest - 1e-4
     mujoco.mj_kinematics(m, d)
-    # the muscles' manifolds start at the return pressure (the cylinders' pressure difference at 0)
-    if not is_cylinder(cfg.actuation):
-        for a in robot.muscle_act.ravel():
-            d.act[m.actuator_actadr[a]] = cfg.tank_Pa
 
 
 def _foot_bottom(m, d, g):
@@ -328,6 +328,7 @@ class Runner:
                 k = min(chunk, steps - done)
                 buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
                 mujoco.mj_step(m, d, nstep=k)
+                self.binding.check()   # every step of this chunk was the bound MjData's
                 log[done:done + k] = buf.LOG[:k]
                 seg = log[done:done + k]
                 bad = (seg[:, L.L_Z] + 0.90 < FALL_TORSO_Z_M) | (seg[:, legz:legz + 6][:, [0, 1, 3, 4]].min(axis=1)

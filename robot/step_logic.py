@@ -11,10 +11,14 @@
 3. `mujoco_work`: the work of the forces MuJoCo actually applied, from MjData's own
    actuator_force and actuator_velocity (one step late, as MuJoCo computes them), for
    the mechanical closure.
+4. `integrate_pressures`: the pressure states (layout.Buffers.PSTATE) take one explicit
+   Euler step from the rates the components returned, p + dp/dt * dt, the same update
+   MuJoCo applies to act, so moving the state out of act changes no result.
 
-The compiled mjcb callbacks call `control_step` through pointers into MjData; the Python
-reference path calls its interpreted twin `control_step.py_func` with the same arrays.
-It writes the actuator forces and act derivatives that act_bias / act_dyn hand back.
+It runs as MuJoCo's one control callback (robot/binding.py) and writes every actuator's
+force into ctrl, which MuJoCo's own force actuators (gain 1, no bias, no dynamics) apply
+unchanged. The compiled callback calls `control_step` through pointers into MjData; the
+Python reference path calls its interpreted twin `control_step.py_func` with the same arrays.
 """
 from __future__ import annotations
 
@@ -79,7 +83,10 @@ def controller_step(qpos, qvel, qbias, P, JP, T, S, TAU, LOG, row, log):
 
 @jit
 def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, LOG, row, log):
-    """Allocation and the actuators' component steps; returns the total supply flow (m^3/s)."""
+    """Allocation and the actuators' component steps; returns the total supply flow (m^3/s).
+
+    act: the pressure states (read only: integrate_pressures steps them from ADOT);
+    FOUT: MjData's ctrl, where each actuator's force (N) goes."""
     dt = P[L.DT]
     t = S[L.S_STEP] * dt
     # A drooping supply (an effect the diagnosis looks for) loses pressure with the flow it
@@ -171,8 +178,16 @@ def mujoco_work(aforce, avel, P, S, ACC):
 
 
 @jit
-def control_step(qpos, qvel, act, alen, avel, aforce, qbias, xpos, xquat, sdata, P, JP, MP, SB, T, S, PW, TAU,
-                 ACC, FOUT, ADOT, LOG):
+def integrate_pressures(pstate, rate, dt):
+    """Explicit Euler, written as MuJoCo's mj_advance writes act + act_dot * timestep."""
+    for a in range(pstate.shape[0]):
+        pstate[a] = pstate[a] + rate[a] * dt
+
+
+@jit
+def control_step(qpos, qvel, alen, avel, aforce, qbias, xpos, xquat, sdata, ctrl, P, JP, MP, SB, T, S, PW, TAU,
+                 ACC, pstate, ADOT, LOG):
+    """One step: MjData's arrays (qpos .. sdata read, ctrl written), then the buffers."""
     step = S[L.S_STEP]
     nu = int(P[L.NU])
     row = int(step - S[L.S_LOG_BASE])
@@ -185,7 +200,8 @@ def control_step(qpos, qvel, act, alen, avel, aforce, qbias, xpos, xquat, sdata,
     controller_step(qpos, qvel, qbias, P, JP, T, S, TAU, LOG, row, log)
     # a pitch-free torso: the hips' torques come from the balance law (robot/balance.py)
     B.balance_step(qpos, qvel, xpos, sdata, P, JP, T, S, TAU, LOG, row, log)
-    S[L.S_QSUP] = actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, LOG, row, log)
+    S[L.S_QSUP] = actuator_step(pstate, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, ctrl, ADOT, LOG, row, log)
+    integrate_pressures(pstate, ADOT, P[L.DT])
     if log:
         _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nu)
         B.log_balance(LOG, row, B.balance_col(nu, int(P[L.NBODY])), qpos, qvel, P)
