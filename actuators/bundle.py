@@ -265,9 +265,9 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     # the recruited fibers carry what the idle ones do not
     p_cmd = pt
     if n > 0:
-        p_cmd = K.pressure_for_tension((demand - t_idle) / n, eps, v_short, r0, al, a, b, me, fc, ec, vs, ps,
-                                       st[BS_P_CMD])
-        st[BS_P_CMD] = p_cmd   # the next step's guess
+        p_cmd = K.pressure_for_tension_s((demand - t_idle) / n, eps, sgn, r0, a, b, me, fc, ec, ps, st[BS_P_CMD])
+        if p_cmd > 0.0:
+            st[BS_P_CMD] = p_cmd   # the next step's guess (kept through a pause in the demand)
         if p_cmd < pt:
             p_cmd = pt
     p_dot = (p_cmd - p) / prm[BP_TAU]

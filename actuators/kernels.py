@@ -30,6 +30,17 @@ def poly(coef, x):
 
 
 @jit
+def poly_dx(coef, x):
+    """(sum_k coef[k] x^k, its derivative in x) by Horner together; the value is poly's, bit for bit."""
+    acc = 0.0
+    der = 0.0
+    for k in range(coef.shape[0] - 1, -1, -1):
+        der = der * x + acc
+        acc = acc * x + coef[k]
+    return acc, der
+
+
+@jit
 def fiber_ab(alpha0):
     """Seed Eq. 5: a = 3/tan^2(alpha0), b = 1/sin^2(alpha0)."""
     t = math.tan(alpha0)
@@ -67,11 +78,23 @@ def tuned_force_fit(fmax, emax, eps, a, b, eps_ideal):
     F = Fmax [a(1 - k eps)^2 - b]/(a - b), k = eps_ideal/eps_max, so F(0) = Fmax and
     F(eps_max) = 0; never compression. (Hot paths evaluate the fits once per pressure.)
     """
+    return tuned_force_fit_dp(fmax, 0.0, emax, 0.0, eps, a, b, eps_ideal)[0]
+
+
+@jit
+def tuned_force_fit_dp(fmax, dfmax, emax, demax, eps, a, b, eps_ideal):
+    """(tuned_force_fit, its derivative in pressure) given the fits' slopes dFmax/dP and
+    deps_max/dP: k = eps_ideal/eps_max moves with P, so u = 1 - k eps does too."""
     if emax <= 0.0 or eps >= emax:
-        return 0.0
+        return 0.0, 0.0
     k_eps = eps_ideal / emax
-    f = fmax * (a * (1.0 - k_eps * eps) ** 2 - b) / (a - b)
-    return f if f > 0.0 else 0.0
+    u = 1.0 - k_eps * eps
+    g = a * u ** 2 - b
+    f = fmax * g / (a - b)
+    if f <= 0.0:
+        return 0.0, 0.0
+    du = eps * eps_ideal * demax / (emax * emax)   # d(1 - k eps)/dP, dk/dP = -eps_ideal demax / emax^2
+    return f, (dfmax * g + fmax * 2.0 * a * u * du) / (a - b)
 
 
 @jit
@@ -130,36 +153,60 @@ def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_
     """Smallest pressure in [0, p_max] whose tension at this strain and speed meets `force`.
 
     The branch follows the motion (hysteretic_tension): a fiber being stretched pulls
-    harder at the same pressure, so it needs less. With a guess (the last step's answer)
-    a few secant steps from it usually land within 1e-10 of the force in two or three
-    evaluations; otherwise, or if they stray, Illinois regula falsi on the bracket
-    [0, p_max], which never leaves it. Returns p_max when even p_max falls short.
+    harder at the same pressure, so it needs less. See pressure_for_tension_s."""
+    return pressure_for_tension_s(force, eps, friction_sign(v_short, v_slip), r0, a, b, eps_ideal, fmax_coef,
+                                  emax_coef, p_max, p_guess)
+
+
+@jit
+def pressure_for_tension_s(force, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef, p_max, p_guess=0.0):
+    """pressure_for_tension on the branch of friction sign s (friction_sign of the speed).
+
+    Tolerance: the tension meets the force within 1e-10 of it. That is far below what the
+    command needs (the valve's lag filters it, and 1e-10 of the supply is a fraction of a
+    Pa), but it keeps runs reproducible to rounding whatever the guess.
+
+    Newton on the analytic slope d(tension)/dP (branch_tension_dp), from the guess (the
+    last step's answer; the command moves little in one step) or else from the
+    virtual-work estimate, safeguarded by the bracket [lo, hi] it keeps: a step that
+    leaves it, or a non-increasing slope, falls back to Illinois regula falsi on the
+    bracket, which never leaves it. Newton stops when a step is below 1e-6 of the
+    pressure: its residual is then of order (1e-6)^2 of the force (quadratic convergence),
+    within the tolerance, without evaluating the tension again. From the last step's
+    answer that is one or two slope evaluations. Returns p_max when even p_max falls short.
     """
     if force <= 0.0:
         return 0.0
-    s = friction_sign(v_short, v_slip)
     tol = 1e-10 * force
-    if p_guess > 0.0 and p_guess < p_max:
-        x0, x1 = p_guess, p_guess * (1.0 + 1e-3)
-        f0 = branch_tension(x0, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
-        if abs(f0) <= tol:
-            return x0
-        f1 = branch_tension(x1, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
-        for _ in range(4):
-            if f1 == f0:
-                break
-            x2 = x1 - f1 * (x1 - x0) / (f1 - f0)
-            if not (0.0 < x2 < p_max):
-                break
-            f2 = branch_tension(x2, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
-            if abs(f2) <= tol:
-                return x2
-            x0, f0, x1, f1 = x1, f1, x2, f2
-    f_hi = branch_tension(p_max, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
-    if f_hi <= 0.0:
-        return p_max
     lo, hi = 0.0, p_max
     f_lo = -force
+    f_hi = 0.0
+    hi_known = False
+    x = p_guess
+    if not (0.0 < x < p_max):
+        c = ideal_force_ab(p_max, eps, r0, a, b)   # >= the tension at p_max on every branch but stretch
+        x = p_max * force / c if c > force else 0.5 * p_max
+    for _ in range(8):
+        t, dt = branch_tension_dp(x, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)
+        f = t - force
+        if abs(f) <= tol:
+            return x
+        if f > 0.0:
+            hi, f_hi, hi_known = x, f, True
+        else:
+            lo, f_lo = x, f
+        if dt <= 0.0:
+            break
+        x_new = x - f / dt
+        if not (lo < x_new < hi):
+            break
+        if abs(x_new - x) <= 1e-6 * x_new:
+            return x_new
+        x = x_new
+    if not hi_known:
+        f_hi = branch_tension(p_max, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
+        if f_hi <= 0.0:
+            return p_max
     side = 0
     for _ in range(100):
         p = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
@@ -263,18 +310,37 @@ def friction_sign(v_short, v_slip):
 def branch_tension_fit(p, fmax, emax, eps, s, r0, a, b, eps_ideal):
     """(tension, friction force) at friction sign s: p dV/dL - F_fr s, F_fr = p dV/dL - F_tuned,
     with the fits already evaluated at p (Fmax(p), eps_max(p))."""
+    t, gap, _ = branch_tension_fit_dp(p, fmax, 0.0, emax, 0.0, eps, s, r0, a, b, eps_ideal)
+    return t, gap
+
+
+@jit
+def branch_tension_fit_dp(p, fmax, dfmax, emax, demax, eps, s, r0, a, b, eps_ideal):
+    """branch_tension_fit and d(tension)/dP, given the fits' slopes at p (0 where clipped)."""
     if p <= 0.0:
-        return 0.0, 0.0
+        return 0.0, 0.0, 0.0
     f_vw = ideal_force_ab(p, eps, r0, a, b)
-    gap = f_vw - tuned_force_fit(fmax, emax, eps, a, b, eps_ideal)
+    ft, dft = tuned_force_fit_dp(fmax, dfmax, emax, demax, eps, a, b, eps_ideal)
+    gap = f_vw - ft
+    dgap = f_vw / p - dft   # the virtual-work force is linear in P
     if gap < 0.0:
         gap = 0.0
-    return f_vw - gap * s, gap
+        dgap = 0.0
+    return f_vw - gap * s, gap, f_vw / p - dgap * s
 
 
 @jit
 def branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef):
     return branch_tension_fit(p, poly(fmax_coef, p), poly(emax_coef, p), eps, s, r0, a, b, eps_ideal)
+
+
+@jit
+def branch_tension_dp(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef):
+    """(tension, d tension / dP) on the branch of sign s: the fits and their slopes in one pass."""
+    fmax, dfmax = poly_dx(fmax_coef, p)
+    emax, demax = poly_dx(emax_coef, p)
+    t, _, dt = branch_tension_fit_dp(p, fmax, dfmax, emax, demax, eps, s, r0, a, b, eps_ideal)
+    return t, dt
 
 
 @jit

@@ -151,16 +151,16 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
 
 def _check_user(m, a, name, path):
     """Each actuator must be MuJoCo's plain force actuator, force = ctrl: the control step
-    (robot/step_logic.py) writes every force into ctrl, so any gain, bias, dynamics or limit
-    would change the force it computed (and the ledger would book a force never applied)."""
+    (robot/step_logic.py) writes every force into ctrl, so a gain, bias or dynamics would
+    turn it into another force. A ctrl or force limit is left to MuJoCo: it is a limit on
+    what reaches the load, and the mechanical closure (the fluid side against MjData's
+    actuator_force x actuator_velocity) shows whatever it takes away."""
     ok = (m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED and m.actuator_gainprm[a, 0] == 1.0
           and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
-          and m.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE and m.actuator_actnum[a] == 0
-          and not m.actuator_ctrllimited[a] and not m.actuator_forcelimited[a])
+          and m.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE and m.actuator_actnum[a] == 0)
     if not ok:
         raise InputError(f"actuator {name}", "not a plain force actuator",
-                         'gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" '
-                         'forcelimited="false"', path)
+                         'gaintype="fixed" gainprm="1" biastype="none" dyntype="none"', path)
 
 
 def design_muscles(robot: RobotModel, window, supply_Pa: float, margin: float) -> list:

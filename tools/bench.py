@@ -1,115 +1,167 @@
 """`mckibben bench`: speed as ratios measured in one run, never as absolute claims.
 
-Step rates are compared with the same MJCF on MuJoCo's native actuators stepped with
-no Python per step: the ratio is the median of interleaved native/scheme pairs, with its
-interquartile range (`*_iqr`). Other figures are the best of a few repeats.
-The JSON is versioned so that figures can be compared over time.
+Every figure is the median of repeated, interleaved samples, with its interquartile range
+(`*_iqr`, in the figure's units; `*_iqr_rel`, over the median):
+- step rates: the same MJCF on MuJoCo's native actuators, stepped with no Python per step,
+  against each scheme's full compiled step (playback, balance, recruitment, valves, ledger
+  and the per-step log, stepped in log-sized chunks as a run steps). Each sample is one
+  native block and one scheme block back to back, each of at least `block_s` of stepping
+  (10 s walk segments from the start pose, repeated; resets are not timed); the ratio is
+  t_native / t_scheme over the same number of steps, so load that hits both cancels;
+- `realtime_factor_walk`: simulated over wall seconds of a default 10 s bundle walk, and
+  `rerun_overhead_ratio`: the same walk with its rerun recording over the plain walk,
+  from back-to-back pairs. `native_realtime_factor` is the native model's, measured in
+  the same blocks: the walk cannot beat it by more than its step-rate ratio.
+The load average before and after is stored: a loaded machine slows every figure, and the
+ratios less than the absolute rates. The JSON is versioned so that figures can be compared.
 """
 from __future__ import annotations
 
+import math
+import os
 import platform
+import tempfile
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 import mckibben_biped.gaits as gaits
-from mckibben_biped.robot import native
+from mckibben_biped.robot import layout as L, native
 from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.fileio import write_json
 
-BENCH_VERSION = 2   # 2: step-rate ratios are medians of interleaved native/scheme pairs
+# 3: blocks of >= 1 s (quick: 0.25 s) stepped as a run steps (log included), medians and IQR of
+#    interleaved samples for every figure, the load average stored; 2: medians of 10,000-step pairs
+BENCH_VERSION = 3
+SEGMENT_S = 10.0        # simulated seconds per segment: a default walk's length, then the pose resets
+HIP_HEIGHT_M = 0.84
 
 
-def _best(fn, repeats=3):
-    return min(fn() for _ in range(repeats))
+def spread(samples) -> dict:
+    """median, IQR (q75 - q25) and IQR over the median of the samples."""
+    q25, q50, q75 = np.percentile(np.asarray(samples, dtype=float), [25, 50, 75])
+    return {"median": float(q50), "iqr": float(q75 - q25), "iqr_rel": float((q75 - q25) / q50) if q50 else math.nan}
 
 
-def _native_timer(path: str, steps: int):
-    """A function that steps the native-actuator model `steps` times and returns the seconds."""
+def _native_stepper(path: str):
+    """stepper(n) -> seconds spent in mj_step for n steps of the native-actuator model."""
     m = native.native_model(path)
     d = mujoco.MjData(m)
     cyc = gaits.load_gait("walk")
     robot = walking.runner(None).robot
-    initial_state(robot, d, cyc, RunConfig(speed_scale=1.0), 0.84)
+    initial_state(robot, d, cyc, RunConfig(speed_scale=1.0), HIP_HEIGHT_M)
     d.ctrl[:] = native.servo_ctrl(m, cyc.sample(0.0)[0])
     d.act[:] = d.ctrl
-    start = (d.qpos.copy(), d.qvel.copy(), d.act.copy())
+    start = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
+    seg = int(round(SEGMENT_S / m.opt.timestep))
 
-    def once():
-        d.qpos[:], d.qvel[:], d.act[:] = start
-        d.time = 0.0
-        t0 = time.perf_counter()
-        mujoco.mj_step(m, d, nstep=steps)
-        return time.perf_counter() - t0
-    return once
-
-
-def _scheme_timer(runner: Runner, actuation: str, steps: int):
-    """Seconds for `steps` steps of the full model (playback, recruitment, valves, ledger, log)."""
-    cyc = gaits.load_gait("walk")
-    cfg = RunConfig(actuation=actuation, duration_s=steps * runner.robot.model.opt.timestep, speed_scale=1.0,
-                    compiled=runner.binding.compiled)
-
-    def once():
-        fill_buffers(runner.buf, runner.robot, cyc, cfg, 0.84)   # state, ledger and log reset as for a run
-        initial_state(runner.robot, runner.d, cyc, cfg, 0.84)
-        with runner.binding:
+    def stepper(n: int) -> float:
+        spent = 0.0
+        while n > 0:
+            mujoco.mj_resetData(m, d)
+            d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = start
+            k = min(seg, n)
             t0 = time.perf_counter()
-            mujoco.mj_step(runner.robot.model, runner.d, nstep=steps)
-            return time.perf_counter() - t0
-    return once
+            mujoco.mj_step(m, d, nstep=k)
+            spent += time.perf_counter() - t0
+            n -= k
+        return spent
+    return stepper
 
 
-def interleaved_ratio(native_once, scheme_once, reps: int) -> tuple[float, float]:
-    """Median and interquartile range of t_native / t_scheme over `reps` back-to-back pairs.
+def _scheme_stepper(runner: Runner, actuation: str):
+    """stepper(n) -> seconds spent stepping n steps of the full model under `actuation`: 10 s
+    segments from the start state, each stepped in chunks of the log's rows as Runner.run does."""
+    cyc = gaits.load_gait("walk")
+    cfg = RunConfig(actuation=actuation, duration_s=SEGMENT_S, speed_scale=1.0, compiled=runner.binding.compiled)
+    m, d, buf = runner.robot.model, runner.d, runner.buf
+    fill_buffers(buf, runner.robot, cyc, cfg, HIP_HEIGHT_M)   # the feedforward table once; state below per segment
+    fresh = {k: v.copy() for k, v in vars(buf).items() if isinstance(v, np.ndarray) and k != "LOG"}
+    seg = int(round(SEGMENT_S / m.opt.timestep))
+    chunk = buf.LOG.shape[0]
 
-    Pairing each scheme block with a native block measured just before it cancels most of
-    what a shared machine does to both; the median drops the pairs a stall hit."""
-    r = np.array([native_once() / scheme_once() for _ in range(reps)])
-    q25, q50, q75 = np.percentile(r, [25, 50, 75])
-    return float(q50), float(q75 - q25)
+    def stepper(n: int) -> float:
+        spent = 0.0
+        with runner.binding:
+            while n > 0:
+                for k, v in fresh.items():
+                    np.copyto(getattr(buf, k), v)
+                initial_state(runner.robot, d, cyc, cfg, HIP_HEIGHT_M)
+                left = min(seg, n)
+                n -= left
+                t0 = time.perf_counter()
+                while left > 0:
+                    k = min(chunk, left)
+                    buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
+                    mujoco.mj_step(m, d, nstep=k)
+                    left -= k
+                spent += time.perf_counter() - t0
+        return spent
+    return stepper
 
 
-def step_rate_native(path: str, steps: int) -> float:
-    return steps / _best(_native_timer(path, steps))
+def steps_for(stepper, block_s: float) -> int:
+    """Steps that take at least block_s with this stepper (from a short calibration run)."""
+    n = 2000
+    t = stepper(n)
+    return max(n, int(math.ceil(n * block_s / max(t, 1e-9))))
 
 
-def step_rate_scheme(runner: Runner, actuation: str, steps: int) -> float:
-    return steps / _best(_scheme_timer(runner, actuation, steps))
+def interleaved_ratio(native_step, scheme_step, steps: int, reps: int) -> tuple[dict, list, list]:
+    """Spread of t_native / t_scheme over `reps` back-to-back blocks of `steps` steps each,
+    with the per-step seconds of each side."""
+    tn, ts = [], []
+    for _ in range(reps):
+        tn.append(native_step(steps))
+        ts.append(scheme_step(steps))
+    r = np.array(tn) / np.array(ts)
+    return spread(r), [t / steps for t in tn], [t / steps for t in ts]
+
+
+def _put(out: dict, name: str, sp: dict):
+    out[name] = sp["median"]
+    out[f"{name}_iqr"] = sp["iqr"]
+    out[f"{name}_iqr_rel"] = sp["iqr_rel"]
 
 
 def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis: bool = True) -> dict:
-    steps = 2000 if quick else 10000
+    block_s = 0.25 if quick else 1.0
+    reps = 5 if quick else 7
+    walk_s = 2.0 if quick else 10.0
     path = str(walking.runner(None).robot.path)
     out = {"bench_version": BENCH_VERSION, "machine": {"python": platform.python_version(),
-           "mujoco": mujoco.__version__, "processor": platform.processor() or platform.machine()},
-           "steps": steps}
-    nat = _native_timer(path, steps)
+           "mujoco": mujoco.__version__, "processor": platform.processor() or platform.machine(),
+           "cpus": os.cpu_count(), "load_average_1min_before": os.getloadavg()[0]},
+           "quick": quick, "block_s": block_s, "repetitions": reps, "walk_duration_s": walk_s}
+    if quick:
+        out["quick_note"] = f"quick: blocks of {block_s} s and {walk_s} s walks, shorter than the full bench's 1 s / 10 s"
+    nat = _native_stepper(path)
+    nat(2000)   # warm
     fast = walking.runner(None, compiled=True)
-    reps = 5 if quick else 9
+    dt = fast.robot.model.opt.timestep
+    steps = steps_for(nat, block_s)
+    out["steps_per_block"] = steps
+    native_us = []
     for s in SCHEMES:
-        once = _scheme_timer(fast, s, steps)
-        once()   # warm
-        med, iqr = interleaved_ratio(nat, once, reps)
-        out[f"step_rate_ratio_{s}_vs_native"] = med
-        out[f"step_rate_ratio_{s}_vs_native_iqr"] = iqr
-    native_rate = steps / _best(nat)
-    out["native_steps_per_s"] = native_rate
+        sch = _scheme_stepper(fast, s)
+        sch(2000)   # warm
+        n = max(steps, steps_for(sch, block_s))   # both sides of a pair step the same count, each >= block_s
+        sp, tn, ts = interleaved_ratio(nat, sch, n, reps)
+        _put(out, f"step_rate_ratio_{s}_vs_native", sp)
+        out[f"step_us_{s}"] = float(np.median(ts)) * 1e6
+        native_us += tn
+    out["step_us_native"] = float(np.median(native_us)) * 1e6
+    out["native_steps_per_s"] = 1.0 / float(np.median(native_us))
+    _put(out, "native_realtime_factor", spread([dt / t for t in native_us]))
+    # the Python reference path: a short block (it is ~100x slower), against the compiled one
     slow = walking.runner(None, compiled=False)
-    py_rate = step_rate_scheme(slow, "bundle", max(200, steps // 20))
-    out["step_rate_ratio_compiled_vs_python"] = step_rate_scheme(fast, "bundle", steps) / py_rate
-    res = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=10.0))
-    walls = [res.wall_s] + [walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=10.0)).wall_s
-                            for _ in range(2)]
-    out["realtime_factor_walk"] = 10.0 / min(walls)
-    try:
-        from mckibben_biped.tools import recording
-        out["rerun_overhead_ratio"] = recording.overhead_ratio(10.0, repeats=5)
-    except (ImportError, AttributeError) as e:
-        out["rerun_overhead_ratio"] = None
-        out["rerun_overhead_note"] = f"not measured: {e}"
+    py, cc = _scheme_stepper(slow, "bundle"), _scheme_stepper(fast, "bundle")
+    n_py = 200 if quick else 500
+    out["step_rate_ratio_compiled_vs_python"] = float(np.median([py(n_py) / cc(n_py) for _ in range(3)]))
+    out.update(walk_speed(walk_s, reps))
     if include_diagnosis:
         out.update(_diagnosis_time())
     if include_sweep:
@@ -118,14 +170,45 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
             out["sweep"] = sweep_engine.scaling_benchmark()
         except (ImportError, AttributeError) as e:
             out["sweep"] = {"note": f"not measured: {e}"}
+    out["machine"]["load_average_1min_after"] = os.getloadavg()[0]
+    return out
+
+
+def walk_speed(duration_s: float, reps: int) -> dict:
+    """realtime_factor_walk and rerun_overhead_ratio from `reps` back-to-back pairs of a default
+    bundle walk and the same walk recorded (what `mckibben walk --rerun` runs)."""
+    cfg = RunConfig(gait="walk", actuation="bundle", duration_s=duration_s)
+    out = {}
+    try:
+        from mckibben_biped.tools import recording
+    except ImportError as e:
+        recording = None
+        out["rerun_overhead_note"] = f"not measured: {e}"
+    rtf, ratio = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        rrd = Path(tmp) / "bench.rrd"
+        walking.walk(cfg)
+        if recording:
+            recording.walk_recorded(cfg, rrd)   # warm: rerun's import and first recording
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            res = walking.walk(cfg)
+            t_walk = time.perf_counter() - t0
+            rtf.append(duration_s / res.wall_s)
+            if recording:
+                t0 = time.perf_counter()
+                recording.walk_recorded(cfg, rrd)
+                ratio.append((time.perf_counter() - t0) / t_walk)
+    _put(out, "realtime_factor_walk", spread(rtf))
+    if ratio:
+        _put(out, "rerun_overhead_ratio", spread(ratio))
+    else:
+        out["rerun_overhead_ratio"] = None
     return out
 
 
 def _diagnosis_time() -> dict:
-    """Wall time of `diagnose` on a 9-trial dynamometer set with braid friction (best of 3)."""
-    import tempfile
-    from pathlib import Path
-
+    """Wall time of `diagnose` on a 9-trial dynamometer set with braid friction (median of 3)."""
     from mckibben_biped.tools.diagnosis import diagnose, make_trial_set
 
     with tempfile.TemporaryDirectory() as d:
@@ -136,13 +219,14 @@ def _diagnosis_time() -> dict:
             diagnose(Path(d) / "set")
             return time.perf_counter() - t0
         once()  # warm: numba compiles the effect loops once per process
-        return {"diagnosis_9trial_s": _best(once)}
+        return {"diagnosis_9trial_s": float(np.median([once() for _ in range(3)]))}
 
 
 def register(sub):
     p = sub.add_parser("bench", help="speed ratios: callbacks vs native MuJoCo, walk real-time factor, rerun, sweep")
     p.add_argument("--json", nargs="?", const="-", default=None, help="write JSON to FILE (or stdout with no FILE)")
-    p.add_argument("--quick", action="store_true", help="fewer steps (for a smoke test)")
+    p.add_argument("--quick", action="store_true", help="blocks of 0.25 s and 2 s walks instead of 1 s and 10 s "
+                   "(a smoke test: noisier; the JSON says so)")
     p.add_argument("--no-sweep", action="store_true", help="skip the sweep scaling measurement")
     p.add_argument("--no-diagnosis", action="store_true", help="skip the diagnosis timing")
     p.set_defaults(func=run)
