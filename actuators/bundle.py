@@ -37,7 +37,7 @@ from . import kernels as K
 from . import ledger as LG
 from .errors import InputError
 from .fiber import Fiber, FiberParams
-from .kernels import jit
+from .kernels import jit, jit_inline
 from .params import check, param
 from .valve import LineParams, SupplyParams, ValveParams
 
@@ -123,7 +123,7 @@ def new_state(out=None) -> np.ndarray:
     return st
 
 
-@jit
+@jit_inline
 def _recruit_command(prm, st, demand, cap, t, dt):
     """Recruitment command with hysteresis (kernels.recruit); on/off valve moves held >= the dwell.
 
@@ -178,7 +178,7 @@ def _leave(prm, st, pw, k, eps, vol, p, dt):
     st[BS_EPS0 + k] = eps
 
 
-@jit
+@jit_inline
 def _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt):
     """Bring the active fibers to the command: fiber 0 at once (proportional valve), the
     on/off fibers one switching time after their command. Energy booked over this step."""

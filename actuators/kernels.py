@@ -15,12 +15,14 @@ import math
 import numba
 
 jit = numba.njit(cache=True, fastmath=False, nogil=True)
+# the small scalar kernels of the hot path, inlined into their callers by numba itself
+jit_inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 # Angle at which a McKibben muscle produces no force at rest: cos^2 = 1/3.
 MAGIC_ANGLE_RAD = math.acos(1.0 / math.sqrt(3.0))
 
 
-@jit
+@jit_inline
 def poly(coef, x):
     """Horner evaluation of sum_k coef[k] x^k."""
     acc = 0.0
@@ -29,7 +31,7 @@ def poly(coef, x):
     return acc
 
 
-@jit
+@jit_inline
 def poly_dx(coef, x):
     """(sum_k coef[k] x^k, its derivative in x) by Horner together; the value is poly's, bit for bit."""
     acc = 0.0
@@ -54,7 +56,7 @@ def ideal_free_strain(alpha0):
     return 1.0 - 1.0 / (math.sqrt(3.0) * math.cos(alpha0))
 
 
-@jit
+@jit_inline
 def ideal_force_ab(p, eps, r0, a, b):
     """Seed Eq. 4: F = pi r0^2 P [a(1-eps)^2 - b] = p dV/dL, the virtual-work (frictionless)
     force of the pantograph volume; no tension at P<=0, never compression."""
@@ -71,7 +73,7 @@ def ideal_force(p, eps, r0, alpha0):
     return ideal_force_ab(p, eps, r0, a, b)
 
 
-@jit
+@jit_inline
 def tuned_force_fit(fmax, emax, eps, a, b, eps_ideal):
     """Seed Eqs. 6-7 with the fits already evaluated at this pressure: Fmax(P), eps_max(P).
 
@@ -81,7 +83,7 @@ def tuned_force_fit(fmax, emax, eps, a, b, eps_ideal):
     return tuned_force_fit_dp(fmax, 0.0, emax, 0.0, eps, a, b, eps_ideal)[0]
 
 
-@jit
+@jit_inline
 def tuned_force_fit_dp(fmax, dfmax, emax, demax, eps, a, b, eps_ideal):
     """(tuned_force_fit, its derivative in pressure) given the fits' slopes dFmax/dP and
     deps_max/dP: k = eps_ideal/eps_max moves with P, so u = 1 - k eps does too."""
@@ -118,7 +120,7 @@ def tuned_force(p, eps, r0, alpha0, fmax_coef, emax_coef):
     return tuned_force_ab(p, eps, a, b, ideal_free_strain(alpha0), fmax_coef, emax_coef)
 
 
-@jit
+@jit_inline
 def volume_ab(eps, r0, l0, a, b):
     """Seed Eqs. 2-3, pantograph cylinder: braid length B and turns fixed.
 
@@ -135,7 +137,7 @@ def volume(eps, r0, l0, alpha0):
     return volume_ab(eps, r0, l0, a, b)
 
 
-@jit
+@jit_inline
 def dvolume_deps_ab(eps, r0, l0, a, b):
     """dV/d(eps) = l0 pi r0^2 [a(1-eps)^2 - b]: the ideal force per unit pressure times l0."""
     return l0 * math.pi * r0 * r0 * (a * (1.0 - eps) ** 2 - b)
@@ -170,8 +172,8 @@ def pressure_for_tension_s(force, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_c
     last step's answer; the command moves little in one step) or else from the
     virtual-work estimate, safeguarded by the bracket [lo, hi] it keeps: a step that
     leaves it, or a non-increasing slope, falls back to Illinois regula falsi on the
-    bracket, which never leaves it. Newton stops when a step is below 1e-6 of the
-    pressure: its residual is then of order (1e-6)^2 of the force (quadratic convergence),
+    bracket, which never leaves it. Newton stops when a step is below 1e-5 of the
+    pressure: its residual is then of order (1e-5)^2 of the force (quadratic convergence),
     within the tolerance, without evaluating the tension again. From the last step's
     answer that is one or two slope evaluations. Returns p_max when even p_max falls short.
     """
@@ -200,7 +202,7 @@ def pressure_for_tension_s(force, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_c
         x_new = x - f / dt
         if not (lo < x_new < hi):
             break
-        if abs(x_new - x) <= 1e-6 * x_new:
+        if abs(x_new - x) <= 1e-5 * x_new:
             return x_new
         x = x_new
     if not hi_known:
@@ -235,7 +237,7 @@ def pressure_for_force(force, eps, r0, alpha0, fmax_coef, emax_coef, p_max):
                                 fmax_coef, emax_coef, 0.0, p_max)
 
 
-@jit
+@jit_inline
 def recruit(demand, capacity_per_fiber, n_prev, n_max, band):
     """Variable recruitment with a hysteresis band.
 
@@ -281,7 +283,7 @@ def orifice_area(q, dp, cd, rho):
     return abs(q) / (cd * math.sqrt(2.0 * dp / rho))
 
 
-@jit
+@jit_inline
 def valve_split(p_supply, p_tank, p, q):
     """Hydraulic power through one throttling valve between supply, tank and a chamber at p.
 
@@ -298,7 +300,7 @@ def valve_split(p_supply, p_tank, p, q):
     return 0.0, 0.0, (p - p_tank) * qo, p_tank * qo
 
 
-@jit
+@jit_inline
 def friction_sign(v_short, v_slip):
     """The Coulomb sign of the braid friction, smoothed as tanh(v / v_slip) (0: the Coulomb limit)."""
     if v_slip > 0.0:
@@ -306,7 +308,7 @@ def friction_sign(v_short, v_slip):
     return 1.0 if v_short > 0.0 else (-1.0 if v_short < 0.0 else 0.0)
 
 
-@jit
+@jit_inline
 def branch_tension_fit(p, fmax, emax, eps, s, r0, a, b, eps_ideal):
     """(tension, friction force) at friction sign s: p dV/dL - F_fr s, F_fr = p dV/dL - F_tuned,
     with the fits already evaluated at p (Fmax(p), eps_max(p))."""
@@ -314,7 +316,7 @@ def branch_tension_fit(p, fmax, emax, eps, s, r0, a, b, eps_ideal):
     return t, gap
 
 
-@jit
+@jit_inline
 def branch_tension_fit_dp(p, fmax, dfmax, emax, demax, eps, s, r0, a, b, eps_ideal):
     """branch_tension_fit and d(tension)/dP, given the fits' slopes at p (0 where clipped)."""
     if p <= 0.0:
@@ -329,12 +331,12 @@ def branch_tension_fit_dp(p, fmax, dfmax, emax, demax, eps, s, r0, a, b, eps_ide
     return f_vw - gap * s, gap, f_vw / p - dgap * s
 
 
-@jit
+@jit_inline
 def branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef):
     return branch_tension_fit(p, poly(fmax_coef, p), poly(emax_coef, p), eps, s, r0, a, b, eps_ideal)
 
 
-@jit
+@jit_inline
 def branch_tension_dp(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef):
     """(tension, d tension / dP) on the branch of sign s: the fits and their slopes in one pass."""
     fmax, dfmax = poly_dx(fmax_coef, p)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernels import jit
+from .kernels import jit, jit_inline
 
 # Accumulator columns (J). The first six keep their historical places.
 TERMS = ("supply", "throttling", "delivered", "mechanical_positive", "mechanical_negative", "returned",
@@ -43,13 +43,13 @@ ACC_COLS = len(TERMS)
 W_SIZE = 12
 
 
-@jit
+@jit_inline
 def clear_powers(pw):
     for i in range(pw.shape[0]):
         pw[i] = 0.0
 
 
-@jit
+@jit_inline
 def book(acc, pw, dt):
     """Integrate one step's powers into the accumulators (rectangle rule for every term)."""
     acc[A_SUPPLY] += pw[W_SUPPLY] * dt

@@ -27,11 +27,11 @@ import math
 from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.bundle import BP_L0, BS_N_ACT, step_bundle
 from mckibben_biped.actuators.cylinder import step_cylinder
-from mckibben_biped.actuators.kernels import jit
+from mckibben_biped.actuators.kernels import jit, jit_inline
 from mckibben_biped.robot import balance as B, layout as L
 
 
-@jit
+@jit_inline
 def _table(T, n, phase, col):
     x = phase * n
     i = int(math.floor(x))
@@ -140,7 +140,7 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
     return q_supply
 
 
-@jit
+@jit_inline
 def _finish(acc, PW, dt, LOG, row, log, a, p, n, force, demand, eps, v):
     """Book the step into the ledger, log it; return the supply flow it drew."""
     LG.book(acc, PW, dt)
@@ -177,7 +177,7 @@ def mujoco_work(aforce, avel, P, S, ACC):
         S[L.S_AVEL0 + a] = avel[a]
 
 
-@jit
+@jit_inline
 def integrate_pressures(pstate, rate, dt):
     """Explicit Euler, written as MuJoCo's mj_advance writes act + act_dot * timestep."""
     for a in range(pstate.shape[0]):

@@ -36,6 +36,10 @@ from mckibben_biped.tools.fileio import write_json
 # 3: blocks of >= 1 s (quick: 0.25 s) stepped as a run steps (log included), medians and IQR of
 #    interleaved samples for every figure, the load average stored; 2: medians of 10,000-step pairs
 BENCH_VERSION = 3
+# Step blocks are timed on this thread's CPU clock: on a shared machine the wall clock also
+# counts the time other processes hold the core, which is no cost of the step (the walk's
+# realtime factor is a wall figure and is timed on the wall clock).
+_clock = time.thread_time
 SEGMENT_S = 10.0        # simulated seconds per segment: a default walk's length, then the pose resets
 HIP_HEIGHT_M = 0.84
 
@@ -64,9 +68,9 @@ def _native_stepper(path: str):
             mujoco.mj_resetData(m, d)
             d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = start
             k = min(seg, n)
-            t0 = time.perf_counter()
+            t0 = _clock()
             mujoco.mj_step(m, d, nstep=k)
-            spent += time.perf_counter() - t0
+            spent += _clock() - t0
             n -= k
         return spent
     return stepper
@@ -92,13 +96,13 @@ def _scheme_stepper(runner: Runner, actuation: str):
                 initial_state(runner.robot, d, cyc, cfg, HIP_HEIGHT_M)
                 left = min(seg, n)
                 n -= left
-                t0 = time.perf_counter()
+                t0 = _clock()
                 while left > 0:
                     k = min(chunk, left)
                     buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
                     mujoco.mj_step(m, d, nstep=k)
                     left -= k
-                spent += time.perf_counter() - t0
+                spent += _clock() - t0
         return spent
     return stepper
 

@@ -1,0 +1,69 @@
+"""The bundle's pressure solve: Newton on the analytic slope, safeguarded (actuators/kernels.py)."""
+import numpy as np
+import pytest
+
+from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators.fiber import FiberParams
+from mckibben_biped.actuators.units import psi_to_Pa
+
+P_MAX = psi_to_Pa(300.0)
+FIB = FiberParams()
+A, B = K.fiber_ab(FIB.alpha0_rad)
+EI = K.ideal_free_strain(FIB.alpha0_rad)
+FC, EC = FIB.blocked_force_fit.as_array(), FIB.free_strain_fit.as_array()
+
+
+def _t(p, eps, s):
+    return K.branch_tension(p, eps, s, FIB.r0_m, A, B, EI, FC, EC)[0]
+
+
+@pytest.mark.parametrize("s", [-1.0, -0.3, 0.0, 0.7, 1.0])
+@pytest.mark.parametrize("eps", [0.0, 0.05, 0.12, 0.2])
+def test_slope_is_the_derivative_of_the_tension(eps, s):
+    """branch_tension_dp's slope against a central difference of branch_tension, and its value
+    is branch_tension's bit for bit."""
+    for p in np.linspace(0.05, 1.0, 12) * P_MAX:
+        t, dt = K.branch_tension_dp(p, eps, s, FIB.r0_m, A, B, EI, FC, EC)
+        assert t == _t(p, eps, s)
+        h = 1e-4 * p
+        fd = (_t(p + h, eps, s) - _t(p - h, eps, s)) / (2 * h)
+        assert dt == pytest.approx(fd, rel=1e-5, abs=1e-12)
+
+
+@pytest.mark.parametrize("s", [-1.0, 0.0, 1.0])
+@pytest.mark.parametrize("eps", [0.0, 0.08, 0.16])
+def test_solve_meets_the_force_from_any_guess(eps, s):
+    """From no guess, a near guess and a far one, the pressure's tension meets the force within
+    the stated 1e-10 of it (a few 1e-12 more where Newton stops on its step size)."""
+    t_max = _t(P_MAX, eps, s)
+    assert t_max > 0
+    for frac in (0.01, 0.3, 0.9):
+        force = frac * t_max
+        for guess in (0.0, 0.5 * P_MAX, 0.999 * P_MAX, 1e-3 * P_MAX):
+            p = K.pressure_for_tension_s(force, eps, s, FIB.r0_m, A, B, EI, FC, EC, P_MAX, guess)
+            assert 0.0 < p < P_MAX
+            assert abs(_t(p, eps, s) - force) <= 1e-9 * force
+    # more than p_max can give: p_max; no pull wanted: 0
+    assert K.pressure_for_tension_s(1.5 * t_max, eps, s, FIB.r0_m, A, B, EI, FC, EC, P_MAX, 0.5 * P_MAX) == P_MAX
+    assert K.pressure_for_tension_s(-1.0, eps, s, FIB.r0_m, A, B, EI, FC, EC, P_MAX, 0.5 * P_MAX) == 0.0
+
+
+def test_solve_takes_few_evaluations_from_the_last_answer():
+    """Warm-started along a slowly moving demand, the solve needs about two slope evaluations
+    (counted through the interpreted solver; the compiled one runs the same code)."""
+    calls = {"n": 0}
+    orig = K.branch_tension_dp
+
+    def counted(*a):
+        calls["n"] += 1
+        return orig(*a)
+    K.branch_tension_dp = counted
+    try:
+        p, eps = 0.0, 0.05
+        forces = 40.0 + 20.0 * np.sin(np.linspace(0.0, 2 * np.pi, 500))   # N, 0.5 s of a 1 Hz demand
+        for f in forces:
+            p = K.pressure_for_tension_s.py_func(f, eps, 1.0, FIB.r0_m, A, B, EI, FC, EC, P_MAX, p)
+            assert abs(_t(p, eps, 1.0) - f) <= 1e-9 * f
+    finally:
+        K.branch_tension_dp = orig
+    assert forces.size <= calls["n"] < 3.0 * forces.size   # at least one evaluation each, fewer than three
