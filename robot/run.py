@@ -319,7 +319,7 @@ class Runner:
         fell, t_fall = False, None
         energy0 = _mechanical_energy(m, d)
         bar = _progress(steps, progress)
-        t0 = _time.perf_counter()
+        t0, c0 = _time.perf_counter(), _time.thread_time()
         done = 0
         with self.binding:
             if on_chunk is not None:
@@ -346,13 +346,13 @@ class Runner:
                 if fell:
                     break
             buf.ACC[:, LG.A_MECH_MJ] += pending_mujoco_work(d, buf)
-        wall = _time.perf_counter() - t0
+        wall, cpu = _time.perf_counter() - t0, _time.thread_time() - c0
         energy1 = _mechanical_energy(m, d)
         if bar:
             bar.close()
         active = (robot.cylinder_act if is_cylinder(cfg.actuation) else robot.muscle_act.ravel()).copy()
         return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), buf.SB.copy(), active, fell, t_fall, wall, dt,
-                         {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt),
+                         {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt), "cpu_s": cpu,
                           "energy_start_J": energy0, "energy_end_J": energy1})
 
 

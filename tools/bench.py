@@ -8,7 +8,8 @@ Every figure is the median of repeated, interleaved samples, with its interquart
   native block and one scheme block back to back, each of at least `block_s` of stepping
   (10 s walk segments from the start pose, repeated; resets are not timed); the ratio is
   t_native / t_scheme over the same number of steps, so load that hits both cancels;
-- `realtime_factor_walk`: simulated over wall seconds of a default 10 s bundle walk, and
+- `realtime_factor_walk`: simulated over wall seconds of a default 10 s bundle walk (its
+  run loop: stepping, log copies, fall checks; `_cpu`: over the thread's CPU seconds), and
   `rerun_overhead_ratio`: the same walk with its rerun recording over the plain walk,
   from back-to-back pairs. `native_realtime_factor` is the native model's, measured in
   the same blocks: the walk cannot beat it by more than its step-rate ratio.
@@ -188,7 +189,7 @@ def walk_speed(duration_s: float, reps: int) -> dict:
     except ImportError as e:
         recording = None
         out["rerun_overhead_note"] = f"not measured: {e}"
-    rtf, ratio = [], []
+    rtf, rtf_cpu, ratio = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         rrd = Path(tmp) / "bench.rrd"
         walking.walk(cfg)
@@ -199,11 +200,15 @@ def walk_speed(duration_s: float, reps: int) -> dict:
             res = walking.walk(cfg)
             t_walk = time.perf_counter() - t0
             rtf.append(duration_s / res.wall_s)
+            rtf_cpu.append(duration_s / res.meta["cpu_s"])
             if recording:
                 t0 = time.perf_counter()
                 recording.walk_recorded(cfg, rrd)
                 ratio.append((time.perf_counter() - t0) / t_walk)
     _put(out, "realtime_factor_walk", spread(rtf))
+    # the same walks on this thread's CPU clock: what the walk costs, without the waits for the
+    # core that other processes cause (equal to the wall figure on an idle machine)
+    _put(out, "realtime_factor_walk_cpu", spread(rtf_cpu))
     if ratio:
         _put(out, "rerun_overhead_ratio", spread(ratio))
     else:
