@@ -37,7 +37,7 @@ from . import kernels as K
 from . import ledger as LG
 from .errors import InputError
 from .fiber import Fiber, FiberParams
-from .kernels import jit
+from .kernels import jit, jit_inline
 from .params import check, param
 from .valve import LineParams, SupplyParams, ValveParams
 
@@ -123,7 +123,7 @@ def new_state(out=None) -> np.ndarray:
     return st
 
 
-@jit
+@jit_inline
 def _recruit_command(prm, st, demand, cap, t, dt):
     """Recruitment command with hysteresis (kernels.recruit); on/off valve moves held >= the dwell.
 
@@ -178,7 +178,7 @@ def _leave(prm, st, pw, k, eps, vol, p, dt):
     st[BS_EPS0 + k] = eps
 
 
-@jit
+@jit_inline
 def _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt):
     """Bring the active fibers to the command: fiber 0 at once (proportional valve), the
     on/off fibers one switching time after their command. Energy booked over this step."""
@@ -265,9 +265,9 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     # the recruited fibers carry what the idle ones do not
     p_cmd = pt
     if n > 0:
-        p_cmd = K.pressure_for_tension((demand - t_idle) / n, eps, v_short, r0, al, a, b, me, fc, ec, vs, ps,
-                                       st[BS_P_CMD])
-        st[BS_P_CMD] = p_cmd   # the next step's guess
+        p_cmd = K.pressure_for_tension_s((demand - t_idle) / n, eps, sgn, r0, a, b, me, fc, ec, ps, st[BS_P_CMD])
+        if p_cmd > 0.0:
+            st[BS_P_CMD] = p_cmd   # the next step's guess (kept through a pause in the demand)
         if p_cmd < pt:
             p_cmd = pt
     p_dot = (p_cmd - p) / prm[BP_TAU]

@@ -15,18 +15,31 @@ import math
 import numba
 
 jit = numba.njit(cache=True, fastmath=False, nogil=True)
+# the small scalar kernels of the hot path, inlined into their callers by numba itself
+jit_inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 # Angle at which a McKibben muscle produces no force at rest: cos^2 = 1/3.
 MAGIC_ANGLE_RAD = math.acos(1.0 / math.sqrt(3.0))
 
 
-@jit
+@jit_inline
 def poly(coef, x):
     """Horner evaluation of sum_k coef[k] x^k."""
     acc = 0.0
     for k in range(coef.shape[0] - 1, -1, -1):
         acc = acc * x + coef[k]
     return acc
+
+
+@jit_inline
+def poly_dx(coef, x):
+    """(sum_k coef[k] x^k, its derivative in x) by Horner together; the value is poly's, bit for bit."""
+    acc = 0.0
+    der = 0.0
+    for k in range(coef.shape[0] - 1, -1, -1):
+        der = der * x + acc
+        acc = acc * x + coef[k]
+    return acc, der
 
 
 @jit
@@ -43,7 +56,7 @@ def ideal_free_strain(alpha0):
     return 1.0 - 1.0 / (math.sqrt(3.0) * math.cos(alpha0))
 
 
-@jit
+@jit_inline
 def ideal_force_ab(p, eps, r0, a, b):
     """Seed Eq. 4: F = pi r0^2 P [a(1-eps)^2 - b] = p dV/dL, the virtual-work (frictionless)
     force of the pantograph volume; no tension at P<=0, never compression."""
@@ -60,18 +73,30 @@ def ideal_force(p, eps, r0, alpha0):
     return ideal_force_ab(p, eps, r0, a, b)
 
 
-@jit
+@jit_inline
 def tuned_force_fit(fmax, emax, eps, a, b, eps_ideal):
     """Seed Eqs. 6-7 with the fits already evaluated at this pressure: Fmax(P), eps_max(P).
 
     F = Fmax [a(1 - k eps)^2 - b]/(a - b), k = eps_ideal/eps_max, so F(0) = Fmax and
     F(eps_max) = 0; never compression. (Hot paths evaluate the fits once per pressure.)
     """
+    return tuned_force_fit_dp(fmax, 0.0, emax, 0.0, eps, a, b, eps_ideal)[0]
+
+
+@jit_inline
+def tuned_force_fit_dp(fmax, dfmax, emax, demax, eps, a, b, eps_ideal):
+    """(tuned_force_fit, its derivative in pressure) given the fits' slopes dFmax/dP and
+    deps_max/dP: k = eps_ideal/eps_max moves with P, so u = 1 - k eps does too."""
     if emax <= 0.0 or eps >= emax:
-        return 0.0
+        return 0.0, 0.0
     k_eps = eps_ideal / emax
-    f = fmax * (a * (1.0 - k_eps * eps) ** 2 - b) / (a - b)
-    return f if f > 0.0 else 0.0
+    u = 1.0 - k_eps * eps
+    g = a * u ** 2 - b
+    f = fmax * g / (a - b)
+    if f <= 0.0:
+        return 0.0, 0.0
+    du = eps * eps_ideal * demax / (emax * emax)   # d(1 - k eps)/dP, dk/dP = -eps_ideal demax / emax^2
+    return f, (dfmax * g + fmax * 2.0 * a * u * du) / (a - b)
 
 
 @jit
@@ -95,7 +120,7 @@ def tuned_force(p, eps, r0, alpha0, fmax_coef, emax_coef):
     return tuned_force_ab(p, eps, a, b, ideal_free_strain(alpha0), fmax_coef, emax_coef)
 
 
-@jit
+@jit_inline
 def volume_ab(eps, r0, l0, a, b):
     """Seed Eqs. 2-3, pantograph cylinder: braid length B and turns fixed.
 
@@ -112,7 +137,7 @@ def volume(eps, r0, l0, alpha0):
     return volume_ab(eps, r0, l0, a, b)
 
 
-@jit
+@jit_inline
 def dvolume_deps_ab(eps, r0, l0, a, b):
     """dV/d(eps) = l0 pi r0^2 [a(1-eps)^2 - b]: the ideal force per unit pressure times l0."""
     return l0 * math.pi * r0 * r0 * (a * (1.0 - eps) ** 2 - b)
@@ -130,36 +155,60 @@ def pressure_for_tension(force, eps, v_short, r0, alpha0, a, b, eps_ideal, fmax_
     """Smallest pressure in [0, p_max] whose tension at this strain and speed meets `force`.
 
     The branch follows the motion (hysteretic_tension): a fiber being stretched pulls
-    harder at the same pressure, so it needs less. With a guess (the last step's answer)
-    a few secant steps from it usually land within 1e-10 of the force in two or three
-    evaluations; otherwise, or if they stray, Illinois regula falsi on the bracket
-    [0, p_max], which never leaves it. Returns p_max when even p_max falls short.
+    harder at the same pressure, so it needs less. See pressure_for_tension_s."""
+    return pressure_for_tension_s(force, eps, friction_sign(v_short, v_slip), r0, a, b, eps_ideal, fmax_coef,
+                                  emax_coef, p_max, p_guess)
+
+
+@jit
+def pressure_for_tension_s(force, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef, p_max, p_guess=0.0):
+    """pressure_for_tension on the branch of friction sign s (friction_sign of the speed).
+
+    Tolerance: the tension meets the force within 1e-10 of it. That is far below what the
+    command needs (the valve's lag filters it, and 1e-10 of the supply is a fraction of a
+    Pa), but it keeps runs reproducible to rounding whatever the guess.
+
+    Newton on the analytic slope d(tension)/dP (branch_tension_dp), from the guess (the
+    last step's answer; the command moves little in one step) or else from the
+    virtual-work estimate, safeguarded by the bracket [lo, hi] it keeps: a step that
+    leaves it, or a non-increasing slope, falls back to Illinois regula falsi on the
+    bracket, which never leaves it. Newton stops when a step is below 1e-5 of the
+    pressure: its residual is then of order (1e-5)^2 of the force (quadratic convergence),
+    within the tolerance, without evaluating the tension again. From the last step's
+    answer that is one or two slope evaluations. Returns p_max when even p_max falls short.
     """
     if force <= 0.0:
         return 0.0
-    s = friction_sign(v_short, v_slip)
     tol = 1e-10 * force
-    if p_guess > 0.0 and p_guess < p_max:
-        x0, x1 = p_guess, p_guess * (1.0 + 1e-3)
-        f0 = branch_tension(x0, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
-        if abs(f0) <= tol:
-            return x0
-        f1 = branch_tension(x1, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
-        for _ in range(4):
-            if f1 == f0:
-                break
-            x2 = x1 - f1 * (x1 - x0) / (f1 - f0)
-            if not (0.0 < x2 < p_max):
-                break
-            f2 = branch_tension(x2, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
-            if abs(f2) <= tol:
-                return x2
-            x0, f0, x1, f1 = x1, f1, x2, f2
-    f_hi = branch_tension(p_max, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
-    if f_hi <= 0.0:
-        return p_max
     lo, hi = 0.0, p_max
     f_lo = -force
+    f_hi = 0.0
+    hi_known = False
+    x = p_guess
+    if not (0.0 < x < p_max):
+        c = ideal_force_ab(p_max, eps, r0, a, b)   # >= the tension at p_max on every branch but stretch
+        x = p_max * force / c if c > force else 0.5 * p_max
+    for _ in range(8):
+        t, dt = branch_tension_dp(x, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)
+        f = t - force
+        if abs(f) <= tol:
+            return x
+        if f > 0.0:
+            hi, f_hi, hi_known = x, f, True
+        else:
+            lo, f_lo = x, f
+        if dt <= 0.0:
+            break
+        x_new = x - f / dt
+        if not (lo < x_new < hi):
+            break
+        if abs(x_new - x) <= 1e-5 * x_new:
+            return x_new
+        x = x_new
+    if not hi_known:
+        f_hi = branch_tension(p_max, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef)[0] - force
+        if f_hi <= 0.0:
+            return p_max
     side = 0
     for _ in range(100):
         p = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
@@ -188,7 +237,7 @@ def pressure_for_force(force, eps, r0, alpha0, fmax_coef, emax_coef, p_max):
                                 fmax_coef, emax_coef, 0.0, p_max)
 
 
-@jit
+@jit_inline
 def recruit(demand, capacity_per_fiber, n_prev, n_max, band):
     """Variable recruitment with a hysteresis band.
 
@@ -234,7 +283,7 @@ def orifice_area(q, dp, cd, rho):
     return abs(q) / (cd * math.sqrt(2.0 * dp / rho))
 
 
-@jit
+@jit_inline
 def valve_split(p_supply, p_tank, p, q):
     """Hydraulic power through one throttling valve between supply, tank and a chamber at p.
 
@@ -251,7 +300,7 @@ def valve_split(p_supply, p_tank, p, q):
     return 0.0, 0.0, (p - p_tank) * qo, p_tank * qo
 
 
-@jit
+@jit_inline
 def friction_sign(v_short, v_slip):
     """The Coulomb sign of the braid friction, smoothed as tanh(v / v_slip) (0: the Coulomb limit)."""
     if v_slip > 0.0:
@@ -259,22 +308,41 @@ def friction_sign(v_short, v_slip):
     return 1.0 if v_short > 0.0 else (-1.0 if v_short < 0.0 else 0.0)
 
 
-@jit
+@jit_inline
 def branch_tension_fit(p, fmax, emax, eps, s, r0, a, b, eps_ideal):
     """(tension, friction force) at friction sign s: p dV/dL - F_fr s, F_fr = p dV/dL - F_tuned,
     with the fits already evaluated at p (Fmax(p), eps_max(p))."""
+    t, gap, _ = branch_tension_fit_dp(p, fmax, 0.0, emax, 0.0, eps, s, r0, a, b, eps_ideal)
+    return t, gap
+
+
+@jit_inline
+def branch_tension_fit_dp(p, fmax, dfmax, emax, demax, eps, s, r0, a, b, eps_ideal):
+    """branch_tension_fit and d(tension)/dP, given the fits' slopes at p (0 where clipped)."""
     if p <= 0.0:
-        return 0.0, 0.0
+        return 0.0, 0.0, 0.0
     f_vw = ideal_force_ab(p, eps, r0, a, b)
-    gap = f_vw - tuned_force_fit(fmax, emax, eps, a, b, eps_ideal)
+    ft, dft = tuned_force_fit_dp(fmax, dfmax, emax, demax, eps, a, b, eps_ideal)
+    gap = f_vw - ft
+    dgap = f_vw / p - dft   # the virtual-work force is linear in P
     if gap < 0.0:
         gap = 0.0
-    return f_vw - gap * s, gap
+        dgap = 0.0
+    return f_vw - gap * s, gap, f_vw / p - dgap * s
 
 
-@jit
+@jit_inline
 def branch_tension(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef):
     return branch_tension_fit(p, poly(fmax_coef, p), poly(emax_coef, p), eps, s, r0, a, b, eps_ideal)
+
+
+@jit_inline
+def branch_tension_dp(p, eps, s, r0, a, b, eps_ideal, fmax_coef, emax_coef):
+    """(tension, d tension / dP) on the branch of sign s: the fits and their slopes in one pass."""
+    fmax, dfmax = poly_dx(fmax_coef, p)
+    emax, demax = poly_dx(emax_coef, p)
+    t, _, dt = branch_tension_fit_dp(p, fmax, dfmax, emax, demax, eps, s, r0, a, b, eps_ideal)
+    return t, dt
 
 
 @jit

@@ -27,8 +27,8 @@ import numpy as np
 from mckibben_biped.actuators import kernels as K
 from mckibben_biped.gaits import JOINTS, load_gait
 from mckibben_biped.robot import model as robot_model
-from mckibben_biped.robot.native import servo, servo_ctrl
 from mckibben_biped.robot.model import DESIGN_SUPPLY_PA
+from mckibben_biped.robot.native import filter_dynamics, servo, servo_ctrl
 from mckibben_biped.robot.run import RunConfig, initial_state
 
 KEY_NAME = "gait_start"
@@ -86,7 +86,7 @@ def native_spec(path=None, supply_Pa: float = DESIGN_SUPPLY_PA, gait: str = "wal
         fits[act.name] = {"g0_N_per_Pa": float(g[0]), "g1_N_per_Pa_m": float(g[1]), **err}
         gain = np.zeros(10)
         gain[0], gain[1] = -g[0], -g[1]   # a tendon actuator pulls with negative force
-        act.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+        filter_dynamics(act)
         act.gaintype = mujoco.mjtGain.mjGAIN_AFFINE
         act.biastype = mujoco.mjtBias.mjBIAS_NONE
         act.gainprm = gain

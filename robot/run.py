@@ -249,8 +249,12 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.S[L.S_LOG_CAP] = buf.LOG.shape[0]
     buf.ACC[:] = 0.0
     buf.LOG[:] = 0.0   # the other scheme's columns are never written: no stale values
-    buf.FOUT[:] = 0.0
     buf.ADOT[:] = 0.0
+    # the pressure states: the muscles' manifolds start at the return pressure, the
+    # cylinders' pressure differences (and the muscles of a cylinder run) at 0
+    buf.PSTATE[:] = 0.0
+    if not is_cylinder(cfg.actuation):
+        buf.PSTATE[robot.muscle_act.ravel()] = supply.tank_Pa
 
 
 def _set_boom(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfig):
@@ -286,10 +290,6 @@ def initial_state(robot: RobotModel, d: mujoco.MjData, cycle: GaitCycle, cfg: Ru
     lowest = min(_foot_bottom(m, d, g) for g in robot.foot_geoms)
     d.qpos[1] -= lowest - 1e-4
     mujoco.mj_kinematics(m, d)
-    # the muscles' manifolds start at the return pressure (the cylinders' pressure difference at 0)
-    if not is_cylinder(cfg.actuation):
-        for a in robot.muscle_act.ravel():
-            d.act[m.actuator_actadr[a]] = cfg.tank_Pa
 
 
 def _foot_bottom(m, d, g):
@@ -332,15 +332,16 @@ class Runner:
         fell, t_fall = False, None
         energy0 = _mechanical_energy(m, d)
         bar = _progress(steps, progress)
-        t0 = _time.perf_counter()
+        t0, c0 = _time.perf_counter(), _time.thread_time()
         done = 0
         with self.binding:
             if on_chunk is not None:
                 on_chunk(log[:0])   # the stepping starts now
             while done < steps:
                 k = min(chunk, steps - done)
-                buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
+                start_log_chunk(buf)
                 mujoco.mj_step(m, d, nstep=k)
+                self.binding.check()   # every step of this chunk was the bound MjData's
                 log[done:done + k] = buf.LOG[:k]
                 seg = log[done:done + k]
                 bad = (seg[:, L.L_Z] + robot.torso_rest_z_m < FALL_TORSO_Z_M) | (seg[:, legz:legz + 6][:, [0, 1, 3, 4]].min(axis=1)
@@ -358,14 +359,20 @@ class Runner:
                 if fell:
                     break
             buf.ACC[:, LG.A_MECH_MJ] += pending_mujoco_work(d, buf)
-        wall = _time.perf_counter() - t0
+        wall, cpu = _time.perf_counter() - t0, _time.thread_time() - c0
         energy1 = _mechanical_energy(m, d)
         if bar:
             bar.close()
         active = (robot.cylinder_act if is_cylinder(cfg.actuation) else robot.muscle_act.ravel()).copy()
         return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), buf.SB.copy(), active, fell, t_fall, wall, dt,
-                         {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt),
+                         {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt), "cpu_s": cpu,
                           "energy_start_J": energy0, "energy_end_J": energy1})
+
+
+def start_log_chunk(buf: L.Buffers, skip: int = 0) -> None:
+    """The step `skip` steps from now writes log row 0 (a run logs every step of a chunk;
+    an environment that steps n sub-steps per action keeps only the last, skip = n - 1)."""
+    buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP] + skip
 
 
 def pending_mujoco_work(d, buf) -> np.ndarray:
