@@ -1,8 +1,10 @@
 """The baselines: a double-acting, double-rod hydraulic cylinder on throttling valves.
 
-Component form: `CylinderParams`, the pressure-difference state (the caller's), and the
-compiled `step_cylinder`. Two valve circuits, charged by the same rules as the bundle
-(the same supply, return pressure and valve time constant):
+Component form: `CylinderParams` (declared with `param`), the parameter row `CP_*` filled
+by `cylinder_row`, the state row `CS_*` (each chamber's pressure) and the compiled
+`step_cylinder`, which the robot's step (robot/step_logic.py), the tests and any rig run.
+Two valve circuits, charged by the same rules as the bundle (the same supply, return
+pressure, oil bulk modulus and valve time constant):
 - `servo4` ("cylinder"): a symmetric, critically centred 4-way servo valve. The chamber
   that grows is always fed from the supply, so the supply gives p_s A |v| whatever the
   load, also when the load drives the motion;
@@ -12,18 +14,51 @@ compiled `step_cylinder`. Two valve circuits, charged by the same rules as the b
   drives the load, the meter-out valve is wide open and only the meter-in valve throttles.
   This is the least that any throttling-valve circuit can draw for a cylinder.
 
+Chambers (actuators/chambers.py). Each of A and B holds its own oil, V = V_dead + A x
+(B: V_dead + A (stroke - x)), at its own pressure (the state). The oil has the fibers'
+bulk modulus (valve.LineParams), so a chamber whose pressure rises draws V dp / beta more
+than its displacement, charged at p_s like any supply flow, and the energy stored is given
+back to the return (meter-out throttling and returned) when it falls, exactly as the
+bundle books its fibers' compression.
+
+Integration. The valve and its force loop make the chamber pressures follow the circuit's
+pressure command with the valve time constant tau (the bundle's manifold model); the oil's
+continuity then says what flow the valve passed, and that flow is what the ledger charges.
+The step is semi-implicit: it advances the pressures first and evaluates the force and
+every flow at the new ones. Booked so, the compression work of a step, p_(k+1) V dp / beta,
+is never less than the change of the stored energy V p^2 / (2 beta) (the difference is
+V dp^2 / (2 beta) >= 0), so the discretisation can only overstate what the oil holds; the
+explicit choice (start pressures) would show the valves losing that much more than the
+supply gave over a pressurise-and-vent cycle.
+Integrating the continuity equation itself, dp/dt = beta (q - dV/dt) / V, explicitly would
+need a step well below the hydraulic natural period: a knee cylinder (A ~ 1.5e-3 m^2, about
+70 cm^3 per chamber at mid-stroke, beta = 1.5 GPa) has a hydraulic stiffness
+beta A^2 (1/V_A + 1/V_B) ~ 1e8 N/m, some 5e4 N m/rad at its 4 cm crank: with the shank's
+~0.1 kg m^2 about the knee that is a ~700 rad/s mode, and the orifice-pressure loop of one
+chamber (its time constant V / (beta dq/dp)) is faster still, both against a 1 ms step. The
+pressure-following model is stable at any step (each update is a first-order lag with
+dt/tau = 0.1) and in the limit of rigid oil (beta = inf) it is exactly the former model
+(the pressure difference as the same lag, applied one step sooner). What it leaves
+out is the compliance's effect on the force (the valve is taken to pass whatever flow the
+pressure command needs); what it keeps is every joule the compression costs.
+
 Sized so that supply pressure times piston area meets the peak force demand with a
 margin (default 1.25: 25 % for valve pressure drop and for acceleration peaks the
 sizing demand does not see).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from . import chambers as C
 from . import kernels as K
 from . import ledger as LG
 from .kernels import jit
 from .params import check, param
+from .valve import LineParams, SupplyParams, ValveParams
 
 DEFAULT_MARGIN = 1.25
 CIRCUITS = ("servo4", "independent")
@@ -32,8 +67,53 @@ CIRCUIT_SERVO4, CIRCUIT_INDEPENDENT = 0, 1
 
 @dataclass(frozen=True)
 class CylinderParams:
+    """A double-rod cylinder and its valve circuit.
+
+    Dead volume of each chamber, V_dead = A end_clearance_m + line_volume_m3: 5 mm of bore
+    beyond the end of stroke (end cap, cushion and port) and 2 cm^3 of passages between the
+    valve and the port, for a valve mounted on the cylinder, as legged robots mount them
+    (HyQ, for instance, carries its servo valves on the actuators) to keep the oil column stiff.
+    """
+
     area_m2: float = param(1e-4, "m^2", 0.0, 1.0, "piston annulus area (both sides, double rod)", lo_open=True)
     circuit: int = param(CIRCUIT_SERVO4, "", 0, 1, "0: symmetric 4-way servo valve, 1: independent metering")
+    stroke_m: float = param(0.1, "m", 0.0, 2.0, "piston stroke", lo_open=True)
+    end_clearance_m: float = param(0.005, "m", 0.0, 0.1, "bore length left in a chamber at its end of stroke")
+    line_volume_m3: float = param(2e-6, "m^3", 0.0, 1e-3, "oil between the valve and each port")
+
+    def dead_volume_m3(self) -> float:
+        return self.area_m2 * self.end_clearance_m + self.line_volume_m3
+
+
+# Parameter row of one cylinder (floats), shared by rig and robot.
+(CP_AREA, CP_CIRCUIT, CP_TAU, CP_P_TANK, CP_KOIL, CP_VDEAD, CP_STROKE, CP_X0) = range(8)
+CP_SIZE = 8
+# State row of one cylinder: each chamber's pressure (Pa, gauge).
+CS_INIT, CS_PA, CS_PB = range(3)
+CS_SIZE = 3
+
+
+def cylinder_row(c: CylinderParams, supply: SupplyParams, valve: ValveParams, line: LineParams,
+                 x0_m: float = 0.0, out=None) -> np.ndarray:
+    """The parameter row of `c`; x0_m is the actuator length at which chamber A is smallest
+    (the piston at its end of stroke), so x = length - x0_m lies in [0, stroke]."""
+    row = np.zeros(CP_SIZE) if out is None else out
+    row[:] = 0.0
+    row[CP_AREA] = c.area_m2
+    row[CP_CIRCUIT] = c.circuit
+    row[CP_TAU] = valve.tau_s
+    row[CP_P_TANK] = supply.tank_Pa
+    row[CP_KOIL] = 0.0 if math.isinf(line.bulk_modulus_Pa) else 1.0 / line.bulk_modulus_Pa
+    row[CP_VDEAD] = c.dead_volume_m3()
+    row[CP_STROKE] = c.stroke_m
+    row[CP_X0] = x0_m
+    return row
+
+
+def new_state(out=None) -> np.ndarray:
+    st = np.zeros(CS_SIZE) if out is None else out
+    st[:] = 0.0
+    return st
 
 
 def size_area(peak_force_N: float, supply_Pa: float, margin: float = DEFAULT_MARGIN) -> float:
@@ -42,42 +122,80 @@ def size_area(peak_force_N: float, supply_Pa: float, margin: float = DEFAULT_MAR
 
 
 @jit
-def step_cylinder(area, circuit, tau, pw, force_demand, dp, v, ps, pt):
-    """One step: pressure-difference state dp (Pa), piston speed v (m/s, positive extends).
+def step_cylinder(prm, st, pw, force_demand, length, v, ps, dt):
+    """One step of dt: the piston at actuator length `length` (m), speed v (m/s, + extends).
 
     The valve commands the pressure difference that makes the demanded force, within what
-    the supply can give over the return (|dp| <= p_s - p_t). Writes this step's powers into
-    pw (ledger.W_*) and returns (force N, d(dp)/dt Pa/s) for the caller to integrate.
+    the supply can give over the return (|dp| <= p_s - p_t); the chamber pressures (state
+    st) follow it with the valve time constant and the circuit's rule
+    (chambers.servo4_pressures / independent_pressures). Semi-implicit: the pressures are
+    advanced over the step first, and the force, the flows and every ledger term of the
+    step are those of the new pressures. Writes this step's powers into pw (ledger.W_*);
+    returns (force N, d(p_A - p_B)/dt Pa/s), the rate of the pressure difference that a
+    caller may mirror (the robot's act then holds the p_A - p_B of the force applied).
     """
+    area, tau, pt, koil = prm[CP_AREA], prm[CP_TAU], prm[CP_P_TANK], prm[CP_KOIL]
+    indep = int(prm[CP_CIRCUIT]) == CIRCUIT_INDEPENDENT
     LG.clear_powers(pw)
-    lim = ps - pt
+    if st[CS_INIT] == 0.0:   # both chambers start at the return pressure
+        st[CS_INIT] = 1.0
+        st[CS_PA] = pt
+        st[CS_PB] = pt
+    pa, pb = st[CS_PA], st[CS_PB]
+    dp = pa - pb
+    lim = ps - pt if ps > pt else 0.0
     dp_cmd = force_demand / area
     if dp_cmd > lim:
         dp_cmd = lim
     if dp_cmd < -lim:
         dp_cmd = -lim
-    force = area * dp
-    if circuit == CIRCUIT_INDEPENDENT:
-        s, mi, mo, ret, chg = K.cylinder_independent(force, v, area, ps, pt)
+    dp_new = dp + dt * (dp_cmd - dp) / tau
+    if indep:
+        pa1, pb1 = C.independent_pressures(dp_new, pt)
     else:
-        s, mi, mo, ret, chg = K.cylinder_servo4(force, v, area, ps, pt)
-    pw[LG.W_CHARGE] = chg
-    pw[LG.W_SUPPLY] = s
-    pw[LG.W_METER_IN] = mi
-    pw[LG.W_METER_OUT] = mo
-    pw[LG.W_RETURNED] = ret
-    pw[LG.W_DELIVERED] = force * v   # (p_a - p_b) A v: the fluid work on the piston
+        pm = 0.5 * (pa + pb)
+        pa1, pb1 = C.servo4_pressures(dp_new, pm + dt * (0.5 * (ps + pt) - pm) / tau)
+    va, vb = C.chamber_volumes(length - prm[CP_X0], prm[CP_STROKE], area, prm[CP_VDEAD])
+    qa_c = C.compression_flow(va, pa, pa1, koil, dt)
+    qb_c = C.compression_flow(vb, pb, pb1, koil, dt)
+    qa = area * v + qa_c
+    qb = -area * v + qb_c
+    # the check valve refills only a chamber at the return pressure
+    tank_a = indep and pa1 <= pt
+    tank_b = indep and pb1 <= pt
+    sa, mia, moa, ra, ca = C.chamber_valve(ps, pt, pa1, qa, tank_a)
+    sb, mib, mob, rb, cb = C.chamber_valve(ps, pt, pb1, qb, tank_b)
+    force = area * (pa1 - pb1)
+    pw[LG.W_SUPPLY] = sa + sb
+    pw[LG.W_CHARGE] = ca + cb
+    pw[LG.W_METER_IN] = mia + mib
+    pw[LG.W_METER_OUT] = moa + mob
+    pw[LG.W_RETURNED] = ra + rb
+    pw[LG.W_DELIVERED] = (pa1 - pb1) * area * v   # p dV of both chambers: the fluid work on the piston
+    pw[LG.W_COMPRESSION] = pa1 * qa_c + pb1 * qb_c
     pw[LG.W_MECH] = force * v
-    pw[LG.W_FLOW] = area * abs(v) if (circuit == CIRCUIT_SERVO4 or force * v >= 0.0) else 0.0
-    return force, (dp_cmd - dp) / tau
+    q_sup = 0.0   # the main supply's flow (the check-valve refill comes from the return line)
+    if qa > 0.0 and not tank_a:
+        q_sup += qa
+    if qb > 0.0 and not tank_b:
+        q_sup += qb
+    pw[LG.W_FLOW] = q_sup
+    st[CS_PA] = pa1
+    st[CS_PB] = pb1
+    return force, (dp_new - dp) / dt
 
 
 class Cylinder:
     def __init__(self, params: CylinderParams, source: str | None = None):
         self.p = check(params, source)
 
+    def row(self, supply: SupplyParams, valve: ValveParams = ValveParams(), line: LineParams = LineParams(),
+            x0_m: float = 0.0):
+        return cylinder_row(self.p, supply, valve, line, x0_m)
+
     def powers(self, force_N, v_m_s, supply_Pa, tank_Pa=0.0):
-        """(supply, meter_in, meter_out, returned, charge) W for a force at speed v on this circuit."""
+        """Steady flow with rigid oil, in closed form (kernels.cylinder_servo4 / _independent):
+        (supply, meter_in, meter_out, returned, charge) W for a force at speed v on this circuit."""
         fn = K.cylinder_independent if self.p.circuit == CIRCUIT_INDEPENDENT else K.cylinder_servo4
         return fn(force_N, v_m_s, self.p.area_m2, supply_Pa, tank_Pa)
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.bundle import BP_SIZE, BS_SIZE
+from mckibben_biped.actuators.cylinder import CP_SIZE, CS_SIZE
 
 # Scalars in P
 DT, P_SUPPLY, P_TANK, SCHEME, CIRCUIT, TAU_VALVE, TABLE_N, RATE, PHASE0, USE_BIAS, NU = range(11)
@@ -32,7 +33,8 @@ SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
 # Per joint (6 rows) in JP
 J_QADR, J_DOFADR, J_KP, J_KD, J_ARM, J_CYL_AREA, J_ACT_FLEX, J_ACT_EXT, J_ACT_CYL = range(9)
-JP_COLS = 9
+J_CYL_ROW = 9     # CP_SIZE slots: the joint's cylinder parameter row (actuators/cylinder.CP_*)
+JP_COLS = J_CYL_ROW + CP_SIZE
 
 # Per muscle (12 rows, 2*j + side) in MP: the bundle's parameter row (actuators/bundle.BP_*),
 # then the muscle's strain at tendon length 0. Its state row in SB (actuators/bundle.BS_*).
@@ -49,10 +51,16 @@ S_STEP, S_LOG_BASE, S_LOG_CAP = 0, 1, 2
 S_QSUP = 3        # total supply flow of the previous step (m^3/s), for the droop
 S_QENC = 4        # 6 slots: encoder-side angle of each joint behind its backlash
 S_AVEL0 = 10      # nu slots: actuator_velocity of the previous step (MuJoCo-side work)
+# then 6 * CS_SIZE slots: each joint's cylinder state row (its chamber pressures), at s_cyl(nu)
+
+
+def s_cyl(nu: int) -> int:
+    """First slot of joint 0's cylinder state row; joint j's starts at s_cyl(nu) + j * CS_SIZE."""
+    return S_AVEL0 + nu
 
 
 def s_size(nu: int) -> int:
-    return S_AVEL0 + nu
+    return s_cyl(nu) + 6 * CS_SIZE
 
 
 # Ledger accumulators ACC (nu rows): actuators/ledger.A_* columns

@@ -17,7 +17,7 @@ import numpy as np
 
 from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.bundle import MAX_FIBERS, BundleParams, bundle_row, check_bundle
-from mckibben_biped.actuators.cylinder import CIRCUIT_INDEPENDENT, CIRCUIT_SERVO4
+from mckibben_biped.actuators.cylinder import CIRCUIT_INDEPENDENT, CIRCUIT_SERVO4, CylinderParams, cylinder_row
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.params import check
 from mckibben_biped.actuators.units import psi_to_Pa
@@ -226,6 +226,10 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
             robot.joint_qadr[j], robot.joint_dofadr[j], kp, kd, robot.moment_arm_m[j], areas[j])
         buf.JP[j, L.J_ACT_FLEX], buf.JP[j, L.J_ACT_EXT] = robot.muscle_act[j]
         buf.JP[j, L.J_ACT_CYL] = robot.cylinder_act[j]
+        # the piston's stroke spans the joint's range at the crank radius (actuator length = gear q)
+        r, (q_lo, q_hi) = float(m.actuator_gear[robot.cylinder_act[j], 0]), robot.joint_range[j]
+        cyl = CylinderParams(area_m2=areas[j], circuit=int(P[L.CIRCUIT]), stroke_m=r * (q_hi - q_lo))
+        cylinder_row(cyl, supply, valve, line, x0_m=r * q_lo, out=buf.JP[j, L.J_CYL_ROW:L.J_CYL_ROW + L.CP_SIZE])
         for s in range(2):
             k = 2 * j + s
             design = robot.muscles[k]

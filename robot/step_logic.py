@@ -22,7 +22,7 @@ import math
 
 from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.bundle import BP_L0, BS_N_ACT, step_bundle
-from mckibben_biped.actuators.cylinder import step_cylinder
+from mckibben_biped.actuators.cylinder import CP_SIZE, CS_SIZE, step_cylinder
 from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.robot import balance as B, layout as L
 
@@ -87,7 +87,6 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
     ps = P[L.P_SUPPLY] - P[L.DROOP] * S[L.S_QSUP]
     if ps < 0.1 * P[L.P_SUPPLY]:
         ps = 0.1 * P[L.P_SUPPLY]
-    pt = P[L.P_TANK]
     tau_v = P[L.TAU_VALVE]
     q_supply = 0.0
     for a in range(act.shape[0]):
@@ -121,13 +120,18 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
                 q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, act[a], SB[k, BS_N_ACT], tension,
                                     demand, eps, -avel[a])
         else:
+            # the cylinder integrates its own chamber pressures (a state row in S); MuJoCo's act
+            # mirrors their difference, p_A - p_B, for observers
             a = int(JP[j, L.J_ACT_CYL])
-            area = JP[j, L.J_CYL_AREA]
-            force, dpdot = step_cylinder(area, int(P[L.CIRCUIT]), tau_v, PW, TAU[j] / r, act[a], avel[a], ps, pt)
+            c0 = L.S_AVEL0 + int(P[L.NU]) + j * CS_SIZE   # layout.s_cyl
+            cs = S[c0:c0 + CS_SIZE]
+            force, dpdot = step_cylinder(JP[j, L.J_CYL_ROW:L.J_CYL_ROW + CP_SIZE], cs, PW, TAU[j] / r, alen[a],
+                                         avel[a], ps, dt)
             ADOT[a] = dpdot
             FOUT[a] = force
             tau_out += r * force
-            q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, act[a], 1.0, force, TAU[j] / r, 0.0, avel[a])
+            q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, force / JP[j, L.J_CYL_AREA], 1.0, force,
+                                TAU[j] / r, 0.0, avel[a])
         if log:
             LOG[row, L.L_TAU + j] = tau_out
     return q_supply
