@@ -24,23 +24,26 @@ bundle books its fibers' compression.
 Integration. The valve and its force loop make the chamber pressures follow the circuit's
 pressure command with the valve time constant tau (the bundle's manifold model); the oil's
 continuity then says what flow the valve passed, and that flow is what the ledger charges.
+Integrating the continuity equation itself, dp/dt = beta (q - dV/dt) / V, with the robot's
+1 ms step would not be stable: the oil column is a stiff spring. The robot's knee cylinder
+(A = 1.75e-3 m^2, about 80 cm^3 per chamber at mid-stroke, beta = 1.5 GPa) has a hydraulic
+stiffness beta A^2 (1/V_A + 1/V_B) ~ 1.1e8 N/m, 1.8e5 N m/rad at its 4 cm crank: with the
+0.36 kg m^2 below the knee that is a 710 rad/s mode, and at the ankle (0.019 kg m^2) a
+3,100 rad/s one, omega dt = 3, beyond what any explicit step holds (< 2 even for symplectic
+Euler), and the orifice-pressure loop of one chamber is faster still. The
+pressure-following model is stable at any step (each update is a first-order lag with
+dt/tau = 0.1) and in the limit of rigid oil (beta = inf) it is the former model (the
+pressure difference as the same lag, applied one step sooner). What it leaves
+out is the compliance's effect on the force (the valve is taken to pass whatever flow the
+pressure command needs); what it keeps is every joule the compression costs.
 The step is semi-implicit: it advances the pressures first and evaluates the force and
 every flow at the new ones. Booked so, the compression work of a step, p_(k+1) V dp / beta,
 is never less than the change of the stored energy V p^2 / (2 beta) (the difference is
 V dp^2 / (2 beta) >= 0), so the discretisation can only overstate what the oil holds; the
 explicit choice (start pressures) would show the valves losing that much more than the
-supply gave over a pressurise-and-vent cycle.
-Integrating the continuity equation itself, dp/dt = beta (q - dV/dt) / V, explicitly would
-need a step well below the hydraulic natural period: a knee cylinder (A ~ 1.5e-3 m^2, about
-70 cm^3 per chamber at mid-stroke, beta = 1.5 GPa) has a hydraulic stiffness
-beta A^2 (1/V_A + 1/V_B) ~ 1e8 N/m, some 5e4 N m/rad at its 4 cm crank: with the shank's
-~0.1 kg m^2 about the knee that is a ~700 rad/s mode, and the orifice-pressure loop of one
-chamber (its time constant V / (beta dq/dp)) is faster still, both against a 1 ms step. The
-pressure-following model is stable at any step (each update is a first-order lag with
-dt/tau = 0.1) and in the limit of rigid oil (beta = inf) it is exactly the former model
-(the pressure difference as the same lag, applied one step sooner). What it leaves
-out is the compliance's effect on the force (the valve is taken to pass whatever flow the
-pressure command needs); what it keeps is every joule the compression costs.
+supply gave over a pressurise-and-vent cycle. (That holds at constant volume; the oil that
+the displacement carries in or out holds p^2 / (2 beta) per m^3, which the linear oil law's
+p q_comp does not book, a term of relative order p / beta ~ 1e-3.)
 
 Sized so that supply pressure times piston area meets the peak force demand with a
 margin (default 1.25: 25 % for valve pressure drop and for acceleration peaks the
