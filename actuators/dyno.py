@@ -9,6 +9,11 @@ step, states at its start, the stroke rate over it, and the manifold pressure ad
 by an explicit Euler step as MuJoCo advances the robot's act. So a muscle's stroke and
 demand replayed here give the robot's ledger for that muscle.
 
+The rig's supply is the ideal constant-pressure source, or with `pump=` the pump,
+accumulator and relief valve of actuators/supply.py: the supply pressure is then a state
+that droops with the bundle's draw, the bundle is charged at it, and the pump keeps its own
+ledger (shaft, relief, stored, what reached the bundle), which closes against the bundle's.
+
 `mechanical_applied` is the rig's own measurement: load cell (the tension) times the
 stroke rate. It shares the tension with the fluid side, so on the rig the mechanical
 closure checks only that p dV (the volume kernel) and the friction law agree.
@@ -25,6 +30,8 @@ from .errors import InputError
 from .fiber import check_inputs
 from .kernels import jit
 from .ledger import closure_rel
+from .supply import SA_SIZE, SS_P, PumpSupplyParams, demand_flow, new_state as new_supply_state, step_supply, \
+    supply_row, totals as supply_totals
 from .valve import LineParams, SupplyParams, ValveParams
 
 SERIES = ("time_s", "stroke_m", "demand_N", "force_N", "pressure_Pa", "active_fibers", "flow_m3_s",
@@ -37,6 +44,7 @@ class DynoResult:
     series: dict   # per interval: arrays of equal length
     totals: dict   # ledger terms in J (actuators/ledger.TERMS)
     switches: int  # on/off fiber-valve switches (the recruitment changes after the first fiber)
+    supply: dict | None = None   # with a pump: its own ledger (actuators/supply.SUPPLY_TERMS), J
 
     def efficiency(self):
         s = self.totals["supply"]
@@ -58,14 +66,21 @@ def check_profile(stroke_m, force_N, time_s, source=None, allow_negative=False):
 
 
 @jit
-def _replay(prm, st, pw, acc, t, x, F, vel, l0, ps, pt, c_line, out):
+def _replay(prm, st, pw, acc, t, x, F, vel, l0, ps, pt, c_line, out, sprm, sst, sacc, p_sup):
+    """sprm of size 0: the ideal source at ps; else the pump node (actuators/supply.py), whose
+    pressure the bundle is charged at and whose state the bundle's draw advances."""
     p = pt
+    pumped = sprm.shape[0] > 0
     for i in range(t.shape[0] - 1):
         dt = t[i + 1] - t[i]
         v = (x[i + 1] - x[i]) / dt if vel.shape[0] == 0 else vel[i]
-        tension, pdot = step_bundle(prm, st, pw, F[i], x[i] / l0, v, p, t[i], dt, ps, c_line)
+        ps_i = sst[SS_P] if pumped else ps
+        tension, pdot = step_bundle(prm, st, pw, F[i], x[i] / l0, v, p, t[i], dt, ps_i, c_line)
         LG.book(acc, pw, dt)
         acc[LG.A_MECH_MJ] += tension * v * dt   # the rig's load cell x stroke rate
+        p_sup[i] = ps_i
+        if pumped:
+            step_supply(sprm, sst, sacc, demand_flow(pw, ps_i), dt)
         row = (t[i], x[i], F[i], tension, p, st[BS_N_ACT], pw[LG.W_FLOW], pw[LG.W_SUPPLY],
                pw[LG.W_METER_IN] + pw[LG.W_METER_OUT], pw[LG.W_METER_IN], pw[LG.W_METER_OUT],
                pw[LG.W_DELIVERED], pw[LG.W_FIBER_LOSS], pw[LG.W_SWITCHING], pw[LG.W_REFILL],
@@ -77,7 +92,8 @@ def _replay(prm, st, pw, acc, t, x, F, vel, l0, ps, pt, c_line, out):
 
 def run_profile(bundle: Bundle, stroke_m, force_N, time_s, supply: SupplyParams, source=None,
                 valve: ValveParams = ValveParams(), line: LineParams = LineParams(),
-                velocity_m_s=None, allow_negative_demand=False) -> DynoResult:
+                velocity_m_s=None, allow_negative_demand=False,
+                pump: PumpSupplyParams | None = None) -> DynoResult:
     """Drive `bundle` along the prescribed (stroke, force) samples; returns series and ledger.
 
     stroke_m is the contraction (positive shortening) from the fiber's rest length. The
@@ -86,6 +102,12 @@ def run_profile(bundle: Bundle, stroke_m, force_N, time_s, supply: SupplyParams,
     (`<muscle>.shortening_velocity_m_s`), which a replay should use. A robot's antagonist
     is given a negative demand (the torque wants the other muscle); allow_negative_demand
     lets a replay pass it on.
+
+    pump: feed the bundle from a pump, accumulator and relief valve (actuators/supply.py)
+    instead of the ideal source at supply.supply_Pa: the supply pressure is then a state,
+    charged to its dead-head pressure at the start, and `supply_Pa` in the series is that
+    pressure over each interval; `supply` in the result is the pump's own ledger.
+    supply.supply_Pa still sets the bundle's nominal capacity (recruitment's reference).
     """
     x = np.asarray(stroke_m, dtype=float)
     F = np.asarray(force_N, dtype=float)
@@ -105,12 +127,19 @@ def run_profile(bundle: Bundle, stroke_m, force_N, time_s, supply: SupplyParams,
     vel = np.zeros(0) if velocity_m_s is None else np.asarray(velocity_m_s, dtype=float)
     if vel.size not in (0, x.size):
         raise InputError("velocity_m_s", f"{vel.size} samples", f"{x.size} (one per stroke sample)", source)
-    _replay(prm, st, pw, acc, t, x, F, vel, l0, supply.supply_Pa, supply.tank_Pa, line.compliance_m3_Pa, out)
+    sprm = np.zeros(0) if pump is None else supply_row(pump, line)
+    sst = np.zeros(2) if pump is None else new_supply_state(sprm)
+    sacc = np.zeros(SA_SIZE)
+    p_sup = np.zeros(x.size - 1)
+    _replay(prm, st, pw, acc, t, x, F, vel, l0, supply.supply_Pa, supply.tank_Pa, line.compliance_m3_Pa, out,
+            sprm, sst, sacc, p_sup)
     series = {k: out[i] for i, k in enumerate(SERIES)}
     series["dt_s"] = np.diff(t)
+    series["supply_Pa"] = p_sup
     # on/off valve switches: fiber 0 rides on the proportional valve, so the first
     # recruitment is not one
-    return DynoResult(series, LG.as_dict(acc), int(st[BS_SWITCHES]))
+    return DynoResult(series, LG.as_dict(acc), int(st[BS_SWITCHES]),
+                      None if pump is None else supply_totals(sacc))
 
 
 def cumulative(series: dict, name: str) -> np.ndarray:
