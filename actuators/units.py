@@ -32,3 +32,23 @@ def in_to_m(inch):
 
 def m_to_in(m):
     return m / IN_M
+
+
+LITRE_M3 = 1e-3             # 1 L in m^3 (exact)
+LPM_M3_S = LITRE_M3 / 60.0  # 1 L/min in m^3/s (exact)
+
+
+def lpm_to_m3_s(lpm):
+    return lpm * LPM_M3_S
+
+
+def m3_s_to_lpm(q):
+    return q / LPM_M3_S
+
+
+def litre_to_m3(litre):
+    return litre * LITRE_M3
+
+
+def m3_to_litre(v):
+    return v / LITRE_M3

@@ -11,6 +11,7 @@ import numpy as np
 from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.bundle import BP_SIZE, BS_SIZE
 from mckibben_biped.actuators.cylinder import CP_SIZE, CS_SIZE
+from mckibben_biped.actuators.supply import SA_SIZE, SP_SIZE, SS_SIZE
 
 # Scalars in P
 DT, P_SUPPLY, P_TANK, SCHEME, CIRCUIT, TAU_VALVE, TABLE_N, RATE, PHASE0, USE_BIAS, NU = range(11)
@@ -28,7 +29,9 @@ BAL_VNOM = 33    # the gait's forward speed, m/s
 BOOM_K, BOOM_B = 34, 35   # the boom's pitch spring and damper (locked: stiff; free: 0), for its logged moment
 BAL_FMIN = 36    # N: below this total foot force nothing is in stance (no torso control in flight)
 BAL_TAU_MAX = 37  # N m: what one hip's actuators can give at supply pressure (torso first, then swing)
-P_SIZE = 38
+PUMP_ON = 38      # 1: the supply is the pump node (actuators/supply.py), 0: the ideal source
+PUMP_ROW0 = 39    # SP_SIZE slots: the pump node's parameter row (actuators/supply.SP_*)
+P_SIZE = PUMP_ROW0 + SP_SIZE
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
 # Per joint (6 rows) in JP
@@ -51,7 +54,9 @@ S_STEP, S_LOG_BASE, S_LOG_CAP = 0, 1, 2
 S_QSUP = 3        # total supply flow of the previous step (m^3/s), for the droop
 S_QENC = 4        # 6 slots: encoder-side angle of each joint behind its backlash
 S_AVEL0 = 10      # nu slots: actuator_velocity of the previous step (MuJoCo-side work)
-# then 6 * CS_SIZE slots: each joint's cylinder state row (its chamber pressures), at s_cyl(nu)
+# then 6 * CS_SIZE slots: each joint's cylinder state row (its chamber pressures), at s_cyl(nu);
+# then the pump node's state row (SS_SIZE), its ledger (SA_SIZE, J) and its least pressure (Pa)
+# at s_sup(nu) (unused with the ideal source)
 
 
 def s_cyl(nu: int) -> int:
@@ -59,8 +64,14 @@ def s_cyl(nu: int) -> int:
     return S_AVEL0 + nu
 
 
-def s_size(nu: int) -> int:
+def s_sup(nu: int) -> int:
+    """First slot of the pump node's state row; its ledger follows at + SS_SIZE, its least
+    pressure at + SS_SIZE + SA_SIZE."""
     return s_cyl(nu) + 6 * CS_SIZE
+
+
+def s_size(nu: int) -> int:
+    return s_sup(nu) + SS_SIZE + SA_SIZE + 1
 
 
 # Ledger accumulators ACC (nu rows): actuators/ledger.A_* columns

@@ -150,4 +150,12 @@ def summary(res: RunResult) -> dict:
         "realtime_factor": (float(len(res.log) * res.dt) / res.wall_s) if res.wall_s > 0 else None,
         **validity.metrics(res, d),   # did it walk the gait: robot/validity.py
     }
+    out["circuit"]["supply_kind"] = res.config.supply_kind
+    if "pump" in res.meta:
+        # the pump node (actuators/supply.py): its shaft energy is what the run cost; supply_J
+        # above is what the actuators drew from the node, its to_actuators term
+        pump = {f"{k}_J" if k in ("pump_shaft", "pump_loss", "relief_loss", "stored", "to_actuators") else k: v
+                for k, v in res.meta["pump"].items()}
+        pump["shaft_cot"] = pump["pump_shaft_J"] / mgd if d > 0 else None
+        out["pump"] = pump
     return out

@@ -20,6 +20,7 @@ from mckibben_biped.actuators.bundle import MAX_FIBERS, BundleParams, bundle_row
 from mckibben_biped.actuators.cylinder import CIRCUIT_INDEPENDENT, CIRCUIT_SERVO4, CylinderParams, cylinder_row
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.params import check
+from mckibben_biped.actuators import supply as SUP
 from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.actuators.valve import LineParams, SupplyParams, ValveParams
 from mckibben_biped.gaits import JOINTS, GaitCycle
@@ -30,6 +31,7 @@ from mckibben_biped.robot.model import RobotModel
 SCHEMES = ("cylinder", "cylinder_independent", "single", "bundle")
 CYLINDER_SCHEMES = ("cylinder", "cylinder_independent")
 BOOM_PITCH = ("free", "locked")   # free: the robot carries its torso (robot/balance.py)
+SUPPLY_KINDS = ("ideal", "pump")
 
 
 def is_cylinder(actuation: str) -> bool:
@@ -104,6 +106,12 @@ class RunConfig:
     line_compliance_m3_Pa: float = 0.0
     joint_backlash_rad: tuple = (0.0,) * 6   # per joint (JOINTS order): play before its encoder
     boom_pitch: str = "free"   # free | locked: whether the boom also holds the torso's pitch
+    # The supply: "ideal" (a constant-pressure source, the default) or "pump": a
+    # pressure-compensated pump of pump_flow_m3_s and a gas accumulator of accumulator_m3 on
+    # one node, whose pressure droops with demand (actuators/supply.py; RunConfig.pump).
+    supply_kind: str = "ideal"
+    pump_flow_m3_s: float = 1e-3
+    accumulator_m3: float = 1e-3
     # Gait options (gaits.load_gait): speed and step of a generated gait (None: the preset's
     # speed, the step from it); a human trial's pelvis tilt and the subject's segments
     # (None: the trial's known subject, else gaits.retarget's defaults).
@@ -150,6 +158,13 @@ class RunConfig:
         for name, v in (("--thigh-m", self.thigh_m), ("--shank-m", self.shank_m)):
             if v is not None and not (0.2 <= v <= 0.7):
                 raise InputError(name, v, "[0.2, 0.7] m (an adult's segment)")
+        if self.supply_kind not in SUPPLY_KINDS:
+            raise InputError("--supply", self.supply_kind, " | ".join(SUPPLY_KINDS))
+        if self.supply_kind == "pump":
+            if self.supply_droop_Pa_s_m3 != 0.0:
+                raise InputError("supply_droop_Pa_s_m3", self.supply_droop_Pa_s_m3, "0 with the pump supply",
+                                 "run config", "the pump node droops by itself")
+            SUP.check_supply(self.pump(), "run config")
         check_bundle(self.bundle(), "run config")
         check(self.supply(), "run config")
         check(self.line(), "run config")
@@ -170,6 +185,17 @@ class RunConfig:
 
     def line(self) -> LineParams:
         return LineParams(bulk_modulus_Pa=self.bulk_modulus_Pa, compliance_m3_Pa=self.line_compliance_m3_Pa)
+
+    def pump(self) -> SUP.PumpSupplyParams:
+        """The robot's pump node at this run's supply pressure p_s: a pressure-compensated pump
+        whose flow falls from full at 0.95 p_s to none at p_s (a 5 % compensator band), so the
+        node idles at p_s and droops with demand; a safety relief at 1.1 p_s (5 % override);
+        the accumulator precharged to 0.7 p_s; half a litre of oil in the lines."""
+        ps = psi_to_Pa(self.supply_psi)
+        return SUP.PumpSupplyParams(pump_flow_m3_s=self.pump_flow_m3_s, compensator_Pa=0.95 * ps,
+                                    compensator_band_Pa=0.05 * ps, relief_crack_Pa=1.1 * ps,
+                                    relief_override_Pa=0.05 * ps, precharge_Pa=0.7 * ps,
+                                    gas_volume_m3=self.accumulator_m3, line_volume_m3=5e-4)
 
 
 @dataclass
@@ -236,8 +262,16 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
             bundle_row(design.fiber.scaled(1.0 / n), bundle, supply, valve, line, out=buf.MP[k, :L.M_EPS0])
             buf.MP[k, L.M_EPS0] = design.eps0
     buf.SB[:] = 0.0   # bundle states: step_bundle initialises them on its first call
-    buf.S[:] = 0.0
+    buf.S[:] = 0.0    # (and the cylinders' chamber states: step_cylinder initialises them)
     buf.S[L.S_LOG_CAP] = buf.LOG.shape[0]
+    # the pump node starts charged: at its dead-head pressure, the pump running, nothing drawn
+    P[L.PUMP_ON] = 1.0 if cfg.supply_kind == "pump" else 0.0
+    P[L.PUMP_ROW0:L.PUMP_ROW0 + SUP.SP_SIZE] = 0.0
+    if cfg.supply_kind == "pump":
+        sp = SUP.supply_row(cfg.pump(), line, out=P[L.PUMP_ROW0:L.PUMP_ROW0 + SUP.SP_SIZE])
+        s0 = L.s_sup(m.nu)
+        SUP.new_state(sp, out=buf.S[s0:s0 + SUP.SS_SIZE])
+        buf.S[s0 + SUP.SS_SIZE + SUP.SA_SIZE] = buf.S[s0 + SUP.SS_P]
     buf.ACC[:] = 0.0
     buf.LOG[:] = 0.0   # the other scheme's columns are never written: no stale values
     buf.FOUT[:] = 0.0
@@ -354,9 +388,21 @@ class Runner:
         if bar:
             bar.close()
         active = (robot.cylinder_act if is_cylinder(cfg.actuation) else robot.muscle_act.ravel()).copy()
-        return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), buf.SB.copy(), active, fell, t_fall, wall, dt,
-                         {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt),
-                          "energy_start_J": energy0, "energy_end_J": energy1})
+        meta = {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt),
+                "energy_start_J": energy0, "energy_end_J": energy1}
+        if cfg.supply_kind == "pump":
+            meta["pump"] = pump_totals(buf, m.nu)
+        return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), buf.SB.copy(), active, fell, t_fall, wall, dt, meta)
+
+
+def pump_totals(buf, nu: int) -> dict:
+    """The pump node's ledger (J), its closure, and its pressures (Pa) at the end and at the least."""
+    s0 = L.s_sup(nu)
+    t = SUP.totals(buf.S[s0 + SUP.SS_SIZE:s0 + SUP.SS_SIZE + SUP.SA_SIZE])
+    t["supply_closure_rel"] = SUP.closure_rel(t)
+    t["pressure_end_Pa"] = float(buf.S[s0 + SUP.SS_P])
+    t["pressure_min_Pa"] = float(buf.S[s0 + SUP.SS_SIZE + SUP.SA_SIZE])
+    return t
 
 
 def pending_mujoco_work(d, buf) -> np.ndarray:

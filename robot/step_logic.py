@@ -23,6 +23,7 @@ import math
 from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.bundle import BP_L0, BS_N_ACT, step_bundle
 from mckibben_biped.actuators.cylinder import CP_SIZE, CS_SIZE, step_cylinder
+from mckibben_biped.actuators.supply import SA_SIZE, SP_SIZE, SS_P, SS_SIZE, demand_flow, step_supply
 from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.robot import balance as B, layout as L
 
@@ -83,10 +84,18 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
     dt = P[L.DT]
     t = S[L.S_STEP] * dt
     # A drooping supply (an effect the diagnosis looks for) loses pressure with the flow it
-    # delivered on the previous step; an ideal supply has DROOP = 0.
-    ps = P[L.P_SUPPLY] - P[L.DROOP] * S[L.S_QSUP]
-    if ps < 0.1 * P[L.P_SUPPLY]:
-        ps = 0.1 * P[L.P_SUPPLY]
+    # delivered on the previous step; an ideal supply has DROOP = 0. With the pump node the
+    # supply pressure is its state (layout.s_sup), advanced below by what the actuators drew.
+    nu = int(P[L.NU])
+    s_sup = L.S_AVEL0 + nu + 6 * CS_SIZE   # layout.s_sup
+    pumped = P[L.PUMP_ON] != 0.0
+    if pumped:
+        ps = S[s_sup + SS_P]
+    else:
+        ps = P[L.P_SUPPLY] - P[L.DROOP] * S[L.S_QSUP]
+        if ps < 0.1 * P[L.P_SUPPLY]:
+            ps = 0.1 * P[L.P_SUPPLY]
+    q_demand = 0.0
     tau_v = P[L.TAU_VALVE]
     q_supply = 0.0
     for a in range(act.shape[0]):
@@ -119,11 +128,12 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
                 tau_out += (r if s == 0 else -r) * tension
                 q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, act[a], SB[k, BS_N_ACT], tension,
                                     demand, eps, -avel[a])
+                q_demand += demand_flow(PW, ps)
         else:
             # the cylinder integrates its own chamber pressures (a state row in S); MuJoCo's act
             # mirrors their difference, p_A - p_B, for observers
             a = int(JP[j, L.J_ACT_CYL])
-            c0 = L.S_AVEL0 + int(P[L.NU]) + j * CS_SIZE   # layout.s_cyl
+            c0 = L.S_AVEL0 + nu + j * CS_SIZE   # layout.s_cyl
             cs = S[c0:c0 + CS_SIZE]
             force, dpdot = step_cylinder(JP[j, L.J_CYL_ROW:L.J_CYL_ROW + CP_SIZE], cs, PW, TAU[j] / r, alen[a],
                                          avel[a], ps, dt)
@@ -132,8 +142,14 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
             tau_out += r * force
             q_supply += _finish(ACC[a], PW, dt, LOG, row, log, a, force / JP[j, L.J_CYL_AREA], 1.0, force,
                                 TAU[j] / r, 0.0, avel[a])
+            q_demand += demand_flow(PW, ps)
         if log:
             LOG[row, L.L_TAU + j] = tau_out
+    if pumped:
+        p1 = step_supply(P[L.PUMP_ROW0:L.PUMP_ROW0 + SP_SIZE], S[s_sup:s_sup + SS_SIZE],
+                         S[s_sup + SS_SIZE:s_sup + SS_SIZE + SA_SIZE], q_demand, dt)
+        if p1 < S[s_sup + SS_SIZE + SA_SIZE]:
+            S[s_sup + SS_SIZE + SA_SIZE] = p1
     return q_supply
 
 

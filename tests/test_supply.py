@@ -145,3 +145,34 @@ def test_oversized_pump_dumps_over_the_relief():
     assert t["relief_loss"] > t["to_actuators"]
     assert r.series["supply_Pa"].min() > 0.95 * ps
     assert S.closure_rel(dict(t, relief_loss=0.0)) > 0.1
+
+
+@pytest.mark.parametrize("scheme", ["cylinder_independent", "bundle"])
+def test_robot_on_the_pump_supply(scheme):
+    """A short walk fed by the pump node: the node's books close, what it gave is what the
+    actuators' ledger drew from the main supply, the pressure droops below its dead-head
+    start, and the default run stays on the ideal source."""
+    from mckibben_biped.robot import results
+    from mckibben_biped.robot.run import RunConfig
+    from mckibben_biped.tools import walking
+    s = results.summary(walking.walk(RunConfig(gait="walk", actuation=scheme, duration_s=2.0, supply_kind="pump")))
+    pump = s["pump"]
+    assert s["circuit"]["supply_kind"] == "pump" and not s["fell"]
+    assert pump["supply_closure_rel"] < 1e-9
+    assert pump["to_actuators_J"] == pytest.approx(s["supply_J"] - s["charge_J"], rel=1e-9)
+    assert pump["pump_shaft_J"] >= pump["to_actuators_J"] + pump["stored_J"] - 1e-9
+    assert pump["starved_s"] == 0.0
+    ps = psi_to_Pa(RunConfig.supply_psi)
+    assert pump["pressure_min_Pa"] < ps                  # it droops with demand (compensator band: 5 %)
+    assert pump["pressure_min_Pa"] > 0.8 * ps
+    assert s["ledger_closure_rel"] < 1e-9 and s["mechanical_closure_rel"] <= 1e-6
+    ideal = results.summary(walking.walk(RunConfig(gait="walk", actuation=scheme, duration_s=0.5)))
+    assert "pump" not in ideal and ideal["circuit"]["supply_kind"] == "ideal"
+
+
+def test_pump_supply_refused_with_the_droop_effect():
+    from mckibben_biped.robot.run import RunConfig
+    with pytest.raises(InputError, match="supply_droop_Pa_s_m3"):
+        RunConfig(supply_kind="pump", supply_droop_Pa_s_m3=1e9).validate()
+    with pytest.raises(InputError, match="--supply"):
+        RunConfig(supply_kind="tank").validate()

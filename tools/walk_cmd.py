@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from mckibben_biped.actuators.units import Pa_to_psi, psi_to_Pa
+from mckibben_biped.actuators.units import Pa_to_psi, litre_to_m3, lpm_to_m3_s, m3_s_to_lpm, m3_to_litre, psi_to_Pa
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.robot.run import DEFAULT_SUPPLY_PSI, SCHEMES, RunConfig
 from mckibben_biped.tools import walking
@@ -40,6 +40,14 @@ def _common(p):
     p.add_argument("--shank-m", type=float, default=None, help="human trials: the subject's shank (default 0.425 m)")
     p.add_argument("--grf", default=None, metavar="FILE.mot",
                    help="ground reactions of an OpenSim gait (default: exactly NAME_grf.mot beside NAME_IK.mot)")
+    p.add_argument("--supply", default="ideal", choices=("ideal", "pump"),
+                   help="ideal: a constant-pressure source (default); pump: a pressure-compensated pump "
+                        "and an accumulator whose pressure droops with demand (summary: pump)")
+    p.add_argument("--pump-lpm", type=float, default=m3_s_to_lpm(RunConfig.pump_flow_m3_s),
+                   help=f"--supply pump: pump flow, L/min (default {m3_s_to_lpm(RunConfig.pump_flow_m3_s):g})")
+    p.add_argument("--accumulator-l", type=float, default=m3_to_litre(RunConfig.accumulator_m3),
+                   help=f"--supply pump: accumulator gas volume at precharge, L "
+                        f"(default {m3_to_litre(RunConfig.accumulator_m3):g})")
     p.add_argument("--reference-callbacks", action="store_true",
                    help="use the plain-Python callbacks instead of the compiled ones (slow; for checking)")
 
@@ -50,7 +58,8 @@ def _cfg(args, actuation) -> RunConfig:
                      tank_Pa=psi_to_Pa(args.tank_psi), switch_time_s=args.switch_time, min_dwell_s=args.min_dwell,
                      model=args.model, compiled=not args.reference_callbacks, boom_pitch=args.boom_pitch,
                      speed_m_s=args.speed, step_length_m=args.step_length, pelvis_tilt=args.pelvis_tilt,
-                     thigh_m=args.thigh_m, shank_m=args.shank_m, grf=args.grf)
+                     thigh_m=args.thigh_m, shank_m=args.shank_m, grf=args.grf, supply_kind=args.supply,
+                     pump_flow_m3_s=lpm_to_m3_s(args.pump_lpm), accumulator_m3=litre_to_m3(args.accumulator_l))
 
 
 def register(sub):
