@@ -156,6 +156,8 @@ def summary(res: RunResult) -> dict:
         # above is what the actuators drew from the node, its to_actuators term
         pump = {f"{k}_J" if k in ("pump_shaft", "pump_loss", "relief_loss", "stored", "to_actuators") else k: v
                 for k, v in res.meta["pump"].items()}
-        pump["shaft_cot"] = pump["pump_shaft_J"] / mgd if d > 0 else None
+        # the run's whole draw: the pump's shaft and the charge pump that holds the return line
+        pump["drawn_J"] = pump["pump_shaft_J"] + o["charge"]
+        pump["cot"] = pump["drawn_J"] / mgd if d > 0 else None
         out["pump"] = pump
     return out

@@ -162,6 +162,7 @@ def test_robot_on_the_pump_supply(scheme):
     assert pump["to_actuators_J"] == pytest.approx(s["supply_J"] - s["charge_J"], rel=1e-9)
     assert pump["pump_shaft_J"] >= pump["to_actuators_J"] + pump["stored_J"] - 1e-9
     assert pump["starved_s"] == 0.0
+    assert pump["drawn_J"] == pytest.approx(pump["pump_shaft_J"] + s["charge_J"], rel=1e-12)
     ps = psi_to_Pa(RunConfig.supply_psi)
     assert pump["pressure_min_Pa"] < ps                  # it droops with demand (compensator band: 5 %)
     assert pump["pressure_min_Pa"] > 0.8 * ps
