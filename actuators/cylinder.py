@@ -32,16 +32,17 @@ stiffness beta A^2 (1/V_A + 1/V_B) ~ 1.1e8 N/m, 1.8e5 N m/rad at its 4 cm crank:
 3,100 rad/s one, omega dt = 3, beyond what any explicit step holds (< 2 even for symplectic
 Euler), and the orifice-pressure loop of one chamber is faster still. The
 pressure-following model is stable at any step (each update is a first-order lag with
-dt/tau = 0.1) and in the limit of rigid oil (beta = inf) it is the former model (the
-pressure difference as the same lag, applied one step sooner). What it leaves
+dt/tau = 0.1) and in the limit of rigid oil (beta = inf) it is the former model exactly
+(the pressure difference as the same lag; the same forces and the same supply). What it leaves
 out is the compliance's effect on the force (the valve is taken to pass whatever flow the
 pressure command needs); what it keeps is every joule the compression costs.
-The step is semi-implicit: it advances the pressures first and evaluates the force and
-every flow at the new ones. Booked so, the compression work of a step, p_(k+1) V dp / beta,
-is never less than the change of the stored energy V p^2 / (2 beta) (the difference is
-V dp^2 / (2 beta) >= 0), so the discretisation can only overstate what the oil holds; the
-explicit choice (start pressures) would show the valves losing that much more than the
-supply gave over a pressurise-and-vent cycle. (That holds at constant volume; the oil that
+The pressure update is explicit (a step's force is that of its start pressures, as before),
+and the compression flow of each update is booked in the step that starts at the pressure it
+reached, at that pressure. Booked so, the compression work, the sum of p_(k+1) V dp / beta, is
+never less than the change of the stored energy V p^2 / (2 beta) (the difference is
+V dp^2 / (2 beta) >= 0 a step), so the discretisation can only overstate what the oil holds;
+booking it at the pressure it started from would show the valves losing that much more than
+the supply gave over a pressurise-and-vent cycle. (That holds at constant volume; the oil that
 the displacement carries in or out holds p^2 / (2 beta) per m^3, which the linear oil law's
 p q_comp does not book, a term of relative order p / beta ~ 1e-3.)
 
@@ -91,9 +92,10 @@ class CylinderParams:
 # Parameter row of one cylinder (floats), shared by rig and robot.
 (CP_AREA, CP_CIRCUIT, CP_TAU, CP_P_TANK, CP_KOIL, CP_VDEAD, CP_STROKE, CP_X0) = range(8)
 CP_SIZE = 8
-# State row of one cylinder: each chamber's pressure (Pa, gauge).
-CS_INIT, CS_PA, CS_PB = range(3)
-CS_SIZE = 3
+# State row of one cylinder: each chamber's pressure (Pa, gauge) and the change that brought it
+# there at the end of the last step, whose compression flow the step books.
+CS_INIT, CS_PA, CS_PB, CS_DPA, CS_DPB = range(5)
+CS_SIZE = 5
 
 
 def cylinder_row(c: CylinderParams, supply: SupplyParams, valve: ValveParams, line: LineParams,
@@ -128,14 +130,15 @@ def size_area(peak_force_N: float, supply_Pa: float, margin: float = DEFAULT_MAR
 def step_cylinder(prm, st, pw, force_demand, length, v, ps, dt):
     """One step of dt: the piston at actuator length `length` (m), speed v (m/s, + extends).
 
-    The valve commands the pressure difference that makes the demanded force, within what
-    the supply can give over the return (|dp| <= p_s - p_t); the chamber pressures (state
-    st) follow it with the valve time constant and the circuit's rule
-    (chambers.servo4_pressures / independent_pressures). Semi-implicit: the pressures are
-    advanced over the step first, and the force, the flows and every ledger term of the
-    step are those of the new pressures. Writes this step's powers into pw (ledger.W_*);
-    returns (force N, d(p_A - p_B)/dt Pa/s), the rate of the pressure difference that a
-    caller may mirror (the robot's act then holds the p_A - p_B of the force applied).
+    The chamber pressures (state st) make the force of the step, F = A (p_A - p_B). The flows
+    the valves pass are each chamber's displacement and the compression that brought its oil
+    to its pressure (the change at the end of the last step), booked at that pressure. Then
+    the valve's command, the pressure difference of the demanded force within what the
+    supply gives over the return (|dp| <= p_s - p_t), moves the pressures for the next step
+    with the valve time constant and the circuit's rule (chambers.servo4_pressures /
+    independent_pressures). Writes this step's powers into pw (ledger.W_*); returns
+    (force N, d(p_A - p_B)/dt Pa/s), the rate of the pressure difference that a caller may
+    mirror (the robot's act: it then holds the p_A - p_B of each step's force).
     """
     area, tau, pt, koil = prm[CP_AREA], prm[CP_TAU], prm[CP_P_TANK], prm[CP_KOIL]
     indep = int(prm[CP_CIRCUIT]) == CIRCUIT_INDEPENDENT
@@ -152,30 +155,25 @@ def step_cylinder(prm, st, pw, force_demand, length, v, ps, dt):
         dp_cmd = lim
     if dp_cmd < -lim:
         dp_cmd = -lim
-    dp_new = dp + dt * (dp_cmd - dp) / tau
-    if indep:
-        pa1, pb1 = C.independent_pressures(dp_new, pt)
-    else:
-        pm = 0.5 * (pa + pb)
-        pa1, pb1 = C.servo4_pressures(dp_new, pm + dt * (0.5 * (ps + pt) - pm) / tau)
     va, vb = C.chamber_volumes(length - prm[CP_X0], prm[CP_STROKE], area, prm[CP_VDEAD])
-    qa_c = C.compression_flow(va, pa, pa1, koil, dt)
-    qb_c = C.compression_flow(vb, pb, pb1, koil, dt)
+    # the flow that compressed (or let expand) each chamber's oil to the pressure it holds now
+    qa_c = C.compression_flow(va, pa - st[CS_DPA], pa, koil, dt)
+    qb_c = C.compression_flow(vb, pb - st[CS_DPB], pb, koil, dt)
     qa = area * v + qa_c
     qb = -area * v + qb_c
     # the check valve refills only a chamber at the return pressure
-    tank_a = indep and pa1 <= pt
-    tank_b = indep and pb1 <= pt
-    sa, mia, moa, ra, ca = C.chamber_valve(ps, pt, pa1, qa, tank_a)
-    sb, mib, mob, rb, cb = C.chamber_valve(ps, pt, pb1, qb, tank_b)
-    force = area * (pa1 - pb1)
+    tank_a = indep and pa <= pt
+    tank_b = indep and pb <= pt
+    sa, mia, moa, ra, ca = C.chamber_valve(ps, pt, pa, qa, tank_a)
+    sb, mib, mob, rb, cb = C.chamber_valve(ps, pt, pb, qb, tank_b)
+    force = area * dp
     pw[LG.W_SUPPLY] = sa + sb
     pw[LG.W_CHARGE] = ca + cb
     pw[LG.W_METER_IN] = mia + mib
     pw[LG.W_METER_OUT] = moa + mob
     pw[LG.W_RETURNED] = ra + rb
-    pw[LG.W_DELIVERED] = (pa1 - pb1) * area * v   # p dV of both chambers: the fluid work on the piston
-    pw[LG.W_COMPRESSION] = pa1 * qa_c + pb1 * qb_c
+    pw[LG.W_DELIVERED] = dp * area * v   # p dV of both chambers: the fluid work on the piston
+    pw[LG.W_COMPRESSION] = pa * qa_c + pb * qb_c
     pw[LG.W_MECH] = force * v
     q_sup = 0.0   # the main supply's flow (the check-valve refill comes from the return line)
     if qa > 0.0 and not tank_a:
@@ -183,8 +181,15 @@ def step_cylinder(prm, st, pw, force_demand, length, v, ps, dt):
     if qb > 0.0 and not tank_b:
         q_sup += qb
     pw[LG.W_FLOW] = q_sup
-    st[CS_PA] = pa1
-    st[CS_PB] = pb1
+    # the pressures of the next step: the lag toward the command, by the circuit's rule
+    dp_new = dp + dt * (dp_cmd - dp) / tau
+    if indep:
+        pa1, pb1 = C.independent_pressures(dp_new, pt)
+    else:
+        pm = 0.5 * (pa + pb)
+        pa1, pb1 = C.servo4_pressures(dp_new, pm + dt * (0.5 * (ps + pt) - pm) / tau)
+    st[CS_PA], st[CS_PB] = pa1, pb1
+    st[CS_DPA], st[CS_DPB] = pa1 - pa, pb1 - pb
     return force, (dp_new - dp) / dt
 
 

@@ -168,20 +168,20 @@ def test_cylinder_compression_booked_and_given_back_on_a_pressurise_vent_cycle(d
     V dp^2 / (2 beta) sum; at 10 us they agree to 1e-3."""
     beta, ps, pt, tau = 1.5e9, 2e7, 5e5, 0.01
     (up, down), path, vol = _pressurise_then_vent(CIRCUIT_INDEPENDENT, beta, dt=dt, tau=tau, ps=ps, pt=pt)
-    pa = np.concatenate([[pt], path[:, 0]])
+    pa = np.concatenate([[pt], path[:, 0]])        # chamber A's pressure during each step
     n_up = len(pa) // 2
-    p1 = pa[n_up]                                   # chamber A at the end of the pressurising half
+    p1 = pa[n_up - 1]                               # ... during the last pressurising step
     assert p1 == pytest.approx(pt + 1.2e7, rel=1e-9)  # 30 time constants: settled
     assert np.all(path[:, 1] == pt)                 # B stays at the return pressure throughout
     exact = 0.5 * vol * (p1 ** 2 - pt ** 2) / beta
-    bias = 0.5 * vol * np.sum(np.diff(pa[:n_up + 1]) ** 2) / beta   # sum of V dp^2 / (2 beta)
+    bias = 0.5 * vol * np.sum(np.diff(pa[:n_up]) ** 2) / beta   # sum of V dp^2 / (2 beta)
     assert up["supply"] == pytest.approx(ps * vol * (p1 - pt) / beta, rel=1e-12)
     assert up["delivered"] == 0.0 and up["mechanical_applied"] == 0.0
     assert exact <= up["compression"] <= exact + bias * (1 + 1e-9)
     # venting: the stored energy leaves through the meter-out valve into the return line
     out = down["meter_out_throttling"] + down["returned"]
-    assert down["supply"] == 0.0
-    assert out == pytest.approx(-down["compression"], rel=1e-12)
+    assert down["supply"] <= 1e-12 * up["supply"]   # (the last, settled rise of the first half)
+    assert out == pytest.approx(-down["compression"], rel=1e-9)
     assert out <= exact * (1 + 1e-12)               # no more out than the oil held
     total = {k: up[k] + down[k] for k in up}
     assert total["compression"] >= -1e-12 * exact    # second law over the cycle: nothing created
