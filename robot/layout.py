@@ -10,6 +10,8 @@ import numpy as np
 
 from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.bundle import BP_SIZE, BS_SIZE
+from mckibben_biped.actuators.cylinder import CP_SIZE, CS_SIZE
+from mckibben_biped.actuators.supply import SA_SIZE, SP_SIZE, SS_SIZE
 
 # Scalars in P
 DT, P_SUPPLY, P_TANK, SCHEME, CIRCUIT, TAU_VALVE, TABLE_N, RATE, PHASE0, USE_BIAS, NU = range(11)
@@ -27,12 +29,15 @@ BAL_VNOM = 33    # the gait's forward speed, m/s
 BOOM_K, BOOM_B = 34, 35   # the boom's pitch spring and damper (locked: stiff; free: 0), for its logged moment
 BAL_FMIN = 36    # N: below this total foot force nothing is in stance (no torso control in flight)
 BAL_TAU_MAX = 37  # N m: what one hip's actuators can give at supply pressure (torso first, then swing)
-P_SIZE = 38
+PUMP_ON = 38      # 1: the supply is the pump node (actuators/supply.py), 0: the ideal source
+PUMP_ROW0 = 39    # SP_SIZE slots: the pump node's parameter row (actuators/supply.SP_*)
+P_SIZE = PUMP_ROW0 + SP_SIZE
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
 # Per joint (6 rows) in JP
 J_QADR, J_DOFADR, J_KP, J_KD, J_ARM, J_CYL_AREA, J_ACT_FLEX, J_ACT_EXT, J_ACT_CYL = range(9)
-JP_COLS = 9
+J_CYL_ROW = 9     # CP_SIZE slots: the joint's cylinder parameter row (actuators/cylinder.CP_*)
+JP_COLS = J_CYL_ROW + CP_SIZE
 
 # Per muscle (12 rows, 2*j + side) in MP: the bundle's parameter row (actuators/bundle.BP_*),
 # then the muscle's strain at tendon length 0. Its state row in SB (actuators/bundle.BS_*).
@@ -50,10 +55,24 @@ S_QSUP = 3        # total supply flow of the previous step (m^3/s), for the droo
 S_QENC = 4        # 6 slots: encoder-side angle of each joint behind its backlash
 S_REFUSED = 10    # steps the callback refused: MuJoCo called it with an MjData it is not bound to
 S_AVEL0 = 11      # nu slots: actuator_velocity of the previous step (MuJoCo-side work)
+# then 6 * CS_SIZE slots: each joint's cylinder state row (its chamber pressures), at s_cyl(nu);
+# then the pump node's state row (SS_SIZE), its ledger (SA_SIZE, J) and its least pressure (Pa)
+# at s_sup(nu) (unused with the ideal source)
+
+
+def s_cyl(nu: int) -> int:
+    """First slot of joint 0's cylinder state row; joint j's starts at s_cyl(nu) + j * CS_SIZE."""
+    return S_AVEL0 + nu
+
+
+def s_sup(nu: int) -> int:
+    """First slot of the pump node's state row; its ledger follows at + SS_SIZE, its least
+    pressure at + SS_SIZE + SA_SIZE."""
+    return s_cyl(nu) + 6 * CS_SIZE
 
 
 def s_size(nu: int) -> int:
-    return S_AVEL0 + nu
+    return s_sup(nu) + SS_SIZE + SA_SIZE + 1
 
 
 # Ledger accumulators ACC (nu rows): actuators/ledger.A_* columns
