@@ -137,8 +137,14 @@ def _recruit_command(prm, st, demand, cap, t, dt):
         st[BS_DEMAND_F] += (demand - st[BS_DEMAND_F]) * (dt / (tf + dt))
     else:
         st[BS_DEMAND_F] = demand
+    n_des = K.recruit(st[BS_DEMAND_F], cap, int(st[BS_N_CMD]), int(prm[BP_N]), prm[BP_BAND])
+    _command_level(prm, st, n_des, t)
+
+
+@jit
+def _command_level(prm, st, n_des, t):
+    """Take a wanted recruitment level as the valves' command, holding on/off moves >= the dwell."""
     n_cmd = int(st[BS_N_CMD])
-    n_des = K.recruit(st[BS_DEMAND_F], cap, n_cmd, int(prm[BP_N]), prm[BP_BAND])
     m_old = n_cmd - 1 if n_cmd > 1 else 0   # fibers on on/off valves
     m_new = n_des - 1 if n_des > 1 else 0
     if m_new == m_old:
@@ -217,6 +223,31 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     Writes this step's powers into pw (ledger.W_*); returns (tension N, dp/dt Pa/s) for the
     pressure state, which the caller integrates (MuJoCo's act, or the rig's Euler step).
     """
+    return _step(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line, -1.0, 0.0)
+
+
+@jit
+def step_bundle_commanded(prm, st, pw, p_command, n_command, eps, v_short, p, t, dt, ps, c_line):
+    """step_bundle driven by its valve commands instead of a tension demand.
+
+    p_command: the proportional valve's pressure command (Pa, clipped to [p_t, ps]);
+    n_command: the recruitment level (fibers, rounded and clipped to [0, N]), which goes to
+    the on/off valves through the same dwell and switching time as a recruited level. The
+    fluid, the idle fibers and every ledger term are those of step_bundle; with no fiber
+    recruited the valve vents the manifold to the return, as it does there.
+    """
+    n = math.floor(n_command + 0.5)
+    nmax = prm[BP_N]
+    n = 0.0 if not n > 0.0 else (nmax if n > nmax else n)   # NaN -> 0
+    pt = prm[BP_P_TANK]
+    pc = pt if not p_command > pt else (ps if p_command > ps else p_command)
+    return _step(prm, st, pw, 0.0, eps, v_short, p, t, dt, ps, c_line, n, pc)
+
+
+@jit
+def _step(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line, n_command, p_command):
+    """step_bundle's body; n_command >= 0 selects the commanded form (no demand, no recruitment law)."""
+    commanded = n_command >= 0.0
     nmax = int(prm[BP_N])
     a, b, me = prm[BP_A], prm[BP_B], prm[BP_EIDEAL]
     r0, l0, al = prm[BP_R0], prm[BP_L0], prm[BP_ALPHA0]
@@ -235,11 +266,14 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     # a pending switch completes before a new command is taken (dwell >= switching time
     # means it always has); with a zero switching time the new command switches at once
     _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt)
-    if ps == prm[BP_PS]:   # the nominal supply: its fits were evaluated once
-        cap = K.tuned_force_fit(prm[BP_FMAX_PS], prm[BP_EMAX_PS], eps, a, b, me)
-    else:                  # a drooping supply
-        cap = K.tuned_force_ab(ps, eps, a, b, me, fc, ec)
-    _recruit_command(prm, st, demand, cap, t, dt)
+    if commanded:
+        _command_level(prm, st, int(n_command), t)
+    else:
+        if ps == prm[BP_PS]:   # the nominal supply: its fits were evaluated once
+            cap = K.tuned_force_fit(prm[BP_FMAX_PS], prm[BP_EMAX_PS], eps, a, b, me)
+        else:                  # a drooping supply
+            cap = K.tuned_force_ab(ps, eps, a, b, me, fc, ec)
+        _recruit_command(prm, st, demand, cap, t, dt)
     _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt)
     n = int(st[BS_N_ACT])
     deps_dt = v_short / l0
@@ -264,7 +298,9 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
             ret_idle = -pt * qi
     # the recruited fibers carry what the idle ones do not
     p_cmd = pt
-    if n > 0:
+    if n > 0 and commanded:
+        p_cmd = p_command
+    elif n > 0:
         p_cmd = K.pressure_for_tension((demand - t_idle) / n, eps, v_short, r0, al, a, b, me, fc, ec, vs, ps,
                                        st[BS_P_CMD])
         st[BS_P_CMD] = p_cmd   # the next step's guess

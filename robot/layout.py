@@ -27,7 +27,10 @@ BAL_VNOM = 33    # the gait's forward speed, m/s
 BOOM_K, BOOM_B = 34, 35   # the boom's pitch spring and damper (locked: stiff; free: 0), for its logged moment
 BAL_FMIN = 36    # N: below this total foot force nothing is in stance (no torso control in flight)
 BAL_TAU_MAX = 37  # N m: what one hip's actuators can give at supply pressure (torso first, then swing)
-P_SIZE = 38
+# 1: each bundle takes its valve commands from MP[k, M_CMD_P] and MP[k, M_CMD_N] (the dm_control
+# environment's muscle action) instead of the controller's torque through allocation; 0: off
+MUSCLE_CMD = 38
+P_SIZE = 39
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
 # Per joint (6 rows) in JP
@@ -35,9 +38,11 @@ J_QADR, J_DOFADR, J_KP, J_KD, J_ARM, J_CYL_AREA, J_ACT_FLEX, J_ACT_EXT, J_ACT_CY
 JP_COLS = 9
 
 # Per muscle (12 rows, 2*j + side) in MP: the bundle's parameter row (actuators/bundle.BP_*),
-# then the muscle's strain at tendon length 0. Its state row in SB (actuators/bundle.BS_*).
+# then the muscle's strain at tendon length 0, then its valve commands when P[MUSCLE_CMD] is set:
+# pressure (Pa) and recruitment level (fibers). Its state row in SB (actuators/bundle.BS_*).
 M_EPS0 = BP_SIZE
-MP_COLS = BP_SIZE + 1
+M_CMD_P, M_CMD_N = BP_SIZE + 1, BP_SIZE + 2
+MP_COLS = BP_SIZE + 3
 
 # Gait table T (K rows): q_ref, qd_ref, tau_ff per joint
 T_Q, T_QD, T_FF = 0, 6, 12

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 
 from mckibben_biped.actuators import ledger as LG
-from mckibben_biped.actuators.bundle import BP_L0, BS_N_ACT, step_bundle
+from mckibben_biped.actuators.bundle import BP_L0, BS_N_ACT, step_bundle, step_bundle_commanded
 from mckibben_biped.actuators.cylinder import step_cylinder
 from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.robot import balance as B, layout as L
@@ -94,6 +94,7 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
         FOUT[a] = 0.0
         ADOT[a] = -act[a] / tau_v   # actuators of the other scheme stay vented
     muscle = P[L.SCHEME] == L.SCHEME_MUSCLE
+    commanded = muscle and P[L.MUSCLE_CMD] != 0.0
     for j in range(6):
         r = JP[j, L.J_ARM]
         tau_out = 0.0
@@ -111,8 +112,13 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
                 demand = -need if order == 0 else need + t_ant
                 prm = MP[k]
                 eps = prm[L.M_EPS0] - alen[a] / prm[BP_L0]
-                tension, pdot = step_bundle(prm, SB[k], PW, demand, eps, -avel[a], act[a], t, dt, ps,
-                                            P[L.LINE_C])
+                if commanded:   # valve commands from MP (the environment's muscle action): no allocation
+                    demand = 0.0
+                    tension, pdot = step_bundle_commanded(prm, SB[k], PW, prm[L.M_CMD_P], prm[L.M_CMD_N], eps,
+                                                          -avel[a], act[a], t, dt, ps, P[L.LINE_C])
+                else:
+                    tension, pdot = step_bundle(prm, SB[k], PW, demand, eps, -avel[a], act[a], t, dt, ps,
+                                                P[L.LINE_C])
                 if order == 0:
                     t_ant = tension
                 ADOT[a] = pdot
