@@ -9,14 +9,22 @@ with named accessors for what this robot has) and `WalkTask`.
   `mckibben walk`. The callbacks are process-global, so the physics holds its binding only
   while it steps (each `Physics.step` enters and leaves it): between steps nothing of it
   is installed, `reset()`'s forward pass runs no control step, and other bindings (a
-  `walk()` in the same process) can run in between.
+  `walk()` in the same process) can run in between. `physics.bound()` holds it over a
+  rollout instead, which saves the install and restore per step.
 * Actions (`action=`):
   - "torque" (default): per-joint torque demands (N m, JOINTS order, bounded by the
     actuators' design capacity, margin x sizing torque). The demand goes through the same
     allocation as in a walk: torque / moment arm onto the agonist, recruitment, pressure
     command, valve, ledger (or, for cylinders, the pressure difference command);
   - "residual": the same demands added to the gait's own controller (PD + feedforward on
-    the reference), so a zero action walks the gait.
+    the reference), so a zero action walks the gait;
+  - "muscle" (muscle schemes): the valve commands of each of the 12 muscles, 24 numbers:
+    first the 12 pressure commands (Pa, in [p_t, p_supply]) for the proportional valves,
+    then the 12 recruitment levels (fibers, 0 to N, rounded to the nearest) for the on/off
+    valves, which follow them with their switching time and least dwell. Muscle k is
+    joint k // 2, flexor (even k) or extensor (odd k). No controller or allocation runs;
+    the bundle step, the idle fibers and the ledger are those of a walk
+    (actuators/bundle.step_bundle_commanded).
 * Observations: joint angles (rad) and velocities (rad/s), actuator pressures (Pa: the 12
   muscles' manifold pressures, or the 6 cylinders' pressure differences), active fibers
   per muscle (muscle schemes), foot normal forces (N, right, left), torso velocity (m/s, x
@@ -27,11 +35,17 @@ with named accessors for what this robot has) and `WalkTask`.
   steady walk: positive only while the cost of transport is below 1.
 * An episode ends (discount 0) when the robot falls (robot/run.py's rule), or at
   `time_limit` seconds (discount 1).
+
+Per environment step the task's own Python is two compiled calls over arrays whose
+addresses are fixed at construction (`_write_action`, `_read_out`): the action into the
+step's inputs, then every observation, the reward and the fall check into one fresh vector
+that the observation dict slices. The rest is dm_control's `Environment.step` and MuJoCo.
 """
 from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import math
 
 import mujoco
@@ -41,19 +55,108 @@ from dm_control.rl import control
 from dm_env import specs
 
 from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.gaits import JOINTS, load_gait
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import model as robot_model
 from mckibben_biped.robot.binding import Binding
 from mckibben_biped.actuators import ledger as LG
-from mckibben_biped.actuators.bundle import BS_N_ACT
+from mckibben_biped.actuators.bundle import BP_N, BP_P_TANK, BS_N_ACT
 from mckibben_biped.robot.run import (CAPSULE_RADIUS_M, FALL_TORSO_Z_M, SCHEMES, RunConfig, fill_buffers,
                                       initial_state, is_cylinder, pending_mujoco_work)
 
 TASKS = ("walk",)
-ACTIONS = ("torque", "residual")
+ACTIONS = ("torque", "residual", "muscle")
 G = 9.81
 TORSO_Z0_M = 0.90   # the torso body's height at qpos 0 (rootz = 0): mjcf/biped.xml
+MUSCLES = tuple(f"{j}.{side}" for j in JOINTS for side in ("flexor", "extensor"))   # k = 2 j + side
+
+# The observations, in the order of the flat vector `_read_out` fills: (name, size) per scheme kind.
+_OBS_MUSCLE = (("joint_angles", 6), ("joint_velocities", 6), ("pressures", 12), ("active_fibers", 12),
+               ("foot_forces", 2), ("torso_velocity", 2), ("torso_height", 1), ("gait_phase", 2))
+_OBS_CYLINDER = tuple(o if o[0] != "pressures" else ("pressures", 6) for o in _OBS_MUSCLE
+                      if o[0] != "active_fibers")
+
+
+@jit
+def _clip(x, lo, hi):
+    return lo if not x > lo else (hi if x > hi else x)   # NaN -> lo
+
+
+@jit
+def _rows_window(P, S, sub_steps):
+    """(first, count) of the gait-table rows the coming `sub_steps` interpolate between
+    (robot/step_logic._table: rows floor(phase n) and the next), with a row of margin each
+    side; rows are taken modulo the table's length n (the window may wrap around the
+    cycle's end). (0, n), every row, where sub_steps is unknown (0)."""
+    n = int(P[L.TABLE_N])
+    if sub_steps <= 0:
+        return 0, n
+    dt, rate = P[L.DT], P[L.RATE]
+    p0 = P[L.PHASE0] + rate * S[L.S_STEP] * dt
+    p0 -= math.floor(p0)
+    i0 = int(p0 * n) - 1
+    i1 = int((p0 + rate * (sub_steps - 1) * dt) * n) + 2
+    count = i1 - i0 + 1
+    return i0 % n, (count if count < n else n)
+
+
+@jit
+def _write_action(mode, action, lo, hi, base, P, S, T, MP, sub_steps):
+    """The action into the step's inputs. mode 0: joint torques (N m) into the gait table's
+    feedforward rows the coming sub-steps read, on top of `base` (the gait's own feedforward
+    for "residual", zeros for "torque"); mode 1: the muscles' valve commands into MP."""
+    if mode == 1:
+        for k in range(12):
+            MP[k, L.M_CMD_P] = _clip(action[k], lo[k], hi[k])
+            MP[k, L.M_CMD_N] = _clip(action[12 + k], lo[12 + k], hi[12 + k])
+        return
+    i0, count = _rows_window(P, S, sub_steps)
+    n = T.shape[0]
+    for j in range(6):
+        a = _clip(action[j], lo[j], hi[j])
+        for r in range(count):
+            i = (i0 + r) % n
+            T[i, L.T_FF + j] = base[i, j] + a
+
+
+@jit
+def _read_out(out, muscle, qpos, qvel, act, sdata, xpos, SB, ACC, P, qadr, dadr, act_adr, touch, legs, root,
+              time, last, power_weight, torso_z0, fall_z, capsule_r):
+    """Every observation into `out` (the _OBS_* order), and the step's reward and fall:
+    reward = (forward travel - power_weight x supply energy) / elapsed time since `last`
+    (x, supply J, time), which it updates. Returns (reward, fallen)."""
+    c = 0
+    for j in range(6):
+        out[c + j] = qpos[qadr[j]]
+        out[c + 6 + j] = qvel[dadr[j]]
+    c += 12
+    for i in range(act_adr.shape[0]):
+        out[c + i] = act[act_adr[i]]
+    c += act_adr.shape[0]
+    if muscle:
+        for k in range(12):
+            out[c + k] = SB[k, BS_N_ACT]
+        c += 12
+    out[c], out[c + 1] = sdata[touch[0]], sdata[touch[1]]
+    out[c + 2], out[c + 3] = qvel[root[0]], qvel[root[1]]
+    z = qpos[root[1]] + torso_z0
+    out[c + 4] = z
+    ph = P[L.RATE] * time
+    ph = 2.0 * math.pi * (ph - math.floor(ph))
+    out[c + 5], out[c + 6] = math.sin(ph), math.cos(ph)
+    supply = 0.0
+    for a in range(ACC.shape[0]):
+        supply += ACC[a, LG.A_SUPPLY]
+    x = qpos[0]
+    dt = time - last[2]
+    reward = ((x - last[0]) - power_weight * (supply - last[1])) / dt if dt > 0.0 else 0.0
+    last[0], last[1], last[2] = x, supply, time
+    fallen = z < fall_z
+    for b in range(legs.shape[0]):
+        if xpos[legs[b], 2] < capsule_r:
+            fallen = True
+    return reward, fallen
 
 
 class BipedPhysics(dm_mujoco.Physics):
@@ -79,19 +182,21 @@ class BipedPhysics(dm_mujoco.Physics):
         physics.buffers = L.Buffers(m.nu, m.nbody, log_cap=1)
         physics.binding = Binding(m, d, physics.buffers, compiled=compiled)
         # index arrays, computed once: each reading is then one numpy take
-        physics._qadr, physics._dadr = robot.joint_qadr.copy(), robot.joint_dofadr.copy()
-        physics._act_muscle = m.actuator_actadr[robot.muscle_act.ravel()].copy()
-        physics._act_cyl = m.actuator_actadr[robot.cylinder_act].copy()
-        physics._touch = np.array(robot.touch_adr)
-        physics._legs = robot.leg_bodies[[0, 1, 3, 4]].copy()
-        physics._root = robot.root_qadr.copy()
+        physics._qadr = robot.joint_qadr.astype(np.int64)
+        physics._dadr = robot.joint_dofadr.astype(np.int64)
+        physics._act_muscle = m.actuator_actadr[robot.muscle_act.ravel()].astype(np.int64)
+        physics._act_cyl = m.actuator_actadr[robot.cylinder_act].astype(np.int64)
+        physics._touch = np.array(robot.touch_adr, dtype=np.int64)
+        physics._legs = robot.leg_bodies[[0, 1, 3, 4]].astype(np.int64)
+        physics._root = robot.root_qadr.astype(np.int64)
+        physics._S = physics.buffers.S
         return physics
 
     def step(self, nstep: int = 1) -> None:
         """nstep physics steps under the package's callbacks (installed for these steps only,
         unless inside `bound()`)."""
-        buf = self.buffers
-        buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP] + nstep - 1   # the log row holds the last sub-step
+        S = self._S
+        S[L.S_LOG_BASE] = S[L.S_STEP] + nstep - 1   # the log row holds the last sub-step
         with self.check_invalid_state():
             if self._held:
                 mujoco.mj_step(self._m, self._d, nstep)
@@ -103,9 +208,10 @@ class BipedPhysics(dm_mujoco.Physics):
     def bound(self):
         """Hold the callbacks installed over many steps (a rollout), instead of per step.
 
-        Saves the install and restore (tens of microseconds) per environment step. Inside it,
-        no other model can be bound in this process, and a reset (whose forward pass would run
-        a control step) is refused.
+        Saves the install and restore (about 12 us: four callbacks set and restored) per
+        environment step. Inside it, no other model can be bound in this process, any other
+        MuJoCo model stepped meanwhile would run these callbacks, and a reset (whose forward
+        pass would run a control step) is refused.
         """
         with self.binding:
             self._held = True
@@ -144,7 +250,7 @@ class BipedPhysics(dm_mujoco.Physics):
 
     def torso_velocity(self) -> np.ndarray:
         """Torso velocity, m/s: forward (x) and up (z)."""
-        return self._d.qvel[self._root]
+        return self._d.qvel[self._root[:2]]
 
     def torso_height(self) -> float:
         """Height of the torso origin (hip level) above the floor, m."""
@@ -171,8 +277,12 @@ class BipedPhysics(dm_mujoco.Physics):
 class WalkTask(control.Task):
     """Walk forward on the gait's start; see the module docstring for actions and reward."""
 
+    sub_steps: int | None = None   # physics steps per environment step (load() sets it)
+
     def __init__(self, config: RunConfig, action: str = "torque", power_weight: float | None = None,
                  random=None):
+        if action == "muscle" and is_cylinder(config.actuation):
+            raise InputError("action", action, "torque | residual for a cylinder scheme (it has no muscles)")
         self.config = config
         self.action = action
         self.cycle = load_gait(config.gait, **config.gait_options())
@@ -180,10 +290,14 @@ class WalkTask(control.Task):
                             else float(self.cycle.meta.get("default_speed_scale", 1.0)))
         self.power_weight = power_weight
         self._random = random if isinstance(random, np.random.RandomState) else np.random.RandomState(random)
+        self._muscle = not is_cylinder(config.actuation)
+        self._layout = _OBS_MUSCLE if self._muscle else _OBS_CYLINDER
+        self._obs_size = sum(n for _, n in self._layout)
+        self._spec = None
         self._ff = None
-        self._last = None
-        self._lim = None
+        self._last = np.zeros(3)   # x (m), supply (J), time (s) at the last reading
         self._fresh = None   # the buffers as fill_buffers leaves them: restored on later resets
+        self._out = None     # the latest reading: observation vector, reward, fallen
 
     @property
     def random(self):
@@ -191,13 +305,24 @@ class WalkTask(control.Task):
 
     def _limits(self, physics) -> np.ndarray:
         """Torque bounds, N m: the actuators' design capacity, margin x sizing torque."""
-        if self._lim is None:
-            r = physics.robot
-            self._lim = r.margin * r.sizing_torque_Nm
-        return self._lim
+        r = physics.robot
+        return r.margin * r.sizing_torque_Nm
+
+    def _bounds(self, physics):
+        """(minimum, maximum) of the action, as float arrays."""
+        if self.action != "muscle":
+            lim = self._limits(physics)
+            return -lim, lim
+        P, MP = physics.buffers.P, physics.buffers.MP
+        if P[L.P_SUPPLY] == 0.0:   # before the first episode: the config's supply, return and fibers
+            sup = self.config.supply()
+            ps, pt, n = sup.supply_Pa, sup.tank_Pa, float(self.config.bundle().n_fibers)
+        else:
+            ps, pt, n = P[L.P_SUPPLY], MP[0, BP_P_TANK], MP[0, BP_N]
+        return (np.concatenate([np.full(12, pt), np.zeros(12)]),
+                np.concatenate([np.full(12, ps), np.full(12, n)]))
 
     def initialize_episode(self, physics: BipedPhysics):
-        import dataclasses
         cfg = dataclasses.replace(self.config, speed_scale=self.speed_scale)
         hip = float(self.cycle.meta.get("hip_height_m", 0.86))
         buf = physics.buffers
@@ -212,79 +337,76 @@ class WalkTask(control.Task):
                 np.copyto(v, self._fresh[k])
         initial_state(physics.robot, physics._d, self.cycle, cfg, hip)
         self._ff = buf.T[:, L.T_FF:L.T_FF + 6].copy()     # the gait's feedforward table
-        if self.action == "torque":                        # the policy is the whole controller,
+        buf.P[L.MUSCLE_CMD] = 0.0
+        if self.action != "residual":                      # the policy is the whole controller,
             buf.JP[:, L.J_KP] = 0.0                        # balance of the free torso included
             buf.JP[:, L.J_KD] = 0.0
             buf.P[L.BAL_ON] = 0.0
             self._ff[:] = 0.0
         buf.T[:, L.T_FF:L.T_FF + 6] = self._ff
-        self._ff_view = buf.T[:, L.T_FF:L.T_FF + 6]
-        P = buf.P
-        self._table = (int(P[L.TABLE_N]), float(P[L.DT]), float(P[L.RATE]), float(P[L.PHASE0]))
+        self._lo, self._hi = self._bounds(physics)
+        if self.action == "muscle":
+            buf.P[L.MUSCLE_CMD] = 1.0
+            buf.MP[:, L.M_CMD_P] = self._lo[:12]            # vented, no fiber recruited
+            buf.MP[:, L.M_CMD_N] = 0.0
+        self._mode = 1 if self.action == "muscle" else 0
         if self.power_weight is None:
             self.power_weight = 1.0 / (physics.robot.mass_kg * G)
-        self._last = (float(physics._d.qpos[0]), physics.supply_energy(), physics._d.time)
-        self._reward = 0.0
+        d = physics._d
+        self._read = (physics._d.qpos, d.qvel, d.act, d.sensordata, d.xpos, buf.SB, buf.ACC, buf.P,
+                      physics._qadr, physics._dadr, physics._act_muscle if self._muscle else physics._act_cyl,
+                      physics._touch, physics._legs, physics._root)
+        self._write = (buf.P, buf.S, buf.T, buf.MP, int(self.sub_steps or 0))
+        self._last[:] = (float(d.qpos[0]), physics.supply_energy(), d.time)
+        self._out = None
 
     def action_spec(self, physics):
-        lim = self._limits(physics)
-        return specs.BoundedArray((6,), np.float64, -lim, lim,
-                                  name="joint_torque_Nm: " + ",".join(JOINTS))
+        if self._spec is None:
+            lo, hi = self._bounds(physics)
+            if self.action == "muscle":
+                name = "muscle pressure_Pa (12) then fibers (12): " + ",".join(MUSCLES)
+            else:
+                name = "joint_torque_Nm: " + ",".join(JOINTS)
+            self._spec = specs.BoundedArray(lo.shape, np.float64, lo, hi, name=name)
+        return self._spec
 
     def before_step(self, action, physics: BipedPhysics):
-        lim = self._limits(physics)
-        a = np.minimum(np.maximum(action, -lim), lim)
-        # The step reads its feedforward from the phase table (interpolating rows i, i + 1 at its
-        # phase): the action goes into the rows the coming sub-steps read (a few of the 400; all
-        # of them when the number of sub-steps is unknown), on top of the gait's own table for
-        # "residual" and of zeros for "torque".
-        rows = self._rows_ahead(physics)
-        if rows is None:
-            np.add(self._ff, a, out=self._ff_view)
-        else:
-            self._ff_view[rows] = self._ff[rows] + a
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self._lo.shape:   # the compiled write does not check its indices
+            raise ValueError(f"action: shape {a.shape}, expected {self._lo.shape} ({self.action_spec(physics).name})")
+        _write_action(self._mode, a, self._lo, self._hi, self._ff, *self._write)
 
-    sub_steps: int | None = None   # physics steps per environment step (load() sets it)
+    def _rows_ahead(self, physics: BipedPhysics) -> np.ndarray:
+        """The table rows the coming sub-steps interpolate between (every row when the number
+        of sub-steps is unknown)."""
+        i0, count = _rows_window(physics.buffers.P, physics.buffers.S, int(self.sub_steps or 0))
+        return (i0 + np.arange(count)) % int(physics.buffers.P[L.TABLE_N])
 
-    def _rows_ahead(self, physics: BipedPhysics):
-        """The table rows the coming sub-steps interpolate between, as a slice (None: all)."""
-        if not self.sub_steps:
-            return None
-        n, dt, rate, phase0 = self._table
-        p0 = phase0 + rate * float(physics.buffers.S[L.S_STEP]) * dt
-        p0 -= math.floor(p0)
-        i0 = int(p0 * n) - 1                                          # a row of margin each side
-        i1 = int((p0 + rate * (self.sub_steps - 1) * dt) * n) + 2
-        if i0 < 0 or i1 >= n:
-            return None     # the window wraps around the cycle's end: write the whole table
-        return slice(i0, i1 + 1)
+    def _reading(self, physics: BipedPhysics):
+        out = np.empty(self._obs_size)
+        reward, fallen = _read_out(out, self._muscle, *self._read, physics._d.time, self._last, self.power_weight,
+                                   TORSO_Z0_M, FALL_TORSO_Z_M, CAPSULE_RADIUS_M)
+        self._out = (out, reward, fallen)
 
     def after_step(self, physics: BipedPhysics):
-        x0, e0, t0 = self._last
-        x, e, t = float(physics._d.qpos[0]), physics.supply_energy(), physics._d.time
-        dt = t - t0
-        self._reward = ((x - x0) - self.power_weight * (e - e0)) / dt if dt > 0 else 0.0
-        self._last = (x, e, t)
+        self._reading(physics)
 
     def get_observation(self, physics: BipedPhysics):
+        if self._out is None:   # at reset: no step has been read yet
+            self._reading(physics)
+        out = self._out[0]
         obs = collections.OrderedDict()
-        obs["joint_angles"] = physics.joint_angles()
-        obs["joint_velocities"] = physics.joint_velocities()
-        obs["pressures"] = physics.pressures(self.config.actuation)
-        if not is_cylinder(self.config.actuation):
-            obs["active_fibers"] = physics.active_fibers()
-        obs["foot_forces"] = physics.foot_forces()
-        obs["torso_velocity"] = physics.torso_velocity()
-        obs["torso_height"] = np.array([physics.torso_height()])
-        phase = 2 * np.pi * (physics.buffers.P[L.RATE] * physics._d.time % 1.0)
-        obs["gait_phase"] = np.array([math.sin(phase), math.cos(phase)])
+        c = 0
+        for name, n in self._layout:
+            obs[name] = out[c:c + n]
+            c += n
         return obs
 
     def get_reward(self, physics):
-        return self._reward
+        return self._out[1]
 
     def get_termination(self, physics: BipedPhysics):
-        return 0.0 if physics.fallen() else None
+        return 0.0 if self._out[2] else None
 
 
 _ROBOTS: dict = {}   # one validated RobotModel per (file, compiled): loading sizes the muscles
@@ -303,7 +425,9 @@ def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque
     actuation : str
         "bundle", "single" or "cylinder".
     action : str
-        "torque" (per-joint torque demands, N m) or "residual" (added to the gait's controller).
+        "torque" (per-joint torque demands, N m), "residual" (added to the gait's controller)
+        or "muscle" (per-muscle pressure commands, Pa, and recruitment levels, fibers; muscle
+        schemes only).
     gait : str
         The gait whose first pose starts an episode (and whose controller "residual" uses).
     fibers : int
@@ -341,11 +465,11 @@ def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque
                     compiled=compiled).validate()
     if not (0.0 < control_timestep <= 1.0):
         raise InputError("control_timestep", control_timestep, "(0, 1] s, a multiple of the physics step")
+    task = WalkTask(cfg, action, power_weight, random)
     key = (str(model or robot_model.default_model_path()), compiled)
     if key not in _ROBOTS:
         _ROBOTS[key] = robot_model.load(model)
     physics = BipedPhysics.from_robot(_ROBOTS[key], compiled=compiled)
-    task = WalkTask(cfg, action, power_weight, random)
     try:
         env = control.Environment(physics, task, control_timestep=control_timestep, time_limit=time_limit,
                                   flat_observation=flat_observation, legacy_step=False)

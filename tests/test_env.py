@@ -125,24 +125,30 @@ def test_bad_arguments_are_one_line_errors():
 
 def test_action_rows_cover_every_row_the_step_reads(residual_env):
     """The action is written only into the table rows the coming sub-steps interpolate between
-    (robot/step_logic._table reads rows floor(phase n) and the next): check that window against
-    the phases of every sub-step, over more than a whole cycle."""
+    (robot/step_logic._table reads rows floor(phase n) and the next, modulo n): check that
+    window against the phases of every sub-step, over more than a whole cycle, the wrap at
+    the cycle's end included; and that an action does reach those rows."""
     env = residual_env
     env.reset()
     task, buf = env.task, env.physics.buffers
-    n, dt, rate, phase0 = task._table
-    wrote_all = 0
+    P = buf.P
+    n, dt, rate, phase0 = int(P[L.TABLE_N]), P[L.DT], P[L.RATE], P[L.PHASE0]
+    wrapped = 0
     for start in range(0, 1500, 10):   # 1.5 s of env steps of 10 sub-steps
         buf.S[L.S_STEP] = start
-        rows = task._rows_ahead(env.physics)
-        if rows is None:
-            wrote_all += 1
-            continue
+        rows = set(task._rows_ahead(env.physics).tolist())
+        assert len(rows) < 20           # a window, not the whole table
+        wrapped += (n - 1 in rows and 0 in rows)
         for k in range(start, start + task.sub_steps):
             ph = phase0 + rate * k * dt
             ph -= np.floor(ph)
             i = int(np.floor(ph * n))
             for r in (i % n, (i + 1) % n):
-                assert rows.start <= r < rows.stop, (start, k, r, rows)
-    assert 0 < wrote_all < 10   # the cycle's end, where the window wraps, writes the whole table
+                assert r in rows, (start, k, r, sorted(rows))
+    assert wrapped >= 1                 # the cycle's end was crossed
+    buf.S[L.S_STEP] = 0
+    ff = task._ff.copy()
+    task.before_step(np.full(6, 3.0), env.physics)
+    rows = task._rows_ahead(env.physics)
+    assert np.allclose(buf.T[rows, L.T_FF:L.T_FF + 6], ff[rows] + 3.0)
     env.reset()
