@@ -1,19 +1,39 @@
 """Speed of the dm_control environment, as ratios against native MuJoCo actuators in one process.
 
-`python -m mckibben_biped.env_bench [--json F]` runs a 1,000-step random-action rollout
-(uniform over the action spec, reset on every fall) of `env.load()` and of a reference
-environment: the same MJCF on native `general` actuators as joint torque motors (the
-cylinders' gear, unit gain, no dynamics), under the same dm_control harness, the same
-random torques and the same observations. Both robots fall under random torques, so both
-step the same kind of contact-rich states; the ratio shows what the package's callbacks and
-task code cost beyond MuJoCo's native actuators. Also reported: the bare `mj_step(nstep)`
-rate of the native variant standing (the `mckibben bench` reference), whose states are cheaper.
-Each figure is the best of `repeats` rollouts. Ratios, not absolute rates, compare machines.
+`python -m mckibben_biped.env_bench [--control-timestep S] [--repeats R] [--json F]` times
+1,000-step random-action rollouts (uniform over the action spec, reset at every episode's
+end) of `env.load()` for each scheme and action mode, and compares them with two
+references on the same states:
+
+* the native environment (`ratio_vs_native_env`, the headline figure): the same MJCF on
+  MuJoCo's native actuators (robot/native_model.py's variant: each muscle a native
+  pressure actuator, ctrl = pressure command behind the valve's first-order lag; each
+  cylinder a joint torque motor, the cylinder's gear, no dynamics), under the same
+  dm_control `Environment` harness, the same control timestep, the same observation set
+  (active fibers read as zeros) built the same way (one compiled read into one vector),
+  the same reward and fall check. Its action is the same: the joint torques go to the
+  motors, the pressure commands to the native muscles (the recruitment levels have no
+  native counterpart and are dropped). Like for like: before each of its steps it is put
+  into the state the package's environment had before the same step (qpos, qvel, the
+  muscles' pressures, the solver's warm start, the time; not timed), and it resets where
+  that one reset, so both step the same contact states. Both robots fall under random
+  actions, and a fallen robot lying on the floor is dearer to step than a standing one;
+  replaying the states keeps that out of the ratio;
+* raw `mj_step` (`ratio_vs_raw_mj_step`): the native model stepped `n_sub_steps` from the
+  same states with no Python around it: what MuJoCo alone costs.
+
+`ratio_vs_native_env_own_states` is the native environment on its own random rollout (its
+own falls), for comparison with earlier figures. Each repeat runs every case once, in turn,
+so that a disturbance on a shared machine hits them alike; each ratio is the median over
+the repeats of that repeat's ratio, with its interquartile range (`*_iqr`).
+`breakdown_us_per_env_step` splits the package environment's step (one extra rollout):
+its `physics.step` (callbacks installed, MuJoCo's steps with the compiled hydraulics,
+callbacks restored) and the rest (dm_control's Environment.step and the task's Python).
+Ratios, not absolute rates, compare machines.
 """
 from __future__ import annotations
 
 import argparse
-import collections
 import json
 import time
 
@@ -24,34 +44,163 @@ from dm_control.rl import control
 from dm_env import specs
 
 from mckibben_biped import env as E
+from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.gaits import JOINTS
+from mckibben_biped.robot import layout as L
 from mckibben_biped.robot import native_model
 
+BENCH_VERSION = 2   # 2: like-for-like replay of the same states; medians of interleaved repeats with IQR
+STEPS = 1000
+_COST = [0.0]   # the clock's own cost per interval, s (run() calibrates it)
+# The stepping thread's CPU time, not wall time: on a shared machine, the time the thread
+# waits while other jobs run drops out (what they do to its caches does not). One reading
+# costs about 0.5 us (a system call); _clock_cost() is subtracted from every timed interval.
+_clock = time.thread_time
 
-def rollout_rate(env, steps: int = 1000, seed: int = 0, repeats: int = 3, hold: bool = False) -> dict:
-    """Physics steps per second over a random-action rollout (best of `repeats`), and the falls."""
+
+def _clock_cost(n: int = 20000) -> float:
+    """Seconds one timed interval adds by itself: the median of back-to-back readings' differences."""
+    t = np.array([_clock() for _ in range(n)])
+    return float(np.median(np.diff(t)))
+
+
+@jit
+def _native_write(mode, action, lo, hi, ctrl, cyl, gear, muscles):
+    """The action into the native model's ctrl: joint torques onto the motors (mode 0), or
+    the 12 pressure commands onto the native muscles (mode 1)."""
+    if mode == 1:
+        for k in range(12):
+            ctrl[muscles[k]] = E._clip(action[k], lo[k], hi[k])
+        return
+    for j in range(6):
+        ctrl[cyl[j]] = E._clip(action[j], lo[j], hi[j]) / gear[j]
+
+
+class NativeTask(control.Task):
+    """The walk task's action, observations, reward and fall check on the native variant."""
+
+    def __init__(self, physics, mode: int, lo, hi, power_weight: float, rate: float, muscle_obs: bool):
+        m = physics.model.ptr
+        self._random = np.random.RandomState(0)
+        self.mode, self.lo, self.hi = mode, lo, hi
+        jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in JOINTS]
+        self.cyl = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{j}_cylinder") for j in JOINTS])
+        self.muscles = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{j}_{s}")
+                                 for j in JOINTS for s in ("flexor", "extensor")])
+        self.gear = m.actuator_gear[self.cyl, 0].copy()
+        self.muscle_actadr = m.actuator_actadr[self.muscles].astype(np.int64)
+        touch = [m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, f"foot_{s}_touch")] for s in "rl"]
+        root = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in ("rootx", "rootz")]
+        legs = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{b}_{s}") for s in "rl" for b in ("thigh", "shank")]
+        d = physics.data.ptr
+        self.P = np.zeros(L.P_SIZE)
+        self.P[L.RATE] = rate
+        self.layout = E._OBS_MUSCLE if muscle_obs else E._OBS_CYLINDER
+        self.size = sum(n for _, n in self.layout)
+        act_adr = self.muscle_actadr if muscle_obs else np.zeros(6, np.int64)   # cylinders: no pressure state
+        self.read = (d.qpos, d.qvel, d.act, d.sensordata, d.xpos, np.zeros((12, 1 + E.BS_N_ACT)),
+                     np.zeros((1, L.ACC_COLS)), self.P, m.jnt_qposadr[jid].astype(np.int64),
+                     m.jnt_dofadr[jid].astype(np.int64), act_adr, np.array(touch, np.int64),
+                     np.array(legs, np.int64), np.array(root, np.int64))
+        self.power_weight = power_weight
+        self.last = np.zeros(3)
+        self.out = None
+
+    def initialize_episode(self, physics):
+        mujoco.mj_resetDataKeyframe(physics.model.ptr, physics.data.ptr, 0)
+        self.out = None
+
+    def action_spec(self, physics):
+        return specs.BoundedArray(self.lo.shape, np.float64, self.lo, self.hi)
+
+    def before_step(self, action, physics):
+        _native_write(self.mode, np.asarray(action, dtype=np.float64), self.lo, self.hi, physics.data.ptr.ctrl,
+                      self.cyl, self.gear, self.muscles)
+
+    def _reading(self, physics):
+        out = np.empty(self.size)
+        r, f = E._read_out(out, self.layout is E._OBS_MUSCLE, *self.read, physics.data.ptr.time, self.last,
+                           self.power_weight, E.TORSO_Z0_M, E.FALL_TORSO_Z_M, E.CAPSULE_RADIUS_M)
+        self.out = (out, r, f)
+
+    def after_step(self, physics):
+        self._reading(physics)
+
+    def get_observation(self, physics):
+        if self.out is None:
+            self._reading(physics)
+        obs, c = {}, 0
+        for name, n in self.layout:
+            obs[name] = self.out[0][c:c + n]
+            c += n
+        return obs
+
+    def get_reward(self, physics):
+        return self.out[1]
+
+    def get_termination(self, physics):
+        return 0.0 if self.out[2] else None
+
+
+def native_env(env: control.Environment) -> control.Environment:
+    """The native reference of a package environment: same timestep, action and observations."""
+    spec, _ = native_model.native_spec()
+    for act in spec.actuators:
+        if act.name.endswith("_cylinder"):   # a joint torque motor: ctrl = torque / gear
+            act.dyntype = mujoco.mjtDyn.mjDYN_NONE
+            act.actdim = 0
+            act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+            act.biastype = mujoco.mjtBias.mjBIAS_NONE
+            g = np.zeros(10)
+            g[0] = 1.0
+            act.gainprm = g
+            act.biasprm = np.zeros(10)
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    for k in spec.keys:
+        k.ctrl = np.zeros(len(spec.actuators))
+        k.act = np.zeros(12)   # the 12 muscles keep their pressure state; the motors have none
+    physics = dm_mujoco.Physics.from_xml_string(spec.to_xml())
+    task = env.task
+    spec_a = env.action_spec()
+    muscle_obs = "active_fibers" in env.observation_spec()
+    ntask = NativeTask(physics, 1 if task.action == "muscle" else 0, spec_a.minimum, spec_a.maximum,
+                       task.power_weight, float(env.physics.buffers.P[L.RATE]), muscle_obs)
+    return control.Environment(physics, ntask, control_timestep=env.control_timestep(), time_limit=float("inf"),
+                               legacy_step=False)
+
+
+def _actions(env, seed: int = 0) -> np.ndarray:
     spec = env.action_spec()
-    acts = np.random.default_rng(seed).uniform(spec.minimum, spec.maximum, size=(steps,) + spec.shape)
-    nsub = int(round(env.control_timestep() / env.physics.timestep()))
-    best, falls = np.inf, 0
-    for _ in range(repeats):
-        env.reset()
-        falls = 0
-        t0 = time.perf_counter()
-        i = 0
-        while i < steps:
-            ctx = env.physics.bound() if hold else _Null()
-            with ctx:
-                while i < steps:
-                    ts = env.step(acts[i])
-                    i += 1
-                    if ts.last():
-                        falls += 1
-                        break
-            if i < steps and ts.last():
-                env.reset()
-        best = min(best, time.perf_counter() - t0)
-    return {"physics_steps_per_s": steps * nsub / best, "falls": falls, "env_steps": steps, "sub_steps": nsub}
+    return np.random.default_rng(seed).uniform(spec.minimum, spec.maximum, size=(STEPS,) + spec.shape)
+
+
+def rollout(env, acts, hold: bool = False, record=None):
+    """Time a rollout step by step: (seconds per step incl. resets, indices after which it reset).
+    `record(i)` (not timed) is called before each step."""
+    times = np.zeros(STEPS)
+    resets = []
+    t0 = _clock()
+    env.reset()
+    t_reset = _clock() - t0
+    i = 0
+    while i < STEPS:
+        with (env.physics.bound() if hold else _Null()):
+            while i < STEPS:
+                if record is not None:
+                    record(i)
+                t0 = _clock()
+                ts = env.step(acts[i])
+                times[i] = _clock() - t0 - _COST[0]
+                i += 1
+                if ts.last():
+                    break
+        if ts.last() and i < STEPS:
+            t0 = _clock()
+            env.reset()
+            times[i - 1] += _clock() - t0
+            resets.append(i - 1)
+    times[0] += t_reset
+    return times, resets
 
 
 class _Null:
@@ -62,123 +211,141 @@ class _Null:
         return False
 
 
-class _TorqueTask(control.Task):
-    """Reference: joint torque motors on the native variant, the walk task's readings and end."""
-
-    def __init__(self, lim):
-        self._random = np.random.RandomState(0)
-        self.lim = lim
-
-    def initialize_episode(self, physics):
-        m, d = physics.model.ptr, physics.data.ptr
-        mujoco.mj_resetDataKeyframe(m, d, 0)
-        self.gear = np.array([m.actuator_gear[self.cyl[j], 0] for j in range(6)])
-
-    def action_spec(self, physics):
-        return specs.BoundedArray((6,), np.float64, -self.lim, self.lim)
-
-    def before_step(self, action, physics):
-        physics.data.ptr.ctrl[self.cyl] = np.minimum(np.maximum(action, -self.lim), self.lim) / self.gear
-
-    def get_observation(self, physics):
-        d = physics.data.ptr
-        obs = collections.OrderedDict()
-        obs["joint_angles"] = d.qpos[self.qadr]
-        obs["joint_velocities"] = d.qvel[self.dadr]
-        obs["pressures"] = d.act[self.muscle_actadr]
-        obs["foot_forces"] = d.sensordata[:2]
-        obs["torso_velocity"] = d.qvel[:2]
-        obs["torso_height"] = np.array([d.qpos[1] + E.TORSO_Z0_M])
-        obs["gait_phase"] = np.array([np.sin(d.time), np.cos(d.time)])
-        return obs
-
-    def get_reward(self, physics):
-        return float(physics.data.ptr.qvel[0])
-
-    def get_termination(self, physics):
-        d = physics.data.ptr
-        low = d.qpos[1] + E.TORSO_Z0_M < E.FALL_TORSO_Z_M or d.xpos[self.legs, 2].min() < E.CAPSULE_RADIUS_M
-        return 0.0 if low else None
+def replay(ref, acts, states, resets, raw: bool = False):
+    """Time the reference on the recorded states: env steps (or, raw, bare mj_step(n)) per step."""
+    m, d = ref.physics.model.ptr, ref.physics.data.ptr
+    nsub = int(round(ref.control_timestep() / ref.physics.timestep()))
+    times = np.zeros(STEPS)
+    reset_at = set(resets)
+    t0 = _clock()
+    ref.reset()
+    times[0] += _clock() - t0
+    for i in range(STEPS):
+        states[i]()
+        if raw:
+            ref.task.before_step(acts[i], ref.physics)
+            t0 = _clock()
+            mujoco.mj_step(m, d, nsub)
+            times[i] += _clock() - t0 - _COST[0]
+            continue
+        t0 = _clock()
+        ref.step(acts[i])
+        times[i] += _clock() - t0 - _COST[0]
+        ref._reset_next_step = False   # its episodes end where the package environment's did (below)
+        if i in reset_at:
+            t0 = _clock()
+            ref.reset()
+            times[i] += _clock() - t0
+    return times
 
 
-def native_torque_env(path: str, control_timestep: float, lim) -> control.Environment:
-    spec, _ = native_model.native_spec()
-    for act in spec.actuators:
-        if act.name.endswith("_cylinder"):
-            act.dyntype = mujoco.mjtDyn.mjDYN_NONE
-            act.actdim = 0
-            act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
-            act.biastype = mujoco.mjtBias.mjBIAS_NONE
-            g = np.zeros(10)
-            g[0] = 1.0
-            act.gainprm = g
-            act.biasprm = np.zeros(10)
-    for k in spec.keys:
-        k.ctrl = np.zeros(len(spec.actuators))
-        k.act = np.zeros(12)   # the 12 muscles keep their pressure state; the motors have none
-    physics = dm_mujoco.Physics.from_xml_string(spec.to_xml())
-    m = physics.model.ptr
-    task = _TorqueTask(lim)
-    task.cyl = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{j}_cylinder") for j in JOINTS])
-    task.qadr = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS])
-    task.dadr = np.array([m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS])
-    muscles = [a for a in range(m.nu) if a not in set(task.cyl)]
-    task.muscle_actadr = m.actuator_actadr[muscles]
-    task.legs = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{b}_{s}") for s in "rl"
-                          for b in ("thigh", "shank")])
-    return control.Environment(physics, task, control_timestep=control_timestep, time_limit=20.0,
-                               legacy_step=False)
+def _snapshots(env):
+    """Record the package environment's state before each step, as copy-into-reference closures."""
+    src = env.physics.data.ptr
+    shots = [None] * STEPS
+
+    def record(i):
+        shots[i] = (src.qpos.copy(), src.qvel.copy(), src.act.copy(), src.qacc_warmstart.copy(), src.time)
+    return shots, record
 
 
-def bare_native_rate(steps: int = 10000, repeats: int = 3) -> float:
-    spec, _ = native_model.native_spec()
-    m = spec.compile()
-    d = mujoco.MjData(m)
-    best = np.inf
+def _restorer(env, ref, shot):
+    dst = ref.physics.data.ptr
+    ours, theirs = env.physics._act_muscle, ref.task.muscle_actadr
+    qpos, qvel, act, warm, t = shot
+
+    def put():
+        dst.qpos[:] = qpos
+        dst.qvel[:] = qvel
+        dst.act[theirs] = act[ours]
+        dst.qacc_warmstart[:] = warm
+        dst.time = t
+    return put
+
+
+def _breakdown(env, acts) -> dict:
+    """One rollout with the package environment's physics.step timed apart (us per env step)."""
+    ph = env.physics
+    inner = [0.0]
+    step = type(ph).step
+
+    def timed(nstep=1):
+        t0 = _clock()
+        step(ph, nstep)
+        inner[0] += _clock() - t0
+    ph.step = timed
+    try:
+        times, resets = rollout(env, acts)
+    finally:
+        del ph.step
+    total = times.sum()
+    return {"total": 1e6 * total / STEPS, "physics_step": 1e6 * inner[0] / STEPS,
+            "rest": 1e6 * (total - inner[0]) / STEPS, "resets": len(resets)}
+
+
+def _stats(x) -> dict:
+    q25, q50, q75 = np.percentile(np.asarray(x, float), [25, 50, 75])
+    return float(q50), float(q75 - q25)
+
+
+def run(control_timestep: float = 0.01, cases=(("bundle", "torque"), ("single", "torque"), ("cylinder", "torque"),
+                                                 ("bundle", "muscle")), repeats: int = 7) -> dict:
+    _COST[0] = _clock_cost()
+    out = {"bench_version": BENCH_VERSION, "clock": "thread CPU time", "clock_cost_us": 1e6 * _COST[0],
+           "control_timestep_s": control_timestep, "repeats": repeats,
+           "env_steps": STEPS}
+    setups = {}
+    for actuation, action in cases:
+        env = E.load(actuation=actuation, action=action, control_timestep=control_timestep)
+        env.reset()
+        ref = native_env(env)
+        setups[f"{actuation}_{action}"] = (env, ref, _actions(env))
+    samples = {name: {k: [] for k in ("ours", "ours_held", "native_env", "raw", "native_own", "resets")}
+               for name in setups}
     for _ in range(repeats):
-        mujoco.mj_resetDataKeyframe(m, d, 0)
-        t0 = time.perf_counter()
-        mujoco.mj_step(m, d, nstep=steps)
-        best = min(best, time.perf_counter() - t0)
-    return steps / best
-
-
-def run(control_timestep: float = 0.01, actuations=("bundle", "single", "cylinder"), repeats: int = 5) -> dict:
-    """Each repeat runs every environment once, in turn, so that a disturbance on a shared
-    machine hits them alike; each figure is its environment's best repeat."""
-    out = {"control_timestep_s": control_timestep, "repeats": repeats}
-    envs = {a: E.load(actuation=a, control_timestep=control_timestep) for a in actuations}
-    first = envs[actuations[0]]
-    first.reset()
-    lim = first.task._limits(first.physics)
-    cases = {"native_torque_env": (native_torque_env(None, control_timestep, lim), False)}
-    for a, env in envs.items():
-        cases[a] = (env, False)
-        cases[f"{a}_held"] = (env, True)
-    best: dict = {}
-    for _ in range(repeats):
-        for name, (env, hold) in cases.items():
-            r = rollout_rate(env, repeats=1, hold=hold)
-            if name not in best or r["physics_steps_per_s"] > best[name]["physics_steps_per_s"]:
-                best[name] = r
-    ref = best["native_torque_env"]["physics_steps_per_s"]
-    out["native_torque_env"] = best["native_torque_env"]
-    out["bare_native_steps_per_s"] = bare_native_rate()
-    for a in envs:
-        r, h = best[a], best[f"{a}_held"]
-        out[a] = {"per_step_binding": r, "held_binding": h,
-                  "ratio_vs_native_env": r["physics_steps_per_s"] / ref,
-                  "ratio_vs_native_env_held": h["physics_steps_per_s"] / ref,
-                  "ratio_vs_bare_native": r["physics_steps_per_s"] / out["bare_native_steps_per_s"]}
+        for name, (env, ref, acts) in setups.items():
+            shots, record = _snapshots(env)
+            t_ours, resets = rollout(env, acts, record=record)
+            states = [_restorer(env, ref, s) for s in shots]
+            t_ref = replay(ref, acts, states, resets)
+            t_raw = replay(ref, acts, states, resets, raw=True)
+            t_held, _ = rollout(env, acts, hold=True)
+            t_own, _ = rollout(ref, acts)
+            s = samples[name]
+            s["ours"].append(t_ours.sum())
+            s["ours_held"].append(t_held.sum())
+            s["native_env"].append(t_ref.sum())
+            s["raw"].append(t_raw.sum())
+            s["native_own"].append(t_own.sum())
+            s["resets"].append(len(resets))
+    for name, (env, ref, acts) in setups.items():
+        s = samples[name]
+        nsub = int(round(env.control_timestep() / env.physics.timestep()))
+        ours, held = np.array(s["ours"]), np.array(s["ours_held"])
+        r = {"sub_steps": nsub, "resets": int(np.median(s["resets"])),
+             "physics_steps_per_s": float(STEPS * nsub / np.median(ours)),
+             "native_env_physics_steps_per_s": float(STEPS * nsub / np.median(s["native_env"])),
+             "raw_mj_step_physics_steps_per_s": float(STEPS * nsub / np.median(s["raw"]))}
+        for key, num, den in (("ratio_vs_native_env", s["native_env"], ours),
+                              ("ratio_vs_native_env_held", s["native_env"], held),
+                              ("ratio_vs_raw_mj_step", s["raw"], ours),
+                              ("ratio_vs_native_env_own_states", s["native_own"], ours)):
+            r[key], r[key + "_iqr"] = _stats(np.array(num) / den)
+        r["breakdown_us_per_env_step"] = _breakdown(env, acts)
+        out[name] = r
     return out
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m mckibben_biped.env_bench", description=__doc__.splitlines()[0])
     p.add_argument("--control-timestep", type=float, default=0.01)
+    p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
-    out = run(args.control_timestep)
+    if not 1 <= args.repeats <= 1000:
+        print(f"env_bench: --repeats {args.repeats}: out of range [1, 1000]")
+        return 2
+    out = run(args.control_timestep, repeats=args.repeats)
     if args.json:
         from mckibben_biped.tools.fileio import write_json
         write_json(args.json, out)

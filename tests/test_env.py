@@ -26,18 +26,35 @@ def _physics():
 
 
 class WalkEnvConformance(test_utils.EnvironmentTestMixin, absltest.TestCase):
-    """dm_env's interface contract: FIRST/MID/LAST, specs, reset and step."""
+    """dm_env's interface contract: FIRST/MID/LAST, specs, reset and step (residual torques)."""
+
+    action = "residual"
+    scale = 0.2   # a fifth of the torque range: the gait's controller still carries the robot
 
     def make_object_under_test(self):
         cfg = RunConfig(actuation="bundle", duration_s=0.3)
-        return control.Environment(_physics(), E.WalkTask(cfg, "residual"), control_timestep=0.01,
+        return control.Environment(_physics(), E.WalkTask(cfg, self.action), control_timestep=0.01,
                                    time_limit=0.3, legacy_step=False)
 
     def make_action_sequence(self):
         spec = self.environment.action_spec()
         rng = np.random.default_rng(0)
         for _ in range(70):   # past the 30-step time limit: the contract at LAST is checked too
-            yield 0.2 * rng.uniform(spec.minimum, spec.maximum)
+            yield spec.minimum + self.scale * rng.uniform(0.0, 1.0, spec.shape) * (spec.maximum - spec.minimum)
+
+
+class TorqueEnvConformance(WalkEnvConformance):
+    """The same contract for whole joint torque demands over their full range."""
+
+    action = "torque"
+    scale = 1.0
+
+
+class MuscleEnvConformance(WalkEnvConformance):
+    """The same contract for per-muscle pressure and recruitment commands over their full range."""
+
+    action = "muscle"
+    scale = 1.0
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +135,8 @@ def test_bad_arguments_are_one_line_errors():
     for kw, field in (({"task": "run"}, "task"), ({"action": "force"}, "action"),
                       ({"actuation": "motor"}, "actuation"), ({"fibers": 40}, "--fibers"),
                       ({"time_limit": 0.0}, "time_limit"), ({"control_timestep": 0.0}, "control_timestep"),
-                      ({"control_timestep": 0.0105}, "control_timestep")):
+                      ({"control_timestep": 0.0105}, "control_timestep"),
+                      ({"action": "muscle", "actuation": "cylinder"}, "action")):
         with pytest.raises(InputError, match=field):
             E.load(**kw)
 
@@ -152,3 +170,73 @@ def test_action_rows_cover_every_row_the_step_reads(residual_env):
     rows = task._rows_ahead(env.physics)
     assert np.allclose(buf.T[rows, L.T_FF:L.T_FF + 6], ff[rows] + 3.0)
     env.reset()
+
+
+def test_muscle_commands_recruit_the_commanded_fibers_and_book_supply():
+    """action="muscle": the levels reach the on/off valves through their switching time and
+    dwell, the pressures the manifolds through the valve's lag, out-of-range commands are
+    clipped to the spec, and the ledger books what the commanded muscles draw."""
+    from mckibben_biped.actuators.bundle import MAX_FIBERS
+    env = E.load(actuation="bundle", action="muscle", control_timestep=0.001, time_limit=1.0)
+    spec = env.action_spec()
+    cfg = env.task.config
+    pt, ps = cfg.tank_Pa, cfg.supply().supply_Pa
+    assert spec.shape == (24,)
+    assert np.allclose(spec.minimum, [pt] * 12 + [0] * 12) and np.allclose(spec.maximum, [ps] * 12 + [4] * 12)
+    env.reset()
+    ph = env.physics
+    x_start = float(ph.data.qpos[0])
+    k_on, k_big = E.MUSCLES.index("knee_r.flexor"), E.MUSCLES.index("hip_l.extensor")
+    a = spec.minimum.copy()
+    a[k_on], a[12 + k_on] = 0.6 * ps, 3.0
+    a[k_big], a[12 + k_big] = 10 * ps, float(MAX_FIBERS + 5)   # clipped to p_supply and 4 fibers
+    sw, dwell = cfg.switch_time_s, cfg.min_dwell_s
+    seen, rewards = [], []
+    for i in range(120):   # 1 ms steps
+        if i == 15:
+            a[12 + k_on] = 1.0   # a drop commanded 15 ms after the rise: held until the dwell ends
+        ts = env.step(a)
+        assert ts.mid()
+        rewards.append(ts.reward)
+        seen.append((ph.data.time, ts.observation["active_fibers"].copy(), ts.observation["pressures"].copy()))
+    t = np.array([x[0] for x in seen])
+    n_on = np.array([x[1][k_on] for x in seen])
+    # fiber 0 sits on the proportional valve: at once; the other two one switching time later
+    assert n_on[0] == 1 and np.all(n_on[t < sw - 1e-9] == 1)
+    assert np.all(n_on[(t > sw + 1.5e-3) & (t < dwell + sw - 1e-9)] == 3)
+    # the drop is taken at the dwell's end (30 ms after the rise) and done a switch later
+    assert np.all(n_on[t > dwell + sw + 1.5e-3] == 1)
+    n_big = np.array([x[1][k_big] for x in seen])
+    assert np.all(n_big[t > sw + 1.5e-3] == 4)
+    others = [k for k in range(12) if k not in (k_on, k_big)]
+    assert all(np.all(x[1][others] == 0) for x in seen)
+    # the manifold follows its command with the valve's 10 ms lag: 120 ms is twelve of them
+    p_end = seen[-1][2]
+    assert p_end[k_on] == pytest.approx(0.6 * ps, rel=1e-3)
+    assert p_end[k_big] == pytest.approx(ps, rel=1e-3)
+    assert np.allclose(p_end[others], pt, rtol=1e-6)
+    # the ledger: closes, the commanded muscles drew from the supply, the idle ones only the
+    # charge pump's return oil (no meter-in), and the reward is speed minus w x supply power
+    led = ph.ledger()
+    assert closure_rel(led) < 1e-12
+    acc = ph.buffers.ACC
+    from mckibben_biped.actuators import ledger as LG
+    rows = ph.robot.muscle_act.ravel()
+    for k in (k_on, k_big):
+        assert acc[rows[k], LG.A_METER_IN] > 0.0 and acc[rows[k], LG.A_SUPPLY] > acc[rows[k], LG.A_CHARGE] > -1e-12
+    for k in others:
+        assert acc[rows[k], LG.A_SUPPLY] == pytest.approx(acc[rows[k], LG.A_CHARGE], abs=1e-12)
+        assert acc[rows[k], LG.A_METER_IN] == 0.0
+    assert ph.supply_energy() == pytest.approx(led["supply"], rel=1e-12)
+    assert led["switching_loss"] > 0.0   # two fibers joined and two left, charged by the valve rules
+    mg = ph.robot.mass_kg * 9.81
+    assert sum(rewards) * 0.001 == pytest.approx(
+        (float(ph.data.qpos[0]) - x_start) - ph.supply_energy() / mg, rel=1e-9, abs=1e-12)
+
+
+def test_action_of_the_wrong_shape_is_refused():
+    env = E.load(actuation="single", action="muscle", time_limit=0.1)
+    env.reset()
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(6))
+    assert env.action_spec().maximum[12:].max() == 1.0   # a single muscle is one fiber
