@@ -331,6 +331,9 @@ def run(control_timestep: float = 0.01, cases=(("bundle", "torque"), ("single", 
                               ("ratio_vs_raw_mj_step", s["raw"], ours),
                               ("ratio_vs_native_env_own_states", s["native_own"], ours)):
             r[key], r[key + "_iqr"] = _stats(np.array(num) / den)
+        r["median_us_per_env_step"] = {k: float(1e6 * np.median(s[src]) / STEPS) for k, src in (
+            ("package_env", "ours"), ("package_env_held", "ours_held"), ("native_env", "native_env"),
+            ("raw_mj_step", "raw"))}
         r["breakdown_us_per_env_step"] = _breakdown(env, acts)
         out[name] = r
     return out
