@@ -350,15 +350,20 @@ class WalkTask(control.Task):
             buf.MP[:, L.M_CMD_P] = self._lo[:12]            # vented, no fiber recruited
             buf.MP[:, L.M_CMD_N] = 0.0
         self._mode = 1 if self.action == "muscle" else 0
-        if self.power_weight is None:
-            self.power_weight = 1.0 / (physics.robot.mass_kg * G)
-        d = physics._d
-        self._read = (physics._d.qpos, d.qvel, d.act, d.sensordata, d.xpos, buf.SB, buf.ACC, buf.P,
-                      physics._qadr, physics._dadr, physics._act_muscle if self._muscle else physics._act_cyl,
-                      physics._touch, physics._legs, physics._root)
+        self._arrays(physics)
         self._write = (buf.P, buf.S, buf.T, buf.MP, int(self.sub_steps or 0))
+        d = physics._d
         self._last[:] = (float(d.qpos[0]), physics.supply_energy(), d.time)
         self._out = None
+
+    def _arrays(self, physics: BipedPhysics):
+        """The arrays the compiled read-out takes (their addresses never change)."""
+        if self.power_weight is None:
+            self.power_weight = 1.0 / (physics.robot.mass_kg * G)
+        d, buf = physics._d, physics.buffers
+        self._read = (d.qpos, d.qvel, d.act, d.sensordata, d.xpos, buf.SB, buf.ACC, buf.P,
+                      physics._qadr, physics._dadr, physics._act_muscle if self._muscle else physics._act_cyl,
+                      physics._touch, physics._legs, physics._root)
 
     def action_spec(self, physics):
         if self._spec is None:
@@ -392,7 +397,9 @@ class WalkTask(control.Task):
         self._reading(physics)
 
     def get_observation(self, physics: BipedPhysics):
-        if self._out is None:   # at reset: no step has been read yet
+        if self._out is None:   # at reset (or for the spec before the first): no step read yet
+            if not hasattr(self, "_read"):
+                self._arrays(physics)
             self._reading(physics)
         out = self._out[0]
         obs = collections.OrderedDict()

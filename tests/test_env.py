@@ -234,6 +234,20 @@ def test_muscle_commands_recruit_the_commanded_fibers_and_book_supply():
         (float(ph.data.qpos[0]) - x_start) - ph.supply_energy() / mg, rel=1e-9, abs=1e-12)
 
 
+def test_specs_before_the_first_reset():
+    """dm_env lets a caller read the specs before any reset (flat observations too)."""
+    env = E.load(actuation="bundle", action="muscle", time_limit=0.1)
+    obs_spec = env.observation_spec()
+    assert {k: v.shape for k, v in obs_spec.items()} == {k: (n,) for k, n in E._OBS_MUSCLE}
+    assert env.action_spec().shape == (24,)
+    ts = env.reset()
+    assert {k: v.shape for k, v in ts.observation.items()} == {k: v.shape for k, v in obs_spec.items()}
+    flat = E.load(actuation="cylinder", flat_observation=True, time_limit=0.1)
+    n = sum(k for _, k in E._OBS_CYLINDER)
+    assert flat.observation_spec()["observations"].shape == (n,)
+    assert flat.reset().observation["observations"].shape == (n,)
+
+
 def test_action_of_the_wrong_shape_is_refused():
     env = E.load(actuation="single", action="muscle", time_limit=0.1)
     env.reset()
