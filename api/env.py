@@ -36,10 +36,11 @@ with named accessors for what this robot has) and `WalkTask`.
 * An episode ends (discount 0) when the robot falls (robot/run.py's rule), or at
   `time_limit` seconds (discount 1).
 
-Per environment step the task's own Python is two compiled calls over arrays whose
-addresses are fixed at construction (`_write_action`, `_read_out`): the action into the
-step's inputs, then every observation, the reward and the fall check into one fresh vector
-that the observation dict slices. The rest is dm_control's `Environment.step` and MuJoCo.
+Per environment step the task's own Python is two compiled calls over the arrays bound at
+reset (`_write_action`, `_read_out`): the action into the step's inputs, then every
+observation, the reward and the fall check into one fresh vector that the observation dict
+slices (so an observation kept by the caller is never overwritten by a later step). The rest
+is dm_control's `Environment.step` and MuJoCo.
 """
 from __future__ import annotations
 
