@@ -29,8 +29,11 @@ BAL_VNOM = 33    # the gait's forward speed, m/s
 BOOM_K, BOOM_B = 34, 35   # the boom's pitch spring and damper (locked: stiff; free: 0), for its logged moment
 BAL_FMIN = 36    # N: below this total foot force nothing is in stance (no torso control in flight)
 BAL_TAU_MAX = 37  # N m: what one hip's actuators can give at supply pressure (torso first, then swing)
-PUMP_ON = 38      # 1: the supply is the pump node (actuators/supply.py), 0: the ideal source
-PUMP_ROW0 = 39    # SP_SIZE slots: the pump node's parameter row (actuators/supply.SP_*)
+# 1: each bundle takes its valve commands from MP[k, M_CMD_P] and MP[k, M_CMD_N] (the dm_control
+# environment's muscle action) instead of the controller's torque through allocation; 0: off
+MUSCLE_CMD = 38
+PUMP_ON = 39      # 1: the supply is the pump node (actuators/supply.py), 0: the ideal source
+PUMP_ROW0 = 40    # SP_SIZE slots: the pump node's parameter row (actuators/supply.SP_*)
 P_SIZE = PUMP_ROW0 + SP_SIZE
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
@@ -40,9 +43,11 @@ J_CYL_ROW = 9     # CP_SIZE slots: the joint's cylinder parameter row (actuators
 JP_COLS = J_CYL_ROW + CP_SIZE
 
 # Per muscle (12 rows, 2*j + side) in MP: the bundle's parameter row (actuators/bundle.BP_*),
-# then the muscle's strain at tendon length 0. Its state row in SB (actuators/bundle.BS_*).
+# then the muscle's strain at tendon length 0, then its valve commands when P[MUSCLE_CMD] is set:
+# pressure (Pa) and recruitment level (fibers). Its state row in SB (actuators/bundle.BS_*).
 M_EPS0 = BP_SIZE
-MP_COLS = BP_SIZE + 1
+M_CMD_P, M_CMD_N = BP_SIZE + 1, BP_SIZE + 2
+MP_COLS = BP_SIZE + 3
 
 # Gait table T (K rows): q_ref, qd_ref, tau_ff per joint
 T_Q, T_QD, T_FF = 0, 6, 12
