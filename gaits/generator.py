@@ -132,6 +132,7 @@ PRESETS = {
     "walk-fast": dict(speed_m_s=1.0),
 }
 
+RIPPLE_MAX = 0.4   # a guard: the profile's slowest point stays above 60 % of the mean speed
 SWING_TOES_DOWN_MAX_RAD = math.radians(20.0)   # the 0.17 m toe then drops at most 6 cm below the ankle's lift
 N_SAMPLES = 256  # per cycle; even, so the left leg is an exact index shift
 
@@ -160,19 +161,79 @@ def _swing_x(s, a, c):
     return -a - c * s + (2.0 * a + c) * _smoothstep5(s)
 
 
-def ankle_path(phase, speed_m_s, step_length_m, geometry):
-    """Right ankle position (x, z) relative to the hip, in m, at phases in [0, 1)."""
+def _quintic_hermite(s, x0, d0, c0, x1, d1, c1):
+    """The quintic on s in [0, 1] with value, slope and curvature x0, d0, c0 at 0 and x1, d1, c1 at 1."""
+    s2, s3 = s * s, s * s * s
+    s4, s5 = s3 * s, s3 * s2
+    return ((1 - 10 * s3 + 15 * s4 - 6 * s5) * x0 + (s - 6 * s3 + 8 * s4 - 3 * s5) * d0
+            + (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5) * c0 + (0.5 * s3 - s4 + 0.5 * s5) * c1
+            + (-4 * s3 + 7 * s4 - 3 * s5) * d1 + (10 * s3 - 15 * s4 + 6 * s5) * x1)
+
+
+def pendulum_ripple(speed_m_s: float, step_length_m: float, geometry: "LegGeometry") -> float:
+    """Relative speed ripple of the hip that an inverted pendulum over the stance foot asks for.
+
+    In single support the body is an inverted pendulum on the stance foot (the foot's centre
+    of pressure can move only a few cm about the ankle): it slows down while it rises to the
+    foot and speeds up after it. Its orbital energy v^2/2 - w^2 x^2/2 (w^2 = g/h, h the hip
+    height, x the hip's distance from the ankle) is constant, so between the edges of single
+    support (|x| = x_e) and its middle (x = 0) v_e^2 - v_m^2 = w^2 x_e^2. A first-harmonic
+    profile v (1 + e cos) with v_e = v (1 + e), v_m = v (1 - e) gives e = w^2 x_e^2 / (4 v^2).
+    A reference that asks for a constant speed instead makes every stance a fight the ankle
+    loses (measured: the free-pitch robot fell up to 0.2 m behind its reference in each
+    stance and made 88-94 % of the distance, with a limp).
+    """
+    g = geometry
+    stride = 2.0 * step_length_m
+    a = stride * g.duty_factor / 2.0
+    x_e = a - stride * (g.duty_factor - 0.5)   # hip to stance ankle as the other foot lifts
+    w2 = G / g.hip_height_m
+    return min(w2 * x_e * x_e / (4.0 * speed_m_s * speed_m_s), RIPPLE_MAX)
+
+
+def hip_advance(phase, stride_m, ripple, duty_factor):
+    """Hip's forward travel (m) from phase 0, with its derivatives per unit phase (m, m, m).
+
+    Speed per unit phase stride (1 + ripple cos(4 pi (phase - p0))): fastest in the middle
+    of each double support (p0 = (duty - 1/2) / 2), slowest in the middle of each single
+    support; the ripple has a step's period and zero mean, so a cycle covers one stride.
+    """
+    p0 = 0.5 * (duty_factor - 0.5)
+    k = 4.0 * math.pi
+    ph = np.asarray(phase, dtype=float)
+    x = stride_m * (ph + ripple / k * (np.sin(k * (ph - p0)) - math.sin(-k * p0)))
+    dx = stride_m * (1.0 + ripple * np.cos(k * (ph - p0)))
+    ddx = -stride_m * ripple * k * np.sin(k * (ph - p0))
+    return x, dx, ddx
+
+
+def ankle_path(phase, speed_m_s, step_length_m, geometry, ripple: float = 0.0):
+    """Right ankle position (x, z) relative to the hip, in m, at phases in [0, 1).
+
+    ripple: the hip's relative speed ripple (pendulum_ripple; 0: constant speed). The stance
+    ankle moves back exactly as the hip advances (no slip) and the swing is the quintic that
+    matches the stance's position, slope and curvature at both ends.
+    """
     g = geometry
     phase = np.asarray(phase, dtype=float)
     stride = 2.0 * step_length_m
     beta = g.duty_factor
-    a = stride * beta / 2.0           # half the stance travel
     depth = g.hip_height_m - g.ankle_height_m
     stance = phase < beta
     s = np.clip((phase - beta) / (1.0 - beta), 0.0, 1.0)
-    # Per unit of phase the ankle moves back by one stride (v*T = stride);
-    # per unit of swing progress s that is stride*(1-beta).
-    x = np.where(stance, a - stride * phase, _swing_x(s, a, stride * (1.0 - beta)))
+    if ripple == 0.0:
+        a = stride * beta / 2.0           # half the stance travel
+        # Per unit of phase the ankle moves back by one stride (v*T = stride);
+        # per unit of swing progress s that is stride*(1-beta).
+        x = np.where(stance, a - stride * phase, _swing_x(s, a, stride * (1.0 - beta)))
+    else:
+        xb, db, cb = (float(v) for v in hip_advance(beta, stride, ripple, beta))
+        _, d0, c0 = (float(v) for v in hip_advance(0.0, stride, ripple, beta))
+        half = 0.5 * xb                   # stance centred under the hip
+        xh = hip_advance(phase, stride, ripple, beta)[0]
+        sw = 1.0 - beta                   # d(phase)/ds
+        x = np.where(stance, half - xh, _quintic_hermite(s, -half, -db * sw, -cb * sw * sw,
+                                                         half, -d0 * sw, -c0 * sw * sw))
     z = -depth + np.where(stance, 0.0, g.foot_clearance_m * _lift_bump(s))
     return x, z, stance
 
@@ -237,7 +298,8 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
         raise InputError("speed_m_s", speed_m_s,
                          f"a value giving a period 2*step/speed in [0.2, 5] s (got {period:.3f} s)", source=src)
     phase = np.arange(n) / n
-    x, z, stance = ankle_path(phase, v, step, g)
+    ripple = pendulum_ripple(v, step, g)
+    x, z, stance = ankle_path(phase, v, step, g, ripple)
     hip, knee, ok = leg_ik(x, z, g)
     if not np.all(ok):
         # Stance fits (checked above) but the swing's end overshoot does not.
@@ -265,7 +327,8 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
         phase=phase,
         q_rad=q,
         right_stance=stance,
-        meta={"generator": "gaits.generator", "geometry": asdict(g),
+        meta={"generator": "gaits.generator", "geometry": asdict(g), "hip_speed_ripple": ripple,
+              "hip_speed_peak_phase": 0.5 * (g.duty_factor - 0.5),
               "hip_height_m": g.hip_height_m, "duty_factor": g.duty_factor},
     )
 

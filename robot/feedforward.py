@@ -39,6 +39,11 @@ def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_heig
     weight = sum(model.inertias[i].mass for i in range(model.njoints)) * 9.81
     speed = cycle.speed_m_s * speed_scale if np.isfinite(cycle.speed_m_s) else 0.0
     shares = _stance_weights(cycle, tab["phase"])
+    # a generated gait's hip speeds up and slows down within each step (gaits.generator.hip_advance)
+    ripple = float(cycle.meta.get("hip_speed_ripple", 0.0))
+    arg = 4.0 * np.pi * (tab["phase"] - float(cycle.meta.get("hip_speed_peak_phase", 0.0)))
+    base_v = speed * (1.0 + ripple * np.cos(arg))
+    base_a = -speed * ripple * 4.0 * np.pi * np.sin(arg) / tab["period_s"]
     ff = np.zeros((n, 6))
     ankle_x = np.zeros((n, 2))   # reference ankle x ahead of the hip (robot/balance.py's d_ref)
     for k in range(n):
@@ -46,7 +51,8 @@ def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_heig
         v = np.zeros(model.nv)
         a = np.zeros(model.nv)
         q[1] = hip_height_m - 0.90  # rootz slide is relative to the torso's MJCF position
-        v[0] = speed
+        v[0] = base_v[k]
+        a[0] = base_a[k]
         for j in range(6):
             q[idx_q[j]] = q_ref[k, j]
             v[idx_v[j]] = qd_ref[k, j]

@@ -266,7 +266,10 @@ def initial_state(robot: RobotModel, d: mujoco.MjData, cycle: GaitCycle, cfg: Ru
     for j in range(6):
         d.qpos[robot.joint_qadr[j]] = q[j]
         d.qvel[robot.joint_dofadr[j]] = qd[j]
-    d.qvel[0] = cycle.speed_m_s * cfg.speed_scale if math.isfinite(cycle.speed_m_s) else 0.0
+    v0 = cycle.speed_m_s * cfg.speed_scale if math.isfinite(cycle.speed_m_s) else 0.0
+    # a generated gait's hip speed at phase 0 (gaits.generator.hip_advance)
+    ripple, p0 = cycle.meta.get("hip_speed_ripple", 0.0), cycle.meta.get("hip_speed_peak_phase", 0.0)
+    d.qvel[0] = v0 * (1.0 + ripple * math.cos(4.0 * math.pi * (0.0 - p0)))
     d.qpos[1] = hip_height - 0.90
     mujoco.mj_kinematics(m, d)
     # lower or raise the robot so that its lowest foot corner just touches the floor
