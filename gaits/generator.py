@@ -4,19 +4,23 @@ Idea: plan the ankle's path relative to the hip, then get the joint angles by
 planar two-link inverse kinematics.
 
 - Stance (first `duty_factor` of the cycle, from the right heel strike): the
-  ankle moves straight backward at exactly `speed_m_s`, at a constant depth
-  below the hip. If the hip moves forward at speed_m_s the stance foot is
-  then still on the floor: no slip, and the robot advances at the commanded
-  speed.
+  ankle moves straight backward exactly as the hip advances, at a constant depth
+  below the hip, so the stance foot stays put on the floor (no slip). The hip
+  advances at `speed_m_s` on average with the speed ripple of an inverted
+  pendulum over the stance foot (`pendulum_ripple`, `hip_advance`): slower in
+  single support, faster in double support, one stride per cycle.
 - Swing: the ankle returns forward on a quintic that matches the stance
-  position, velocity (backward at speed_m_s) and zero acceleration at both
-  ends, so the whole path is C2 and the periodic spline sees no kink. Matching
-  the touchdown velocity means the foot lands with zero speed relative to the
-  floor (a little swing-leg retraction, as humans do).
+  position, velocity and acceleration at both ends, so the whole path is C2 and
+  the periodic spline sees no kink. Matching the touchdown velocity means the
+  foot lands with zero speed relative to the floor (a little swing-leg
+  retraction, as humans do).
   The foot lifts on a C2 bump of height `foot_clearance_m` with a flat top.
 - Ankle: sole parallel to the floor in stance; in swing it blends smoothly
   half-way towards neutral (0), saturated smoothly at SWING_TOES_DOWN_MAX_RAD,
-  then back to flat before touchdown.
+  then back to flat before touchdown. Where the flat foot would need more
+  dorsiflexion than the joint has (the deep crouch of long steps, >= 0.8 m/s),
+  the angle saturates smoothly at the joint's limit (ANKLE_SOFT_LIMIT): the heel
+  lifts a little instead of the reference running into the joint's stop.
 - Left leg = right leg half a cycle later.
 
 Because the path is C2 by construction, no low-pass smoothing is applied: it
@@ -95,6 +99,8 @@ G = 9.81
 # forwards on the 0.34 m steps of 0.5 m/s), so the knee angle grows with the half stance
 # travel a relative to the leg L: 40 deg at a/L = 0.24 (0.5 m/s) + 114 deg per unit of a/L,
 # i.e. 49 deg at 0.8 m/s, 55 deg at 1.0 m/s, 65 deg at 1.5 m/s, within [40, 70] deg.
+# (This rule was found with a constant-speed hip; most of the 88 % came from that reference,
+# which the pendulum ripple below removes: 0.96-1.0 of the distance at 0.5-1.0 m/s.)
 KNEE_END_MIN_RAD = math.radians(40.0)
 KNEE_END_MAX_RAD = math.radians(70.0)
 KNEE_END_A0 = 0.24
@@ -132,6 +138,11 @@ PRESETS = {
     "walk-fast": dict(speed_m_s=1.0),
 }
 
+# Ankle saturation (see the module's notes): unchanged up to the joint's limit minus the
+# retargeting's margin (gaits.retarget.ANKLE_LIMIT_MARGIN_RAD), then smoothly at the limit.
+# Without it the 1.5 m/s reference asked 0.95 rad of a +-0.8 rad joint (refused as a range
+# error); 0.8 and 1.0 m/s asked 0.85 and 0.91 rad and played against the joint's stop.
+ANKLE_SOFT_LIMIT = True
 RIPPLE_MAX = 0.4   # a guard: the profile's slowest point stays above 60 % of the mean speed
 SWING_TOES_DOWN_MAX_RAD = math.radians(20.0)   # the 0.17 m toe then drops at most 6 cm below the ankle's lift
 N_SAMPLES = 256  # per cycle; even, so the left leg is an exact index shift
@@ -267,6 +278,13 @@ def leg_fk(hip, knee, ankle, geometry):
     return x, z, shank + ankle
 
 
+def _saturate(a, limit, band):
+    """a unchanged up to limit - band, then saturating smoothly (C1, tanh) at +-limit."""
+    a = np.asarray(a, dtype=float)
+    over = np.abs(a) - (limit - band)
+    return np.where(over > 0, np.sign(a) * (limit - band + band * np.tanh(np.maximum(over, 0.0) / band)), a)
+
+
 def swing_foot_pitch(shank_rad):
     """Foot pitch in mid-swing (rad, toes up > 0): half the shank's lean, saturated smoothly
     (tanh, so the reference stays C-infinity) at SWING_TOES_DOWN_MAX_RAD either way."""
@@ -315,6 +333,9 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
     # leans back 80 deg and half of that put the toe on the floor through the whole swing
     # (measured at 1.5 m/s: toe height 0.000-0.02 m, the robot tripped and fell).
     ankle = flat + np.where(stance, 0.0, _lift_bump(s)) * swing_foot_pitch(hip - knee)
+    if ANKLE_SOFT_LIMIT:
+        from .retarget import ANKLE_LIMIT_MARGIN_RAD, robot_joint_limit_rad
+        ankle = _saturate(ankle, robot_joint_limit_rad("ankle_r"), ANKLE_LIMIT_MARGIN_RAD)
     right = np.column_stack([hip, knee, ankle])
     left = np.roll(right, -n // 2, axis=0)  # left(phase) = right(phase + 1/2)
     q = np.hstack([right, left])

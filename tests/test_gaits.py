@@ -14,7 +14,7 @@ from mckibben_biped.gaits import (GAIT_NAMES, JOINTS, PRESETS, GaitCycle, LegGeo
                    generate, load_gait, load_opensim, load_opensim_moments, preset, read_gait_csv,
                    write_gait_csv)
 from mckibben_biped.gaits import opensim as osim  # noqa: E402
-from mckibben_biped.gaits.generator import leg_fk  # noqa: E402
+from mckibben_biped.gaits.generator import RIPPLE_MAX, hip_advance, leg_fk, pendulum_ripple  # noqa: E402
 
 DEG = math.pi / 180
 
@@ -223,11 +223,13 @@ def test_generator_left_is_right_half_a_cycle_later(gen):
     np.testing.assert_allclose(q[:, 3:], q_half[:, :3], atol=1e-9)
 
 
-def test_generator_stance_ankle_moves_back_at_speed(gen):
-    # The key property: relative to the hip, the stance ankle moves straight
-    # back at speed_m_s at constant height with the sole level, so a hip
-    # moving forward at speed_m_s leaves the foot still on the floor.
+def test_generator_stance_ankle_moves_back_as_the_hip_advances(gen):
+    # The key property: relative to the hip, the stance ankle moves straight back exactly as
+    # the hip advances (mean speed_m_s, the pendulum's ripple) at constant height, so the foot
+    # stays still on the floor; the sole is level wherever the ankle is inside its range.
     _, c, g = gen
+    ripple = c.meta["hip_speed_ripple"]
+    assert 0.05 < ripple < RIPPLE_MAX   # an inverted pendulum slows in single support
     t = np.linspace(0, 0.6 * c.period_s, 400)
     q, qd, _ = c.sample(t)
     hip, knee, ankle = q[:, 0], q[:, 1], q[:, 2]
@@ -236,13 +238,34 @@ def test_generator_stance_ankle_moves_back_at_speed(gen):
     th, sh = hip, hip - knee
     vx = g.thigh_m * np.cos(th) * qd[:, 0] + g.shank_m * np.cos(sh) * (qd[:, 0] - qd[:, 1])
     vz = g.thigh_m * np.sin(th) * qd[:, 0] + g.shank_m * np.sin(sh) * (qd[:, 0] - qd[:, 1])
-    np.testing.assert_allclose(vx, -c.speed_m_s, rtol=2e-3)
+    _, dx, _ = hip_advance(t / c.period_s, 2 * c.step_length_m, ripple, 0.6)
+    np.testing.assert_allclose(vx, -dx / c.period_s, rtol=3e-3, atol=2e-3 * c.speed_m_s)
     np.testing.assert_allclose(vz, 0.0, atol=2e-3 * c.speed_m_s)
     np.testing.assert_allclose(z, -(g.hip_height_m - g.ankle_height_m), atol=1e-4)
-    np.testing.assert_allclose(pitch, 0.0, atol=1e-4)
-    # Stance travel = duty * stride, centred under the hip.
-    assert x[0] == pytest.approx(0.6 * c.step_length_m, abs=1e-3)
-    assert x[-1] == pytest.approx(-0.6 * c.step_length_m, abs=3e-3)
+    inside = np.abs(ankle) < 0.75 - 1e-3      # below the saturation's band (generator._saturate)
+    assert inside.mean() > 0.5
+    np.testing.assert_allclose(pitch[inside], 0.0, atol=1e-4)
+    assert np.abs(ankle).max() <= 0.8          # the joint's range, mjcf/biped.xml
+    # Stance travel = one stride per cycle over the duty factor (plus the ripple), centred.
+    assert x[0] == pytest.approx(-x[-1], abs=3e-3)
+    assert x[0] - x[-1] == pytest.approx(hip_advance(0.6, 2 * c.step_length_m, ripple, 0.6)[0], abs=3e-3)
+
+
+def test_hip_advance_covers_one_stride_per_cycle_and_per_step():
+    # zero-mean ripple with a step's period: a cycle is a stride, half a cycle a step
+    x, dx, _ = hip_advance(np.array([0.0, 0.5, 1.0]), 0.9, 0.2, 0.6)
+    np.testing.assert_allclose(x, [0.0, 0.45, 0.9], atol=1e-12)
+    ph = np.linspace(0, 1, 2001)
+    _, dx, _ = hip_advance(ph, 0.9, 0.2, 0.6)
+    assert dx.max() == pytest.approx(0.9 * 1.2) and dx.min() == pytest.approx(0.9 * 0.8, rel=1e-5)
+    assert ph[np.argmin(dx)] == pytest.approx(0.3, abs=1e-3)   # slowest in mid single support
+
+
+def test_pendulum_ripple_from_orbital_energy():
+    # e = w^2 x_e^2 / (4 v^2): 0.8 m/s, 0.449 m step, hip 0.775 m -> x_e = 0.449*(0.6 - 0.2) = 0.1796 m
+    g = LegGeometry(hip_height_m=0.775)
+    assert pendulum_ripple(0.8, 0.449, g) == pytest.approx(9.81 / 0.775 * 0.1796 ** 2 / (4 * 0.64), rel=1e-3)
+    assert pendulum_ripple(0.1, 0.449, g) == RIPPLE_MAX
 
 
 def test_generator_swing_clears_floor_and_knee_bends_forward(gen):
