@@ -72,14 +72,34 @@ def test_free_pitch_walks_ten_metres(scheme):
     assert s["boom_pitch"] == "free" and s["boom_moment_rms_Nm"] == 0.0
     assert not s["fell"], scheme
     assert s["distance_m"] >= 10.0, (scheme, s["distance_m"])
-    # Measured 0.94 (both cylinders), 0.90 (bundle) and 0.88 (single muscle: invalid, see the
-    # README); 0.85 catches a robot that lags its gait badly without pretending all are valid.
-    assert s["distance_ratio"] >= 0.85, (scheme, s["distance_ratio"])
+    # Measured ratio 1.00 (both cylinders), 0.99 (bundle), 0.96 (single), mean slip 0.009-0.018 m:
+    # every scheme walks the default gait validly (README, walking table)
+    assert s["valid"], (scheme, s["invalid_reasons"])
     # the torso really is free and really is held: it moves, but within a few degrees
     pitch = res.log[:, L.l_balance(res.robot.model.nu, res.robot.model.nbody)]
     assert 0.1 < s["torso_pitch_rms_deg"] < 3.0, s["torso_pitch_rms_deg"]
     assert np.max(np.abs(np.degrees(pitch))) < 15.0
     assert s["ledger_closure_rel"] < 1e-6
+
+
+@pytest.mark.parametrize("scheme,speed", [("bundle", 0.5), ("single", 0.5), ("single", 1.5)])
+def test_free_pitch_walks_generated_gaits_validly(scheme, speed):
+    # Measured (15 s at 0.5 m/s, the default 9 s at 1.5 m/s): bundle 0.5 m/s ratio 0.97, slip
+    # 0.008 m; single 0.5 m/s 0.97, 0.010 m; single 1.5 m/s 0.99, 0.019 m (near the 0.02 m limit).
+    res = walking.walk(RunConfig(gait="walk", actuation=scheme, speed_m_s=speed,
+                                 duration_s=15.0 if speed < 1.0 else None))
+    s = results.summary(res)
+    assert s["nominal_speed_m_s"] == pytest.approx(speed)
+    assert s["valid"], (scheme, speed, s["invalid_reasons"])
+    assert 0.9 <= s["distance_ratio"] <= 1.1
+
+
+@pytest.mark.xfail(strict=True, reason="the bundle falls at 1.5 m/s: its hips work at their capacity "
+                   "(demand saturated at 1.25 x 130 N m, delivered 60-70 % of it while fibers are recruited); "
+                   "valid at 400 psi or with one fiber (README)")
+def test_bundle_walks_1_5_m_s_validly():
+    s = results.summary(walking.walk(RunConfig(gait="walk", actuation="bundle", speed_m_s=1.5)))
+    assert s["valid"], s["invalid_reasons"]
 
 
 def test_locked_boom_reports_its_moment():
