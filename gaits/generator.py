@@ -143,6 +143,10 @@ PRESETS = {
 # Without it the 1.5 m/s reference asked 0.95 rad of a +-0.8 rad joint (refused as a range
 # error); 0.8 and 1.0 m/s asked 0.85 and 0.91 rad and played against the joint's stop.
 ANKLE_SOFT_LIMIT = True
+# Swing toe clearance (toe_clear_pitch): the foot's toe (mjcf/biped.xml foot_*_geom: 0.17 m
+# ahead of the ankle) keeps at least half the sole's lift above the floor.
+TOE_AHEAD_OF_ANKLE_M = 0.17
+TOE_CLEARANCE_SHARE = 0.5
 RIPPLE_MAX = 0.4   # a guard: the profile's slowest point stays above 60 % of the mean speed
 SWING_TOES_DOWN_MAX_RAD = math.radians(20.0)   # the 0.17 m toe then drops at most 6 cm below the ankle's lift
 N_SAMPLES = 256  # per cycle; even, so the left leg is an exact index shift
@@ -292,6 +296,24 @@ def swing_foot_pitch(shank_rad):
     return lim * np.tanh(0.5 * np.asarray(shank_rad) / lim)
 
 
+def toe_clear_pitch(pitch_rad, lift_m):
+    """The swing foot's pitch (rad, toes up > 0), its toes-down part limited smoothly so that
+    the toe stays at least TOE_CLEARANCE_SHARE of the sole's lift above the floor.
+
+    The toe, TOE_AHEAD_OF_ANKLE_M ahead of the ankle, drops by about that times sin(pitch)
+    when the toes point down; half the shank's lean (swing_foot_pitch) put it within 0-2 mm
+    of the floor through the first 40 % of the 0.8 m/s swing (the sole only 0-3 cm up), and at
+    1.5 m/s the cylinders' feet slid 0.022 m per step (0.010 m with this limit). tanh keeps the
+    pitch smooth; with no lift (the ends of swing) the foot is flat.
+    """
+    pitch = np.asarray(pitch_rad, dtype=float)
+    room = np.arcsin(np.clip(TOE_CLEARANCE_SHARE * np.asarray(lift_m, dtype=float) / TOE_AHEAD_OF_ANKLE_M,
+                             0.0, 1.0))
+    safe = np.where(room > 0.0, room, 1.0)
+    down = np.where(room > 0.0, -room * np.tanh(np.maximum(-pitch, 0.0) / safe), 0.0)
+    return np.where(pitch < 0.0, down, pitch)
+
+
 def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | None = None,
              name: str = "generated", n_samples: int = N_SAMPLES) -> GaitCycle:
     """Build the periodic cycle for a commanded speed and step length."""
@@ -332,7 +354,8 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
     # The toes point down by at most SWING_TOES_DOWN_MAX_RAD: on long, fast steps the shank
     # leans back 80 deg and half of that put the toe on the floor through the whole swing
     # (measured at 1.5 m/s: toe height 0.000-0.02 m, the robot tripped and fell).
-    ankle = flat + np.where(stance, 0.0, _lift_bump(s)) * swing_foot_pitch(hip - knee)
+    ankle = flat + np.where(stance, 0.0, toe_clear_pitch(_lift_bump(s) * swing_foot_pitch(hip - knee),
+                                                          g.foot_clearance_m * _lift_bump(s)))
     if ANKLE_SOFT_LIMIT:
         from .retarget import ANKLE_LIMIT_MARGIN_RAD, robot_joint_limit_rad
         ankle = _saturate(ankle, robot_joint_limit_rad("ankle_r"), ANKLE_LIMIT_MARGIN_RAD)

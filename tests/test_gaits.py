@@ -14,7 +14,8 @@ from mckibben_biped.gaits import (GAIT_NAMES, JOINTS, PRESETS, GaitCycle, LegGeo
                    generate, load_gait, load_opensim, load_opensim_moments, preset, read_gait_csv,
                    write_gait_csv)
 from mckibben_biped.gaits import opensim as osim  # noqa: E402
-from mckibben_biped.gaits.generator import RIPPLE_MAX, hip_advance, leg_fk, pendulum_ripple  # noqa: E402
+from mckibben_biped.gaits.generator import (RIPPLE_MAX, TOE_AHEAD_OF_ANKLE_M, hip_advance, leg_fk,  # noqa: E402
+                                            pendulum_ripple)
 
 DEG = math.pi / 180
 
@@ -276,6 +277,24 @@ def test_generator_swing_clears_floor_and_knee_bends_forward(gen):
     assert sole_height.min() > -1e-9
     assert sole_height.max() == pytest.approx(g.foot_clearance_m, abs=1e-6)
     assert q[:, [1, 4]].min() >= g.knee_min_rad - 1e-9
+
+
+def test_generator_swing_toe_clears_the_floor(gen):
+    # The toe (0.17 m ahead of the ankle, at the sole's level) keeps at least half the sole's
+    # lift above the floor through the swing (generator.toe_clear_pitch); before, the toes-down
+    # pitch left it 0-2 mm up through the first 40 % of the 0.8 m/s swing and the foot dragged.
+    _, c, g = gen
+    q = c.q_rad
+    x, z, pitch = leg_fk(q[:, 0], q[:, 1], q[:, 2], g)
+    sole = z + g.hip_height_m - g.ankle_height_m
+    toe = sole - (TOE_AHEAD_OF_ANKLE_M * np.sin(-pitch) - g.ankle_height_m * (1 - np.cos(pitch)))
+    # where the ankle is below its saturation band (at 1.0 m/s early in swing it is not: the
+    # joint's limit then points the toes down further; README, speed table)
+    swing = ~np.asarray(c.right_stance) & (np.abs(q[:, 2]) < 0.75 - 1e-3)
+    assert swing.sum() > 0.5 * (~np.asarray(c.right_stance)).sum()   # 58 % at 1.0 m/s, all at 0.5
+    assert np.all(toe[swing] >= 0.5 * sole[swing] - 1e-6), (toe[swing] - 0.5 * sole[swing]).min()
+    mid = swing & (sole > 0.9 * g.foot_clearance_m)
+    assert toe[mid].min() > 0.02
 
 
 def test_generator_rejects_infeasible_inputs():
