@@ -72,7 +72,7 @@ def test_free_pitch_walks_ten_metres(scheme):
     assert s["boom_pitch"] == "free" and s["boom_moment_rms_Nm"] == 0.0
     assert not s["fell"], scheme
     assert s["distance_m"] >= 10.0, (scheme, s["distance_m"])
-    # Measured ratio 1.00 (both cylinders), 0.99 (bundle), 0.96 (single), mean slip 0.009-0.018 m:
+    # Measured ratio 1.00 (both cylinders), 0.98 (bundle), 0.96 (single), mean slip 0.010-0.016 m:
     # every scheme walks the default gait validly (README, walking table)
     assert s["valid"], (scheme, s["invalid_reasons"])
     # the torso really is free and really is held: it moves, but within a few degrees
@@ -82,10 +82,11 @@ def test_free_pitch_walks_ten_metres(scheme):
     assert s["ledger_closure_rel"] < 1e-6
 
 
-@pytest.mark.parametrize("scheme,speed", [("bundle", 0.5), ("single", 0.5), ("single", 1.5)])
+@pytest.mark.parametrize("scheme,speed", [("bundle", 0.5), ("single", 0.5), ("single", 1.5), ("cylinder", 1.5)])
 def test_free_pitch_walks_generated_gaits_validly(scheme, speed):
     # Measured (15 s at 0.5 m/s, the default 9 s at 1.5 m/s): bundle 0.5 m/s ratio 0.97, slip
-    # 0.008 m; single 0.5 m/s 0.97, 0.010 m; single 1.5 m/s 0.99, 0.019 m (near the 0.02 m limit).
+    # 0.008 m; single 0.5 m/s 0.97, 0.009 m; single 1.5 m/s 0.99, 0.019 m (near the 0.02 m limit);
+    # cylinder 1.5 m/s 1.08, 0.010 m.
     res = walking.walk(RunConfig(gait="walk", actuation=scheme, speed_m_s=speed,
                                  duration_s=15.0 if speed < 1.0 else None))
     s = results.summary(res)
@@ -94,9 +95,9 @@ def test_free_pitch_walks_generated_gaits_validly(scheme, speed):
     assert 0.9 <= s["distance_ratio"] <= 1.1
 
 
-@pytest.mark.xfail(strict=True, reason="the bundle falls at 1.5 m/s: its hips work at their capacity "
-                   "(demand saturated at 1.25 x 130 N m, delivered 60-70 % of it while fibers are recruited); "
-                   "valid at 400 psi or with one fiber (README)")
+@pytest.mark.xfail(strict=True, reason="the bundle falls at 1.5 m/s: in the deep crouch its stance knee "
+                   "sags and launches a flight phase, the hips (at their capacity) cannot right the torso; "
+                   "valid at 400 psi or with one fiber (README, speed table)")
 def test_bundle_walks_1_5_m_s_validly():
     s = results.summary(walking.walk(RunConfig(gait="walk", actuation="bundle", speed_m_s=1.5)))
     assert s["valid"], s["invalid_reasons"]
