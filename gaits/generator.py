@@ -4,19 +4,23 @@ Idea: plan the ankle's path relative to the hip, then get the joint angles by
 planar two-link inverse kinematics.
 
 - Stance (first `duty_factor` of the cycle, from the right heel strike): the
-  ankle moves straight backward at exactly `speed_m_s`, at a constant depth
-  below the hip. If the hip moves forward at speed_m_s the stance foot is
-  then still on the floor: no slip, and the robot advances at the commanded
-  speed.
+  ankle moves straight backward exactly as the hip advances, at a constant depth
+  below the hip, so the stance foot stays put on the floor (no slip). The hip
+  advances at `speed_m_s` on average with the speed ripple of an inverted
+  pendulum over the stance foot (`pendulum_ripple`, `hip_advance`): slower in
+  single support, faster in double support, one stride per cycle.
 - Swing: the ankle returns forward on a quintic that matches the stance
-  position, velocity (backward at speed_m_s) and zero acceleration at both
-  ends, so the whole path is C2 and the periodic spline sees no kink. Matching
-  the touchdown velocity means the foot lands with zero speed relative to the
-  floor (a little swing-leg retraction, as humans do).
+  position, velocity and acceleration at both ends, so the whole path is C2 and
+  the periodic spline sees no kink. Matching the touchdown velocity means the
+  foot lands with zero speed relative to the floor (a little swing-leg
+  retraction, as humans do).
   The foot lifts on a C2 bump of height `foot_clearance_m` with a flat top.
 - Ankle: sole parallel to the floor in stance; in swing it blends smoothly
   half-way towards neutral (0), saturated smoothly at SWING_TOES_DOWN_MAX_RAD,
-  then back to flat before touchdown.
+  then back to flat before touchdown. Where the flat foot would need more
+  dorsiflexion than the joint has (the deep crouch of long steps, >= 0.8 m/s),
+  the angle saturates smoothly at the joint's limit (ANKLE_SOFT_LIMIT): the heel
+  lifts a little instead of the reference running into the joint's stop.
 - Left leg = right leg half a cycle later.
 
 Because the path is C2 by construction, no low-pass smoothing is applied: it
@@ -95,6 +99,8 @@ G = 9.81
 # forwards on the 0.34 m steps of 0.5 m/s), so the knee angle grows with the half stance
 # travel a relative to the leg L: 40 deg at a/L = 0.24 (0.5 m/s) + 114 deg per unit of a/L,
 # i.e. 49 deg at 0.8 m/s, 55 deg at 1.0 m/s, 65 deg at 1.5 m/s, within [40, 70] deg.
+# (This rule was found with a constant-speed hip; most of the 88 % came from that reference,
+# which the pendulum ripple below removes: 0.96-1.0 of the distance at 0.5-1.0 m/s.)
 KNEE_END_MIN_RAD = math.radians(40.0)
 KNEE_END_MAX_RAD = math.radians(70.0)
 KNEE_END_A0 = 0.24
@@ -132,6 +138,16 @@ PRESETS = {
     "walk-fast": dict(speed_m_s=1.0),
 }
 
+# Ankle saturation (see the module's notes): unchanged up to the joint's limit minus the
+# retargeting's margin (gaits.retarget.ANKLE_LIMIT_MARGIN_RAD), then smoothly at the limit.
+# Without it the 1.5 m/s reference asked 0.95 rad of a +-0.8 rad joint (refused as a range
+# error); 0.8 and 1.0 m/s asked 0.85 and 0.91 rad and played against the joint's stop.
+ANKLE_SOFT_LIMIT = True
+# Swing toe clearance (toe_clear_pitch): the foot's toe (mjcf/biped.xml foot_*_geom: 0.17 m
+# ahead of the ankle) keeps at least half the sole's lift above the floor.
+TOE_AHEAD_OF_ANKLE_M = 0.17
+TOE_CLEARANCE_SHARE = 0.5
+RIPPLE_MAX = 0.4   # a guard: the profile's slowest point stays above 60 % of the mean speed
 SWING_TOES_DOWN_MAX_RAD = math.radians(20.0)   # the 0.17 m toe then drops at most 6 cm below the ankle's lift
 N_SAMPLES = 256  # per cycle; even, so the left leg is an exact index shift
 
@@ -160,19 +176,79 @@ def _swing_x(s, a, c):
     return -a - c * s + (2.0 * a + c) * _smoothstep5(s)
 
 
-def ankle_path(phase, speed_m_s, step_length_m, geometry):
-    """Right ankle position (x, z) relative to the hip, in m, at phases in [0, 1)."""
+def _quintic_hermite(s, x0, d0, c0, x1, d1, c1):
+    """The quintic on s in [0, 1] with value, slope and curvature x0, d0, c0 at 0 and x1, d1, c1 at 1."""
+    s2, s3 = s * s, s * s * s
+    s4, s5 = s3 * s, s3 * s2
+    return ((1 - 10 * s3 + 15 * s4 - 6 * s5) * x0 + (s - 6 * s3 + 8 * s4 - 3 * s5) * d0
+            + (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5) * c0 + (0.5 * s3 - s4 + 0.5 * s5) * c1
+            + (-4 * s3 + 7 * s4 - 3 * s5) * d1 + (10 * s3 - 15 * s4 + 6 * s5) * x1)
+
+
+def pendulum_ripple(speed_m_s: float, step_length_m: float, geometry: "LegGeometry") -> float:
+    """Relative speed ripple of the hip that an inverted pendulum over the stance foot asks for.
+
+    In single support the body is an inverted pendulum on the stance foot (the foot's centre
+    of pressure can move only a few cm about the ankle): it slows down while it rises to the
+    foot and speeds up after it. Its orbital energy v^2/2 - w^2 x^2/2 (w^2 = g/h, h the hip
+    height, x the hip's distance from the ankle) is constant, so between the edges of single
+    support (|x| = x_e) and its middle (x = 0) v_e^2 - v_m^2 = w^2 x_e^2. A first-harmonic
+    profile v (1 + e cos) with v_e = v (1 + e), v_m = v (1 - e) gives e = w^2 x_e^2 / (4 v^2).
+    A reference that asks for a constant speed instead makes every stance a fight the ankle
+    loses (measured: the free-pitch robot fell up to 0.2 m behind its reference in each
+    stance and made 88-94 % of the distance, with a limp).
+    """
+    g = geometry
+    stride = 2.0 * step_length_m
+    a = stride * g.duty_factor / 2.0
+    x_e = a - stride * (g.duty_factor - 0.5)   # hip to stance ankle as the other foot lifts
+    w2 = G / g.hip_height_m
+    return min(w2 * x_e * x_e / (4.0 * speed_m_s * speed_m_s), RIPPLE_MAX)
+
+
+def hip_advance(phase, stride_m, ripple, duty_factor):
+    """Hip's forward travel (m) from phase 0, with its derivatives per unit phase (m, m, m).
+
+    Speed per unit phase stride (1 + ripple cos(4 pi (phase - p0))): fastest in the middle
+    of each double support (p0 = (duty - 1/2) / 2), slowest in the middle of each single
+    support; the ripple has a step's period and zero mean, so a cycle covers one stride.
+    """
+    p0 = 0.5 * (duty_factor - 0.5)
+    k = 4.0 * math.pi
+    ph = np.asarray(phase, dtype=float)
+    x = stride_m * (ph + ripple / k * (np.sin(k * (ph - p0)) - math.sin(-k * p0)))
+    dx = stride_m * (1.0 + ripple * np.cos(k * (ph - p0)))
+    ddx = -stride_m * ripple * k * np.sin(k * (ph - p0))
+    return x, dx, ddx
+
+
+def ankle_path(phase, speed_m_s, step_length_m, geometry, ripple: float = 0.0):
+    """Right ankle position (x, z) relative to the hip, in m, at phases in [0, 1).
+
+    ripple: the hip's relative speed ripple (pendulum_ripple; 0: constant speed). The stance
+    ankle moves back exactly as the hip advances (no slip) and the swing is the quintic that
+    matches the stance's position, slope and curvature at both ends.
+    """
     g = geometry
     phase = np.asarray(phase, dtype=float)
     stride = 2.0 * step_length_m
     beta = g.duty_factor
-    a = stride * beta / 2.0           # half the stance travel
     depth = g.hip_height_m - g.ankle_height_m
     stance = phase < beta
     s = np.clip((phase - beta) / (1.0 - beta), 0.0, 1.0)
-    # Per unit of phase the ankle moves back by one stride (v*T = stride);
-    # per unit of swing progress s that is stride*(1-beta).
-    x = np.where(stance, a - stride * phase, _swing_x(s, a, stride * (1.0 - beta)))
+    if ripple == 0.0:
+        a = stride * beta / 2.0           # half the stance travel
+        # Per unit of phase the ankle moves back by one stride (v*T = stride);
+        # per unit of swing progress s that is stride*(1-beta).
+        x = np.where(stance, a - stride * phase, _swing_x(s, a, stride * (1.0 - beta)))
+    else:
+        xb, db, cb = (float(v) for v in hip_advance(beta, stride, ripple, beta))
+        _, d0, c0 = (float(v) for v in hip_advance(0.0, stride, ripple, beta))
+        half = 0.5 * xb                   # stance centred under the hip
+        xh = hip_advance(phase, stride, ripple, beta)[0]
+        sw = 1.0 - beta                   # d(phase)/ds
+        x = np.where(stance, half - xh, _quintic_hermite(s, -half, -db * sw, -cb * sw * sw,
+                                                         half, -d0 * sw, -c0 * sw * sw))
     z = -depth + np.where(stance, 0.0, g.foot_clearance_m * _lift_bump(s))
     return x, z, stance
 
@@ -206,11 +282,36 @@ def leg_fk(hip, knee, ankle, geometry):
     return x, z, shank + ankle
 
 
+def _saturate(a, limit, band):
+    """a unchanged up to limit - band, then saturating smoothly (C1, tanh) at +-limit."""
+    a = np.asarray(a, dtype=float)
+    over = np.abs(a) - (limit - band)
+    return np.where(over > 0, np.sign(a) * (limit - band + band * np.tanh(np.maximum(over, 0.0) / band)), a)
+
+
 def swing_foot_pitch(shank_rad):
     """Foot pitch in mid-swing (rad, toes up > 0): half the shank's lean, saturated smoothly
     (tanh, so the reference stays C-infinity) at SWING_TOES_DOWN_MAX_RAD either way."""
     lim = SWING_TOES_DOWN_MAX_RAD
     return lim * np.tanh(0.5 * np.asarray(shank_rad) / lim)
+
+
+def toe_clear_pitch(pitch_rad, lift_m):
+    """The swing foot's pitch (rad, toes up > 0), its toes-down part limited smoothly so that
+    the toe stays at least TOE_CLEARANCE_SHARE of the sole's lift above the floor.
+
+    The toe, TOE_AHEAD_OF_ANKLE_M ahead of the ankle, drops by about that times sin(pitch)
+    when the toes point down; half the shank's lean (swing_foot_pitch) put it within 0-2 mm
+    of the floor through the first 40 % of the 0.8 m/s swing (the sole only 0-3 cm up), and at
+    1.5 m/s the cylinders' feet slid 0.022 m per step (0.010 m with this limit). tanh keeps the
+    pitch smooth; with no lift (the ends of swing) the foot is flat.
+    """
+    pitch = np.asarray(pitch_rad, dtype=float)
+    room = np.arcsin(np.clip(TOE_CLEARANCE_SHARE * np.asarray(lift_m, dtype=float) / TOE_AHEAD_OF_ANKLE_M,
+                             0.0, 1.0))
+    safe = np.where(room > 0.0, room, 1.0)
+    down = np.where(room > 0.0, -room * np.tanh(np.maximum(-pitch, 0.0) / safe), 0.0)
+    return np.where(pitch < 0.0, down, pitch)
 
 
 def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | None = None,
@@ -237,7 +338,8 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
         raise InputError("speed_m_s", speed_m_s,
                          f"a value giving a period 2*step/speed in [0.2, 5] s (got {period:.3f} s)", source=src)
     phase = np.arange(n) / n
-    x, z, stance = ankle_path(phase, v, step, g)
+    ripple = pendulum_ripple(v, step, g)
+    x, z, stance = ankle_path(phase, v, step, g, ripple)
     hip, knee, ok = leg_ik(x, z, g)
     if not np.all(ok):
         # Stance fits (checked above) but the swing's end overshoot does not.
@@ -252,7 +354,11 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
     # The toes point down by at most SWING_TOES_DOWN_MAX_RAD: on long, fast steps the shank
     # leans back 80 deg and half of that put the toe on the floor through the whole swing
     # (measured at 1.5 m/s: toe height 0.000-0.02 m, the robot tripped and fell).
-    ankle = flat + np.where(stance, 0.0, _lift_bump(s)) * swing_foot_pitch(hip - knee)
+    ankle = flat + np.where(stance, 0.0, toe_clear_pitch(_lift_bump(s) * swing_foot_pitch(hip - knee),
+                                                          g.foot_clearance_m * _lift_bump(s)))
+    if ANKLE_SOFT_LIMIT:
+        from .retarget import ANKLE_LIMIT_MARGIN_RAD, robot_joint_limit_rad
+        ankle = _saturate(ankle, robot_joint_limit_rad("ankle_r"), ANKLE_LIMIT_MARGIN_RAD)
     right = np.column_stack([hip, knee, ankle])
     left = np.roll(right, -n // 2, axis=0)  # left(phase) = right(phase + 1/2)
     q = np.hstack([right, left])
@@ -265,7 +371,8 @@ def generate(speed_m_s: float, step_length_m: float, geometry: LegGeometry | Non
         phase=phase,
         q_rad=q,
         right_stance=stance,
-        meta={"generator": "gaits.generator", "geometry": asdict(g),
+        meta={"generator": "gaits.generator", "geometry": asdict(g), "hip_speed_ripple": ripple,
+              "hip_speed_peak_phase": 0.5 * (g.duty_factor - 0.5),
               "hip_height_m": g.hip_height_m, "duty_factor": g.duty_factor},
     )
 
