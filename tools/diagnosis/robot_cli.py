@@ -29,7 +29,7 @@ def format_result(r: dict) -> str:
     for e in r["ranking"][:5]:
         f = lambda x: "n/a" if x is None else f"{x:.2f}"
         lines.append(f"  {e['effect']:22s} {(e['joint'] or e['segment'] or '-'):8s} closed {f(e['gap_closed'])} "
-                     f"angle {f(e['gap_closed_angle'])} energy {f(e['gap_closed_energy'])} dBIC {e['delta_bic']:.1f}"
+                     f"angle {f(e['gap_closed_angle'])} energy {f(e['gap_closed_energy'])} dBIC {f(e['delta_bic'])}"
                      f"{' *' if e['significant'] else ''}")
     en = r["energy"]
     lines.append(f"supply energy log {en['log_supply_J']:.1f} J vs sim {en['sim_supply_J']:.1f} J over {en['window_s']:.2f} s")

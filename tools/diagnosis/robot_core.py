@@ -59,9 +59,12 @@ class Problem:
         import mckibben_biped.gaits as gaits
         self.log = log
         self.cycle = gaits.load_gait(log.cfg.gait, **log.cfg.gait_options())
-        n_log = int(math.floor((log.cols["time_s"][-1] + log.dt) / log.period_s + 1e-6))
-        self.n_cycles = max(D.MIN_CYCLES, min(n_log, int(max_cycles)))
-        self.n_train = max(2, min(self.n_cycles - 1, int(round(TRAIN_FRACTION * self.n_cycles))))
+        # whole cycles of the log; of a run that fell, those before the collapse (robot_data.FALL_MARGIN_S)
+        self.n_cycles = max(1, min(log.usable_cycles, int(max_cycles)))
+        # fewer than MIN_CYCLES (a run that fell early): no held-out cycles, nothing can be ranked
+        self.short = self.n_cycles < D.MIN_CYCLES
+        self.n_train = self.n_cycles if self.short else \
+            max(2, min(self.n_cycles - 1, int(round(TRAIN_FRACTION * self.n_cycles))))
         self.duration = self.n_cycles * log.period_s
         self.chans = D.channels(log)
         self.Y, cnt = D.binned(log.cols, self.chans, log, self.n_cycles)
@@ -79,25 +82,33 @@ class Problem:
         self.cache = {}
 
     # -------------------------------------------------------------- simulation -> features
-    def features(self, setup: Setup):
+    def features(self, setup: Setup, part: str = "all"):
+        """(Y, RunResult, columns) of one replay. part = "train": the replay stops after the train
+        cycles (the screen and the fits score nothing else: 60 % of the simulation cost), and Y
+        holds those cycles only. A full replay already simulated serves a train request too."""
         key = (setup.edits, tuple(sorted(setup.cfg.items())), setup.supply_scale)
-        if key in self.cache:
-            return self.cache[key]
-        res, cols = self.sim.run(setup)
-        n = int(round(self.duration / self.log.dt))
+        if (key, "all") in self.cache:
+            Y, res, cols = self.cache[key, "all"]
+            return (Y[: self.n_train], res, cols) if part == "train" else (Y, res, cols)
+        if (key, part) in self.cache:
+            return self.cache[key, part]
+        nc = self.n_train if part == "train" else self.n_cycles
+        dur = nc * self.log.period_s
+        res, cols = self.sim.run(setup, dur if part == "train" else None)
+        n = int(round(dur / self.log.dt))
         if cols["time_s"].size < n:   # fell: hold the last sample, the gap shows it
             pad = n - cols["time_s"].size
             cols = {k: (np.arange(n) * self.log.dt if k == "time_s" else np.pad(v, (0, pad), mode="edge"))
                     for k, v in cols.items()}
-        Y, _ = D.binned(cols, self.chans, self.log, self.n_cycles)
+        Y, _ = D.binned(cols, self.chans, self.log, nc)
         out = (Y, res, cols)
-        self.cache[key] = out
+        self.cache[key, part] = out
         return out
 
     def resid(self, Y, part=None):
-        r = (self.Y - Y) / self.scale
         if part == "train":
-            return r[: self.n_train]
+            return (self.Y[: self.n_train] - Y[: self.n_train]) / self.scale
+        r = (self.Y - Y) / self.scale
         if part == "heldout":
             return r[self.n_train:]
         return r
@@ -112,6 +123,7 @@ class Problem:
     # -------------------------------------------------------------- physical gaps
     def angle_gap(self, Y, part="heldout"):
         sl = slice(self.n_train, None) if part == "heldout" else slice(0, self.n_train)
+        Y = Y[: self.n_cycles]
         m = self.kind == "angle"
         return float(np.sqrt(np.mean((self.Y[sl][..., m] - Y[sl][..., m]) ** 2)))
 
@@ -166,13 +178,13 @@ def screen(pb: Problem, Ynom):
             for i, p in enumerate(eff.params):
                 for sgn in sides[i]:
                     u = np.zeros(len(eff.params)); u[i] = sgn
-                    Y, _, _ = pb.features(eff.apply(Setup(), tgt, _vals(eff, u)))
+                    Y, _, _ = pb.features(eff.apply(Setup(), tgt, _vals(eff, u)), "train")
                     # residual = log - sim; the change the effect makes per unit u on that side
-                    sig[i, sgn] = (Y - Ynom) / pb.scale * sgn
+                    sig[i, sgn] = (Y - Ynom[: pb.n_train]) / pb.scale * sgn
             best = None
             for combo in itertools.product(*sides):      # one linear piece per side combination
-                full = np.stack([sig[i, sgn] for i, sgn in enumerate(combo)], axis=-1)   # (C, B, K, n)
-                A = full[: pb.n_train].reshape(-1, len(eff.params))
+                full = np.stack([sig[i, sgn] for i, sgn in enumerate(combo)], axis=-1)   # (C_train, B, K, n)
+                A = full.reshape(-1, len(eff.params))
                 # a one-sided parameter keeps its full bounds; a two-sided one is split at u = 0
                 blo = np.array([lo[i] if len(sides[i]) == 1 or sg < 0 else 0.0 for i, sg in enumerate(combo)])
                 bhi = np.array([hi[i] if len(sides[i]) == 1 or sg > 0 else 0.0 for i, sg in enumerate(combo)])
@@ -194,7 +206,7 @@ def _fit_scipy(pb: Problem, eff, tgt, u0):
     lo, hi = _ubounds(eff)
 
     def Yof(u):
-        return pb.features(eff.apply(Setup(), tgt, _vals(eff, u)))[0]
+        return pb.features(eff.apply(Setup(), tgt, _vals(eff, u)), "train")[0]
 
     if len(eff.params) == 1:
         f = lambda x: pb.rss(Yof([x]), "train")
@@ -252,7 +264,7 @@ def fit(pb: Problem, eff, tgt, u0):
 
     def r_of(x):
         x = np.clip(np.asarray(x, dtype=float), lo, hi)
-        return pb.resid(pb.features(eff.apply(Setup(), tgt, _vals(eff, x)))[0], "train").ravel()
+        return pb.resid(pb.features(eff.apply(Setup(), tgt, _vals(eff, x)), "train")[0], "train").ravel()
 
     info = {"optimizer": "scan + scipy (Brent / trf) on re-simulations; intervals mujoco.sysid.calculate_intervals",
             "interval_95": None}
@@ -423,62 +435,88 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
     pb = Problem(log, nominal_model, max_cycles)
     Ynom, res_nom, cols_nom = pb.features(Setup())
     _stage(progress, t0, f"nominal replay of {pb.n_cycles} cycles")
-    n_ho = (pb.n_cycles - pb.n_train) * D.N_BINS
-    rss_nom = pb.rss(Ynom, "heldout")
-    floor_ho = pb.floor_rss("heldout")
+    # a run that fell early has no held-out cycles (Problem.short): its gap is judged on all of them
+    ho = "train" if pb.short else "heldout"
+    n_ho = (pb.n_cycles if pb.short else pb.n_cycles - pb.n_train) * D.N_BINS
+    rss_nom = pb.rss(Ynom, ho)
+    floor_ho = pb.floor_rss(ho)
     bic_nom = _bic(rss_nom, n_ho, 0)
     gap = lambda rss: math.sqrt(rss / (n_ho * len(pb.chans)))
     g_floor = gap(floor_ho)
-    a_before, a_floor = pb.angle_gap(Ynom), pb.angle_floor()
-    E_log = pb.energy(pb.Y)
-    e_before, e_floor = abs(pb.energy(Ynom) - E_log), pb.energy_floor()
+    a_before, a_floor = pb.angle_gap(Ynom, ho), pb.angle_floor()
+    E_log = pb.energy(pb.Y, ho)
+    e_before, e_floor = abs(pb.energy(Ynom, ho) - E_log), pb.energy_floor(ho)
     above = gap(rss_nom) > SIG_ABOVE_FLOOR * g_floor
     n_tr_bins = pb.n_train * D.N_BINS
     g_floor_tr = math.sqrt(pb.floor_rss("train") / (n_tr_bins * len(pb.chans)))
     g_tr = math.sqrt(pb.rss(Ynom, "train") / (n_tr_bins * len(pb.chans)))
     above_train = g_tr > SIG_ABOVE_FLOOR * g_floor_tr
+    # where the missing torque lives first: it needs no re-simulation (the logged motion and the
+    # nominal replay's own through mj_inverse), and it holds when the gait has diverged
+    idl = RID.localise(log, pb.sim.model_path, pb.n_cycles, cols_nom)
+    _stage(progress, t0, "inverse-dynamics residuals per joint")
+    untestable = []
+    if pb.short:
+        why = (f"{pb.n_cycles} whole gait cycle(s) before the fall: no held-out cycles to score a fit on "
+               f"(>= {D.MIN_CYCLES} needed)")
+        untestable = [{"effect": eid, "reason": why} for eid in REGISTRY]
+        verdict = unexplained_verdict(pb, Ynom, [], idl, above, False) if above else "none"
+        if above:
+            verdict["points_to"].insert(0, f"the run fell at {log.fall_time_s:.2f} s, the nominal replay walks"
+                                        if not res_nom.fell else f"the run fell at {log.fall_time_s:.2f} s")
+        return _result(pb, log, verdict, [], Ynom, None, res_nom, cols_nom, idl, untestable, t0, max_cycles,
+                       dict(g_floor=g_floor, a_floor=a_floor, e_floor=e_floor, gap_nom=gap(rss_nom), E_log=E_log,
+                            g_tr=g_tr, g_floor_tr=g_floor_tr, above=above, above_train=above_train, part=ho))
     scr = screen(pb, Ynom)
     _stage(progress, t0, f"screened {len(scr)} candidate placements ({pb.sim.n_sims} simulations so far)")
     ranking = []
     fitted_feat = {}
     for i, s in enumerate(scr):
         eff = REGISTRY[s["effect"]]
-        info = None
-        if i < top_k:
-            u, info = fit(pb, eff, s["target"], s["u"])
-            Y = pb.features(eff.apply(Setup(), s["target"], _vals(eff, u)))[0]
-            _stage(progress, t0, f"fitted {i + 1}/{top_k}: {s['effect']} {s['target'] or ''}".rstrip())
-        else:   # not re-simulated: the screen's linear prediction at its estimate
-            u = s["u"]
-            Y = Ynom + (s["signature"] @ u) * pb.scale
-        rss = pb.rss(Y, "heldout")
         k = len(eff.params)
+        entry = {"effect": s["effect"], "joint": s["target"] if eff.per == "joint" else None,
+                 "segment": s["target"] if eff.per == "segment" else None, "n_params": k,
+                 "screen_rss_fraction": s["screen_rss_fraction"], "signature_match": s["signature_match"]}
+        if i >= top_k:
+            # screened on the train cycles only, never re-simulated over the held-out ones: no
+            # held-out score is claimed for it (a linear extrapolation is not a test)
+            entry.update({"params": _vals(eff, s["u"]), "fit": "screen only (train cycles, linear estimate)",
+                          "train_rss": s["screen_rss_fraction"] * pb.rss(Ynom, "train"), "heldout_rss": None,
+                          "heldout_gap_before": gap(rss_nom), "heldout_gap_after": None, "gap_closed": None,
+                          "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": None,
+                          "gap_closed_angle": None, "heldout_energy_gap_before_J": e_before,
+                          "heldout_energy_gap_after_J": None, "gap_closed_energy": None, "delta_bic": None,
+                          "params_interval_95": None, "optimizer": None, "significant": False})
+            ranking.append(entry)
+            continue
+        u, info = fit(pb, eff, s["target"], s["u"])
+        Y = pb.features(eff.apply(Setup(), s["target"], _vals(eff, u)))[0]   # the held-out replay
+        _stage(progress, t0, f"fitted {i + 1}/{top_k}: {s['effect']} {s['target'] or ''}".rstrip())
+        rss = pb.rss(Y, "heldout")
         dbic = bic_nom - _bic(rss, n_ho, k)
         gc = _closed(gap(rss_nom), gap(rss), g_floor)
-        a_after = pb.angle_gap(Y)
-        e_after = abs(pb.energy(Y) - E_log)
-        entry = {"effect": s["effect"], "joint": s["target"] if eff.per == "joint" else None,
-                 "segment": s["target"] if eff.per == "segment" else None,
-                 "params": _vals(eff, u), "n_params": k, "fit": "optimised" if i < top_k else "screen (linear prediction, not re-simulated)",
-                 "screen_rss_fraction": s["screen_rss_fraction"], "signature_match": s["signature_match"],
-                 "train_rss": pb.rss(Y, "train"), "heldout_rss": rss,
-                 "heldout_gap_before": gap(rss_nom), "heldout_gap_after": gap(rss),
-                 "gap_closed": gc,
-                 "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": a_after,
-                 "gap_closed_angle": _closed(a_before, a_after, a_floor),
-                 "heldout_energy_gap_before_J": e_before, "heldout_energy_gap_after_J": e_after,
-                 "gap_closed_energy": _closed(e_before, e_after, e_floor),
-                 "delta_bic": dbic,
-                 "params_interval_95": (info or {}).get("interval_95"),
-                 "optimizer": (info or {}).get("optimizer")}
+        a_after = pb.angle_gap(Y, ho)
+        e_after = abs(pb.energy(Y, ho) - E_log)
+        entry.update({"params": _vals(eff, u), "fit": "optimised",
+                      "train_rss": pb.rss(Y, "train"), "heldout_rss": rss,
+                      "heldout_gap_before": gap(rss_nom), "heldout_gap_after": gap(rss),
+                      "gap_closed": gc,
+                      "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": a_after,
+                      "gap_closed_angle": _closed(a_before, a_after, a_floor),
+                      "heldout_energy_gap_before_J": e_before, "heldout_energy_gap_after_J": e_after,
+                      "gap_closed_energy": _closed(e_before, e_after, e_floor),
+                      "delta_bic": dbic,
+                      "params_interval_95": info.get("interval_95"),
+                      "optimizer": info.get("optimizer")})
         entry["significant"] = bool(above and dbic > SIG_DBIC and gc is not None and gc >= SIG_GAP_CLOSED)
         ranking.append(entry)
         fitted_feat[len(ranking) - 1] = Y
-    order = sorted(range(len(ranking)), key=lambda i: -ranking[i]["delta_bic"])
+    # the re-simulated fits by held-out BIC first, then the screened-only ones by their train fit
+    order = sorted(range(len(ranking)), key=lambda i: (ranking[i]["delta_bic"] is None,
+                                                       -(ranking[i]["delta_bic"] or 0.0),
+                                                       ranking[i]["screen_rss_fraction"]))
     ranking = [ranking[i] for i in order]
     best_Y = fitted_feat[order[0]]
-    idl = RID.localise(log, pb.sim.model_path, pb.n_cycles, cols_nom)
-    _stage(progress, t0, "inverse-dynamics residuals per joint")
     verdict = "none"
     b = ranking[0]
     explained = bool(b["significant"] and b["gap_closed"] is not None and b["gap_closed"] >= EXPLAIN_MIN)
@@ -491,34 +529,53 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
             verdict["params_interval_95"] = b["params_interval_95"]
     elif above or above_train:
         verdict = unexplained_verdict(pb, Ynom, ranking, idl, above, above_train)
-    out = {
+    return _result(pb, log, verdict, ranking, Ynom, best_Y, res_nom, cols_nom, idl, untestable, t0, max_cycles,
+                   dict(g_floor=g_floor, a_floor=a_floor, e_floor=e_floor, gap_nom=gap(rss_nom), E_log=E_log,
+                        g_tr=g_tr, g_floor_tr=g_floor_tr, above=above, above_train=above_train, part=ho))
+
+
+NOT_IN_LIST = {
+    "joint_spring": "an elastic element at a joint (torque proportional to its angle)",
+    "link_length": "a thigh or shank of another length than the MJCF's",
+    "foot_geometry": "a sole of another length or position (contact shape, not mass)",
+}
+
+
+def _result(pb, log, verdict, ranking, Ynom, best_Y, res_nom, cols_nom, idl, untestable, t0, max_cycles, g) -> dict:
+    lab = f"{ranking[0]['effect']} {ranking[0]['joint'] or ranking[0]['segment'] or ''}".strip() if ranking else ""
+    return {
         "run": str(log.folder), "time_series": str(log.ts_file),
         "nominal_model": str(pb.sim.model_path),
         "replay": {k: getattr(log.cfg, k) for k in D.REPLAY_FIELDS} | {"duration_s": pb.duration},
         "cycles": {"period_s": log.period_s, "analysed": pb.n_cycles, "train": list(range(pb.n_train)),
-                   "heldout": list(range(pb.n_train, pb.n_cycles))},
+                   "heldout": list(range(pb.n_train, pb.n_cycles)),
+                   "fall_time_s": log.fall_time_s, "fall_margin_s": D.FALL_MARGIN_S if log.fall_time_s else None},
         "verdict": verdict,
         "ranking": ranking,
+        "untestable": untestable,
         "noise_floor": {
             "per_kind_sigma": {k: float(np.median(pb.sigma[pb.kind == k])) for k in KINDS if (pb.kind == k).any()},
-            "heldout_gap_floor": g_floor, "angle_floor_rad": a_floor, "energy_floor_J": e_floor,
-            "nominal_heldout_gap": gap(rss_nom), "nominal_gap_over_floor": gap(rss_nom) / g_floor if g_floor > 0 else None,
+            "heldout_gap_floor": g["g_floor"], "angle_floor_rad": g["a_floor"], "energy_floor_J": g["e_floor"],
+            "nominal_heldout_gap": g["gap_nom"],
+            "nominal_gap_over_floor": g["gap_nom"] / g["g_floor"] if g["g_floor"] > 0 else None,
+            "cycles_judged": "all (no held-out cycles)" if pb.short else "held-out",
             "method": "MAD of the residual from a 21-sample local cubic (Savitzky-Golay), per channel; "
                       "per 2 % bin mean divided by sqrt(samples per bin)"},
         "where": {"before": where(pb, Ynom, "nominal"),
-                  "after": where(pb, best_Y, f"{ranking[0]['effect']} {ranking[0]['joint'] or ranking[0]['segment'] or ''}".strip())},
-        "energy": energy_block(pb, res_nom, cols_nom) | {"heldout_log_J": E_log, "heldout_sim_J": pb.energy(Ynom)},
+                  "after": where(pb, best_Y, lab) if best_Y is not None else None},
+        "energy": energy_block(pb, res_nom, cols_nom) | {"heldout_log_J": g["E_log"],
+                                                         "heldout_sim_J": pb.energy(Ynom, g["part"])},
         "candidates": {eid: {"per": e.per, "params": [vars(p) for p in e.params], "signature": e.signature}
                        for eid, e in REGISTRY.items()},
-        "not_modelled": {"joint_backlash": "a hinge has no dead band in MJCF; an honest model needs a second "
-                                           "hinge per joint, which changes the DOF layout robot/model.py checks"},
+        "not_modelled": NOT_IN_LIST,
         "notices": log.notices,
-        "simulations": pb.sim.n_sims, "wall_s": time.perf_counter() - t0,
+        "simulations": pb.sim.n_sims, "simulated_s": pb.sim.sim_s, "wall_s": time.perf_counter() - t0,
         "inverse_dynamics": idl,
-        "train_gap": {"train_gap": g_tr, "train_floor": g_floor_tr, "significant": above_train,
-                      "heldout_significant": above, "train_only": bool(above_train and not above)},
+        "train_gap": {"train_gap": g["g_tr"], "train_floor": g["g_floor_tr"], "significant": g["above_train"],
+                      "heldout_significant": g["above"], "train_only": bool(g["above_train"] and not g["above"])},
         "thresholds": {"delta_bic": SIG_DBIC, "gap_closed": SIG_GAP_CLOSED, "above_floor": SIG_ABOVE_FLOOR,
                        "explain_min_gap_closed": EXPLAIN_MIN, "id_chi2_min": RID.ID_CHI2_MIN,
+                       "id_parent_share": RID.PARENT_SHARE, "id_parent_chi2_min": RID.PARENT_CHI2_MIN,
+                       "fall_margin_s": D.FALL_MARGIN_S, "min_cycles_for_ranking": D.MIN_CYCLES,
                        "RES": RES, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles},
     }
-    return out

@@ -32,6 +32,12 @@ LEGS = {"r": ("hip_r", "knee_r", "ankle_r"), "l": ("hip_l", "knee_l", "ankle_l")
 STANCE_FORCE_N = 20.0
 N_BINS = 50                 # the cycle in 2 % bins
 MIN_CYCLES = 3              # fewer whole cycles than this: no train / held-out split possible
+# A fall truncates the log at the fall (robot/run.py: hips below 0.55 m or a leg capsule on the
+# floor). The collapse starts earlier: in the generator's fallen runs the summed hip and knee
+# tracking error left its walking level (0.2-0.3 rad) 0.75 s before the fall and the torso
+# pitched over in the last 0.25 s. The analysis keeps the whole cycles that end at least
+# FALL_MARGIN_S before the fall; those of a walking robot, the same rule for any run.
+FALL_MARGIN_S = 1.0
 
 _JOINT_COL = re.compile(r"^([A-Za-z0-9_]+)\.angle_rad$")
 _MUSCLE_COL = re.compile(r"^([A-Za-z0-9_]+)\.(flexor|extensor|cylinder)\.")
@@ -59,6 +65,17 @@ class RobotLog:
     has_force: bool
     notices: list = field(default_factory=list)
     summary: dict | None = None
+    fall_time_s: float | None = None    # where the log ends in a fall (summary.json), else None
+
+    @property
+    def usable_s(self) -> float:
+        """The part of the log the analysis may use: all of it, or up to FALL_MARGIN_S before a fall."""
+        t_end = float(self.cols["time_s"][-1] + self.dt)
+        return t_end if self.fall_time_s is None else max(0.0, min(t_end, self.fall_time_s) - FALL_MARGIN_S)
+
+    @property
+    def usable_cycles(self) -> int:
+        return int(math.floor(self.usable_s / self.period_s + 1e-6))
 
     @property
     def supply_Pa(self) -> float:
@@ -204,11 +221,25 @@ def load_log(run_dir) -> RobotLog:
     if isinstance(per, bool) or not isinstance(per, (int, float)) or not (per > 0):
         raise InputError("gait.period_s", per, "a duration > 0 s", rj)
     period = float(per) / s
-    if t_end < MIN_CYCLES * period:
+    t_fall = None
+    if fell:
+        tf = summ.get("fall_time_s")
+        t_fall = float(tf) if isinstance(tf, (int, float)) and not isinstance(tf, bool) and math.isfinite(tf) \
+            else t_end
+        t_fall = min(t_fall, t_end)
+    log = RobotLog(folder, ts, record, cols, cfg, period, dt, muscles, has_flow, has_power, has_fibers,
+                   has_force, notices, summ if isinstance(summ, dict) else None, t_fall)
+    if fell:
+        notices.append(f"the run fell at {t_fall:.2f} s: analysed up to {FALL_MARGIN_S:g} s before the fall, "
+                       f"{log.usable_cycles} whole gait cycle(s)")
+        if log.usable_cycles < 1:
+            raise InputError("summary.json fall_time_s", t_fall, f">= one whole gait cycle ({period:.2f} s) before "
+                             f"the last {FALL_MARGIN_S:g} s before the fall", str(sp),
+                             "the run fell too early to analyse")
+    elif t_end < MIN_CYCLES * period:
         raise InputError("config.duration_s", t_end, f">= {MIN_CYCLES} gait cycles ({MIN_CYCLES * period:.2f} s) "
                          "for a train / held-out split", rj)
-    return RobotLog(folder, ts, record, cols, cfg, period, dt, muscles, has_flow, has_power, has_fibers,
-                    has_force, notices, summ if isinstance(summ, dict) else None)
+    return log
 
 
 def _check_signs(cols: dict, src: str):

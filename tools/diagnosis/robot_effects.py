@@ -206,18 +206,23 @@ class Simulator:
         self.cycle = cycle
         self.runner = Runner(robot_model.load(self.model_path), compiled=cfg.compiled)
         self.n_sims = 0
+        self.sim_s = 0.0          # simulated seconds, all replays together
 
-    def _cfg(self, setup: Setup):
+    def _cfg(self, setup: Setup, duration_s=None):
         c = dataclasses.replace(self.cfg, **setup.cfg)
+        if duration_s is not None:
+            c = dataclasses.replace(c, duration_s=float(duration_s))
         if setup.supply_scale != 1.0:
             c = dataclasses.replace(c, supply_psi=float(np.clip(c.supply_psi * setup.supply_scale, 10.0, 400.0)))
         return c
 
-    def run(self, setup: Setup):
-        """(RunResult, timeseries columns) of the modified simulation."""
+    def run(self, setup: Setup, duration_s: float | None = None):
+        """(RunResult, timeseries columns) of the modified simulation; duration_s: a shorter
+        replay than the analysed window (the screen and the fits look at the train cycles only)."""
         from mckibben_biped.robot import results
         self.n_sims += 1
-        cfg = self._cfg(setup)
+        self.sim_s += float(duration_s if duration_s is not None else self.cfg.duration_s)
+        cfg = self._cfg(setup, duration_s)
         robot = self.runner.robot
         m = robot.model
         saved = (m.dof_frictionloss.copy(), m.dof_damping.copy(), m.geom_solref.copy(), m.geom_friction.copy(),

@@ -99,18 +99,16 @@ def id_residuals(model_path, cols: dict, dt: float):
 
 
 def _bin(x, log: D.RobotLog, n_cycles):
-    """(cycles, bins) means of x over each 2 % bin of each cycle."""
-    t = log.cols["time_s"]
-    ph = t / log.period_s
-    c = np.floor(ph).astype(int)
-    b = np.minimum(((ph - c) * D.N_BINS).astype(int), D.N_BINS - 1)
-    out = np.full((n_cycles, D.N_BINS), np.nan)
-    for ci in range(n_cycles):
-        for bi in range(D.N_BINS):
-            k = (c == ci) & (b == bi)
-            if k.any():
-                out[ci, bi] = float(np.mean(x[k]))
-    return out
+    """(cycles, bins) means of x over each 2 % bin of each cycle (NaN where a bin has no sample)."""
+    x = np.asarray(x, dtype=float)
+    t = log.cols["time_s"][: x.size]
+    k = np.floor(t / log.period_s * D.N_BINS + 1e-9).astype(int)
+    keep = k < n_cycles * D.N_BINS
+    cnt = np.bincount(k[keep], minlength=n_cycles * D.N_BINS)[: n_cycles * D.N_BINS]
+    tot = np.bincount(k[keep], x[keep], minlength=n_cycles * D.N_BINS)[: n_cycles * D.N_BINS]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+    return out.reshape(n_cycles, D.N_BINS)
 
 
 def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None = None) -> dict:
@@ -124,24 +122,27 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
         return {"available": False, "reason": "the log lacks <joint>.torque_Nm or torso.z_m"}
     if not log.has_force:
         return {"available": False, "reason": "no foot normal forces: swing cannot be told from stance"}
-    res, rate, st = id_residuals(model_path, log.cols, log.dt)
+    # the analysed window only: whole cycles, and for a run that fell, none of its collapse
+    nwin = min(log.cols["time_s"].size, int(round(n_cycles * log.period_s / log.dt)))
+    cols = {k: np.asarray(v)[:nwin] for k, v in log.cols.items()}
+    res, rate, st = id_residuals(model_path, cols, log.dt)
     ref = None
     if ref_cols is not None:
-        n = min(ref_cols["time_s"].size, log.cols["time_s"].size)
+        n = min(ref_cols["time_s"].size, nwin)
         rc = {k: np.asarray(v)[:n] for k, v in ref_cols.items()}
         ref, _, _ = id_residuals(model_path, rc, log.dt)
         if ref.shape[0] < res.shape[0]:
             ref = np.pad(ref, ((0, res.shape[0] - ref.shape[0]), (0, 0)), mode="edge")
     per = {}
     for j, jn in enumerate(JOINTS):
-        fz = log.cols[f"foot_{D.leg_of(jn)}.normal_force_N"]
+        fz = cols[f"foot_{D.leg_of(jn)}.normal_force_N"]
         swing = (fz < D.STANCE_FORCE_N).astype(float)
         B = _bin(res[:, j], log, n_cycles)
         S = _bin(swing, log, n_cycles)
         ok = np.nanmean(S, axis=0) > 0.95
         if ref is not None:   # swing in the replay too: a stance bin of the replay carries ground reaction
-            fr = np.asarray(ref_cols[f"foot_{D.leg_of(jn)}.normal_force_N"])[: log.cols["time_s"].size]
-            fr = np.pad(fr, (0, log.cols["time_s"].size - fr.size), mode="edge")
+            fr = np.asarray(ref_cols[f"foot_{D.leg_of(jn)}.normal_force_N"])[:nwin]
+            fr = np.pad(fr, (0, nwin - fr.size), mode="edge")
             ok &= np.nanmean(_bin((fr < D.STANCE_FORCE_N).astype(float), log, n_cycles), axis=0) > 0.95
         ok &= np.convolve(ok, np.ones(2 * EDGE_BINS + 1), mode="same") >= 2 * EDGE_BINS + 1 - 1e-9
         if ok.sum() < 3:
@@ -154,10 +155,12 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
             mu = mu - mref
             # the reference is taken at the same phase, not the same state: a share of it is uncertain
             sys_floor = max(SYS_FRACTION * float(np.sqrt(np.mean(mref ** 2))), SYS_FLOOR_MIN_NM)
-        se = np.nanstd(B[:, ok], axis=0, ddof=1) / math.sqrt(n_cycles)
+        # the cycle-to-cycle scatter; with one cycle (a run that fell early) there is none to
+        # measure and the reference's own uncertainty (sys_floor) is the whole standard error
+        se = np.nanstd(B[:, ok], axis=0, ddof=1) / math.sqrt(n_cycles) if n_cycles >= 2 else np.zeros(int(ok.sum()))
         se = np.sqrt(se ** 2 + sys_floor ** 2)
         e = float(np.sum(res[:, j] * rate[:, j] * (swing > 0)) * log.dt)
-        qb = np.nanmean(_bin(log.cols[f"{jn}.angle_rad"], log, n_cycles), axis=0)[ok]
+        qb = np.nanmean(_bin(cols[f"{jn}.angle_rad"], log, n_cycles), axis=0)[ok]
         qdb = np.nanmean(_bin(rate[:, j], log, n_cycles), axis=0)[ok]
         ac = float(np.corrcoef(qb, mu)[0, 1]) if np.std(qb) > 0 and np.std(mu) > 0 else None
         rcr = float(np.corrcoef(qdb, mu)[0, 1]) if np.std(qdb) > 0 and np.std(mu) > 0 else None

@@ -111,8 +111,8 @@ def write_report(result: dict, out_dir) -> list:
     for r in result["ranking"]:
         L.append(f"| {r['effect']} | {r['joint'] or r['segment'] or '-'} | "
                  + ", ".join(f"{k}={x:.3g}" for k, x in r["params"].items())
-                 + f" | {r['heldout_gap_before']:.3g} | {r['heldout_gap_after']:.3g} | {_f(r['gap_closed'], '{:.2f}')} | "
-                 f"{_f(r['gap_closed_angle'], '{:.2f}')} | {_f(r['gap_closed_energy'], '{:.2f}')} | {r['delta_bic']:.1f} | "
+                 + f" | {r['heldout_gap_before']:.3g} | {_f(r['heldout_gap_after'])} | {_f(r['gap_closed'], '{:.2f}')} | "
+                 f"{_f(r['gap_closed_angle'], '{:.2f}')} | {_f(r['gap_closed_energy'], '{:.2f}')} | {_f(r['delta_bic'], '{:.1f}')} | "
                  f"{r['significant']} | {r['fit'].split(' ')[0]} |")
     L += ["", "Not modelled: " + "; ".join(f"{k}: {x}" for k, x in result["not_modelled"].items())]
     if result["notices"]:
