@@ -49,6 +49,15 @@ SYS_FRACTION = 0.1          # of the replay's own residual, counted as uncertain
 SYS_FLOOR_MIN_NM = 0.02
 PARENT_SHARE = 0.3
 PARENT_CHI2_MIN = 4.0       # the parent's residual need only be 2 sigma: its scatter is larger (longer lever)
+# ... or follow the child's over the cycle (|correlation| >= PARENT_CORR_MIN over the bins both
+# are judged in): a body below the child joint (its mass, length or shape) loads both joints with
+# one time course, of either sign (the parent carries the child's torque plus the force across the
+# child joint times the lever between them, and the inertial coupling of the two); a torque local
+# to the child joint (a spring, friction) is internal to the parent's subtree, and what the
+# coupling leaks of it to the parent stays below PARENT_SHARE of the child's RMS (knee springs of
+# 30-45 N m/rad in development runs: 0.06-0.09). The noise-level residuals of a nominal run are
+# correlated too (-0.97 to -0.99), which is why the child must first pass ID_CHI2_MIN.
+PARENT_CORR_MIN = 0.7
 PARENT = {"knee_r": "hip_r", "ankle_r": "knee_r", "knee_l": "hip_l", "ankle_l": "knee_l"}
 SEGMENT_BELOW = {"hip_r": "thigh_r", "knee_r": "shank_r", "ankle_r": "foot_r",
                  "hip_l": "thigh_l", "knee_l": "shank_l", "ankle_l": "foot_l"}
@@ -111,6 +120,17 @@ def _bin(x, log: D.RobotLog, n_cycles):
     return out.reshape(n_cycles, D.N_BINS)
 
 
+def _common_corr(a: dict, b: dict):
+    """Correlation of two joints' cycle-averaged residuals over the bins both are judged in."""
+    ia = dict(zip(a["bins"], a["residual_Nm"]))
+    ib = dict(zip(b["bins"], b["residual_Nm"]))
+    common = sorted(set(ia) & set(ib))
+    if len(common) < 5:
+        return None
+    x, y = np.array([ia[i] for i in common]), np.array([ib[i] for i in common])
+    return float(np.corrcoef(x, y)[0, 1]) if np.std(x) > 0 and np.std(y) > 0 else None
+
+
 def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None = None) -> dict:
     """Per-joint swing inverse-dynamics residuals and where the missing torque lives.
 
@@ -138,30 +158,43 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
         fz = cols[f"foot_{D.leg_of(jn)}.normal_force_N"]
         swing = (fz < D.STANCE_FORCE_N).astype(float)
         B = _bin(res[:, j], log, n_cycles)
-        S = _bin(swing, log, n_cycles)
-        ok = np.nanmean(S, axis=0) > 0.95
+        # swing judged per (cycle, bin): a gait that drifts in phase against the replay (a local
+        # effect does that) still has bins where both are in swing, only not in every cycle
+        with np.errstate(invalid="ignore"):
+            M = _bin(swing, log, n_cycles) > 0.95
+        Bref = None
         if ref is not None:   # swing in the replay too: a stance bin of the replay carries ground reaction
             fr = np.asarray(ref_cols[f"foot_{D.leg_of(jn)}.normal_force_N"])[:nwin]
             fr = np.pad(fr, (0, nwin - fr.size), mode="edge")
-            ok &= np.nanmean(_bin((fr < D.STANCE_FORCE_N).astype(float), log, n_cycles), axis=0) > 0.95
-        ok &= np.convolve(ok, np.ones(2 * EDGE_BINS + 1), mode="same") >= 2 * EDGE_BINS + 1 - 1e-9
+            with np.errstate(invalid="ignore"):
+                M &= _bin((fr < D.STANCE_FORCE_N).astype(float), log, n_cycles) > 0.95
+            Bref = _bin(ref[:, j], log, n_cycles)
+        kern = np.ones(2 * EDGE_BINS + 1)
+        M &= np.array([np.convolve(row, kern, mode="same") >= kern.size - 1e-9 for row in M.astype(float)])
+        nb = M.sum(axis=0)
+        ok = nb >= min(2, n_cycles)        # a bin counts where two cycles (one of a one-cycle run) judge it
         if ok.sum() < 3:
             per[jn] = {"swing_bins": int(ok.sum()), "chi2": None}
             continue
-        mu = np.nanmean(B[:, ok], axis=0)
-        sys_floor = SYS_FLOOR_MIN_NM
-        if ref is not None:
-            mref = np.nanmean(_bin(ref[:, j], log, n_cycles)[:, ok], axis=0)
-            mu = mu - mref
-            # the reference is taken at the same phase, not the same state: a share of it is uncertain
-            sys_floor = max(SYS_FRACTION * float(np.sqrt(np.mean(mref ** 2))), SYS_FLOOR_MIN_NM)
-        # the cycle-to-cycle scatter; with one cycle (a run that fell early) there is none to
-        # measure and the reference's own uncertainty (sys_floor) is the whole standard error
-        se = np.nanstd(B[:, ok], axis=0, ddof=1) / math.sqrt(n_cycles) if n_cycles >= 2 else np.zeros(int(ok.sum()))
+        mask = lambda X: np.where(M, X, np.nan)[:, ok]
+        with np.errstate(invalid="ignore"):
+            mu = np.nanmean(mask(B), axis=0)
+            sys_floor = SYS_FLOOR_MIN_NM
+            if Bref is not None:
+                mref = np.nanmean(mask(Bref), axis=0)
+                mu = mu - mref
+                # the reference is taken at the same phase, not the same state: a share of it is uncertain
+                sys_floor = max(SYS_FRACTION * float(np.sqrt(np.mean(mref ** 2))), SYS_FLOOR_MIN_NM)
+            # the cycle-to-cycle scatter; a bin judged in one cycle only (a run that fell early) has
+            # none to measure, and the reference's own uncertainty (sys_floor) is its whole error
+            n_ok = nb[ok]
+            sd = np.nanstd(mask(B), axis=0, ddof=1) if n_cycles >= 2 else np.zeros(int(ok.sum()))
+            se = np.where(n_ok >= 2, np.nan_to_num(sd) / np.sqrt(np.maximum(n_ok, 1)), 0.0)
         se = np.sqrt(se ** 2 + sys_floor ** 2)
         e = float(np.sum(res[:, j] * rate[:, j] * (swing > 0)) * log.dt)
-        qb = np.nanmean(_bin(cols[f"{jn}.angle_rad"], log, n_cycles), axis=0)[ok]
-        qdb = np.nanmean(_bin(rate[:, j], log, n_cycles), axis=0)[ok]
+        with np.errstate(invalid="ignore"):
+            qb = np.nanmean(mask(_bin(cols[f"{jn}.angle_rad"], log, n_cycles)), axis=0)
+            qdb = np.nanmean(mask(_bin(rate[:, j], log, n_cycles)), axis=0)
         ac = float(np.corrcoef(qb, mu)[0, 1]) if np.std(qb) > 0 and np.std(mu) > 0 else None
         rcr = float(np.corrcoef(qdb, mu)[0, 1]) if np.std(qdb) > 0 and np.std(mu) > 0 else None
         per[jn] = {"angle_corr": ac, "rate_corr": rcr,
@@ -169,7 +202,8 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
                    "swing_bins": int(ok.sum()), "chi2": float(np.mean((mu / se) ** 2)),
                    "rms_Nm": float(np.sqrt(np.mean(mu ** 2))), "se_Nm": float(np.sqrt(np.mean(se ** 2))),
                    "mean_Nm": float(np.mean(mu)), "energy_J": e,
-                   "cycle_average_Nm": [float(x) if o else None for x, o in zip(np.nanmean(B, axis=0), ok)]}
+                   "bins": [int(i) for i in np.flatnonzero(ok)], "residual_Nm": [float(x) for x in mu],
+                   "cycles_per_bin": [int(x) for x in n_ok]}
     scored = [(v["chi2"], jn) for jn, v in per.items() if v.get("chi2") is not None]
     out = {"available": True, "per_joint": per, "thresholds": {"chi2_min": ID_CHI2_MIN, "parent_share": PARENT_SHARE},
            "method": "mj_inverse of the logged motion (contact, limits, friction loss off) minus the logged "
@@ -184,8 +218,11 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
     if jn.startswith("hip"):
         # a hip alone: its own joint, or the thigh; the knee below carries nothing of a thigh effect
         return out | {"joint": jn, "segment": None}
+    corr = _common_corr(per[jn], pv) if pv and pv.get("chi2") is not None else None
+    out["parent_corr"] = corr
     if pv and pv.get("rms_Nm") is not None and pv["rms_Nm"] >= PARENT_SHARE * per[jn]["rms_Nm"] \
-            and pv["chi2"] >= PARENT_CHI2_MIN:
+            and (pv["chi2"] >= PARENT_CHI2_MIN or (corr is not None and abs(corr) >= PARENT_CORR_MIN)):
         return out | {"joint": None, "segment": SEGMENT_BELOW[jn],
-                      "note": f"{jn} and {par} both carry it: a body below {jn}"}
+                      "note": f"{jn} and {par} both carry it (parent chi2 {pv['chi2']:.3g}, phase correlation "
+                              f"{'n/a' if corr is None else f'{corr:+.2f}'}): a body below {jn}"}
     return out | {"joint": jn, "segment": None}
