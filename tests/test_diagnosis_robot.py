@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import shutil
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
@@ -198,3 +199,72 @@ def test_low_supply_is_calibration_not_droop(tmp_path):
     assert r["verdict"] != "none" and r["verdict"]["effect"] == "calibration_only"
     # fitted on 4 noisy train cycles with a non-smooth objective (recruitment steps): 0.02 tolerance
     assert r["verdict"]["params"]["supply_offset_frac"] == pytest.approx(-0.08, abs=0.02)
+
+
+# ---------------------------------------------------------------- effects outside the candidate list
+# The "real" runs come from robot_blind's own MjSpec edits (its generator shares no code with the
+# candidates in robot_effects); nothing in the diagnosis is told what was changed.
+
+def test_short_shank_is_unexplained_at_the_segment(tmp_path):
+    """The right shank 3 cm short (foot and lower sites moved up, mass unchanged): no candidate
+    closes the gap; the inverse-dynamics residual sits at knee_r and its parent hip_r follows it
+    over the cycle: a body below the knee, shank_r."""
+    d = robot_blind.make_real_run(tmp_path / "shank", {"shorten": ("shank_r", 0.03)}, 9.0, noise_seed=5)
+    assert not json.loads((d / "summary.json").read_text())["fell"]
+    r = robot_core.diagnose_run(d)
+    v = r["verdict"]
+    assert v != "none" and v["effect"] == "unexplained", v
+    assert v.get("segment") == "shank_r" and v["joint"] is None, v
+    assert r["noise_floor"]["nominal_gap_over_floor"] > 10
+    assert all((c["gap_closed"] or 0) < robot_core.EXPLAIN_MIN for c in v["best_candidates"])
+    # only re-simulated candidates carry a held-out score; every threshold is in the result
+    assert all((x["gap_closed"] is None) == (x["fit"] != "optimised") for x in r["ranking"])
+    assert r["thresholds"] == robot_core.diagnosis_thresholds()
+
+
+def test_fallen_run_is_judged_on_the_cycles_before_the_fall(tmp_path):
+    """A 40 N m/rad return spring at hip_l fells the robot within three cycles. The analysis keeps
+    the whole cycles that end FALL_MARGIN_S before the fall; with fewer than three, no candidate
+    can be scored on held-out cycles (all `untestable`) and the verdict comes from the inverse
+    dynamics alone: `unexplained` at hip_l, the residual following the hip angle (a spring)."""
+    from mckibben_biped.tools.diagnosis import robot_data as D
+    d = robot_blind.make_real_run(tmp_path / "fell", {"spring": ("hip_l", 40.0)}, 9.0, noise_seed=5)
+    s = json.loads((d / "summary.json").read_text())
+    assert s["fell"] and s["fall_time_s"] < D.MIN_CYCLES * 1.125 + D.FALL_MARGIN_S
+    r = robot_core.diagnose_run(d)
+    n = r["cycles"]["analysed"]
+    assert 1 <= n < D.MIN_CYCLES and n * r["cycles"]["period_s"] <= s["fall_time_s"] - D.FALL_MARGIN_S + 1e-9
+    assert {u["effect"] for u in r["untestable"]} == set(r["candidates"]) and r["ranking"] == []
+    v = r["verdict"]
+    assert v != "none" and (v["effect"], v["joint"]) == ("unexplained", "hip_l"), v
+    e = r["inverse_dynamics"]["per_joint"]["hip_l"]
+    assert e["angle_corr"] is not None and e["angle_corr"] < -0.8     # a return spring: torque -k q
+    assert any("fell" in w for w in v["points_to"])
+    from mckibben_biped.tools.diagnosis.robot_report import write_report
+    assert all(p.is_file() for p in write_report(r, tmp_path / "rep"))
+
+
+def test_blind_cases_carry_the_outside_classes_and_controls():
+    """The full benchmark holds springs, link lengths and foot geometry (unexplained, localised)
+    and no-effect controls beside the in-library effects, each outside case of its own class."""
+    cs = robot_blind.cases(small=False, seeds=1, outside_seeds=3)
+    cls = [t.get("class") for t, _ in cs]
+    assert {"joint_spring", "link_length", "foot_geometry"} <= set(cls)
+    assert sum(t["effect"] == "none" for t, _ in cs) == 4
+    for t, kw in cs:
+        if t.get("class") in ("joint_spring", "link_length", "foot_geometry"):
+            assert t["effect"] == "unexplained" and (t.get("joint") or t.get("segment"))
+    feet = [kw["foot"] for t, kw in cs if t.get("class") == "foot_geometry"]
+    assert any(f[1] != 1.0 for f in feet) and len(feet) == 3
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not __import__("os").environ.get("MCKIBBEN_FULL_BENCHMARK"),
+                    reason="the full robot blind benchmark (19 runs, ~20 min): MCKIBBEN_FULL_BENCHMARK=1")
+def test_full_blind_benchmark():
+    b = robot_blind.blind_benchmark_robot(small=False, seeds=1)
+    print(robot_blind.format_benchmark(b))
+    inlib = [r for r in b["cases"] if r["truth"]["effect"] not in ("none", "unexplained")]
+    assert np.mean([r["effect_ok"] for r in inlib]) >= 0.9
+    assert b["outside_list"]["unexplained"] >= 0.9
+    assert all(r["verdict"] == "none" for r in b["cases"] if r["truth"]["effect"] == "none")

@@ -31,7 +31,8 @@ def _mjcf(base, out, joint=None, friction=None, damping=None, body=None, mass_sc
     Effects outside the candidate list: spring = (joint, N m/rad) a return spring about the
     joint's zero; shorten = (segment, m) a shank or thigh shorter by that much (its child body,
     capsule and lower sites move up; mass unchanged); foot = (side, factor) the sole's length
-    scaled by factor about its centre, the heel moved back (contact geometry, not mass)."""
+    scaled by factor with the toe kept (the heel moves), then optionally the whole sole shifted
+    by foot[2] m along the foot (contact geometry, not mass: the foot's inertial is explicit)."""
     spec = mujoco.MjSpec.from_file(str(base))
     if spring is not None:
         js = spec.joint(spring[0])
@@ -52,13 +53,15 @@ def _mjcf(base, out, joint=None, friction=None, damping=None, body=None, mass_sc
             if site.pos[2] < -0.2:
                 site.pos = np.asarray(site.pos) + np.array([0.0, 0.0, dl])
     if foot is not None:
-        side, k = foot
+        side, k = foot[0], foot[1]
+        shift = foot[2] if len(foot) > 2 else 0.0
         g = spec.geom(f"foot_{side}_geom")
         size = np.asarray(g.size, dtype=float).copy()
         pos = np.asarray(g.pos, dtype=float).copy()
         dx = size[0] * (k - 1.0)
         size[0] *= k
-        pos[0] -= dx          # the toe stays, the heel reaches further back
+        pos[0] -= dx          # the toe stays, the heel reaches further back (or less far)
+        pos[0] += shift       # the whole sole moved along the foot (+ = towards the toe)
         g.size, g.pos = size, pos
     if joint is not None:
         j = spec.joint(joint)
@@ -105,9 +108,11 @@ def add_noise(cols: dict, supply_Pa: float, rng) -> dict:
     return out
 
 
-def cases(small: bool, seeds: int = 1, outside: bool = True) -> list:
-    """(truth, generator kwargs) for each blind case; `outside`: add, per seed, a joint spring, a
-    shorter shank and a longer sole (effects outside the candidate list)."""
+def cases(small: bool, seeds: int = 1, outside: bool = True, outside_seeds: int | None = None,
+          in_library: bool = True) -> list:
+    """(truth, generator kwargs) for each blind case; `outside`: add, per seed (or per
+    `outside_seeds`), a joint spring, a shorter shank and a changed sole (longer, shorter or
+    moved): effects outside the candidate list, drawn from their own random stream."""
     small_set = [
         ({"effect": "none", "joint": None}, {}),
         ({"effect": "joint_friction", "joint": "knee_r"}, {"joint": "knee_r", "friction": 3.0, "damping": 2.0}),
@@ -123,7 +128,7 @@ def cases(small: bool, seeds: int = 1, outside: bool = True) -> list:
     rng = np.random.default_rng(7)
     rng_o = np.random.default_rng(11)    # its own stream: the in-list cases keep their values
     out = []
-    for s in range(seeds):
+    for s in range(seeds if in_library else 0):
         out.append(({"effect": "none", "joint": None}, {"noise_seed": 100 + s}))
         for jn in JOINTS:
             out.append(({"effect": "joint_friction", "joint": jn},
@@ -139,15 +144,23 @@ def cases(small: bool, seeds: int = 1, outside: bool = True) -> list:
         for jn in rng.choice(JOINTS, 2, replace=False):
             out.append(({"effect": "joint_backlash", "joint": str(jn)},
                         {"backlash": (str(jn), float(rng.uniform(0.015, 0.04)))}))
-        if outside:   # effects outside the candidate list: the right verdict is unexplained, localised
-            jn = str(rng_o.choice(["knee_r", "knee_l", "hip_r", "hip_l"]))
-            out.append(({"effect": "unexplained", "joint": jn}, {"spring": (jn, float(rng_o.uniform(25.0, 50.0)))}))
-            seg = str(rng_o.choice(["shank_r", "shank_l"]))
-            out.append(({"effect": "unexplained", "joint": None, "segment": seg},
-                        {"shorten": (seg, float(rng_o.uniform(0.02, 0.04)))}))
-            side = str(rng_o.choice(["r", "l"]))
-            out.append(({"effect": "unexplained", "joint": None, "segment": f"foot_{side}"},
-                        {"foot": (side, float(rng_o.uniform(1.25, 1.45)))}))
+    for _s in range(outside_seeds if outside_seeds is not None else seeds if outside else 0):
+        # effects outside the candidate list: the right verdict is unexplained, localised; and a
+        # no-effect control of its own noise draw beside them
+        out.append(({"effect": "none", "joint": None, "class": "none"}, {"noise_seed": 200 + _s}))
+        jn = str(rng_o.choice(["knee_r", "knee_l", "hip_r", "hip_l"]))
+        out.append(({"effect": "unexplained", "joint": jn, "class": "joint_spring"},
+                    {"spring": (jn, float(rng_o.uniform(25.0, 50.0)))}))
+        seg = str(rng_o.choice(["shank_r", "shank_l"]))
+        out.append(({"effect": "unexplained", "joint": None, "segment": seg, "class": "link_length"},
+                    {"shorten": (seg, float(rng_o.uniform(0.02, 0.04)))}))
+        side = str(rng_o.choice(["r", "l"]))
+        form = str(rng_o.choice(["longer", "shorter", "offset"]))
+        foot = {"longer": (side, float(rng_o.uniform(1.25, 1.45))),
+                "shorter": (side, float(rng_o.uniform(0.75, 0.85))),
+                "offset": (side, 1.0, float(rng_o.choice([-1.0, 1.0]) * rng_o.uniform(0.02, 0.04)))}[form]
+        out.append(({"effect": "unexplained", "joint": None, "segment": f"foot_{side}", "class": "foot_geometry"},
+                    {"foot": foot}))
     return out
 
 
@@ -215,11 +228,11 @@ def unexplained_accuracy(rows) -> dict:
 
 
 def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float | None = None,
-                          root=None, progress=None) -> dict:
+                          root=None, progress=None, outside_seeds: int | None = None, in_library: bool = True) -> dict:
     """Diagnose every blind case; confusion matrix, effect and joint accuracy, gap closed."""
     from mckibben_biped.actuators.errors import InputError
     from .robot_core import diagnose_run
-    cs = cases(small, seeds)
+    cs = cases(small, seeds, outside_seeds=outside_seeds, in_library=in_library)
     dur = duration_s or (6 * 1.125 if small else 9.0)
     rows = []
     with tempfile.TemporaryDirectory(prefix="robot_blind_", dir=root) as tmp:
@@ -232,13 +245,15 @@ def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float 
                 continue
             eff_ok, loc_ok = _match(truth, r["verdict"])
             v = r["verdict"]
-            top = r["ranking"][0] if v != "none" else None
+            top = r["ranking"][0] if v != "none" and r["ranking"] else None
             row = {"truth": truth, "generator": kw, "verdict": v, "effect_ok": eff_ok, "location_ok": loc_ok,
                    "gap_closed_angle": top["gap_closed_angle"] if top else None,
                    "gap_closed_energy": top["gap_closed_energy"] if top else None,
                    "gap_closed": top["gap_closed"] if top else None,
                    "nominal_gap_over_floor": r["noise_floor"]["nominal_gap_over_floor"],
-                   "wall_s": r["wall_s"]}
+                   "fell_at_s": r["cycles"].get("fall_time_s"), "cycles": r["cycles"]["analysed"],
+                   "localised_by": v.get("localised_by") if isinstance(v, dict) else None,
+                   "wall_s": r["wall_s"], "simulations": r["simulations"]}
             rows.append(row)
             if progress:
                 progress(row)
@@ -253,15 +268,28 @@ def blind_benchmark_robot(small: bool = True, seeds: int = 1, duration_s: float 
     joint = [r["location_ok"] for r in rows if r["truth"].get("joint")]
     gca = [r["gap_closed_angle"] for r in rows if r["effect_ok"] and r["gap_closed_angle"] is not None]
     gce = [r["gap_closed_energy"] for r in rows if r["effect_ok"] and r["gap_closed_energy"] is not None]
+    # the held-out gap closed by the named effect, in-library cases named right (an unexplained
+    # verdict closes, by definition, less than the explanation threshold)
+    gc = [r["gap_closed"] for r in rows if r["effect_ok"] and r["truth"]["effect"] not in ("none", "unexplained")
+          and r["gap_closed"] is not None]
+    cls = lambda r: r["truth"].get("class") or r["truth"]["effect"]
+    from .robot_core import diagnosis_thresholds
     return {"cases": rows, "labels": labels, "confusion": conf,
             "effect_accuracy": float(np.mean([r["effect_ok"] for r in rows])),
             "joint_accuracy": float(np.mean(joint)) if joint else None,
             "location_accuracy": float(np.mean(loc)) if loc else None,
             "median_gap_closed_angle": float(np.median(gca)) if gca else None,
             "median_gap_closed_energy": float(np.median(gce)) if gce else None,
+            "median_gap_closed": float(np.median(gc)) if gc else None,
+            "median_wall_s": float(np.median([r["wall_s"] for r in rows])) if rows else None,
+            "wall_s": [r["wall_s"] for r in rows],
             "outside_list": unexplained_accuracy(rows),
-            "accuracy_per_class": {t: float(np.mean([r["effect_ok"] for r in rows if r["truth"]["effect"] == t]))
-                                   for t in sorted({r["truth"]["effect"] for r in rows})},
+            "accuracy_per_class": {t: float(np.mean([r["effect_ok"] for r in rows if cls(r) == t]))
+                                   for t in sorted({cls(r) for r in rows})},
+            "localised_per_class": {t: float(np.mean([bool(r["location_ok"]) for r in rows if cls(r) == t]))
+                                    for t in sorted({cls(r) for r in rows if r["location_ok"] is not None})},
+            "n_per_class": {t: sum(cls(r) == t for r in rows) for t in sorted({cls(r) for r in rows})},
+            "thresholds": diagnosis_thresholds(),
             "goals": {"effect_accuracy": 0.9, "joint_accuracy": 0.9},
             "duration_s": dur, "n_cases": len(rows), "skipped": skipped}
 
@@ -283,6 +311,11 @@ def format_benchmark(b: dict) -> str:
     if ol.get("n"):
         lines.append(f"outside the candidate list: {ol['n']} cases, unexplained {f(ol['unexplained'])}, "
                      f"localised right {f(ol['localised'])}")
-    lines.append(f"median gap closed on held-out cycles (correct verdicts): angle {f(b['median_gap_closed_angle'])}, "
-                 f"supply energy {f(b['median_gap_closed_energy'])}")
+    lines.append(f"median gap closed on held-out cycles (correct verdicts): all signals {f(b.get('median_gap_closed'))}, "
+                 f"angle {f(b['median_gap_closed_angle'])}, supply energy {f(b['median_gap_closed_energy'])}")
+    lines.append("per class (effect right / located right / cases): " + ", ".join(
+        f"{t} {f(a)}/{f(b.get('localised_per_class', {}).get(t))}/{b['n_per_class'][t]}"
+        for t, a in b["accuracy_per_class"].items()))
+    if b.get("median_wall_s") is not None:
+        lines.append(f"diagnosis wall time per run: median {b['median_wall_s']:.1f} s, max {max(b['wall_s']):.1f} s")
     return "\n".join(lines)

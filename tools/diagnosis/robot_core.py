@@ -163,10 +163,82 @@ def _sides(eff):
     return [(1.0, -1.0) if lo[i] <= -0.5 else (1.0,) for i in range(len(eff.params))]
 
 
-def screen(pb: Problem, Ynom):
+# ------------------------------------------------------------------ worker processes
+# The screen's replays are independent, and so are the top-K fits: forked workers run them on
+# copies of the Problem (the compiled model and callbacks come along with the fork; each child
+# installs them in its own process when it steps). Only the features Y come back. The results
+# are those of the serial path (the same deterministic replays); workers = 1 runs in-process.
+_PB = None
+
+
+def default_workers() -> int:
+    import os
+    env = os.environ.get("MCKIBBEN_DIAG_WORKERS")
+    if env and env.isdigit() and int(env) >= 1:
+        return int(env)
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(n, 4))
+
+
+def _w_features(args):
+    setup, part = args
+    s0 = _PB.sim.sim_s
+    return _PB.features(setup, part)[0], _PB.sim.sim_s - s0
+
+
+def _w_fit(args):
+    eid, tgt, u0 = args
+    n0, s0 = _PB.sim.n_sims, _PB.sim.sim_s
+    u, info = fit(_PB, REGISTRY[eid], tgt, u0)
+    return u, info, _PB.sim.n_sims - n0, _PB.sim.sim_s - s0
+
+
+def _pool(pb: Problem, workers: int):
+    global _PB
+    if workers <= 1:
+        return None
+    import multiprocessing as mp
+    _PB = pb
+    try:
+        return mp.get_context("fork").Pool(workers)
+    except (ValueError, OSError):
+        return None
+
+
+def _prefetch(pb: Problem, pool, setups, part: str):
+    """Run the replays of `setups` in the workers and keep their features in pb.cache."""
+    todo, seen = [], set()
+    for st in setups:
+        key = (st.edits, tuple(sorted(st.cfg.items())), st.supply_scale)
+        if (key, part) in pb.cache or (key, "all") in pb.cache or key in seen:
+            continue
+        seen.add(key)
+        todo.append((key, st))
+    if pool is None or not todo:
+        return
+    for (key, _), (Y, sim_s) in zip(todo, pool.map(_w_features, [(st, part) for _, st in todo], chunksize=1)):
+        pb.cache[key, part] = (Y, None, None)
+        pb.sim.n_sims += 1
+        pb.sim.sim_s += sim_s
+
+
+def screen_setups(pb: Problem):
+    out = []
+    for eid, eff in REGISTRY.items():
+        sides = _sides(eff)
+        for tgt in eff.targets():
+            for i, p in enumerate(eff.params):
+                for sgn in sides[i]:
+                    u = np.zeros(len(eff.params)); u[i] = sgn
+                    out.append(eff.apply(Setup(), tgt, _vals(eff, u)))
+    return out
+
+
+def screen(pb: Problem, Ynom, pool=None):
     """Signature match: one simulation per parameter and direction at its reference magnitude."""
     import itertools
     from scipy.optimize import lsq_linear
+    _prefetch(pb, pool, screen_setups(pb), "train")
     r0 = pb.resid(Ynom, "train").ravel()
     rss0 = float(r0 @ r0)
     out = []
@@ -426,9 +498,79 @@ def _stage(progress, t0, msg):
         progress(f"[{time.perf_counter() - t0:5.1f} s] {msg}")
 
 
+def _rank(pb: Problem, Ynom, pool, top_k, progress, t0, g):
+    """Screen every candidate, fit the best top_k by re-simulation (in the workers when there
+    are), score them on the held-out cycles; (ranking, features of the best)."""
+    gap, rss_nom, bic_nom, n_ho, g_floor = g["gap"], g["rss_nom"], g["bic_nom"], g["n_ho"], g["g_floor"]
+    a_before, a_floor, E_log, e_before, e_floor = g["a_before"], g["a_floor"], g["E_log"], g["e_before"], g["e_floor"]
+    above, ho = g["above"], g["ho"]
+    scr = screen(pb, Ynom, pool)
+    _stage(progress, t0, f"screened {len(scr)} candidate placements ({pb.sim.n_sims} simulations so far)")
+    top = scr[:top_k]
+    if pool is not None:
+        got = pool.map(_w_fit, [(s["effect"], s["target"], s["u"]) for s in top], chunksize=1)
+        fits = [(u, info) for u, info, _, _ in got]
+        pb.sim.n_sims += sum(x[2] for x in got)
+        pb.sim.sim_s += sum(x[3] for x in got)
+        _prefetch(pb, pool, [REGISTRY[s["effect"]].apply(Setup(), s["target"], _vals(REGISTRY[s["effect"]], u))
+                             for s, (u, _) in zip(top, fits)], "all")
+    else:
+        fits = [fit(pb, REGISTRY[s["effect"]], s["target"], s["u"]) for s in top]
+    ranking = []
+    fitted_feat = {}
+    for i, s in enumerate(scr):
+        eff = REGISTRY[s["effect"]]
+        k = len(eff.params)
+        entry = {"effect": s["effect"], "joint": s["target"] if eff.per == "joint" else None,
+                 "segment": s["target"] if eff.per == "segment" else None, "n_params": k,
+                 "screen_rss_fraction": s["screen_rss_fraction"], "signature_match": s["signature_match"]}
+        if i >= top_k:
+            # screened on the train cycles only, never re-simulated over the held-out ones: no
+            # held-out score is claimed for it (a linear extrapolation is not a test)
+            entry.update({"params": _vals(eff, s["u"]), "fit": "screen only (train cycles, linear estimate)",
+                          "train_rss": s["screen_rss_fraction"] * pb.rss(Ynom, "train"), "heldout_rss": None,
+                          "heldout_gap_before": gap(rss_nom), "heldout_gap_after": None, "gap_closed": None,
+                          "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": None,
+                          "gap_closed_angle": None, "heldout_energy_gap_before_J": e_before,
+                          "heldout_energy_gap_after_J": None, "gap_closed_energy": None, "delta_bic": None,
+                          "params_interval_95": None, "optimizer": None, "significant": False})
+            ranking.append(entry)
+            continue
+        u, info = fits[i]
+        Y = pb.features(eff.apply(Setup(), s["target"], _vals(eff, u)))[0]   # the held-out replay
+        _stage(progress, t0, f"fitted {i + 1}/{top_k}: {s['effect']} {s['target'] or ''}".rstrip())
+        rss = pb.rss(Y, "heldout")
+        dbic = bic_nom - _bic(rss, n_ho, k)
+        gc = _closed(gap(rss_nom), gap(rss), g_floor)
+        a_after = pb.angle_gap(Y, ho)
+        e_after = abs(pb.energy(Y, ho) - E_log)
+        entry.update({"params": _vals(eff, u), "fit": "optimised",
+                      "train_rss": pb.rss(Y, "train"), "heldout_rss": rss,
+                      "heldout_gap_before": gap(rss_nom), "heldout_gap_after": gap(rss),
+                      "gap_closed": gc,
+                      "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": a_after,
+                      "gap_closed_angle": _closed(a_before, a_after, a_floor),
+                      "heldout_energy_gap_before_J": e_before, "heldout_energy_gap_after_J": e_after,
+                      "gap_closed_energy": _closed(e_before, e_after, e_floor),
+                      "delta_bic": dbic,
+                      "params_interval_95": info.get("interval_95"),
+                      "optimizer": info.get("optimizer")})
+        entry["significant"] = bool(above and dbic > SIG_DBIC and gc is not None and gc >= SIG_GAP_CLOSED)
+        ranking.append(entry)
+        fitted_feat[len(ranking) - 1] = Y
+    # the re-simulated fits by held-out BIC first, then the screened-only ones by their train fit
+    order = sorted(range(len(ranking)), key=lambda i: (ranking[i]["delta_bic"] is None,
+                                                       -(ranking[i]["delta_bic"] or 0.0),
+                                                       ranking[i]["screen_rss_fraction"]))
+    ranking = [ranking[i] for i in order]
+    best_Y = fitted_feat[order[0]]
+    return ranking, best_Y
+
+
 def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_k: int = TOP_K,
-                 log: D.RobotLog | None = None, progress=None) -> dict:
-    """progress: a callable taking one line per stage (the CLI prints them on stderr)."""
+                 log: D.RobotLog | None = None, progress=None, workers: int | None = None) -> dict:
+    """progress: a callable taking one line per stage (the CLI prints them on stderr).
+    workers: processes for the screen's replays and the fits (default_workers(); 1 = in-process)."""
     t0 = time.perf_counter()
     log = log or D.load_log(run_dir)
     _stage(progress, t0, f"read {log.folder}")
@@ -467,56 +609,22 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
         return _result(pb, log, verdict, [], Ynom, None, res_nom, cols_nom, idl, untestable, t0, max_cycles,
                        dict(g_floor=g_floor, a_floor=a_floor, e_floor=e_floor, gap_nom=gap(rss_nom), E_log=E_log,
                             g_tr=g_tr, g_floor_tr=g_floor_tr, above=above, above_train=above_train, part=ho))
-    scr = screen(pb, Ynom)
-    _stage(progress, t0, f"screened {len(scr)} candidate placements ({pb.sim.n_sims} simulations so far)")
-    ranking = []
-    fitted_feat = {}
-    for i, s in enumerate(scr):
-        eff = REGISTRY[s["effect"]]
-        k = len(eff.params)
-        entry = {"effect": s["effect"], "joint": s["target"] if eff.per == "joint" else None,
-                 "segment": s["target"] if eff.per == "segment" else None, "n_params": k,
-                 "screen_rss_fraction": s["screen_rss_fraction"], "signature_match": s["signature_match"]}
-        if i >= top_k:
-            # screened on the train cycles only, never re-simulated over the held-out ones: no
-            # held-out score is claimed for it (a linear extrapolation is not a test)
-            entry.update({"params": _vals(eff, s["u"]), "fit": "screen only (train cycles, linear estimate)",
-                          "train_rss": s["screen_rss_fraction"] * pb.rss(Ynom, "train"), "heldout_rss": None,
-                          "heldout_gap_before": gap(rss_nom), "heldout_gap_after": None, "gap_closed": None,
-                          "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": None,
-                          "gap_closed_angle": None, "heldout_energy_gap_before_J": e_before,
-                          "heldout_energy_gap_after_J": None, "gap_closed_energy": None, "delta_bic": None,
-                          "params_interval_95": None, "optimizer": None, "significant": False})
-            ranking.append(entry)
-            continue
-        u, info = fit(pb, eff, s["target"], s["u"])
-        Y = pb.features(eff.apply(Setup(), s["target"], _vals(eff, u)))[0]   # the held-out replay
-        _stage(progress, t0, f"fitted {i + 1}/{top_k}: {s['effect']} {s['target'] or ''}".rstrip())
-        rss = pb.rss(Y, "heldout")
-        dbic = bic_nom - _bic(rss, n_ho, k)
-        gc = _closed(gap(rss_nom), gap(rss), g_floor)
-        a_after = pb.angle_gap(Y, ho)
-        e_after = abs(pb.energy(Y, ho) - E_log)
-        entry.update({"params": _vals(eff, u), "fit": "optimised",
-                      "train_rss": pb.rss(Y, "train"), "heldout_rss": rss,
-                      "heldout_gap_before": gap(rss_nom), "heldout_gap_after": gap(rss),
-                      "gap_closed": gc,
-                      "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": a_after,
-                      "gap_closed_angle": _closed(a_before, a_after, a_floor),
-                      "heldout_energy_gap_before_J": e_before, "heldout_energy_gap_after_J": e_after,
-                      "gap_closed_energy": _closed(e_before, e_after, e_floor),
-                      "delta_bic": dbic,
-                      "params_interval_95": info.get("interval_95"),
-                      "optimizer": info.get("optimizer")})
-        entry["significant"] = bool(above and dbic > SIG_DBIC and gc is not None and gc >= SIG_GAP_CLOSED)
-        ranking.append(entry)
-        fitted_feat[len(ranking) - 1] = Y
-    # the re-simulated fits by held-out BIC first, then the screened-only ones by their train fit
-    order = sorted(range(len(ranking)), key=lambda i: (ranking[i]["delta_bic"] is None,
-                                                       -(ranking[i]["delta_bic"] or 0.0),
-                                                       ranking[i]["screen_rss_fraction"]))
-    ranking = [ranking[i] for i in order]
-    best_Y = fitted_feat[order[0]]
+    g_all = dict(g_floor=g_floor, a_floor=a_floor, e_floor=e_floor, gap_nom=gap(rss_nom), E_log=E_log,
+                 g_tr=g_tr, g_floor_tr=g_floor_tr, above=above, above_train=above_train, part=ho)
+    if not (above or above_train):
+        # no significant gap, train or held-out: `none`, and nothing to rank (no replay spent on it)
+        return _result(pb, log, "none", [], Ynom, None, res_nom, cols_nom, idl, untestable, t0, max_cycles, g_all)
+    workers = default_workers() if workers is None else max(1, int(workers))
+    pool = _pool(pb, workers)
+    try:
+        ranking, best_Y = _rank(pb, Ynom, pool, top_k, progress, t0,
+                                dict(gap=gap, rss_nom=rss_nom, bic_nom=bic_nom, n_ho=n_ho, g_floor=g_floor,
+                                     a_before=a_before, a_floor=a_floor, E_log=E_log, e_before=e_before,
+                                     e_floor=e_floor, above=above, ho=ho))
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
     verdict = "none"
     b = ranking[0]
     explained = bool(b["significant"] and b["gap_closed"] is not None and b["gap_closed"] >= EXPLAIN_MIN)
@@ -573,9 +681,15 @@ def _result(pb, log, verdict, ranking, Ynom, best_Y, res_nom, cols_nom, idl, unt
         "inverse_dynamics": idl,
         "train_gap": {"train_gap": g["g_tr"], "train_floor": g["g_floor_tr"], "significant": g["above_train"],
                       "heldout_significant": g["above"], "train_only": bool(g["above_train"] and not g["above"])},
-        "thresholds": {"delta_bic": SIG_DBIC, "gap_closed": SIG_GAP_CLOSED, "above_floor": SIG_ABOVE_FLOOR,
-                       "explain_min_gap_closed": EXPLAIN_MIN, "id_chi2_min": RID.ID_CHI2_MIN,
-                       "id_parent_share": RID.PARENT_SHARE, "id_parent_chi2_min": RID.PARENT_CHI2_MIN,
-                       "fall_margin_s": D.FALL_MARGIN_S, "min_cycles_for_ranking": D.MIN_CYCLES,
-                       "RES": RES, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles},
+        "thresholds": diagnosis_thresholds(max_cycles),
     }
+
+
+def diagnosis_thresholds(max_cycles: int = MAX_CYCLES) -> dict:
+    """Every threshold the verdict and the localisation use (docs/diagnosis_robot.md)."""
+    return {"delta_bic": SIG_DBIC, "gap_closed": SIG_GAP_CLOSED, "above_floor": SIG_ABOVE_FLOOR,
+            "explain_min_gap_closed": EXPLAIN_MIN, "id_chi2_min": RID.ID_CHI2_MIN,
+            "id_parent_share": RID.PARENT_SHARE, "id_parent_chi2_min": RID.PARENT_CHI2_MIN,
+            "id_parent_corr_min": RID.PARENT_CORR_MIN, "id_sys_fraction": RID.SYS_FRACTION,
+            "fall_margin_s": D.FALL_MARGIN_S, "min_cycles_for_ranking": D.MIN_CYCLES,
+            "RES": RES, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles, "top_k_fitted": TOP_K}
