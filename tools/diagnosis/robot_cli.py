@@ -23,6 +23,12 @@ def format_result(r: dict) -> str:
     if isinstance(v, dict) and v.get("params_interval_95"):
         lines.append("  params: " + ", ".join(f"{k} = {v['params'][k]:.4g} +- {h:.2g} (95 %)"
                                                for k, h in v["params_interval_95"].items()))
+    fall = r["cycles"].get("fall_time_s")
+    if fall is not None:
+        lines.append(f"  the run fell at {fall:.2f} s: {r['cycles']['analysed']} whole cycle(s) analysed, up to "
+                     f"{r['cycles']['fall_margin_s']:g} s before the fall")
+    for x in r.get("untestable", [])[:1]:
+        lines.append(f"  untestable: all {len(r['untestable'])} candidates ({x['reason']})")
     nf = r["noise_floor"]
     lines.append(f"nominal held-out gap {nf['nominal_heldout_gap']:.3g} = {nf['nominal_gap_over_floor']:.1f}x the noise floor"
                  if nf["nominal_gap_over_floor"] is not None else "noise floor is zero")
