@@ -4,7 +4,10 @@
 
 Method (docs/diagnosis_robot.md):
 1. Replay the run's documented config (robot_data.REPLAY_FIELDS) on the nominal MJCF for
-   the first min(N, max_cycles) whole gait cycles of the log.
+   the first min(N, max_cycles) whole gait cycles of the log (of a run that fell, the cycles
+   ending FALL_MARGIN_S before the fall; with fewer than MIN_CYCLES of them nothing is ranked,
+   every candidate is untestable and the inverse dynamics gives the verdict). Then the
+   per-joint inverse-dynamics residuals (robot_id), which need no re-simulation.
 2. Features: every channel (joint angle, muscle pressures, flows, active fibers, per-joint
    supply power, foot normal forces) as means over 2 % bins of each cycle. A channel's
    residual is divided by its scale s = sqrt(sigma_bin^2 + (RES * spread)^2): sigma_bin is
@@ -18,8 +21,10 @@ Method (docs/diagnosis_robot.md):
    least squares, one linear piece per side) = a signature match with a linear estimate.
 5. Fit: the best TOP_K of the screen are re-fitted on train with a bounded optimiser on
    re-simulations (a scan along the screen estimate, then minimize_scalar for 1 parameter,
-   least_squares for 2). Every other candidate is scored at its screened estimate from the
-   linear prediction.
+   least_squares for 2). The screen's and the fits' replays stop after the train cycles;
+   each fitted candidate gets one full replay for its held-out score. The others are
+   reported as screened, with no held-out score. Screen replays and fits run in forked
+   workers when there are (default_workers). No significant gap: nothing is screened.
 6. Score on held-out cycles: BIC-equivalent n ln(RSS/n) + k ln(n) with n the number of
    held-out (cycle, bin) pairs (the channels of one bin are strongly correlated, so a bin
    counts as one observation). Significant: dBIC > 10 vs the nominal, combined gap closed
