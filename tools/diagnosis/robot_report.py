@@ -82,9 +82,15 @@ def write_report(result: dict, out_dir) -> list:
          f"**Verdict:** {v if v == 'none' else ', '.join(f'{k} = {x}' for k, x in v.items() if k not in ('best_candidates', 'points_to'))}", "",
          f"Nominal model `{result['nominal_model']}`; replay {result['replay']}; cycles analysed "
          f"{result['cycles']['analysed']} (period {result['cycles']['period_s']:.3f} s), train "
-         f"{result['cycles']['train']}, held out {result['cycles']['heldout']}.", "",
+         f"{result['cycles']['train']}, held out {result['cycles']['heldout']}"
+         + (f"; the run fell at {result['cycles']['fall_time_s']:.2f} s, analysed up to "
+            f"{result['cycles']['fall_margin_s']:g} s before" if result["cycles"].get("fall_time_s") is not None else "")
+         + ".", "",
+         *([f"Untestable: {', '.join(u['effect'] for u in result['untestable'])} "
+            f"({result['untestable'][0]['reason']}).", ""] if result.get("untestable") else []),
          *(["## Unexplained", "", "Best candidates and how much of the held-out gap each closes: "
-             + ", ".join(f"{c['effect']} {c['at'] or ''} {_f(c['gap_closed'], '{:.2f}')}" for c in v["best_candidates"]), ""]
+             + (", ".join(f"{c['effect']} {c['at'] or ''} {_f(c['gap_closed'], '{:.2f}')}" for c in v["best_candidates"])
+                or "none ranked"), ""]
            + [f"- {w}" for w in v.get("points_to", [])] + [""]
            if isinstance(v, dict) and v.get("effect") == "unexplained" else []),
          "## Noise floor", "",
