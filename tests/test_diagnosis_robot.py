@@ -1,7 +1,8 @@
 """Robot sim-to-real diagnosis (tools/diagnosis/robot_*): blind goals, self-diagnosis, bad input.
 
-Runs are 6 gait cycles (6.75 s) of the default walk: each simulation costs ~0.1 s, a
-diagnosis ~8 s, the small blind benchmark (7 cases) ~60 s on 2 cores.
+Runs are 6 gait cycles (6.75 s) of the default walk, 9 s for the cases outside the candidate
+list. The small blind benchmark (8 in-library cases) stays in the default suite; the full one
+(19 runs) only with MCKIBBEN_FULL_BENCHMARK=1.
 """
 from __future__ import annotations
 
