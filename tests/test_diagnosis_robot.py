@@ -2,7 +2,7 @@
 
 Runs are 6 gait cycles (6.75 s) of the default walk, 9 s for the cases outside the candidate
 list. The small blind benchmark (8 in-library cases) stays in the default suite; the full one
-(19 runs) only with MCKIBBEN_FULL_BENCHMARK=1.
+(20 runs) only with MCKIBBEN_FULL_BENCHMARK=1.
 """
 from __future__ import annotations
 
@@ -261,7 +261,7 @@ def test_blind_cases_carry_the_outside_classes_and_controls():
 
 @pytest.mark.slow
 @pytest.mark.skipif(not __import__("os").environ.get("MCKIBBEN_FULL_BENCHMARK"),
-                    reason="the full robot blind benchmark (19 runs, ~20 min): MCKIBBEN_FULL_BENCHMARK=1")
+                    reason="the full robot blind benchmark (20 runs, ~20 min): MCKIBBEN_FULL_BENCHMARK=1")
 def test_full_blind_benchmark():
     b = robot_blind.blind_benchmark_robot(small=False, seeds=1)
     print(robot_blind.format_benchmark(b))
