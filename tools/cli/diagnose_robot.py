@@ -23,13 +23,19 @@ def format_result(r: dict) -> str:
     if isinstance(v, dict) and v.get("params_interval_95"):
         lines.append("  params: " + ", ".join(f"{k} = {v['params'][k]:.4g} +- {h:.2g} (95 %)"
                                                for k, h in v["params_interval_95"].items()))
+    fall = r["cycles"].get("fall_time_s")
+    if fall is not None:
+        lines.append(f"  the run fell at {fall:.2f} s: {r['cycles']['analysed']} whole cycle(s) analysed, up to "
+                     f"{r['cycles']['fall_margin_s']:g} s before the fall")
+    for x in r.get("untestable", [])[:1]:
+        lines.append(f"  untestable: all {len(r['untestable'])} candidates ({x['reason']})")
     nf = r["noise_floor"]
     lines.append(f"nominal held-out gap {nf['nominal_heldout_gap']:.3g} = {nf['nominal_gap_over_floor']:.1f}x the noise floor"
                  if nf["nominal_gap_over_floor"] is not None else "noise floor is zero")
     for e in r["ranking"][:5]:
         f = lambda x: "n/a" if x is None else f"{x:.2f}"
         lines.append(f"  {e['effect']:22s} {(e['joint'] or e['segment'] or '-'):8s} closed {f(e['gap_closed'])} "
-                     f"angle {f(e['gap_closed_angle'])} energy {f(e['gap_closed_energy'])} dBIC {e['delta_bic']:.1f}"
+                     f"angle {f(e['gap_closed_angle'])} energy {f(e['gap_closed_energy'])} dBIC {f(e['delta_bic'])}"
                      f"{' *' if e['significant'] else ''}")
     en = r["energy"]
     lines.append(f"supply energy log {en['log_supply_J']:.1f} J vs sim {en['sim_supply_J']:.1f} J over {en['window_s']:.2f} s")

@@ -49,6 +49,15 @@ SYS_FRACTION = 0.1          # of the replay's own residual, counted as uncertain
 SYS_FLOOR_MIN_NM = 0.02
 PARENT_SHARE = 0.3
 PARENT_CHI2_MIN = 4.0       # the parent's residual need only be 2 sigma: its scatter is larger (longer lever)
+# ... or follow the child's over the cycle (|correlation| >= PARENT_CORR_MIN over the bins both
+# are judged in): a body below the child joint (its mass, length or shape) loads both joints with
+# one time course, of either sign (the parent carries the child's torque plus the force across the
+# child joint times the lever between them, and the inertial coupling of the two); a torque local
+# to the child joint (a spring, friction) is internal to the parent's subtree, and what the
+# coupling leaks of it to the parent stays below PARENT_SHARE of the child's RMS (knee springs of
+# 30-45 N m/rad in development runs: 0.06-0.09). The noise-level residuals of a nominal run are
+# correlated too (-0.97 to -0.99), which is why the child must first pass ID_CHI2_MIN.
+PARENT_CORR_MIN = 0.7
 PARENT = {"knee_r": "hip_r", "ankle_r": "knee_r", "knee_l": "hip_l", "ankle_l": "knee_l"}
 SEGMENT_BELOW = {"hip_r": "thigh_r", "knee_r": "shank_r", "ankle_r": "foot_r",
                  "hip_l": "thigh_l", "knee_l": "shank_l", "ankle_l": "foot_l"}
@@ -99,18 +108,27 @@ def id_residuals(model_path, cols: dict, dt: float):
 
 
 def _bin(x, log: D.RobotLog, n_cycles):
-    """(cycles, bins) means of x over each 2 % bin of each cycle."""
-    t = log.cols["time_s"]
-    ph = t / log.period_s
-    c = np.floor(ph).astype(int)
-    b = np.minimum(((ph - c) * D.N_BINS).astype(int), D.N_BINS - 1)
-    out = np.full((n_cycles, D.N_BINS), np.nan)
-    for ci in range(n_cycles):
-        for bi in range(D.N_BINS):
-            k = (c == ci) & (b == bi)
-            if k.any():
-                out[ci, bi] = float(np.mean(x[k]))
-    return out
+    """(cycles, bins) means of x over each 2 % bin of each cycle (NaN where a bin has no sample)."""
+    x = np.asarray(x, dtype=float)
+    t = log.cols["time_s"][: x.size]
+    k = np.floor(t / log.period_s * D.N_BINS + 1e-9).astype(int)
+    keep = k < n_cycles * D.N_BINS
+    cnt = np.bincount(k[keep], minlength=n_cycles * D.N_BINS)[: n_cycles * D.N_BINS]
+    tot = np.bincount(k[keep], x[keep], minlength=n_cycles * D.N_BINS)[: n_cycles * D.N_BINS]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+    return out.reshape(n_cycles, D.N_BINS)
+
+
+def _common_corr(a: dict, b: dict):
+    """Correlation of two joints' cycle-averaged residuals over the bins both are judged in."""
+    ia = dict(zip(a["bins"], a["residual_Nm"]))
+    ib = dict(zip(b["bins"], b["residual_Nm"]))
+    common = sorted(set(ia) & set(ib))
+    if len(common) < 5:
+        return None
+    x, y = np.array([ia[i] for i in common]), np.array([ib[i] for i in common])
+    return float(np.corrcoef(x, y)[0, 1]) if np.std(x) > 0 and np.std(y) > 0 else None
 
 
 def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None = None) -> dict:
@@ -124,41 +142,59 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
         return {"available": False, "reason": "the log lacks <joint>.torque_Nm or torso.z_m"}
     if not log.has_force:
         return {"available": False, "reason": "no foot normal forces: swing cannot be told from stance"}
-    res, rate, st = id_residuals(model_path, log.cols, log.dt)
+    # the analysed window only: whole cycles, and for a run that fell, none of its collapse
+    nwin = min(log.cols["time_s"].size, int(round(n_cycles * log.period_s / log.dt)))
+    cols = {k: np.asarray(v)[:nwin] for k, v in log.cols.items()}
+    res, rate, st = id_residuals(model_path, cols, log.dt)
     ref = None
     if ref_cols is not None:
-        n = min(ref_cols["time_s"].size, log.cols["time_s"].size)
+        n = min(ref_cols["time_s"].size, nwin)
         rc = {k: np.asarray(v)[:n] for k, v in ref_cols.items()}
         ref, _, _ = id_residuals(model_path, rc, log.dt)
         if ref.shape[0] < res.shape[0]:
             ref = np.pad(ref, ((0, res.shape[0] - ref.shape[0]), (0, 0)), mode="edge")
     per = {}
     for j, jn in enumerate(JOINTS):
-        fz = log.cols[f"foot_{D.leg_of(jn)}.normal_force_N"]
+        fz = cols[f"foot_{D.leg_of(jn)}.normal_force_N"]
         swing = (fz < D.STANCE_FORCE_N).astype(float)
         B = _bin(res[:, j], log, n_cycles)
-        S = _bin(swing, log, n_cycles)
-        ok = np.nanmean(S, axis=0) > 0.95
+        # swing judged per (cycle, bin): a gait that drifts in phase against the replay (a local
+        # effect does that) still has bins where both are in swing, only not in every cycle
+        with np.errstate(invalid="ignore"):
+            M = _bin(swing, log, n_cycles) > 0.95
+        Bref = None
         if ref is not None:   # swing in the replay too: a stance bin of the replay carries ground reaction
-            fr = np.asarray(ref_cols[f"foot_{D.leg_of(jn)}.normal_force_N"])[: log.cols["time_s"].size]
-            fr = np.pad(fr, (0, log.cols["time_s"].size - fr.size), mode="edge")
-            ok &= np.nanmean(_bin((fr < D.STANCE_FORCE_N).astype(float), log, n_cycles), axis=0) > 0.95
-        ok &= np.convolve(ok, np.ones(2 * EDGE_BINS + 1), mode="same") >= 2 * EDGE_BINS + 1 - 1e-9
+            fr = np.asarray(ref_cols[f"foot_{D.leg_of(jn)}.normal_force_N"])[:nwin]
+            fr = np.pad(fr, (0, nwin - fr.size), mode="edge")
+            with np.errstate(invalid="ignore"):
+                M &= _bin((fr < D.STANCE_FORCE_N).astype(float), log, n_cycles) > 0.95
+            Bref = _bin(ref[:, j], log, n_cycles)
+        kern = np.ones(2 * EDGE_BINS + 1)
+        M &= np.array([np.convolve(row, kern, mode="same") >= kern.size - 1e-9 for row in M.astype(float)])
+        nb = M.sum(axis=0)
+        ok = nb >= min(2, n_cycles)        # a bin counts where two cycles (one of a one-cycle run) judge it
         if ok.sum() < 3:
             per[jn] = {"swing_bins": int(ok.sum()), "chi2": None}
             continue
-        mu = np.nanmean(B[:, ok], axis=0)
-        sys_floor = SYS_FLOOR_MIN_NM
-        if ref is not None:
-            mref = np.nanmean(_bin(ref[:, j], log, n_cycles)[:, ok], axis=0)
-            mu = mu - mref
-            # the reference is taken at the same phase, not the same state: a share of it is uncertain
-            sys_floor = max(SYS_FRACTION * float(np.sqrt(np.mean(mref ** 2))), SYS_FLOOR_MIN_NM)
-        se = np.nanstd(B[:, ok], axis=0, ddof=1) / math.sqrt(n_cycles)
+        mask = lambda X: np.where(M, X, np.nan)[:, ok]
+        with np.errstate(invalid="ignore"):
+            mu = np.nanmean(mask(B), axis=0)
+            sys_floor = SYS_FLOOR_MIN_NM
+            if Bref is not None:
+                mref = np.nanmean(mask(Bref), axis=0)
+                mu = mu - mref
+                # the reference is taken at the same phase, not the same state: a share of it is uncertain
+                sys_floor = max(SYS_FRACTION * float(np.sqrt(np.mean(mref ** 2))), SYS_FLOOR_MIN_NM)
+            # the cycle-to-cycle scatter; a bin judged in one cycle only (a run that fell early) has
+            # none to measure, and the reference's own uncertainty (sys_floor) is its whole error
+            n_ok = nb[ok]
+            sd = np.nanstd(mask(B), axis=0, ddof=1) if n_cycles >= 2 else np.zeros(int(ok.sum()))
+            se = np.where(n_ok >= 2, np.nan_to_num(sd) / np.sqrt(np.maximum(n_ok, 1)), 0.0)
         se = np.sqrt(se ** 2 + sys_floor ** 2)
         e = float(np.sum(res[:, j] * rate[:, j] * (swing > 0)) * log.dt)
-        qb = np.nanmean(_bin(log.cols[f"{jn}.angle_rad"], log, n_cycles), axis=0)[ok]
-        qdb = np.nanmean(_bin(rate[:, j], log, n_cycles), axis=0)[ok]
+        with np.errstate(invalid="ignore"):
+            qb = np.nanmean(mask(_bin(cols[f"{jn}.angle_rad"], log, n_cycles)), axis=0)
+            qdb = np.nanmean(mask(_bin(rate[:, j], log, n_cycles)), axis=0)
         ac = float(np.corrcoef(qb, mu)[0, 1]) if np.std(qb) > 0 and np.std(mu) > 0 else None
         rcr = float(np.corrcoef(qdb, mu)[0, 1]) if np.std(qdb) > 0 and np.std(mu) > 0 else None
         per[jn] = {"angle_corr": ac, "rate_corr": rcr,
@@ -166,7 +202,8 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
                    "swing_bins": int(ok.sum()), "chi2": float(np.mean((mu / se) ** 2)),
                    "rms_Nm": float(np.sqrt(np.mean(mu ** 2))), "se_Nm": float(np.sqrt(np.mean(se ** 2))),
                    "mean_Nm": float(np.mean(mu)), "energy_J": e,
-                   "cycle_average_Nm": [float(x) if o else None for x, o in zip(np.nanmean(B, axis=0), ok)]}
+                   "bins": [int(i) for i in np.flatnonzero(ok)], "residual_Nm": [float(x) for x in mu],
+                   "cycles_per_bin": [int(x) for x in n_ok]}
     scored = [(v["chi2"], jn) for jn, v in per.items() if v.get("chi2") is not None]
     out = {"available": True, "per_joint": per, "thresholds": {"chi2_min": ID_CHI2_MIN, "parent_share": PARENT_SHARE},
            "method": "mj_inverse of the logged motion (contact, limits, friction loss off) minus the logged "
@@ -181,8 +218,11 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
     if jn.startswith("hip"):
         # a hip alone: its own joint, or the thigh; the knee below carries nothing of a thigh effect
         return out | {"joint": jn, "segment": None}
+    corr = _common_corr(per[jn], pv) if pv and pv.get("chi2") is not None else None
+    out["parent_corr"] = corr
     if pv and pv.get("rms_Nm") is not None and pv["rms_Nm"] >= PARENT_SHARE * per[jn]["rms_Nm"] \
-            and pv["chi2"] >= PARENT_CHI2_MIN:
+            and (pv["chi2"] >= PARENT_CHI2_MIN or (corr is not None and abs(corr) >= PARENT_CORR_MIN)):
         return out | {"joint": None, "segment": SEGMENT_BELOW[jn],
-                      "note": f"{jn} and {par} both carry it: a body below {jn}"}
+                      "note": f"{jn} and {par} both carry it (parent chi2 {pv['chi2']:.3g}, phase correlation "
+                              f"{'n/a' if corr is None else f'{corr:+.2f}'}): a body below {jn}"}
     return out | {"joint": jn, "segment": None}
