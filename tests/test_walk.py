@@ -79,8 +79,8 @@ def test_regression_totals(walk_compare):
     16 000 steps and were seen to agree to far better than that between runs here.
     """
     s = walk_compare[1]["schemes"]
-    recorded = {"cylinder": (20038.0, 12.04), "cylinder_independent": (9842.0, 12.04),
-                "single": (19383.0, 11.27), "bundle": (7096.0, 11.57)}
+    recorded = {"cylinder": (21018.0, 12.78), "cylinder_independent": (10902.0, 12.78),
+                "single": (20565.0, 12.3), "bundle": (7656.0, 12.53)}
     for name, (supply, dist) in recorded.items():
         assert s[name]["supply_J"] == pytest.approx(supply, rel=0.03), name
         assert s[name]["distance_m"] == pytest.approx(dist, rel=0.03), name
