@@ -314,6 +314,19 @@ def _step(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line, n_command, p_
     q_comp = (n * vol * prm[BP_KOIL] + c_line) * p_dot
     q = q_dv + q_comp
     s_w, mi, mo, ret = K.valve_split(ps, pt, p, q)
+    # The oil's compression over this step, from p to p + p_dot dt, stores C p_dot dt times
+    # their mean, not times p (C = q_comp / p_dot): booked at p, the oil would seem to give
+    # back more than it took over a run. The difference, C (p_dot dt)^2 / 2 >= 0, is energy
+    # the valve did not throttle; it leaves the active valve term, never making it negative.
+    comp = p * q_comp
+    extra = 0.5 * dt * p_dot * q_comp
+    if q >= 0.0:
+        extra = extra if extra < mi else (mi if mi > 0.0 else 0.0)
+        mi -= extra
+    else:
+        extra = extra if extra < mo else (mo if mo > 0.0 else 0.0)
+        mo -= extra
+    comp += extra
     delivered = p * q_dv + d_idle
     ret += ret_idle
     pw[LG.W_CHARGE] += chg
@@ -323,7 +336,7 @@ def _step(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line, n_command, p_
     pw[LG.W_METER_OUT] += mo
     pw[LG.W_RETURNED] += ret
     pw[LG.W_DELIVERED] += delivered
-    pw[LG.W_COMPRESSION] += p * q_comp
+    pw[LG.W_COMPRESSION] += comp
     pw[LG.W_FIBER_LOSS] += loss
     pw[LG.W_MECH] = tension * v_short
     pw[LG.W_FLOW] = q

@@ -322,3 +322,33 @@ def test_recruited_slack_fiber_pays_its_fill():
             assert fill == pytest.approx(2e6 * missing, rel=1e-9)
         else:
             assert fill == 0.0
+
+
+@pytest.mark.parametrize("pt", [0.0, 1e5])
+def test_bundle_compression_is_the_oil_energy_stored_and_given_back(pt):
+    """At a fixed strain, recruit every fiber, pressurise to the supply, then vent: the
+    compression term is the oil's stored energy V (p^2 - p_t^2) / (2 beta) at every step
+    (booked at the step's mean pressure, not its start, which undercounted it by
+    C dp^2 / 2 a step), and the supply pays exactly that plus the meter-in throttling."""
+    prm = _bundle(n=4, t_sw=0.0, dwell=0.0, pt=pt)
+    st, pw = B.new_state(), np.zeros(LG.W_SIZE)
+    acc = np.zeros(LG.ACC_COLS)
+    dt, eps, ps = 1e-3, 0.05, 2e6
+    r0, l0, al = prm[B.BP_R0], prm[B.BP_L0], prm[B.BP_ALPHA0]
+    c = 4 * K.volume(eps, r0, l0, al) / LineParams.bulk_modulus_Pa
+    p = pt
+    for i in range(300):
+        _, pdot = B.step_bundle_commanded(prm, st, pw, ps, 4.0, eps, 0.0, p, i * dt, dt, ps, 0.0)
+        LG.book(acc, pw, dt)
+        p += pdot * dt
+    stored = 0.5 * c * (p * p - pt * pt)
+    assert p > 0.99 * ps
+    assert acc[LG.A_COMPRESSION] == pytest.approx(stored, rel=1e-9)
+    assert acc[LG.A_SUPPLY] == pytest.approx(acc[LG.A_COMPRESSION] + acc[LG.A_METER_IN], rel=1e-12)
+    assert acc[LG.A_METER_IN] > 0.0
+    for i in range(300, 600):   # vent: the proportional valve to the return, every fiber still in
+        _, pdot = B.step_bundle_commanded(prm, st, pw, pt, 4.0, eps, 0.0, p, i * dt, dt, ps, 0.0)
+        LG.book(acc, pw, dt)
+        p += pdot * dt
+    assert acc[LG.A_COMPRESSION] == pytest.approx(0.5 * c * (p * p - pt * pt), rel=1e-6, abs=1e-12)
+    assert acc[LG.A_COMPRESSION] >= 0.0
