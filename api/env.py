@@ -37,7 +37,7 @@ with named accessors for what this robot has) and `WalkTask`.
   `time_limit` seconds (discount 1).
 
 Per environment step the task's own Python is two compiled calls over the arrays bound at
-reset (`_write_action`, `_read_out`): the action into the step's inputs, then every
+reset (robot/env_step.py's `write_action` and `read_out`): the action into the step's inputs, then every
 observation, the reward and the fall check into one fresh vector that the observation dict
 slices (so an observation kept by the caller is never overwritten by a later step). The rest
 is dm_control's `Environment.step` and MuJoCo.
@@ -47,7 +47,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import dataclasses
-import math
 
 import mujoco
 import numpy as np
@@ -56,109 +55,24 @@ from dm_control.rl import control
 from dm_env import specs
 
 from mckibben_biped.actuators.errors import InputError
-from mckibben_biped.actuators.units import psi_to_Pa
-from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.gaits import JOINTS, load_gait
-from mckibben_biped.robot import layout as L
+from mckibben_biped.robot import env_step as ES
 from mckibben_biped.robot import model as robot_model
 from mckibben_biped.robot.binding import Binding
-from mckibben_biped.actuators import ledger as LG
-from mckibben_biped.actuators.bundle import BP_N, BP_P_TANK, BS_N_ACT
+from mckibben_biped.actuators.bundle import BS_N_ACT
 from mckibben_biped.robot.run import (CAPSULE_RADIUS_M, FALL_TORSO_Z_M, SCHEMES, RunConfig, fill_buffers,
-                                      initial_state, is_cylinder, pending_mujoco_work)
+                                      initial_state, is_cylinder)
 
 TASKS = ("walk",)
 ACTIONS = ("torque", "residual", "muscle")
 G = 9.81
-TORSO_Z0_M = 0.90   # the torso body's height at qpos 0 (rootz = 0): mjcf/biped.xml
 MUSCLES = tuple(f"{j}.{side}" for j in JOINTS for side in ("flexor", "extensor"))   # k = 2 j + side
 
-# The observations, in the order of the flat vector `_read_out` fills: (name, size) per scheme kind.
+# The observations, in the order of the flat vector robot/env_step.read_out fills: (name, size) per scheme kind.
 _OBS_MUSCLE = (("joint_angles", 6), ("joint_velocities", 6), ("pressures", 12), ("active_fibers", 12),
                ("foot_forces", 2), ("torso_velocity", 2), ("torso_height", 1), ("gait_phase", 2))
 _OBS_CYLINDER = tuple(o if o[0] != "pressures" else ("pressures", 6) for o in _OBS_MUSCLE
                       if o[0] != "active_fibers")
-
-
-@jit
-def _clip(x, lo, hi):
-    return lo if not x > lo else (hi if x > hi else x)   # NaN -> lo
-
-
-@jit
-def _rows_window(P, S, sub_steps):
-    """(first, count) of the gait-table rows the coming `sub_steps` interpolate between
-    (robot/step_logic._table: rows floor(phase n) and the next), with a row of margin each
-    side; rows are taken modulo the table's length n (the window may wrap around the
-    cycle's end). (0, n), every row, where sub_steps is unknown (0)."""
-    n = int(P[L.TABLE_N])
-    if sub_steps <= 0:
-        return 0, n
-    dt, rate = P[L.DT], P[L.RATE]
-    p0 = P[L.PHASE0] + rate * S[L.S_STEP] * dt
-    p0 -= math.floor(p0)
-    i0 = int(p0 * n) - 1
-    i1 = int((p0 + rate * (sub_steps - 1) * dt) * n) + 2
-    count = i1 - i0 + 1
-    return i0 % n, (count if count < n else n)
-
-
-@jit
-def _write_action(mode, action, lo, hi, base, P, S, T, MP, sub_steps):
-    """The action into the step's inputs. mode 0: joint torques (N m) into the gait table's
-    feedforward rows the coming sub-steps read, on top of `base` (the gait's own feedforward
-    for "residual", zeros for "torque"); mode 1: the muscles' valve commands into MP."""
-    if mode == 1:
-        for k in range(12):
-            MP[k, L.M_CMD_P] = _clip(action[k], lo[k], hi[k])
-            MP[k, L.M_CMD_N] = _clip(action[12 + k], lo[12 + k], hi[12 + k])
-        return
-    i0, count = _rows_window(P, S, sub_steps)
-    n = T.shape[0]
-    for j in range(6):
-        a = _clip(action[j], lo[j], hi[j])
-        for r in range(count):
-            i = (i0 + r) % n
-            T[i, L.T_FF + j] = base[i, j] + a
-
-
-@jit
-def _read_out(out, muscle, qpos, qvel, pstate, sdata, xpos, SB, ACC, P, qadr, dadr, act_adr, touch, legs, root,
-              time, last, power_weight, torso_z0, fall_z, capsule_r):
-    """Every observation into `out` (the _OBS_* order), and the step's reward and fall:
-    reward = (forward travel - power_weight x supply energy) / elapsed time since `last`
-    (x, supply J, time), which it updates. Returns (reward, fallen)."""
-    c = 0
-    for j in range(6):
-        out[c + j] = qpos[qadr[j]]
-        out[c + 6 + j] = qvel[dadr[j]]
-    c += 12
-    for i in range(act_adr.shape[0]):
-        out[c + i] = pstate[act_adr[i]]
-    c += act_adr.shape[0]
-    if muscle:
-        for k in range(12):
-            out[c + k] = SB[k, BS_N_ACT]
-        c += 12
-    out[c], out[c + 1] = sdata[touch[0]], sdata[touch[1]]
-    out[c + 2], out[c + 3] = qvel[root[0]], qvel[root[1]]
-    z = qpos[root[1]] + torso_z0
-    out[c + 4] = z
-    ph = P[L.RATE] * time
-    ph = 2.0 * math.pi * (ph - math.floor(ph))
-    out[c + 5], out[c + 6] = math.sin(ph), math.cos(ph)
-    supply = 0.0
-    for a in range(ACC.shape[0]):
-        supply += ACC[a, LG.A_SUPPLY]
-    x = qpos[0]
-    dt = time - last[2]
-    reward = ((x - last[0]) - power_weight * (supply - last[1])) / dt if dt > 0.0 else 0.0
-    last[0], last[1], last[2] = x, supply, time
-    fallen = z < fall_z
-    for b in range(legs.shape[0]):
-        if xpos[legs[b], 2] < capsule_r:
-            fallen = True
-    return reward, fallen
 
 
 class BipedPhysics(dm_mujoco.Physics):
@@ -181,7 +95,7 @@ class BipedPhysics(dm_mujoco.Physics):
         # the raw MuJoCo structs: the readings below index them directly (dm_control's
         # wrapper attributes cost microseconds each, and an env step reads a dozen)
         physics._m, physics._d = m, d = physics.model.ptr, physics.data.ptr
-        physics.buffers = L.Buffers(m.nu, m.nbody, log_cap=1)
+        physics.buffers = ES.env_buffers(m)
         physics.binding = Binding(m, d, physics.buffers, compiled=compiled)
         # index arrays, computed once: each reading is then one numpy take
         physics._qadr = robot.joint_qadr.astype(np.int64)
@@ -191,14 +105,13 @@ class BipedPhysics(dm_mujoco.Physics):
         physics._touch = np.array(robot.touch_adr, dtype=np.int64)
         physics._legs = robot.leg_bodies[[0, 1, 3, 4]].astype(np.int64)
         physics._root = robot.root_qadr.astype(np.int64)
-        physics._S = physics.buffers.S
+        physics._torso_z0 = robot.torso_rest_z_m   # the torso origin's height at rootz = 0, m
         return physics
 
     def step(self, nstep: int = 1) -> None:
         """nstep physics steps under the package's callbacks (installed for these steps only,
         unless inside `bound()`)."""
-        S = self._S
-        S[L.S_LOG_BASE] = S[L.S_STEP] + nstep - 1   # the log row holds the last sub-step
+        ES.start_env_step(self.buffers, nstep)   # the log row holds the last sub-step
         with self.check_invalid_state():
             if self._held:
                 mujoco.mj_step(self._m, self._d, nstep)
@@ -256,18 +169,15 @@ class BipedPhysics(dm_mujoco.Physics):
 
     def torso_height(self) -> float:
         """Height of the torso origin (hip level) above the floor, m."""
-        return float(self._d.qpos[self._root[1]] + TORSO_Z0_M)
+        return float(self._d.qpos[self._root[1]] + self._torso_z0)
 
     def supply_energy(self) -> float:
         """Hydraulic supply energy drawn since the episode began, J (the ledger's total)."""
-        return float(self.buffers.ACC[:, L.A_SUPPLY].sum())
+        return ES.supply_energy(self.buffers)
 
     def ledger(self) -> dict:
-        """The ledger since the episode began, J, over all actuators (robot/layout.ACC_NAMES)."""
-        buf = self.buffers
-        tot = buf.ACC.sum(axis=0)
-        tot[LG.A_MECH_MJ] += float(pending_mujoco_work(self._d, buf).sum())   # as at a run's end
-        return {name: float(tot[i]) for i, name in enumerate(L.ACC_NAMES)}
+        """The ledger since the episode began, J, over all actuators (actuators/ledger.TERMS)."""
+        return ES.ledger(self.buffers, self._d)
 
     def fallen(self) -> bool:
         """robot/run.py's fall rule: torso below 0.55 m, or a hip or knee touching the floor."""
@@ -315,12 +225,12 @@ class WalkTask(control.Task):
         if self.action != "muscle":
             lim = self._limits(physics)
             return -lim, lim
-        P, MP = physics.buffers.P, physics.buffers.MP
-        if P[L.P_SUPPLY] == 0.0:   # before the first episode: the config's supply, return and fibers
+        filled = ES.muscle_limits(physics.buffers)
+        if filled is None:   # before the first episode: the config's supply, return and fibers
             sup = self.config.supply()
             ps, pt, n = sup.supply_Pa, sup.tank_Pa, float(self.config.bundle().n_fibers)
         else:
-            ps, pt, n = P[L.P_SUPPLY], MP[0, BP_P_TANK], MP[0, BP_N]
+            ps, pt, n = filled
         return (np.concatenate([np.full(12, pt), np.zeros(12)]),
                 np.concatenate([np.full(12, ps), np.full(12, n)]))
 
@@ -338,22 +248,18 @@ class WalkTask(control.Task):
             for k, v in arrays.items():
                 np.copyto(v, self._fresh[k])
         initial_state(physics.robot, physics._d, self.cycle, cfg, hip)
-        self._ff = buf.T[:, L.T_FF:L.T_FF + 6].copy()     # the gait's feedforward table
-        buf.P[L.MUSCLE_CMD] = 0.0
+        self._ff = ES.feedforward(buf)                     # the gait's feedforward table
+        ES.set_muscle_commands(buf, on=False)
         if self.action != "residual":                      # the policy is the whole controller,
-            buf.JP[:, L.J_KP] = 0.0                        # balance of the free torso included
-            buf.JP[:, L.J_KD] = 0.0
-            buf.P[L.BAL_ON] = 0.0
+            ES.disable_controller(buf)                     # balance of the free torso included
             self._ff[:] = 0.0
-        buf.T[:, L.T_FF:L.T_FF + 6] = self._ff
+        ES.set_feedforward(buf, self._ff)
         self._lo, self._hi = self._bounds(physics)
-        if self.action == "muscle":
-            buf.P[L.MUSCLE_CMD] = 1.0
-            buf.MP[:, L.M_CMD_P] = self._lo[:12]            # vented, no fiber recruited
-            buf.MP[:, L.M_CMD_N] = 0.0
-        self._mode = 1 if self.action == "muscle" else 0
+        if self.action == "muscle":                        # vented, no fiber recruited
+            ES.set_muscle_commands(buf, on=True, pressure_Pa=self._lo[:12], fibers=0.0)
+        self._mode = ES.MODE_MUSCLE if self.action == "muscle" else ES.MODE_TORQUE
         self._arrays(physics)
-        self._write = (buf.P, buf.S, buf.T, buf.MP, int(self.sub_steps or 0))
+        self._write = ES.action_args(buf, int(self.sub_steps or 0))
         d = physics._d
         self._last[:] = (float(d.qpos[0]), physics.supply_energy(), d.time)
         self._out = None
@@ -363,7 +269,7 @@ class WalkTask(control.Task):
         if self.power_weight is None:
             self.power_weight = 1.0 / (physics.robot.mass_kg * G)
         d, buf = physics._d, physics.buffers
-        self._read = (d.qpos, d.qvel, buf.PSTATE, d.sensordata, d.xpos, buf.SB, buf.ACC, buf.P,
+        self._read = (d.qpos, d.qvel, buf.PSTATE, d.sensordata, d.xpos, buf.SB, buf.ACC, ES.gait_rate(buf),
                       physics._qadr, physics._dadr, physics._act_muscle if self._muscle else physics._act_cyl,
                       physics._touch, physics._legs, physics._root)
 
@@ -381,18 +287,17 @@ class WalkTask(control.Task):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self._lo.shape:   # the compiled write does not check its indices
             raise ValueError(f"action: shape {a.shape}, expected {self._lo.shape} ({self.action_spec(physics).name})")
-        _write_action(self._mode, a, self._lo, self._hi, self._ff, *self._write)
+        ES.write_action(self._mode, a, self._lo, self._hi, self._ff, *self._write)
 
     def _rows_ahead(self, physics: BipedPhysics) -> np.ndarray:
         """The table rows the coming sub-steps interpolate between (every row when the number
         of sub-steps is unknown)."""
-        i0, count = _rows_window(physics.buffers.P, physics.buffers.S, int(self.sub_steps or 0))
-        return (i0 + np.arange(count)) % int(physics.buffers.P[L.TABLE_N])
+        return ES.rows_ahead(physics.buffers, int(self.sub_steps or 0))
 
     def _reading(self, physics: BipedPhysics):
         out = np.empty(self._obs_size)
-        reward, fallen = _read_out(out, self._muscle, *self._read, physics._d.time, self._last, self.power_weight,
-                                   TORSO_Z0_M, FALL_TORSO_Z_M, CAPSULE_RADIUS_M)
+        reward, fallen = ES.read_out(out, self._muscle, *self._read, physics._d.time, self._last, self.power_weight,
+                                     physics._torso_z0, FALL_TORSO_Z_M, CAPSULE_RADIUS_M)
         self._out = (out, reward, fallen)
 
     def after_step(self, physics: BipedPhysics):
@@ -422,7 +327,7 @@ _ROBOTS: dict = {}   # one validated RobotModel per (file, compiled): loading si
 
 
 def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque", gait: str = "walk",
-         fibers: int = 4, supply_psi: float = 300.0, control_timestep: float = 0.01, time_limit: float = 20.0,
+         fibers: int = RunConfig.fibers, supply_Pa: float = RunConfig.supply_Pa, control_timestep: float = 0.01, time_limit: float = 20.0,
          power_weight: float | None = None, model: str | None = None, compiled: bool = True,
          random=None, flat_observation: bool = False) -> control.Environment:
     """The biped as a dm_control environment.
@@ -440,9 +345,12 @@ def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque
     gait : str
         The gait whose first pose starts an episode (and whose controller "residual" uses).
     fibers : int
-        Fibers per bundle (1 to 16).
-    supply_psi : float
-        Supply pressure, psi (10 to 400).
+        Fibers per bundle; default and range those of RunConfig.fibers
+        (actuators/bundle.BundleParams.n_fibers).
+    supply_Pa : float
+        Supply pressure, Pa gauge (SI, as everywhere in the library; convert psi with
+        mckibben_biped.actuators.units.psi_to_Pa); default and range those of
+        RunConfig.supply_Pa (the design supply, 300 psi; 10 psi to the fibers' rating).
     control_timestep : float
         Seconds per environment step, a multiple of the 1 ms physics step.
     time_limit : float
@@ -470,7 +378,7 @@ def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque
         raise InputError("actuation", actuation, " | ".join(SCHEMES))
     if not (0.0 < time_limit <= 3600.0):
         raise InputError("time_limit", time_limit, "(0, 3600] s")
-    cfg = RunConfig(gait=gait, actuation=actuation, fibers=fibers, supply_Pa=psi_to_Pa(supply_psi), model=model,
+    cfg = RunConfig(gait=gait, actuation=actuation, fibers=fibers, supply_Pa=supply_Pa, model=model,
                     compiled=compiled).validate()
     if not (0.0 < control_timestep <= 1.0):
         raise InputError("control_timestep", control_timestep, "(0, 1] s, a multiple of the physics step")

@@ -46,7 +46,8 @@ from dm_env import specs
 from mckibben_biped import env as E
 from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.gaits import JOINTS
-from mckibben_biped.robot import layout as L
+from mckibben_biped.actuators import ledger as LG
+from mckibben_biped.robot import env_step as ES
 from mckibben_biped.robot import native_model
 
 BENCH_VERSION = 2   # 2: like-for-like replay of the same states; medians of interleaved repeats with IQR
@@ -70,16 +71,17 @@ def _native_write(mode, action, lo, hi, ctrl, cyl, gear, muscles):
     the 12 pressure commands onto the native muscles (mode 1)."""
     if mode == 1:
         for k in range(12):
-            ctrl[muscles[k]] = E._clip(action[k], lo[k], hi[k])
+            ctrl[muscles[k]] = ES.clip(action[k], lo[k], hi[k])
         return
     for j in range(6):
-        ctrl[cyl[j]] = E._clip(action[j], lo[j], hi[j]) / gear[j]
+        ctrl[cyl[j]] = ES.clip(action[j], lo[j], hi[j]) / gear[j]
 
 
 class NativeTask(control.Task):
     """The walk task's action, observations, reward and fall check on the native variant."""
 
-    def __init__(self, physics, mode: int, lo, hi, power_weight: float, rate: float, muscle_obs: bool):
+    def __init__(self, physics, mode: int, lo, hi, power_weight: float, rate: float, muscle_obs: bool,
+                 torso_z0: float):
         m = physics.model.ptr
         self._random = np.random.RandomState(0)
         self.mode, self.lo, self.hi = mode, lo, hi
@@ -93,16 +95,15 @@ class NativeTask(control.Task):
         root = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in ("rootx", "rootz")]
         legs = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{b}_{s}") for s in "rl" for b in ("thigh", "shank")]
         d = physics.data.ptr
-        self.P = np.zeros(L.P_SIZE)
-        self.P[L.RATE] = rate
         self.layout = E._OBS_MUSCLE if muscle_obs else E._OBS_CYLINDER
         self.size = sum(n for _, n in self.layout)
         act_adr = self.muscle_actadr if muscle_obs else np.zeros(6, np.int64)   # cylinders: no pressure state
         self.read = (d.qpos, d.qvel, d.act, d.sensordata, d.xpos, np.zeros((12, 1 + E.BS_N_ACT)),
-                     np.zeros((1, L.ACC_COLS)), self.P, m.jnt_qposadr[jid].astype(np.int64),
+                     np.zeros((1, LG.ACC_COLS)), rate, m.jnt_qposadr[jid].astype(np.int64),
                      m.jnt_dofadr[jid].astype(np.int64), act_adr, np.array(touch, np.int64),
                      np.array(legs, np.int64), np.array(root, np.int64))
         self.power_weight = power_weight
+        self.torso_z0 = torso_z0
         self.last = np.zeros(3)
         self.out = None
 
@@ -119,8 +120,8 @@ class NativeTask(control.Task):
 
     def _reading(self, physics):
         out = np.empty(self.size)
-        r, f = E._read_out(out, self.layout is E._OBS_MUSCLE, *self.read, physics.data.ptr.time, self.last,
-                           self.power_weight, E.TORSO_Z0_M, E.FALL_TORSO_Z_M, E.CAPSULE_RADIUS_M)
+        r, f = ES.read_out(out, self.layout is E._OBS_MUSCLE, *self.read, physics.data.ptr.time, self.last,
+                           self.power_weight, self.torso_z0, E.FALL_TORSO_Z_M, E.CAPSULE_RADIUS_M)
         self.out = (out, r, f)
 
     def after_step(self, physics):
@@ -164,7 +165,8 @@ def native_env(env: control.Environment) -> control.Environment:
     spec_a = env.action_spec()
     muscle_obs = "active_fibers" in env.observation_spec()
     ntask = NativeTask(physics, 1 if task.action == "muscle" else 0, spec_a.minimum, spec_a.maximum,
-                       task.power_weight, float(env.physics.buffers.P[L.RATE]), muscle_obs)
+                       task.power_weight, ES.gait_rate(env.physics.buffers), muscle_obs,
+                       env.physics.robot.torso_rest_z_m)
     return control.Environment(physics, ntask, control_timestep=env.control_timestep(), time_limit=float("inf"),
                                legacy_step=False)
 

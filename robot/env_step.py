@@ -1,0 +1,182 @@
+"""The dm_control environment's view of the robot's step buffers (api/env.py calls these).
+
+An environment step writes an action into the step's inputs and reads the observations,
+reward and fall back; both need slot numbers of robot/layout.py, which stay on this side:
+the environment passes named arguments and never indexes a buffer by slot itself.
+
+Per environment step the hot path is two compiled calls, `write_action` (with the
+arguments `action_args` gathered once per episode) and `read_out`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mckibben_biped.actuators import ledger as LG
+from mckibben_biped.actuators.bundle import BP_N, BP_P_TANK, BS_N_ACT
+from mckibben_biped.actuators.kernels import jit
+from mckibben_biped.robot import layout as L
+from mckibben_biped.robot.run import pending_mujoco_work, start_log_chunk
+
+# The action modes of write_action
+MODE_TORQUE, MODE_MUSCLE = 0, 1
+
+
+def env_buffers(m) -> L.Buffers:
+    """The step's buffers for one environment physics: one log row (the last sub-step's)."""
+    return L.Buffers(m.nu, m.nbody, log_cap=1)
+
+
+def start_env_step(buf: L.Buffers, sub_steps: int) -> None:
+    """The coming `sub_steps` physics steps log only their last one into row 0."""
+    start_log_chunk(buf, sub_steps - 1)
+
+
+# -- set-up at reset -------------------------------------------------------------------
+def feedforward(buf: L.Buffers) -> np.ndarray:
+    """A copy of the gait table's feedforward torques, N m: (table rows, 6 joints)."""
+    return buf.T[:, L.T_FF:L.T_FF + 6].copy()
+
+
+def set_feedforward(buf: L.Buffers, tau_Nm: np.ndarray) -> None:
+    """Overwrite the gait table's feedforward torques, N m: (table rows, 6 joints)."""
+    buf.T[:, L.T_FF:L.T_FF + 6] = tau_Nm
+
+
+def disable_controller(buf: L.Buffers) -> None:
+    """No playback PD and no torso balance: the action is the whole controller."""
+    buf.JP[:, L.J_KP] = 0.0
+    buf.JP[:, L.J_KD] = 0.0
+    buf.P[L.BAL_ON] = 0.0
+
+
+def set_muscle_commands(buf: L.Buffers, on: bool, pressure_Pa: np.ndarray | None = None,
+                        fibers: np.ndarray | None = None) -> None:
+    """on: every bundle takes its valve commands (per muscle, Pa and fibers) from the action
+    instead of the controller through allocation; off: the controller drives them."""
+    buf.P[L.MUSCLE_CMD] = 1.0 if on else 0.0
+    if pressure_Pa is not None:
+        buf.MP[:, L.M_CMD_P] = pressure_Pa
+    if fibers is not None:
+        buf.MP[:, L.M_CMD_N] = fibers
+
+
+def muscle_limits(buf: L.Buffers):
+    """(supply Pa, tank Pa, fibers per bundle) the filled buffers hold; None before they are filled."""
+    if buf.P[L.P_SUPPLY] == 0.0:
+        return None
+    return float(buf.P[L.P_SUPPLY]), float(buf.MP[0, BP_P_TANK]), float(buf.MP[0, BP_N])
+
+
+def gait_rate(buf: L.Buffers) -> float:
+    """Gait cycles per second of the filled table, 1/s."""
+    return float(buf.P[L.RATE])
+
+
+def action_args(buf: L.Buffers, sub_steps: int) -> tuple:
+    """The arrays write_action takes after (mode, action, lo, hi, base); their addresses never change."""
+    return buf.P, buf.S, buf.T, buf.MP, int(sub_steps)
+
+
+def rows_ahead(buf: L.Buffers, sub_steps: int) -> np.ndarray:
+    """The table rows the coming sub-steps interpolate between (every row when sub_steps is 0)."""
+    i0, count = _rows_window(buf.P, buf.S, int(sub_steps))
+    return (i0 + np.arange(count)) % int(buf.P[L.TABLE_N])
+
+
+# -- the ledger -------------------------------------------------------------------------
+def supply_energy(buf: L.Buffers) -> float:
+    """Hydraulic supply energy drawn since the buffers were filled, J."""
+    return float(buf.ACC[:, LG.A_SUPPLY].sum())
+
+
+def ledger(buf: L.Buffers, d) -> dict:
+    """The ledger totals over all actuators, J (actuators/ledger.TERMS), as at a run's end."""
+    tot = buf.ACC.sum(axis=0)
+    tot[LG.A_MECH_MJ] += float(pending_mujoco_work(d, buf).sum())
+    return {name: float(tot[i]) for i, name in enumerate(LG.TERMS)}
+
+
+# -- compiled, per environment step ------------------------------------------------------
+@jit
+def clip(x, lo, hi):
+    return lo if not x > lo else (hi if x > hi else x)   # NaN -> lo
+
+
+@jit
+def _rows_window(P, S, sub_steps):
+    """(first, count) of the gait-table rows the coming `sub_steps` interpolate between
+    (robot/step_logic._table: rows floor(phase n) and the next), with a row of margin each
+    side; rows are taken modulo the table's length n (the window may wrap around the
+    cycle's end). (0, n), every row, where sub_steps is unknown (0)."""
+    n = int(P[L.TABLE_N])
+    if sub_steps <= 0:
+        return 0, n
+    dt, rate = P[L.DT], P[L.RATE]
+    p0 = P[L.PHASE0] + rate * S[L.S_STEP] * dt
+    p0 -= math.floor(p0)
+    i0 = int(p0 * n) - 1
+    i1 = int((p0 + rate * (sub_steps - 1) * dt) * n) + 2
+    count = i1 - i0 + 1
+    return i0 % n, (count if count < n else n)
+
+
+@jit
+def write_action(mode, action, lo, hi, base, P, S, T, MP, sub_steps):
+    """The action into the step's inputs. MODE_TORQUE: joint torques (N m) into the gait
+    table's feedforward rows the coming sub-steps read, on top of `base` (the gait's own
+    feedforward for "residual", zeros for "torque"); MODE_MUSCLE: the muscles' valve commands
+    (12 pressures, Pa, then 12 recruitment levels, fibers). Each clipped to [lo, hi]."""
+    if mode == 1:
+        for k in range(12):
+            MP[k, L.M_CMD_P] = clip(action[k], lo[k], hi[k])
+            MP[k, L.M_CMD_N] = clip(action[12 + k], lo[12 + k], hi[12 + k])
+        return
+    i0, count = _rows_window(P, S, sub_steps)
+    n = T.shape[0]
+    for j in range(6):
+        a = clip(action[j], lo[j], hi[j])
+        for r in range(count):
+            i = (i0 + r) % n
+            T[i, L.T_FF + j] = base[i, j] + a
+
+
+@jit
+def read_out(out, muscle, qpos, qvel, pstate, sdata, xpos, SB, ACC, rate, qadr, dadr, act_adr, touch, legs, root,
+             time, last, power_weight, torso_z0, fall_z, capsule_r):
+    """Every observation into `out` (api/env's _OBS_* order), and the step's reward and fall:
+    reward = (forward travel - power_weight x supply energy) / elapsed time since `last`
+    (x, supply J, time), which it updates. `rate`: gait cycles per second (the phase
+    observation). Returns (reward, fallen)."""
+    c = 0
+    for j in range(6):
+        out[c + j] = qpos[qadr[j]]
+        out[c + 6 + j] = qvel[dadr[j]]
+    c += 12
+    for i in range(act_adr.shape[0]):
+        out[c + i] = pstate[act_adr[i]]
+    c += act_adr.shape[0]
+    if muscle:
+        for k in range(12):
+            out[c + k] = SB[k, BS_N_ACT]
+        c += 12
+    out[c], out[c + 1] = sdata[touch[0]], sdata[touch[1]]
+    out[c + 2], out[c + 3] = qvel[root[0]], qvel[root[1]]
+    z = qpos[root[1]] + torso_z0
+    out[c + 4] = z
+    ph = rate * time
+    ph = 2.0 * math.pi * (ph - math.floor(ph))
+    out[c + 5], out[c + 6] = math.sin(ph), math.cos(ph)
+    supply = 0.0
+    for a in range(ACC.shape[0]):
+        supply += ACC[a, LG.A_SUPPLY]
+    x = qpos[0]
+    dt = time - last[2]
+    reward = ((x - last[0]) - power_weight * (supply - last[1])) / dt if dt > 0.0 else 0.0
+    last[0], last[1], last[2] = x, supply, time
+    fallen = z < fall_z
+    for b in range(legs.shape[0]):
+        if xpos[legs[b], 2] < capsule_r:
+            fallen = True
+    return reward, fallen
