@@ -244,22 +244,23 @@ def replay(ref, acts, states, resets, raw: bool = False):
 def _snapshots(env):
     """Record the package environment's state before each step, as copy-into-reference closures."""
     src = env.physics.data.ptr
+    pstate = env.physics.buffers.PSTATE   # the muscles' pressure states live in the step's buffers
     shots = [None] * STEPS
 
     def record(i):
-        shots[i] = (src.qpos.copy(), src.qvel.copy(), src.act.copy(), src.qacc_warmstart.copy(), src.time)
+        shots[i] = (src.qpos.copy(), src.qvel.copy(), pstate.copy(), src.qacc_warmstart.copy(), src.time)
     return shots, record
 
 
 def _restorer(env, ref, shot):
     dst = ref.physics.data.ptr
     ours, theirs = env.physics._act_muscle, ref.task.muscle_actadr
-    qpos, qvel, act, warm, t = shot
+    qpos, qvel, pstate, warm, t = shot
 
     def put():
         dst.qpos[:] = qpos
         dst.qvel[:] = qvel
-        dst.act[theirs] = act[ours]
+        dst.act[theirs] = pstate[ours]
         dst.qacc_warmstart[:] = warm
         dst.time = t
     return put
