@@ -5,12 +5,15 @@ The standard interface for control and learning research (dm_env): `load()` retu
 with named accessors for what this robot has) and `WalkTask`.
 
 * Physics: the package's own MJCF stepped with MuJoCo's `mj_step` under the package's
-  compiled callbacks (robot/binding.py), the same step, hydraulics and ledger as
-  `mckibben walk`. The callbacks are process-global, so the physics holds its binding only
-  while it steps (each `Physics.step` enters and leaves it): between steps nothing of it
-  is installed, `reset()`'s forward pass runs no control step, and other bindings (a
-  `walk()` in the same process) can run in between. `physics.bound()` holds it over a
-  rollout instead, which saves the install and restore per step.
+  compiled control callback (robot/binding.py), the same step, hydraulics and ledger as
+  `mckibben walk`. The callback is process-global, so the physics holds its binding only
+  while it steps (each `Physics.step` enters and leaves it: one get and two sets of
+  `mjcb_control`, about 2 us): between steps nothing of it is installed, `reset()`'s
+  forward pass runs no control step, and other bindings (a `walk()` in the same process)
+  can run in between. `physics.bound()` holds it over a rollout instead, which saves that
+  install and restore per step; it is not the default (see `bound()`).
+  The slot numbers of the step's buffers stay in robot/: this module reaches them through
+  robot/env_step.py.
 * Actions (`action=`):
   - "torque" (default): per-joint torque demands (N m, JOINTS order, bounded by the
     actuators' design capacity, margin x sizing torque). The demand goes through the same
@@ -123,10 +126,15 @@ class BipedPhysics(dm_mujoco.Physics):
     def bound(self):
         """Hold the callbacks installed over many steps (a rollout), instead of per step.
 
-        Saves the install and restore (about 12 us: four callbacks set and restored) per
-        environment step. Inside it, no other model can be bound in this process, any other
-        MuJoCo model stepped meanwhile would run these callbacks, and a reset (whose forward
-        pass would run a control step) is refused.
+        Saves the install and restore of the one control callback per environment step
+        (about 2 us of a 130-150 us step). Inside it: no other model can be bound in this
+        process (a `walk()` is refused); another MjData stepped meanwhile reaches this
+        callback, which refuses it (that MjData gets no force from it) and makes the binding
+        raise BindingError when the block ends; and a reset (whose forward pass would run a
+        control step) is refused. It is not the default because the guard covers only one
+        direction: code that installs its own `mjcb_control` while this one is held replaces
+        it, and the steps that follow run without the hydraulics, which no check here sees.
+        Per-step install leaves nothing installed between steps, for the price above.
         """
         with self.binding:
             self._held = True

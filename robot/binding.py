@@ -33,9 +33,6 @@ from numba.extending import intrinsic
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot.step_logic import control_step
 
-_SETTERS = ("control",)
-
-
 class BindingError(RuntimeError):
     """A second model bound in the same process, or a binding used wrongly."""
 
@@ -120,6 +117,8 @@ class Binding:
     def __init__(self, m: mujoco.MjModel, d: mujoco.MjData, buf: L.Buffers, compiled: bool = True):
         self.m, self.d, self.buf, self.compiled = m, d, buf, compiled
         self._fns = _compile(d, m, buf) if compiled else _python(d, buf)
+        fn = self._fns["control"]
+        self._installed = fn.ctypes if compiled else fn   # what set_mjcb_control takes
         self._saved = None
 
     def refused(self) -> int:
@@ -139,17 +138,15 @@ class Binding:
         if Binding._active is not None:
             raise BindingError("another model is already bound to MuJoCo's global callbacks in this "
                                "process; leave its `with Binding(...)` block first (one active model per process)")
-        self._saved = {k: getattr(mujoco, f"get_mjcb_{k}")() for k in _SETTERS}
-        for k in _SETTERS:
-            fn = self._fns[k]
-            getattr(mujoco, f"set_mjcb_{k}")(fn.ctypes if self.compiled else fn)
+        # one get and one set, no more: an environment enters and leaves once per step
+        self._saved = mujoco.get_mjcb_control()
+        mujoco.set_mjcb_control(self._installed)
         Binding._active = self
         return self
 
     def __exit__(self, exc_type, *exc):
-        for k in _SETTERS:
-            getattr(mujoco, f"set_mjcb_{k}")(self._saved[k])
+        mujoco.set_mjcb_control(self._saved)
         Binding._active = None
-        if exc_type is None:
+        if exc_type is None and self.buf.S[L.S_REFUSED]:
             self.check()
         return False
