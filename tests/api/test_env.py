@@ -254,3 +254,28 @@ def test_action_of_the_wrong_shape_is_refused():
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(6))
     assert env.action_spec().maximum[12:].max() == 1.0   # a single muscle is one fiber
+
+
+def test_load_takes_the_declared_params_in_SI():
+    """fibers and supply_Pa default to RunConfig's declared fields, are checked against their
+    ranges, and reach the step (the muscle action's bounds are the filled buffers' supply and
+    fibers); the torso height is MuJoCo's own torso position (the rest height from the model)."""
+    from mckibben_biped.actuators.errors import InputError
+    from mckibben_biped.actuators.units import psi_to_Pa
+    env = E.load(actuation="bundle", action="muscle", time_limit=0.1)
+    assert env.task.config.fibers == RunConfig().fibers
+    assert env.task.config.supply_Pa == RunConfig().supply_Pa
+    ps = psi_to_Pa(200.0)
+    env = E.load(actuation="bundle", action="muscle", fibers=2, supply_Pa=ps, time_limit=0.1)
+    ts = env.reset()
+    spec = env.action_spec()
+    assert np.allclose(spec.maximum, [ps] * 12 + [2] * 12)
+    ph = env.physics
+    for _ in range(5):
+        ts = env.step(spec.minimum)
+    torso = ph.robot.torso_body
+    mujoco.mj_kinematics(ph.model.ptr, ph.data.ptr)   # mj_step leaves xpos one integration behind
+    assert ts.observation["torso_height"][0] == pytest.approx(float(ph.data.xpos[torso, 2]), abs=1e-9)
+    assert ph.torso_height() == pytest.approx(float(ph.data.xpos[torso, 2]), abs=1e-9)
+    with pytest.raises(InputError, match="supply_Pa"):
+        E.load(supply_Pa=psi_to_Pa(5000.0))
