@@ -40,9 +40,9 @@ with named accessors for what this robot has) and `WalkTask`.
   `time_limit` seconds (discount 1).
 
 Per environment step the task's own Python is two compiled calls over the arrays bound at
-reset (robot/env_step.py's `write_action` and `read_out`): the action into the step's inputs, then every
-observation, the reward and the fall check into one fresh vector that the observation dict
-slices (so an observation kept by the caller is never overwritten by a later step). The rest
+reset (robot/env_step.py's `write_action` and `read_out`): the action into the step's
+inputs, then every observation, the reward and the fall check into one fresh vector that
+the observation dict slices (so an observation kept by the caller is never overwritten by a later step). The rest
 is dm_control's `Environment.step` and MuJoCo.
 """
 from __future__ import annotations
@@ -71,7 +71,8 @@ ACTIONS = ("torque", "residual", "muscle")
 G = 9.81
 MUSCLES = tuple(f"{j}.{side}" for j in JOINTS for side in ("flexor", "extensor"))   # k = 2 j + side
 
-# The observations, in the order of the flat vector robot/env_step.read_out fills: (name, size) per scheme kind.
+# The observations, in the order of the flat vector robot/env_step.read_out fills:
+# (name, size) per scheme kind.
 _OBS_MUSCLE = (("joint_angles", 6), ("joint_velocities", 6), ("pressures", 12), ("active_fibers", 12),
                ("foot_forces", 2), ("torso_velocity", 2), ("torso_height", 1), ("gait_phase", 2))
 _OBS_CYLINDER = tuple(o if o[0] != "pressures" else ("pressures", 6) for o in _OBS_MUSCLE
@@ -335,7 +336,8 @@ _ROBOTS: dict = {}   # one validated RobotModel per (file, compiled): loading si
 
 
 def load(task: str = "walk", actuation: str = "bundle", *, action: str = "torque", gait: str = "walk",
-         fibers: int = RunConfig.fibers, supply_Pa: float = RunConfig.supply_Pa, control_timestep: float = 0.01, time_limit: float = 20.0,
+         fibers: int = RunConfig.fibers, supply_Pa: float = RunConfig.supply_Pa,
+         control_timestep: float = 0.01, time_limit: float = 20.0,
          power_weight: float | None = None, model: str | None = None, compiled: bool = True,
          random=None, flat_observation: bool = False) -> control.Environment:
     """The biped as a dm_control environment.
