@@ -279,3 +279,33 @@ def test_load_takes_the_declared_params_in_SI():
     assert ph.torso_height() == pytest.approx(float(ph.data.xpos[torso, 2]), abs=1e-9)
     with pytest.raises(InputError, match="supply_Pa"):
         E.load(supply_Pa=psi_to_Pa(5000.0))
+
+
+def test_a_step_restores_what_was_installed_and_bound_refuses_another_mjdata():
+    """Per-step install: a control callback installed by other code is back after each step and
+    never runs inside it. Held (bound()): another MjData stepped meanwhile gets no force from
+    our callback, and the block raises when it ends."""
+    from mckibben_biped.robot.binding import BindingError
+    env = E.load(time_limit=0.5)
+    env.reset()
+    calls = []
+
+    def foreign(m, d):
+        calls.append(d)
+    mujoco.set_mjcb_control(foreign)
+    try:
+        step0 = env.physics.data.time
+        ts = env.step(np.zeros(6))
+        assert calls == [] and mujoco.get_mjcb_control() is foreign
+        assert ts.mid() and env.physics.data.time == pytest.approx(step0 + 0.01)
+        assert env.physics.supply_energy() > 0.0   # our step ran: the ledger drew from the supply
+    finally:
+        mujoco.set_mjcb_control(None)
+    m = env.physics.model.ptr
+    other = mujoco.MjData(m)
+    with pytest.raises(BindingError, match="not bound"):
+        with env.physics.bound():
+            env.step(np.zeros(6))
+            mujoco.mj_step(m, other, nstep=2)
+            assert np.all(other.ctrl == 0.0)
+    assert mujoco.get_mjcb_control() is None
