@@ -163,7 +163,7 @@ def test_robot_on_the_pump_supply(scheme):
     assert pump["pump_shaft_J"] >= pump["to_actuators_J"] + pump["stored_J"] - 1e-9
     assert pump["starved_s"] == 0.0
     assert pump["drawn_J"] == pytest.approx(pump["pump_shaft_J"] + s["charge_J"], rel=1e-12)
-    ps = psi_to_Pa(RunConfig.supply_psi)
+    ps = RunConfig.supply_Pa
     assert pump["pressure_min_Pa"] < ps                  # it droops with demand (compensator band: 5 %)
     assert pump["pressure_min_Pa"] > 0.8 * ps
     assert s["ledger_closure_rel"] < 1e-9 and s["mechanical_closure_rel"] <= 1e-6
