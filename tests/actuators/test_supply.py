@@ -11,7 +11,6 @@ from mckibben_biped.actuators import supply as S
 from mckibben_biped.actuators.bundle import Bundle
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.ledger import closure_rel
-from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.actuators.valve import LineParams
 
 
