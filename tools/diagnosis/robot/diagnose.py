@@ -192,9 +192,9 @@ def _w_features(args):
 
 
 def _w_fit(args):
-    eid, tgt, u0 = args
+    eid, tgt, u0, axes = args
     n0, s0 = _PB.sim.n_sims, _PB.sim.sim_s
-    u, info = fit(_PB, REGISTRY[eid], tgt, u0)
+    u, info = fit(_PB, REGISTRY[eid], tgt, u0, axes)
     return u, info, _PB.sim.n_sims - n0, _PB.sim.sim_s - s0
 
 
@@ -271,14 +271,31 @@ def screen(pb: BinnedRunGap, Ynom, pool=None):
                 if best is None or frac < best[0]:
                     corr = float(np.max(np.abs(A.T @ r0) / (np.linalg.norm(A, axis=0) * math.sqrt(rss0) + 1e-300)))
                     best = (frac, sol.x, corr, full)
+            # each parameter's own estimate with the others at their nominal (1-column fits): two
+            # parameters with partly collinear signatures (Coulomb and viscous friction at one joint)
+            # share the joint fit's estimate between them, and the fit must also search each axis
+            axes = []
+            if len(eff.params) > 1:
+                for i in range(len(eff.params)):
+                    ax = None
+                    for sgn in sides[i]:
+                        a = sig[i, sgn].reshape(-1, 1)
+                        b = (lo[i], hi[i]) if len(sides[i]) == 1 else ((0.0, hi[i]) if sgn > 0 else (lo[i], 0.0))
+                        sol = lsq_linear(a, r0, bounds=([b[0]], [b[1]]))
+                        rr = r0 - a[:, 0] * sol.x[0]
+                        if ax is None or float(rr @ rr) < ax[0]:
+                            ax = (float(rr @ rr), float(sol.x[0]))
+                    u = np.zeros(len(eff.params)); u[i] = ax[1]
+                    axes.append(u)
             out.append({"effect": eid, "target": tgt, "u": best[1], "screen_rss_fraction": best[0],
-                        "signature_match": best[2], "signature": best[3]})
+                        "signature_match": best[2], "signature": best[3], "u_axes": axes})
     out.sort(key=lambda s: s["screen_rss_fraction"])
     return out
 
 
-def _fit_scipy(pb: BinnedRunGap, eff, tgt, u0):
-    """Bounded 1-2 parameter fit on the train cycles, re-simulating each trial."""
+def _fit_scipy(pb: BinnedRunGap, eff, tgt, u0, axes=()):
+    """Bounded 1-2 parameter fit on the train cycles, re-simulating each trial. axes: the screen's
+    one-parameter estimates (the other parameters at nominal), scanned like u0."""
     from scipy.optimize import least_squares, minimize_scalar
     lo, hi = _ubounds(eff)
 
@@ -315,6 +332,13 @@ def _fit_scipy(pb: BinnedRunGap, eff, tgt, u0):
     base = u0 if np.max(np.abs(u0)) > 0.05 else np.full(len(u0), 0.25)
     for k in (0.5, 1.0, 1.5, 2.0, 3.0):
         r_of(base * k)
+    # and along each parameter's own axis: the joint estimate of two partly collinear parameters
+    # splits the effect between them (e.g. Coulomb friction read as part viscous), and the
+    # objective is rough (recruitment switching): trf from a mixed point stays in its valley
+    for ax in axes:
+        if np.max(np.abs(ax)) > 0.05:
+            for k in (0.5, 1.0, 1.5, 2.0, 3.0):
+                r_of(np.asarray(ax) * k)
     xb = np.array(min(seen)[1])
     for i in range(len(xb)):        # then each parameter alone from the best scan point
         for k in (0.5, 1.5, 2.0):
@@ -326,7 +350,7 @@ def _fit_scipy(pb: BinnedRunGap, eff, tgt, u0):
     return np.array(min(seen)[1])
 
 
-def fit(pb: BinnedRunGap, eff, tgt, u0):
+def fit(pb: BinnedRunGap, eff, tgt, u0, axes=()):
     """The bounded re-simulation fit (`_fit_scipy`: a scan, then Brent for one parameter or trf for
     two, the lowest train RSS seen kept), then 95 % intervals from `mujoco.sysid.calculate_intervals`
     on a forward-difference Jacobian (step 0.05 in the scaled parameter) at that point.
@@ -336,7 +360,7 @@ def fit(pb: BinnedRunGap, eff, tgt, u0):
     named mass_error (7/8); the contact objective is rough and the scan-then-Brent search is what
     finds its minimum. Returns (u, info)."""
     from mujoco import sysid
-    u = _fit_scipy(pb, eff, tgt, u0)
+    u = _fit_scipy(pb, eff, tgt, u0, axes)
     lo, hi = _ubounds(eff)
 
     def r_of(x):
@@ -513,14 +537,14 @@ def _rank(pb: BinnedRunGap, Ynom, pool, top_k, progress, t0, g):
     _stage(progress, t0, f"screened {len(scr)} candidate placements ({pb.sim.n_sims} simulations so far)")
     top = scr[:top_k]
     if pool is not None:
-        got = pool.map(_w_fit, [(s["effect"], s["target"], s["u"]) for s in top], chunksize=1)
+        got = pool.map(_w_fit, [(s["effect"], s["target"], s["u"], s["u_axes"]) for s in top], chunksize=1)
         fits = [(u, info) for u, info, _, _ in got]
         pb.sim.n_sims += sum(x[2] for x in got)
         pb.sim.sim_s += sum(x[3] for x in got)
         _prefetch(pb, pool, [REGISTRY[s["effect"]].apply(Setup(), s["target"], _vals(REGISTRY[s["effect"]], u))
                              for s, (u, _) in zip(top, fits)], "all")
     else:
-        fits = [fit(pb, REGISTRY[s["effect"]], s["target"], s["u"]) for s in top]
+        fits = [fit(pb, REGISTRY[s["effect"]], s["target"], s["u"], s["u_axes"]) for s in top]
     ranking = []
     fitted_feat = {}
     for i, s in enumerate(scr):
