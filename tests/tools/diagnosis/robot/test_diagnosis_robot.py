@@ -210,10 +210,11 @@ def test_low_supply_is_calibration_not_droop(tmp_path):
 # candidates in robot_effects); nothing in the diagnosis is told what was changed.
 
 def test_short_shank_is_unexplained_at_the_segment(tmp_path):
-    """The right shank 3 cm short (foot and lower sites moved up, mass unchanged): no candidate
+    """The right shank 2 cm short (foot and lower sites moved up, mass unchanged): no candidate
     closes the gap; the inverse-dynamics residual sits at knee_r and its parent hip_r follows it
-    over the cycle: a body below the knee, shank_r."""
-    d = robot_blind.make_real_run(tmp_path / "shank", {"shorten": ("shank_r", 0.03)}, 9.0, noise_seed=5)
+    over the cycle: a body below the knee, shank_r. (3 cm short, the generated gait with the
+    pendulum hip speed falls at 2.1 s, 2.5 cm too: a run that falls is the next test's case.)"""
+    d = robot_blind.make_real_run(tmp_path / "shank", {"shorten": ("shank_r", 0.02)}, 9.0, noise_seed=5)
     assert not json.loads((d / "summary.json").read_text())["fell"]
     r = robot_core.diagnose_run(d)
     v = r["verdict"]
