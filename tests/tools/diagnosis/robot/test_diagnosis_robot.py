@@ -228,12 +228,14 @@ def test_short_shank_is_unexplained_at_the_segment(tmp_path):
 
 
 def test_fallen_run_is_judged_on_the_cycles_before_the_fall(tmp_path):
-    """A 40 N m/rad return spring at hip_l fells the robot within three cycles. The analysis keeps
+    """A 200 N m/rad return spring at hip_l fells the robot within three cycles (at 2.4 s; on the
+    generated gait with the pendulum hip speed, 20-80 N m/rad walk 9 s and 150 falls at 5.9 s,
+    after enough cycles for a ranking). The analysis keeps
     the whole cycles that end FALL_MARGIN_S before the fall; with fewer than three, no candidate
     can be scored on held-out cycles (all `untestable`) and the verdict comes from the inverse
     dynamics alone: `unexplained` at hip_l, the residual following the hip angle (a spring)."""
     from mckibben_biped.tools.diagnosis.robot import run_folder as D
-    d = robot_blind.make_real_run(tmp_path / "fell", {"spring": ("hip_l", 40.0)}, 9.0, noise_seed=5)
+    d = robot_blind.make_real_run(tmp_path / "fell", {"spring": ("hip_l", 200.0)}, 9.0, noise_seed=5)
     s = json.loads((d / "summary.json").read_text())
     assert s["fell"] and s["fall_time_s"] < D.MIN_CYCLES * 1.125 + D.FALL_MARGIN_S
     r = robot_core.diagnose_run(d)
