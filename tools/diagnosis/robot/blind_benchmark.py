@@ -118,7 +118,8 @@ def cases(small: bool, seeds: int = 1, outside: bool = True, outside_seeds: int 
         ({"effect": "joint_friction", "joint": "ankle_l"}, {"joint": "ankle_l", "friction": 1.5}),
         ({"effect": "mass_error", "joint": None, "segment": "shank_l"}, {"body": "shank_l", "mass_scale": 1.4}),
         ({"effect": "ground_compliance", "joint": None}, {"solref": 0.02, "mu": 0.6}),
-        ({"effect": "supply_pressure_droop", "joint": None}, {"droop": 4e9}),
+        # 4e9 (and 2.5e9, 3e9) fell within 3 s on the generated gait with the pendulum hip speed
+        ({"effect": "supply_pressure_droop", "joint": None}, {"droop": 1.5e9}),
         ({"effect": "line_compliance", "joint": None}, {"line_c": 2e-11}),
         ({"effect": "joint_backlash", "joint": "hip_l"}, {"backlash": ("hip_l", 0.03)}),
     ]
