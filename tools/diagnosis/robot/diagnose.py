@@ -20,8 +20,8 @@ Method (docs/diagnosis_robot.md):
    friction); the train residual is projected on the changes it produces (bounded linear
    least squares, one linear piece per side) = a signature match with a linear estimate.
 5. Fit: the best TOP_K of the screen are re-fitted on train with a bounded optimiser on
-   re-simulations (a scan along the screen estimate, then minimize_scalar for 1 parameter,
-   least_squares for 2). The screen's and the fits' replays stop after the train cycles;
+   re-simulations (a scan along the screen estimate, and for 2 parameters along each one's own
+   estimate too, then minimize_scalar for 1 parameter, least_squares for 2). The screen's and the fits' replays stop after the train cycles;
    each fitted candidate gets one full replay for its held-out score. The others are
    reported as screened, with no held-out score. Screen replays and fits run in forked
    workers when there are (default_workers). No significant gap: nothing is screened.
