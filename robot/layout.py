@@ -11,6 +11,7 @@ import numpy as np
 from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.bundle import BP_SIZE, BS_SIZE
 from mckibben_biped.actuators.cylinder import CP_SIZE, CS_SIZE
+from mckibben_biped.actuators.kernels import jit_inline
 from mckibben_biped.actuators.supply import SA_SIZE, SP_SIZE, SS_SIZE
 
 # Scalars in P
@@ -65,11 +66,13 @@ S_AVEL0 = 11      # nu slots: actuator_velocity of the previous step (MuJoCo-sid
 # at s_sup(nu) (unused with the ideal source)
 
 
+@jit_inline   # compiled, so the step reads the same offsets as the Python side
 def s_cyl(nu: int) -> int:
     """First slot of joint 0's cylinder state row; joint j's starts at s_cyl(nu) + j * CS_SIZE."""
     return S_AVEL0 + nu
 
 
+@jit_inline
 def s_sup(nu: int) -> int:
     """First slot of the pump node's state row; its ledger follows at + SS_SIZE, its least
     pressure at + SS_SIZE + SA_SIZE."""

@@ -94,7 +94,7 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
     # delivered on the previous step; an ideal supply has DROOP = 0. With the pump node the
     # supply pressure is its state (layout.s_sup), advanced below by what the actuators drew.
     nu = int(P[L.NU])
-    s_sup = L.S_AVEL0 + nu + 6 * CS_SIZE   # layout.s_sup
+    s_sup = L.s_sup(nu)
     pumped = P[L.PUMP_ON] != 0.0
     if pumped:
         ps = S[s_sup + SS_P]
@@ -143,10 +143,10 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
                                     demand, eps, -avel[a])
                 q_demand += demand_flow(PW, ps)
         else:
-            # the cylinder integrates its own chamber pressures (a state row in S); MuJoCo's act
-            # mirrors their difference, p_A - p_B, for observers
+            # the cylinder integrates its own chamber pressures (a state row in S); its pressure
+            # state (act, integrated from ADOT) mirrors their difference, p_A - p_B, for observers
             a = int(JP[j, L.J_ACT_CYL])
-            c0 = L.S_AVEL0 + nu + j * CS_SIZE   # layout.s_cyl
+            c0 = L.s_cyl(nu) + j * CS_SIZE
             cs = S[c0:c0 + CS_SIZE]
             force, dpdot = step_cylinder(JP[j, L.J_CYL_ROW:L.J_CYL_ROW + CP_SIZE], cs, PW, TAU[j] / r, alen[a],
                                          avel[a], ps, dt)
