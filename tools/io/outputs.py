@@ -21,6 +21,7 @@ under --force stays replaced, whole). A resumable output (a sweep) keeps what it
 from __future__ import annotations
 
 import os
+import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -100,27 +101,51 @@ def check_folder(flag: str, path, force: bool, resumable: str | None = None) -> 
     return d
 
 
-def _take_lock(lock: Path, what: Path):
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or "0")
-            except (OSError, ValueError):
-                pid = 0
-            if pid and _pid_alive(pid):
-                raise InputError("output", str(what), "an output no other command is writing",
-                                 hint=f"in use by process {pid} (lock {lock}); wait for it or choose another path"
-                                 ) from None
-            try:
-                lock.unlink()      # left by a process that is gone
-            except FileNotFoundError:
-                pass
-            continue
+def _publish_lock(lock: Path) -> bool:
+    """Create `lock` holding this process's id, atomically; False if it exists already.
+
+    The pid is written to a temporary file first and hard-linked into place, so no other
+    command can ever read the lock empty (an empty lock read between an exclusive create and
+    its write looked stale, and two commands then both took it). Where the file system has
+    no hard links, an exclusive create followed by the write."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{lock.name}.{os.getpid()}.tmp", suffix="", dir=lock.parent)
+    try:
         with os.fdopen(fd, "w") as fh:
             fh.write(f"{os.getpid()}\n")
-        return
+        try:
+            os.link(tmp, lock)
+            return True
+        except FileExistsError:
+            return False
+        except OSError:
+            pass
+    finally:
+        os.unlink(tmp)
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except FileExistsError:
+        return False
+    with os.fdopen(fd, "w") as fh:
+        fh.write(f"{os.getpid()}\n")
+    return True
+
+
+def _take_lock(lock: Path, what: Path):
+    for _ in range(2):
+        if _publish_lock(lock):
+            return
+        try:
+            pid = int(lock.read_text().strip() or "0")
+        except (OSError, ValueError):
+            pid = 0
+        if pid and _pid_alive(pid):
+            raise InputError("output", str(what), "an output no other command is writing",
+                             hint=f"in use by process {pid} (lock {lock}); wait for it or choose another path"
+                             ) from None
+        try:
+            lock.unlink()      # left by a process that is gone
+        except FileNotFoundError:
+            pass
     raise InputError("output", str(what), "an output no other command is writing", hint=f"could not take {lock}")
 
 
