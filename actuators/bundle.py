@@ -65,7 +65,7 @@ class BundleParams:
     min_dwell_s: float = param(0.030, "s", 0.0, 1.0, "least time a recruitment command is held")
     demand_filter_s: float = param(0.030, "s", 0.0, 1.0,
                                    "time constant of the low-pass demand that recruitment decides on")
-    prompt_recruitment: int = param(0, "1", 0, 1,
+    prompt_recruitment: int = param(1, "1", 0, 1,
                                     "1: recruit on the demand's envelope (up at once, down with demand_filter_s) "
                                     "and hold each on/off valve's own command >= min_dwell_s")
 
