@@ -82,11 +82,12 @@ def test_free_pitch_walks_ten_metres(scheme):
     assert s["ledger_closure_rel"] < 1e-6
 
 
-@pytest.mark.parametrize("scheme,speed", [("bundle", 0.5), ("single", 0.5), ("single", 1.5), ("cylinder", 1.5)])
+@pytest.mark.parametrize("scheme,speed", [("bundle", 0.5), ("single", 0.5), ("single", 1.5), ("cylinder", 1.5),
+                                          ("cylinder_independent", 1.5)])
 def test_free_pitch_walks_generated_gaits_validly(scheme, speed):
     # Measured (15 s at 0.5 m/s, the default 9 s at 1.5 m/s): bundle 0.5 m/s ratio 0.97, slip
-    # 0.008 m; single 0.5 m/s 0.97, 0.009 m; single 1.5 m/s 0.99, 0.019 m (near the 0.02 m limit);
-    # cylinder 1.5 m/s 1.08, 0.010 m.
+    # 0.005 m; single 0.5 m/s 0.96, 0.011 m; single 1.5 m/s 1.04, 0.019 m (near the 0.02 m limit);
+    # both cylinders 1.5 m/s 1.08, 0.010 m.
     res = walking.walk(RunConfig(gait="walk", actuation=scheme, speed_m_s=speed,
                                  duration_s=15.0 if speed < 1.0 else None))
     s = results.summary(res)
@@ -95,23 +96,39 @@ def test_free_pitch_walks_generated_gaits_validly(scheme, speed):
     assert 0.9 <= s["distance_ratio"] <= 1.1
 
 
-@pytest.mark.xfail(strict=True, reason="the bundle falls at 1.5 m/s: its recruitment lags the demand (a low-passed "
-                   "rise, one dwell for the whole bundle) while the crouched gait asks the hips and the stance knee "
-                   "for their capacity; valid with prompt_recruitment=1 (next case), at 400 psi or with one fiber")
 def test_bundle_walks_1_5_m_s_validly():
-    s = results.summary(walking.walk(RunConfig(gait="walk", actuation="bundle", speed_m_s=1.5)))
-    assert s["valid"], s["invalid_reasons"]
-
-
-def test_prompt_recruitment_walks_1_5_m_s_validly():
-    # The same run with each on/off valve keeping its own dwell and recruitment on the demand's
-    # envelope (actuators/bundle._recruit_command): measured ratio 1.08, slip 0.010 m, no fall
-    # (default rule: falls at 1.67 s). The default walk stays valid with it (ratio 0.94).
-    s = results.summary(walking.walk(RunConfig(gait="walk", actuation="bundle", speed_m_s=1.5,
-                                               prompt_recruitment=1)))
+    # Prompt recruitment (the default: each on/off valve keeps its own dwell, the level is
+    # decided on the demand's envelope, actuators/bundle._recruit_command): measured ratio 1.08,
+    # mean slip 0.010 m, torso pitch 3.8 deg RMS, no fall.
+    cfg = RunConfig(gait="walk", actuation="bundle", speed_m_s=1.5)
+    assert cfg.prompt_recruitment == 1
+    s = results.summary(walking.walk(cfg))
     assert s["valid"], s["invalid_reasons"]
     assert 0.9 <= s["distance_ratio"] <= 1.1 and not s["fell"]
     assert s["min_dwell_s"] >= s["min_dwell_command_s"] - 1e-9   # no valve reversed inside its dwell
+
+
+@pytest.mark.xfail(strict=True, reason="the standard rule's bundle falls at 1.5 m/s (at 1.67 s, ratio 0.89, slip "
+                   "0.047 m): its recruitment lags the demand (a low-passed rise, one dwell for the whole bundle) "
+                   "while the crouched gait asks the hips and the stance knee for their capacity; the default "
+                   "(prompt) rule walks it (previous case), as this rule does at 400 psi or with one fiber")
+def test_standard_recruitment_bundle_walks_1_5_m_s_validly():
+    s = results.summary(walking.walk(RunConfig(gait="walk", actuation="bundle", speed_m_s=1.5,
+                                               prompt_recruitment=0)))
+    assert s["valid"], s["invalid_reasons"]
+
+
+@pytest.mark.parametrize("scheme", ["bundle", "cylinder_independent"])
+def test_opensim_trial_given_as_a_file_walks_validly(scheme):
+    # The shared trial's IK file, as a user would pass it (`--gait .../subject01_walk_IK.mot`):
+    # the same gait as the `opensim` preset (tests/gaits/test_retarget.py), at its Froude-scaled
+    # 1.02 m/s. Measured: bundle ratio 0.93, slip 0.013 m; cylinder_independent 0.95, 0.013 m.
+    from mckibben_biped.gaits import opensim
+    f = opensim.default_trial_dir() / opensim.IK_FILE
+    s = results.summary(walking.walk(RunConfig(gait=str(f), actuation=scheme)))
+    assert s["nominal_speed_m_s"] == pytest.approx(1.02, abs=0.01)
+    assert s["valid"], (scheme, s["invalid_reasons"])
+    assert s["distance_m"] >= 10.0
 
 
 def test_locked_boom_reports_its_moment():

@@ -40,8 +40,8 @@ def test_compare_walks_closes_and_bundle_is_cheapest(walk_compare):
                                          s["cylinder_independent"]["supply_J"])
     assert s["cylinder_independent"]["supply_J"] < s["cylinder"]["supply_J"]
     assert out["best_cylinder"] == "cylinder_independent"
-    # savings only between valid runs (the default gait: bundle and both cylinders are valid;
-    # the single muscle makes 0.88 of the nominal distance, under 0.9, measured)
+    # savings only between valid runs (on the default gait every scheme is valid, measured ratio
+    # 0.94-1.00; the single muscle is checked in case it ever is not)
     assert s["bundle"]["valid"] and s["cylinder"]["valid"] and s["cylinder_independent"]["valid"]
     assert out["bundle_saving_vs_cylinder_pct"] > 50.0
     assert out["bundle_saving_vs_best_cylinder_pct"] == pytest.approx(
@@ -70,20 +70,35 @@ def test_mujoco_energy_split(walk_compare):
 
 
 def test_regression_totals(walk_compare):
-    """Recorded here (MuJoCo 4.1.0, 2-core x86-64, `mckibben cot-speed` at 0.8 m/s, the same
-    runs as `compare`): default gait (0.8 m/s, 0.45 m steps, torso pitch free), 16 s, 300 psi,
-    15 psi return.
+    """Recorded here (MuJoCo 4.1.0, 2-core x86-64, `mckibben compare --json F`, the same runs
+    as `cot-speed` at 0.8 m/s): default gait (0.8 m/s, 0.45 m steps, torso pitch free), 16 s,
+    300 psi, 15 psi return, prompt recruitment (the default).
 
     Tolerance 3 %: the walk is a contact-rich closed loop, so a last-bit change in
     MuJoCo's solver or in libm moves the trajectory a little; the totals integrate
     16 000 steps and were seen to agree to far better than that between runs here.
     """
     s = walk_compare[1]["schemes"]
-    recorded = {"cylinder": (21018.0, 12.78), "cylinder_independent": (10902.0, 12.78),
-                "single": (20565.0, 12.3), "bundle": (7656.0, 12.53)}
+    recorded = {"cylinder": (21001.0, 12.78), "cylinder_independent": (10886.0, 12.78),
+                "single": (21150.0, 12.22), "bundle": (8732.0, 12.07)}
     for name, (supply, dist) in recorded.items():
         assert s[name]["supply_J"] == pytest.approx(supply, rel=0.03), name
         assert s[name]["distance_m"] == pytest.approx(dist, rel=0.03), name
+
+
+def test_regression_totals_standard_recruitment():
+    """The standard rule (`prompt_recruitment=0`, `--recruitment standard`), which the README
+    keeps beside the default as a comparison: recorded 7656 J, 12.53 m (bundle) and 20565 J,
+    12.30 m (single) on the same gait, same tolerance. It is cheaper partly because it does not
+    deliver the torque asked for (README, speed table); the closures and the second law hold."""
+    recorded = {"single": (20565.0, 12.30), "bundle": (7656.0, 12.53)}
+    for name, (supply, dist) in recorded.items():
+        r = results.summary(walking.walk(RunConfig(gait="walk", actuation=name, prompt_recruitment=0)))
+        assert r["valid"], (name, r["invalid_reasons"])
+        assert r["supply_J"] == pytest.approx(supply, rel=0.03), name
+        assert r["distance_m"] == pytest.approx(dist, rel=0.03), name
+        assert r["ledger_closure_rel"] < 1e-6 and r["mechanical_closure_rel"] <= 1e-6, name
+        assert r["second_law_lengthening_ok"], name
 
 
 def test_deterministic():
@@ -96,10 +111,15 @@ def test_deterministic():
 
 @pytest.mark.parametrize("gait", GAITS[1:])
 def test_every_scheme_walks_ten_metres(gait):
+    # walk-slow and walk-fast are the runs of `--gait walk --speed 0.5` and `1.0` (same speed,
+    # step and duration; `cot-speed` gives the same totals). Each must walk validly: measured
+    # ratio 0.96-1.01 at 0.5 m/s, 0.96-0.99 at 1.0 m/s, 0.93-0.95 on the OpenSim trial, mean slip
+    # at most 0.013 m (README, walking table).
     for scheme in ("cylinder", "cylinder_independent", "single", "bundle"):
         res = walking.walk(RunConfig(gait=gait, actuation=scheme))
         s = results.summary(res)
         assert not s["fell"], (gait, scheme)
+        assert s["valid"], (gait, scheme, s["invalid_reasons"])
         assert s["distance_m"] >= 10.0, (gait, scheme, s["distance_m"])
         assert s["ledger_closure_rel"] < 1e-6
         assert s["mechanical_closure_rel"] <= 1e-6
