@@ -32,9 +32,11 @@ def add_run_options(p):
                    help=f"least time a recruitment command is held, s (default {RunConfig.min_dwell_s})")
     p.add_argument("--recruitment", default="standard" if not RunConfig.prompt_recruitment else "prompt",
                    choices=("standard", "prompt"),
-                   help="bundle recruitment: standard (one dwell for the whole bundle, decided on the "
-                        "filtered demand; the default) or prompt (a dwell per on/off valve, decided on the "
-                        "demand's envelope: walks 1.5 m/s, keeps more fibers in); README, Recruitment")
+                   help="bundle recruitment: prompt (a dwell per on/off valve, decided on the demand's "
+                        "envelope: delivers the torque asked for and walks 1.5 m/s, keeps more fibers in) or "
+                        "standard (one dwell for the whole bundle, decided on the filtered demand: lags a "
+                        f"rising demand); default {'prompt' if RunConfig.prompt_recruitment else 'standard'}; "
+                        "README, Recruitment")
     p.add_argument("--model", default=None, help="an MJCF replacing the built-in robot")
     p.add_argument("--boom-pitch", default="free", choices=("free", "locked"),
                    help="free: the robot carries its torso (default); locked: the boom holds its pitch "
