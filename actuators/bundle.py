@@ -15,9 +15,9 @@ The circuit of one bundle (README "Bundle manifold", "Recruitment"):
   the return line (idle). A valve takes `switch_time_s` to complete a switch after it is
   commanded, and the controller holds on/off commands for at least `min_dwell_s`
   (>= the switching time), so the recruitment level cannot chatter faster than the
-  valves can move: by default one dwell holds the bundle's whole level; with
-  `prompt_recruitment` each valve keeps its own (see _recruit_command). Switch counts and
-  dwells are those of the on/off valves;
+  valves can move: with `prompt_recruitment` (the default) each valve keeps its own;
+  with the standard rule one dwell holds the bundle's whole level (see
+  _recruit_command). Switch counts and dwells are those of the on/off valves;
 - an idle fiber sits at the return pressure p_t. With p_t = 0 (vented) it cannot draw
   oil: when the bundle shortens it goes slack and keeps its oil volume (state per fiber);
   when recruited again it first pays its fill, p_s times the missing volume (`refill`).
@@ -137,21 +137,21 @@ def new_state(out=None) -> np.ndarray:
 def _recruit_command(prm, st, demand, cap, t, dt):
     """Recruitment command with hysteresis (kernels.recruit); on/off valve moves held >= the dwell.
 
-    Default: it decides on a low-pass copy of the demand (the PD term rings at every foot
-    contact, and a valve that followed it would chatter), and one dwell holds the bundle's
-    whole level. The pressure command follows the demand itself, so a fast rise is met by
-    pressure (up to the supply) until the next fiber is in.
+    Standard rule (prompt_recruitment=0): it decides on a low-pass copy of the demand
+    (the PD term rings at every foot contact, and a valve that followed it would chatter),
+    and one dwell holds the bundle's whole level. The pressure command follows the demand
+    itself, so a fast rise is met by pressure (up to the supply) until the next fiber is in.
 
-    Prompt recruitment (`prompt_recruitment`): it decides on the demand's envelope, which
-    rises with the demand at once and falls towards it with `demand_filter_s`, and each
-    on/off valve keeps its own dwell. At once, because a fiber arrives only a switching time
-    after its command while the manifold, at the supply pressure, cannot make up the
-    difference: a low-passed rise adds its lag to the valve's. Slowly, because a fiber
-    released on a dip of a few milliseconds cannot come back before its valve's dwell has
-    passed. Per valve, because the dwell keeps a valve from being reversed before it has
-    settled, and a rise that needs one more fiber need not wait on the valve the last switch
-    moved. (At 1.5 m/s the default rule left the recruited level below what the demand
-    needed 16-31 % of the time and the robot fell; README, speed table.)
+    Prompt recruitment (`prompt_recruitment`, the default): it decides on the demand's
+    envelope, which rises with the demand at once and falls towards it with
+    `demand_filter_s`, and each on/off valve keeps its own dwell. At once, because a fiber
+    arrives only a switching time after its command while the manifold, at the supply
+    pressure, cannot make up the difference: a low-passed rise adds its lag to the valve's.
+    Slowly, because a fiber released on a dip of a few milliseconds cannot come back before
+    its valve's dwell has passed. Per valve, because the dwell keeps a valve from being
+    reversed before it has settled, and a rise that needs one more fiber need not wait on
+    the valve the last switch moved. (At 1.5 m/s the standard rule left the recruited level
+    below what the demand needed 16-31 % of the time and the robot fell; README, speed table.)
 
     Fiber 0 sits on the proportional valve (no on/off valve), so a command that only moves
     it between vented and pressurised needs no dwell."""
