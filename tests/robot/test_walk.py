@@ -114,7 +114,7 @@ def test_every_scheme_walks_ten_metres(gait):
     # walk-slow and walk-fast are the runs of `--gait walk --speed 0.5` and `1.0` (same speed,
     # step and duration; `cot-speed` gives the same totals). Each must walk validly: measured
     # ratio 0.96-1.01 at 0.5 m/s, 0.96-0.99 at 1.0 m/s, 0.93-0.95 on the OpenSim trial, mean slip
-    # at most 0.013 m (README, walking table).
+    # at most 0.014 m (README, walking table).
     for scheme in ("cylinder", "cylinder_independent", "single", "bundle"):
         res = walking.walk(RunConfig(gait=gait, actuation=scheme))
         s = results.summary(res)
