@@ -18,8 +18,11 @@ with named accessors for what this robot has) and `WalkTask`.
     a control step that ran outside them (a raw `mujoco.mj_forward`/`mj_step` on this
     MjData while ours sat installed) raises BindingError at the next step, until a reset;
     a step in which ours did not run every sub-step raises at once;
-  - `reset()` and `forward()` uninstall it first, so their forward passes run no control
-    step, and a `walk()` in between binds its own callback and puts ours back;
+  - `forward()` uninstalls it first, so its forward pass runs no control step; a reset's
+    forward passes (dm_control's) run with actuation disabled, in which MuJoCo calls no
+    control callback, so it stays installed through a reset (building an episode's start
+    the first time uninstalls it); a `walk()` in between binds its own callback and puts
+    ours back;
   - another MjData stepped while ours sits installed reaches it and is refused (robot/
     binding.py): it gets nothing from it, as if nothing were installed.
   `env.close()` (or `physics.release()`) uninstalls it; `physics.bound()` also claims the
@@ -57,7 +60,8 @@ the reward and the fall check into one fresh vector that the observation dict sl
 an observation kept by the caller is never overwritten by a later step). The rest is
 dm_control's `Environment.step` and MuJoCo. Every episode starts from the same buffers and
 MjData state, so later resets restore what the first one built (fill_buffers and
-initial_state run once).
+initial_state run once): one copy of the buffers' block (robot/env_step.env_buffers: every
+array views one block) and one mj_setState.
 """
 from __future__ import annotations
 
@@ -94,6 +98,7 @@ _OBS_CYLINDER = tuple(o if o[0] != "pressures" else ("pressures", 6) for o in _O
 # What an episode's start restores into MjData: every input of its integration (mj_resetData's
 # values but for the pose and velocities initial_state sets)
 _START_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+_NO_ACTUATION = int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
 
 
 def observation_dict(out: np.ndarray, layout) -> collections.OrderedDict:
@@ -126,6 +131,7 @@ class BipedPhysics(dm_mujoco.Physics):
     _resident = False   # our callback was left installed after our last step
     _cb = None          # the object the binding installs, compared with what is installed per step
     _announced = 0      # physics steps the task's action write already began (ES.write_action)
+    _m = _d = None      # the raw MjModel and MjData (from_robot sets them)
 
     @classmethod
     def from_robot(cls, robot: robot_model.RobotModel, compiled: bool = True) -> "BipedPhysics":
@@ -271,9 +277,10 @@ class BipedPhysics(dm_mujoco.Physics):
 
     def reset(self, keyframe_id=None):
         if self._held:
-            raise RuntimeError("BipedPhysics: reset inside bound(); leave it first (its forward pass "
-                               "would run a control step and charge the ledger)")
-        self.release()   # the reset's forward passes must run no control step
+            raise RuntimeError("BipedPhysics: reset inside bound(); leave it first (an episode's "
+                               "start refills the buffers the block's steps charge)")
+        # dm_control's reset runs its forward passes with actuation disabled, and MuJoCo then
+        # calls no control callback: ours may stay installed (forward() below)
         super().reset(keyframe_id)
 
     def after_reset(self):
@@ -284,6 +291,11 @@ class BipedPhysics(dm_mujoco.Physics):
 
     def forward(self):
         """mj_forward without a control step (the callback is not installed while it runs)."""
+        if self._m is None or self._m.opt.disableflags & _NO_ACTUATION:   # (None: while dm_control builds it)
+            # MuJoCo skips mjcb_control in a forward pass with actuation disabled (dm_control's
+            # reset and after_reset run theirs so): no control step runs, ours can stay installed
+            super().forward()
+            return
         if self._held:
             mujoco.set_mjcb_control(None)
             try:
@@ -366,7 +378,7 @@ class WalkTask(control.Task):
         self._spec = None
         self._ff = None
         self._last = np.zeros(3)   # x (m), supply (J), time (s) at the last reading
-        self._start = None   # (physics, its buffers' arrays and their start values, MjData state): later resets
+        self._start = None   # (physics, its buffers' start block, MjData state, _last): later resets
         self._out = None     # the latest reading: observation vector, reward, fallen
 
     @property
@@ -397,17 +409,22 @@ class WalkTask(control.Task):
         if self._start is not None and self._start[0] is physics:
             # every episode starts from the same buffers and state (they depend only on the
             # config and the action mode): later episodes restore what the first one built
-            _, pairs, state = self._start
-            for dst, src in pairs:
-                np.copyto(dst, src)
+            # (one copy of the buffers' block, and the reading's start: x, supply, time)
+            _, buffers, state, last = self._start
+            ES.restore_episode_start(physics.buffers, buffers)
             mujoco.mj_setState(physics._m, d, state, _START_STATE)
+            np.copyto(self._last, last)
         else:
             self._first_episode(physics)
-        self._last[:] = (float(d.qpos[0]), physics.supply_energy(), d.time)
+            self._last[:] = (float(d.qpos[0]), physics.supply_energy(), d.time)
+            self._start += (self._last.copy(),)
         self._out = None
         physics.sync_steps()   # the refilled buffers' count starts the episode
 
     def _first_episode(self, physics: BipedPhysics):
+        # MuJoCo would run our control step in a forward pass while it sits installed (it stays
+        # between episodes, whose restore runs none): none may charge the buffers built here
+        physics.release()
         cfg = dataclasses.replace(self.config, speed_scale=self.speed_scale)
         hip = float(self.cycle.meta.get("hip_height_m", 0.86))
         buf = physics.buffers
@@ -429,7 +446,7 @@ class WalkTask(control.Task):
         m, d = physics._m, physics._d
         state = np.empty(mujoco.mj_stateSize(m, _START_STATE))
         mujoco.mj_getState(m, d, state, _START_STATE)
-        self._start = (physics, [(v, v.copy()) for v in vars(buf).values() if isinstance(v, np.ndarray)], state)
+        self._start = (physics, ES.episode_start(buf), state)
 
     def _arrays(self, physics: BipedPhysics):
         """The arrays the compiled read-out takes (their addresses never change)."""

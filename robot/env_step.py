@@ -11,6 +11,7 @@ Per environment step the hot path is two compiled calls: `write_action` (with th
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
@@ -25,8 +26,44 @@ MODE_TORQUE, MODE_MUSCLE = 0, 1
 
 
 def env_buffers(m) -> L.Buffers:
-    """The step's buffers for one environment physics: one log row (the last sub-step's)."""
-    return L.Buffers(m.nu, m.nbody, log_cap=1)
+    """The step's buffers for one environment physics: one log row (the last sub-step's).
+
+    Every array is a view into one contiguous block (`_BLOCK`), so that an episode's start
+    is saved and restored by one copy (`episode_start`, `restore_episode_start`) instead of
+    one per array: a reset after a rollout finds them out of cache, and a dozen separate
+    copies there cost about 45 us against the native environment's whole keyframe reset's 7.
+    The arrays' shapes, contents and C order are those L.Buffers allocates."""
+    buf = L.Buffers(m.nu, m.nbody, log_cap=1)
+    arrays = [(name, v) for name, v in vars(buf).items() if isinstance(v, np.ndarray)]
+    block = np.empty(sum(v.size for _, v in arrays))
+    c = 0
+    for name, v in arrays:
+        view = block[c:c + v.size].reshape(v.shape)
+        view[...] = v
+        setattr(buf, name, view)
+        c += v.size
+    _BLOCKS[buf] = block
+    return buf
+
+
+_BLOCKS = weakref.WeakKeyDictionary()   # buffers of env_buffers() -> the block their arrays view
+
+
+def _block(buf: L.Buffers) -> np.ndarray:
+    block = _BLOCKS.get(buf)
+    if block is None:
+        raise ValueError("these buffers were not made by env_buffers()")
+    return block
+
+
+def episode_start(buf: L.Buffers) -> np.ndarray:
+    """A copy of every array of the buffers (of env_buffers()), as an episode starts from them."""
+    return _block(buf).copy()
+
+
+def restore_episode_start(buf: L.Buffers, start: np.ndarray) -> None:
+    """Put every array of the buffers back to `start` (episode_start's copy), in one copy."""
+    np.copyto(_block(buf), start)
 
 
 def step_counter(buf: L.Buffers) -> np.ndarray:

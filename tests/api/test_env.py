@@ -419,3 +419,26 @@ def test_a_control_step_outside_the_steps_is_refused(torque_pair):
         with pytest.raises(RuntimeError, match="inside bound"):
             env.reset()
     env.close()
+
+
+def test_a_reset_restores_every_buffer_and_runs_no_control_step(torque_pair):
+    """After a rollout a reset puts every array of the step's buffers back as the episode
+    started (the control-step count and the ledger included), while our callback stays
+    installed: dm_control's forward passes in a reset run with actuation disabled, and MuJoCo
+    then calls no control callback."""
+    env = torque_pair[0]
+    ph = env.physics
+    env.reset()
+    start = {k: v.copy() for k, v in vars(ph.buffers).items() if isinstance(v, np.ndarray)}
+    spec = env.action_spec()
+    for a in np.random.default_rng(5).uniform(spec.minimum, spec.maximum, (30, 6)):
+        if env.step(a).last():
+            break
+    assert mujoco.get_mjcb_control() is ph._cb
+    moved = {k for k, v in start.items() if not np.array_equal(v, getattr(ph.buffers, k))}
+    assert {"S", "ACC", "PSTATE", "SB", "T"} <= moved   # the rollout changed them
+    env.reset()
+    assert mujoco.get_mjcb_control() is ph._cb
+    for k, v in start.items():
+        assert np.array_equal(getattr(ph.buffers, k), v), k
+    assert ph.supply_energy() == 0.0 and env.step(np.zeros(6)).mid()
