@@ -1,6 +1,6 @@
 """Speed of the dm_control environment, as ratios against native MuJoCo actuators in one process.
 
-`python -m mckibben_biped.env_bench [--control-timestep S] [--repeats R] [--json F]` times
+`python -m mckibben_biped.env_bench [--control-timestep S] [--repeats R] [--steps-per-turn K] [--json F]` times
 1,000-step random-action rollouts (uniform over the action spec, reset at every episode's
 end) of `env.load()` for each scheme and action mode, and compares them with two
 references on the same states:
@@ -27,14 +27,27 @@ own falls), for comparison with earlier figures. The package environment leaves 
 control callback installed between steps (api/env.py); `*_held` times it inside
 `physics.bound()`, and `*_per_step_install` with another callback installed beside it, so
 that each of its steps installs its own and restores the other (the default before
-bench version 3). After each of its rollouts its callback is uninstalled (not timed), so
-that the native references never step with it installed. Each repeat runs every case
-once, in turn, so that a disturbance on a shared machine hits them alike; each ratio is
-the median over the repeats of that repeat's ratio, with its interquartile range
-(`*_iqr`).
+bench version 3).
+
+Interleaving (bench version 4, paired()): the package environment and the native references
+on its states take turns of K environment steps (default 20, a few milliseconds): K steps of
+the package environment, then the native environment on those K states, then raw `mj_step`
+on them. A disturbance on a shared machine (another job on the core or in the caches, a
+clock change) lasts longer than a turn, so it falls on both sides of a ratio alike; with
+whole 1,000-step rollouts in sequence (version 3) it fell on one of them, and a repeat's
+ratio spread by +-0.1 (0.65 to 0.90 measured on a loaded machine, against 0.76 to 0.81 in
+turns of 20, same median). Between turns the package environment's callback is uninstalled
+(not timed), so the native steps never meet it; the first step of each turn installs it again
+(timed, so once per turn instead of once per rollout: it counts against the package
+environment). `*_held` and `*_per_step_install` are paired with their own native replays the
+same way. Each repeat runs every case once, in turn; each ratio is the median over the
+repeats of that repeat's ratio, with its interquartile range (`*_iqr`), and
+`ratio_vs_native_env_repeats` lists every repeat's headline ratio. Before the repeats, each
+case runs once untimed (first calls load compiled code).
 
 `stages_us_per_env_step` splits an environment step of both environments, the native one
-on the package environment's states (one extra rollout each, timers on): the action write
+on the package environment's states (one extra rollout each, timers on, one after the
+other, not in turns: the split, not the ratio): the action write
 (task.before_step), the physics' step (its checks and MuJoCo's steps) and within it
 `mj_step` (MuJoCo's steps, for the package environment with its compiled hydraulics), the
 reading (task.after_step: every observation, the reward from the ledger and the fall check
@@ -68,8 +81,11 @@ from mckibben_biped.robot import native_model
 # 2: like-for-like replay of the same states; medians of interleaved repeats with IQR.
 # 3: the package environment's callback stays installed between steps (per-step install timed
 #    apart); per-stage timers of both environments; the native task binds its arrays once.
-BENCH_VERSION = 3
+# 4: the package environment and the native one on its states in turns of CHUNK steps
+#    (paired()), instead of whole rollouts one after the other; each ratio is a repeat's.
+BENCH_VERSION = 4
 STEPS = 1000
+CHUNK = 20   # environment steps per turn (paired())
 _COST = [0.0]   # the clock's own cost per interval, s (run() calibrates it)
 # The stepping thread's CPU time, not wall time: on a shared machine, the time the thread
 # waits while other jobs run drops out (what they do to its caches does not). One reading
@@ -267,6 +283,88 @@ def replay(ref, acts, states, resets, raw: bool = False):
     return times
 
 
+def paired(env, ref, acts, install: str = "default", chunk: int = CHUNK, raw: bool = True):
+    """The package environment's rollout and the native reference on its states, in turns of
+    `chunk` environment steps: (seconds per step of the package environment, of the native
+    environment, of raw mj_step on the same states; the indices after which it reset).
+
+    Each turn runs `chunk` steps of the package environment (its state recorded before each,
+    not timed), then the native environment on those states (put into each, not timed, and
+    reset where the package environment reset), then raw `mj_step` on them. A disturbance of
+    a shared machine (another job on the core or in its caches, a frequency change) lasts
+    milliseconds to seconds, so it hits both sides of a turn alike; whole 1,000-step rollouts
+    one after the other (bench version 3) let it fall on one of them. A turn of 20 steps, a
+    few milliseconds, keeps each side warm in its own caches, as in a rollout.
+
+    `install` as in rollout(). Between turns the package environment's callback is
+    uninstalled (not timed), so that the native steps never meet it; the first step of a
+    turn installs it again (timed: once per turn, where a rollout does it once, which counts
+    against the package environment)."""
+    ph = env.physics
+    src, pstate = ph.data.ptr, ph.buffers.PSTATE
+    times, t_ref, t_raw = np.zeros(STEPS), np.zeros(STEPS), np.zeros(STEPS)
+    resets = []
+    nsub = int(round(ref.control_timestep() / ref.physics.timestep()))
+    m_ref, d_ref = ref.physics.model.ptr, ref.physics.data.ptr
+    t0 = _clock()
+    env.reset()
+    times[0] += _clock() - t0
+    t0 = _clock()
+    ref.reset()
+    t_ref[0] += _clock() - t0
+    i = 0
+    try:
+        while i < STEPS:
+            j0, shots, ends = i, [], []
+            if install == "per_step":
+                mujoco.set_mjcb_control(_foreign_callback)
+            with contextlib.ExitStack() as held:
+                if install == "held":
+                    held.enter_context(ph.bound())
+                while i < STEPS and i - j0 < chunk:
+                    shots.append((src.qpos.copy(), src.qvel.copy(), pstate.copy(), src.qacc_warmstart.copy(),
+                                  src.time))
+                    t0 = _clock()
+                    ts = env.step(acts[i])
+                    times[i] += _clock() - t0 - _COST[0]
+                    ends.append(ts.last())
+                    if ts.last():
+                        resets.append(i)
+                        held.close()   # a reset is refused inside bound()
+                        t0 = _clock()
+                        env.reset()
+                        times[i] += _clock() - t0
+                        if install == "held":
+                            held.enter_context(ph.bound())
+                    i += 1
+            if install == "per_step":
+                mujoco.set_mjcb_control(None)
+            ph.release()
+            for n, shot in enumerate(shots):
+                put = _restorer(env, ref, shot)
+                put()
+                t0 = _clock()
+                ref.step(acts[j0 + n])
+                t_ref[j0 + n] += _clock() - t0 - _COST[0]
+                ref._reset_next_step = False   # its episodes end where the package environment's did
+                if ends[n]:
+                    t0 = _clock()
+                    ref.reset()
+                    t_ref[j0 + n] += _clock() - t0
+            if raw:
+                for n, shot in enumerate(shots):
+                    _restorer(env, ref, shot)()
+                    ref.task.before_step(acts[j0 + n], ref.physics)
+                    t0 = _clock()
+                    mujoco.mj_step(m_ref, d_ref, nsub)
+                    t_raw[j0 + n] += _clock() - t0 - _COST[0]
+    finally:
+        if install == "per_step":
+            mujoco.set_mjcb_control(None)
+        ph.release()
+    return times, t_ref, (t_raw if raw else None), resets
+
+
 def _snapshots(env):
     """Record the package environment's state before each step, as copy-into-reference closures."""
     src = env.physics.data.ptr
@@ -392,51 +490,50 @@ def _stats(x) -> dict:
 
 
 def run(control_timestep: float = 0.01, cases=(("bundle", "torque"), ("single", "torque"), ("cylinder", "torque"),
-                                                 ("bundle", "muscle")), repeats: int = 7) -> dict:
+                                                 ("bundle", "muscle")), repeats: int = 7, chunk: int = CHUNK) -> dict:
     _COST[0] = _clock_cost()
     out = {"bench_version": BENCH_VERSION, "clock": "thread CPU time", "clock_cost_us": 1e6 * _COST[0],
-           "control_timestep_s": control_timestep, "repeats": repeats,
-           "env_steps": STEPS}
+           "control_timestep_s": control_timestep, "repeats": repeats, "env_steps": STEPS,
+           "steps_per_turn": chunk}
     setups = {}
     for actuation, action in cases:
         env = E.load(actuation=actuation, action=action, control_timestep=control_timestep)
         env.reset()
         ref = native_env(env)
         setups[f"{actuation}_{action}"] = (env, ref, _actions(env))
-    samples = {name: {k: [] for k in ("ours", "ours_held", "ours_per_step", "native_env", "raw", "native_own",
-                                      "resets")} for name in setups}
+        # untimed warm-up: first calls compile or load the compiled functions of both sides
+        paired(env, ref, setups[f"{actuation}_{action}"][2], chunk=chunk)
+        rollout(ref, setups[f"{actuation}_{action}"][2])
+    keys = ("ours", "native_env", "raw", "ours_held", "native_env_held", "ours_per_step", "native_env_per_step",
+            "native_own", "resets")
+    samples = {name: {k: [] for k in keys} for name in setups}
     for _ in range(repeats):
         for name, (env, ref, acts) in setups.items():
-            shots, record = _snapshots(env)
-            t_ours, resets = rollout(env, acts, record=record)
-            states = [_restorer(env, ref, s) for s in shots]
-            t_ref = replay(ref, acts, states, resets)
-            t_raw = replay(ref, acts, states, resets, raw=True)
-            t_held, _ = rollout(env, acts, install="held")
-            t_per_step, _ = rollout(env, acts, install="per_step")
-            t_own, _ = rollout(ref, acts)
             s = samples[name]
-            s["ours"].append(t_ours.sum())
-            s["ours_held"].append(t_held.sum())
-            s["ours_per_step"].append(t_per_step.sum())
-            s["native_env"].append(t_ref.sum())
-            s["raw"].append(t_raw.sum())
-            s["native_own"].append(t_own.sum())
+            t_ours, t_ref, t_raw, resets = paired(env, ref, acts, chunk=chunk)
+            t_held, t_ref_held, _, _ = paired(env, ref, acts, install="held", chunk=chunk, raw=False)
+            t_per_step, t_ref_per_step, _, _ = paired(env, ref, acts, install="per_step", chunk=chunk, raw=False)
+            t_own, _ = rollout(ref, acts)
+            for k, t in (("ours", t_ours), ("native_env", t_ref), ("raw", t_raw), ("ours_held", t_held),
+                         ("native_env_held", t_ref_held), ("ours_per_step", t_per_step),
+                         ("native_env_per_step", t_ref_per_step), ("native_own", t_own)):
+                s[k].append(t.sum())
             s["resets"].append(len(resets))
     for name, (env, ref, acts) in setups.items():
-        s = samples[name]
+        s = {k: np.array(v, float) for k, v in samples[name].items()}
         nsub = int(round(env.control_timestep() / env.physics.timestep()))
-        ours, held, per_step = np.array(s["ours"]), np.array(s["ours_held"]), np.array(s["ours_per_step"])
         r = {"sub_steps": nsub, "resets": int(np.median(s["resets"])),
-             "physics_steps_per_s": float(STEPS * nsub / np.median(ours)),
+             "physics_steps_per_s": float(STEPS * nsub / np.median(s["ours"])),
              "native_env_physics_steps_per_s": float(STEPS * nsub / np.median(s["native_env"])),
              "raw_mj_step_physics_steps_per_s": float(STEPS * nsub / np.median(s["raw"]))}
-        for key, num, den in (("ratio_vs_native_env", s["native_env"], ours),
-                              ("ratio_vs_native_env_held", s["native_env"], held),
-                              ("ratio_vs_native_env_per_step_install", s["native_env"], per_step),
-                              ("ratio_vs_raw_mj_step", s["raw"], ours),
-                              ("ratio_vs_native_env_own_states", s["native_own"], ours)):
-            r[key], r[key + "_iqr"] = _stats(np.array(num) / den)
+        for key, num, den in (("ratio_vs_native_env", s["native_env"], s["ours"]),
+                              ("ratio_vs_native_env_held", s["native_env_held"], s["ours_held"]),
+                              ("ratio_vs_native_env_per_step_install", s["native_env_per_step"], s["ours_per_step"]),
+                              ("ratio_vs_raw_mj_step", s["raw"], s["ours"]),
+                              ("ratio_vs_native_env_own_states", s["native_own"], s["ours"])):
+            r[key], r[key + "_iqr"] = _stats(num / den)
+        # every repeat's headline ratio, so that a reader sees the spread behind the median
+        r["ratio_vs_native_env_repeats"] = [round(float(x), 4) for x in s["native_env"] / s["ours"]]
         r["median_us_per_env_step"] = {k: float(1e6 * np.median(s[src]) / STEPS) for k, src in (
             ("package_env", "ours"), ("package_env_held", "ours_held"),
             ("package_env_per_step_install", "ours_per_step"), ("native_env", "native_env"),
@@ -450,12 +547,16 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m mckibben_biped.env_bench", description=__doc__.splitlines()[0])
     p.add_argument("--control-timestep", type=float, default=0.01)
     p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--steps-per-turn", type=int, default=CHUNK)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     if not 1 <= args.repeats <= 1000:
         print(f"env_bench: --repeats {args.repeats}: out of range [1, 1000]")
         return 2
-    out = run(args.control_timestep, repeats=args.repeats)
+    if not 1 <= args.steps_per_turn <= STEPS:
+        print(f"env_bench: --steps-per-turn {args.steps_per_turn}: out of range [1, {STEPS}]")
+        return 2
+    out = run(args.control_timestep, repeats=args.repeats, chunk=args.steps_per_turn)
     if args.json:
         from mckibben_biped.tools.io.files import write_json
         write_json(args.json, out)

@@ -1,0 +1,35 @@
+"""The environment bench's pairing (api/env_bench.py): what it times, never how fast."""
+from __future__ import annotations
+
+import mckibben_biped  # noqa: F401 - first: it picks MuJoCo's GL backend before mujoco is imported
+import mujoco
+import numpy as np
+
+from mckibben_biped import env as E
+from mckibben_biped import env_bench as EB
+
+
+def test_turns_step_the_same_rollout_and_leave_nothing_installed():
+    """Taking turns with the native references does not change the package environment's
+    rollout: the same actions end its episodes at the same steps as a rollout alone, whether its
+    callback stays installed, is held in bound(), or is installed per step beside another; every
+    step of both sides is timed once, and no callback is left installed."""
+    env = E.load(time_limit=0.3)   # 30-step episodes: dozens of resets within the 1,000 steps
+    env.reset()
+    ref = EB.native_env(env)
+    acts = EB._actions(env)
+    _, alone = EB.rollout(env, acts)
+    assert len(alone) > 20 and mujoco.get_mjcb_control() is None
+    for install, chunk in (("default", EB.CHUNK), ("held", 7), ("per_step", 1)):
+        t_ours, t_ref, t_raw, resets = EB.paired(env, ref, acts, install=install, chunk=chunk)
+        assert resets == alone, install
+        assert mujoco.get_mjcb_control() is None
+        assert t_ours.shape == t_ref.shape == (EB.STEPS,) and np.all(t_ours > 0.0) and np.all(t_ref > 0.0)
+        assert np.all(t_raw > 0.0)
+
+
+def test_bad_bench_arguments_are_one_line_exit_2(capsys):
+    assert EB.main(["--steps-per-turn", "0"]) == 2
+    assert EB.main(["--repeats", "0"]) == 2
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 2 and "--steps-per-turn 0" in out[0] and "--repeats 0" in out[1]
