@@ -21,10 +21,9 @@ every joint reference; knees and ankles track theirs unchanged):
 Signs: pitch (rooty) > 0 leans the torso forward; a hip torque tau > 0 (flexion, on
 the thigh) acts on the torso as +tau about the pitch axis.
 
-Developers: numba's on-disk cache of control_step (robot/step_logic.py) holds these
-functions compiled into it and does not notice when only this file changes; after an
-edit here delete robot/__pycache__/*.nbi and *.nbc (seen: a changed gain constant had
-no effect until then).
+These functions (and their gain constants) are compiled into control_step
+(robot/step_logic.py); its cache is keyed by the whole package's source
+(actuators/jit_cache.py), so an edit here recompiles it.
 """
 from __future__ import annotations
 

@@ -2,7 +2,8 @@
 
 Nothing here imports `nominal_model.py`, `effects.py`, `real_rig_forms.py`, `synthetic_trials.py` or `actuators.kernels`:
 the rig has its own force law, volume, fits, integration, effect forms and noise. Only the
-trial-set writer (`dataset.write_dataset`, file format, no physics) is shared.
+trial-set writer (`dataset.write_dataset`, file format, no physics) and the numba cache placement
+(`actuators.jit_cache`, no physics) are shared.
 
 The rig
 - fiber: the pantograph braid (alpha0, r0, l0) with *non-polynomial* true curves: blocked
@@ -29,7 +30,12 @@ import math
 import numba
 import numpy as np
 
+from mckibben_biped.actuators.jit_cache import keyed
+
 from .trial_set import atomic_write_json, write_dataset
+
+# cached under the package-keyed directory (actuators/jit_cache.py: numba's own cache checks one file)
+njit = keyed(numba.njit(cache=True))
 
 PATM = 101325.0
 FS = 500.0
@@ -117,7 +123,7 @@ class Fiber:
 
 # ------------------------------------------------------------------ integrators (RK4, numba)
 
-@numba.njit(cache=True)
+@njit
 def _rk4_servo(u, dt, wn, zeta, rate_max):
     """Valve + pressure loop: x'' = wn^2 (u - x) - 2 zeta wn x', with |x'| <= rate_max."""
     n = u.shape[0]
@@ -143,7 +149,7 @@ def _rk4_servo(u, dt, wn, zeta, rate_max):
     return y
 
 
-@numba.njit(cache=True)
+@njit
 def _rk4_lugre(vel, fc, dt, delta, stribeck, v_s, sigma1):
     """Stribeck-LuGre braid friction with a dimensionless bristle state s:
     ds/dt = v/delta (1 - s sgn(v) / g(v)), g = 1 + (stribeck - 1) exp(-(v/v_s)^2);
@@ -168,7 +174,7 @@ def _rk4_lugre(vel, fc, dt, delta, stribeck, v_s, sigma1):
     return out
 
 
-@numba.njit(cache=True)
+@njit
 def _rk4_mode(f_in, dt, wn, zeta):
     """Load-cell side of a rig mode: y'' + 2 zeta wn y' + wn^2 y = wn^2 f_in; y(0) = f_in(0)."""
     n = f_in.shape[0]
@@ -186,7 +192,7 @@ def _rk4_mode(f_in, dt, wn, zeta):
     return y
 
 
-@numba.njit(cache=True)
+@njit
 def _rk4_heat(power, dt, c_th, tau):
     """Temperature rise: C dT/dt = power - C T / tau."""
     n = power.shape[0]

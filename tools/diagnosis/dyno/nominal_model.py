@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 from scipy.signal import savgol_coeffs, savgol_filter
 
@@ -35,7 +34,7 @@ FLUIDS = ("hydraulic", "pneumatic")
 UNITS = {"force": "N", "flow": "m^3/s", "pressure": "Pa"}
 
 
-@numba.njit(cache=True)
+@K.jit_alloc
 def force_vec(p, eps, n, r0, alpha0, fcoef, ecoef):
     out = np.empty(p.shape[0])
     for i in range(p.shape[0]):
@@ -43,7 +42,7 @@ def force_vec(p, eps, n, r0, alpha0, fcoef, ecoef):
     return out
 
 
-@numba.njit(cache=True)
+@K.jit_alloc
 def volume_vec(eps, r0, l0, alpha0):
     out = np.empty(eps.shape[0])
     for i in range(eps.shape[0]):
@@ -51,7 +50,7 @@ def volume_vec(eps, r0, l0, alpha0):
     return out
 
 
-@numba.njit(cache=True)
+@K.jit_alloc
 def dvde_vec(eps, r0, l0, alpha0):
     out = np.empty(eps.shape[0])
     for i in range(eps.shape[0]):
@@ -59,7 +58,7 @@ def dvde_vec(eps, r0, l0, alpha0):
     return out
 
 
-@numba.njit(cache=True)
+@K.jit_alloc
 def lag1(u, dt, tau):
     """First-order lag tau y' = u - y, exact for u linear over each step; y(0) = u(0)."""
     y = np.empty(u.shape[0])

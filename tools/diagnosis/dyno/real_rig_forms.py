@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.signal import lsim
@@ -31,7 +30,7 @@ from mckibben_biped.actuators import kernels as K
 from . import nominal_model as M
 
 
-@numba.njit(cache=True)
+@K.jit_alloc
 def dahl_state(eps, strain_scale):
     """Dahl friction state z in [-1, 1]: dz/deps = (1 - z sgn(deps)) / strain_scale."""
     z = np.empty(eps.shape[0])
@@ -133,7 +132,7 @@ def _second_order(u, t, zeta, wn):
     return np.asarray(y, float)
 
 
-@numba.njit(cache=True)
+@K.jit_alloc
 def _rate_limited(u, t, tau, rate):
     y = np.empty(u.shape[0])
     y[0] = u[0]
