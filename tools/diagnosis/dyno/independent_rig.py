@@ -12,8 +12,9 @@ The rig
   with k = e_ideal / e_max(P), its own implementation of the tuned-force law;
 - rig.json declares cubic least-squares fits of the curves over the rated range, as a lab
   would (their error is reported in truth and is far below the force noise);
-- states integrated by classical RK4 on a 5 kHz grid, sampled at 500 Hz: valve, friction,
-  rig mode and temperature, each in its own small numba loop;
+- states integrated by classical RK4 on a 5 kHz grid, sampled at 500 Hz: friction and
+  temperature each in its own small numba loop, the valve and the rig mode in one
+  second-order loop (rate-limited for the valve);
 - noise: white plus an AR(1) component (corner ~40 Hz, 0.2 of the white level) on every
   channel, and 50 Hz hum on the load cell; i.e. coloured, not only white.
 
@@ -124,8 +125,11 @@ class Fiber:
 # ------------------------------------------------------------------ integrators (RK4, numba)
 
 @njit
-def _rk4_servo(u, dt, wn, zeta, rate_max):
-    """Valve + pressure loop: x'' = wn^2 (u - x) - 2 zeta wn x', with |x'| <= rate_max."""
+def _rk4_second_order(u, dt, wn, zeta, rate_max):
+    """x'' = wn^2 (u - x) - 2 zeta wn x', |x'| <= rate_max (math.inf: unlimited); x(0) = u(0), x'(0) = 0.
+
+    Two of the rig's states: the valve + pressure loop (rate-limited) and the load-cell side
+    of a rig mode (unlimited)."""
     n = u.shape[0]
     y = np.empty(n)
     x, v = u[0], 0.0
@@ -172,24 +176,6 @@ def _rk4_lugre(vel, fc, dt, delta, stribeck, v_s, sigma1):
         out[k] = fc[k] * (s + sigma1 * ds)
         s += dt * ds
     return out
-
-
-@njit
-def _rk4_mode(f_in, dt, wn, zeta):
-    """Load-cell side of a rig mode: y'' + 2 zeta wn y' + wn^2 y = wn^2 f_in; y(0) = f_in(0)."""
-    n = f_in.shape[0]
-    y = np.empty(n)
-    x, v = f_in[0], 0.0
-    for k in range(n):
-        y[k] = x
-        fk = f_in[k]
-        k1x, k1v = v, wn * wn * (fk - x) - 2 * zeta * wn * v
-        k2x, k2v = v + 0.5 * dt * k1v, wn * wn * (fk - x - 0.5 * dt * k1x) - 2 * zeta * wn * (v + 0.5 * dt * k1v)
-        k3x, k3v = v + 0.5 * dt * k2v, wn * wn * (fk - x - 0.5 * dt * k2x) - 2 * zeta * wn * (v + 0.5 * dt * k2v)
-        k4x, k4v = v + dt * k3v, wn * wn * (fk - x - dt * k3x) - 2 * zeta * wn * (v + dt * k3v)
-        x += dt / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
-        v += dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-    return y
 
 
 @njit
@@ -279,7 +265,7 @@ def simulate_trial(fib, cls, prm, n_act, t, eps, pcmd, clip_N=None):
     dt = t[1] - t[0]
     p = pcmd
     if cls == "valve_dynamics":
-        p = _rk4_servo(pcmd, dt, prm["wn_rad_s"], prm["zeta"], prm["rate_max_Pa_s"])
+        p = _rk4_second_order(pcmd, dt, prm["wn_rad_s"], prm["zeta"], prm["rate_max_Pa_s"])
     edot = np.gradient(eps, dt)
     pdot = np.gradient(p, dt)
     f1 = fib.tension(p, eps)                      # per fiber
@@ -309,7 +295,7 @@ def simulate_trial(fib, cls, prm, n_act, t, eps, pcmd, clip_N=None):
     f_meas, p_meas = f, p
     if cls == "structural_mode":
         wn = 2 * math.pi * prm["freq_hz"]
-        ring = _rk4_mode(f, dt, wn, prm["zeta"])
+        ring = _rk4_second_order(f, dt, wn, prm["zeta"], math.inf)
         # the cell reads the mode; the fiber end moves with it, so the flow carries it too
         f_meas = f + prm["coupling"] * 10.0 * (ring - f)
         x_end = prm["coupling"] * 10.0 * (ring - f) / max(float(np.max(f)), 1.0) * 0.002 * fib.l0

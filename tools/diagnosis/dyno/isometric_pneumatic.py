@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .trial_set import atomic_write_json, write_dataset
-from .independent_rig import FS, SUB, Fiber, _rk4_mode, coloured
+from .independent_rig import FS, SUB, Fiber, _rk4_second_order, coloured
 
 P_MAX = 620e3
 STEPS = 10
@@ -87,7 +87,7 @@ def make_isometric_pneumatic(outdir, seed: int = 0, form_error: float = 1.0, loo
             f = f - creep * 0.015 * f * (1.0 - np.exp(-np.where(dpk, 0.0, since) / 0.6))
             f = np.maximum(f, 0.0)
             if ring:
-                fr = _rk4_mode(f, dt, 2 * math.pi * 8.0, 0.08)
+                fr = _rk4_second_order(f, dt, 2 * math.pi * 8.0, 0.08, math.inf)
                 f = f + ring * (fr - f)
             k = slice(None, None, SUB)
             ns = t[k].size
