@@ -31,8 +31,7 @@ def test_any_changed_source_byte_changes_the_key(tmp_path):
     croots = [copy / str(i) for i in range(len(roots))]
     key = J.source_key(croots)
     assert key == J.source_key(roots), "the key depends on the tree's location, not only its content"
-    bundle = next(f for f in J.source_files(croots) if f.parts[-2:] == ("actuators", "bundle.py")
-                  or (f.name == "bundle.py" and f.parent.parent == copy))
+    bundle = next(f for f in J.source_files(croots) if f.name == "bundle.py")   # actuators/bundle.py
     original = bundle.read_bytes()
     bundle.write_bytes(original.replace(b"prompt_recruitment", b"prompt_recruitmenT", 1))
     assert J.source_key(croots) != key
@@ -98,13 +97,12 @@ def test_a_changed_callee_file_recompiles_its_caller(tmp_path, deco, stale):
 
 
 def _dispatchers():
-    import numba.core.registry
     from numba.core.dispatcher import Dispatcher
     seen = []
     for root in J.source_roots():
         for f in J.source_files([root]):
             text = f.read_text()
-            if "jit" not in text:
+            if "jit" not in text and "numba" not in text:
                 continue
             top = ("mckibben_biped",) if root.name in ("api", "mckibben_biped") else ("mckibben_biped", root.name)
             name = ".".join(top + f.relative_to(root).with_suffix("").parts)
