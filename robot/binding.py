@@ -39,11 +39,21 @@ class BindingError(RuntimeError):
 
 @intrinsic
 def _f64ptr(typingctx, addr):
-    """int64 address -> float64* (the address is a compile-time constant of the cfunc)."""
+    """int64 address -> float64* (a compile-time constant of the cfunc, or the log's, read per step)."""
     sig = types.CPointer(types.float64)(types.int64)
 
     def codegen(context, builder, signature, args):
         return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+    return sig, codegen
+
+
+@intrinsic
+def _i64ptr(typingctx, addr):
+    """int64 address -> int64* (a compile-time constant of the cfunc)."""
+    sig = types.CPointer(types.int64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.int64)))
     return sig, codegen
 
 
@@ -68,10 +78,11 @@ def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
     a_xquat, a_sens, ns = d.xquat.ctypes.data, d.sensordata.ctypes.data, max(m.nsensordata, 1)
     a_P, a_JP, a_MP, a_T = buf.P.ctypes.data, buf.JP.ctypes.data, buf.MP.ctypes.data, buf.T.ctypes.data
     a_S, a_ACC, a_X, a_AD = buf.S.ctypes.data, buf.ACC.ctypes.data, buf.PSTATE.ctypes.data, buf.ADOT.ctypes.data
-    a_LOG = buf.LOG.ctypes.data
+    # the log: whatever array buf.LOG_AT points to now (buf.log_into), read on every step
+    a_LOG_AT, log_cols = buf.LOG_AT.ctypes.data, buf.LOG.shape[1]
     a_SB, a_PW, a_TAU = buf.SB.ctypes.data, buf.PW.ctypes.data, buf.TAU.ctypes.data
     sP, sJP, sMP, sT = buf.P.shape, buf.JP.shape, buf.MP.shape, buf.T.shape
-    sS, sACC, sLOG = buf.S.shape, buf.ACC.shape, buf.LOG.shape
+    sS, sACC = buf.S.shape, buf.ACC.shape
     sSB, sPW, sTAU = buf.SB.shape, buf.PW.shape, buf.TAU.shape
     refused = L.S_REFUSED
     carray = numba.carray
@@ -81,6 +92,7 @@ def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
         if _address(d_ptr) != d_addr:
             _f64ptr(a_S)[refused] += 1.0   # not the bound MjData: refuse, visibly
             return
+        log_at = _i64ptr(a_LOG_AT)
         control_step(carray(_f64ptr(a_qpos), (nq,)), carray(_f64ptr(a_qvel), (nv,)),
                      carray(_f64ptr(a_alen), (nu,)), carray(_f64ptr(a_avel), (nu,)),
                      carray(_f64ptr(a_aforce), (nu,)), carray(_f64ptr(a_bias), (nv,)),
@@ -89,7 +101,7 @@ def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
                      carray(_f64ptr(a_JP), sJP), carray(_f64ptr(a_MP), sMP), carray(_f64ptr(a_SB), sSB),
                      carray(_f64ptr(a_T), sT), carray(_f64ptr(a_S), sS), carray(_f64ptr(a_PW), sPW),
                      carray(_f64ptr(a_TAU), sTAU), carray(_f64ptr(a_ACC), sACC), carray(_f64ptr(a_X), (nu,)),
-                     carray(_f64ptr(a_AD), (nu,)), carray(_f64ptr(a_LOG), sLOG))
+                     carray(_f64ptr(a_AD), (nu,)), carray(_f64ptr(log_at[0]), (log_at[1], log_cols)))
 
     return {"control": c_control}
 
@@ -104,7 +116,7 @@ def _python(d: mujoco.MjData, buf: L.Buffers):
             return
         step(dd.qpos, dd.qvel, dd.actuator_length, dd.actuator_velocity, dd.actuator_force,
              dd.qfrc_bias, dd.xpos, dd.xquat, dd.sensordata, dd.ctrl,
-             buf.P, buf.JP, buf.MP, buf.SB, buf.T, buf.S, buf.PW, buf.TAU, buf.ACC, buf.PSTATE, buf.ADOT, buf.LOG)
+             buf.P, buf.JP, buf.MP, buf.SB, buf.T, buf.S, buf.PW, buf.TAU, buf.ACC, buf.PSTATE, buf.ADOT, buf.log)
 
     return {"control": control}
 

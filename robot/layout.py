@@ -159,7 +159,25 @@ class Buffers:
         self.PSTATE = np.zeros(nu)
         self.ADOT = np.zeros(nu)
         self.LOG = np.zeros((log_cap, log_cols(nu, nbody)))
+        # The array the step logs into (LOG unless a run gives its own, `log_into`) and, for
+        # the compiled step, its address and rows: a run's step writes its rows in place, with
+        # no copy per chunk out of LOG.
+        self.log = self.LOG
+        self.LOG_AT = np.array([self.LOG.ctypes.data, log_cap], dtype=np.int64)
         self.S[S_LOG_CAP] = log_cap
         self.P[TABLE_N] = table_n
         self.P[NU] = nu
         self.P[NBODY] = nbody
+
+    def log_into(self, target: np.ndarray | None) -> None:
+        """Log rows into `target` (a C-contiguous float64 array of LOG's columns) from now on,
+        or into LOG again with None. The step writes target's row S_STEP - S_LOG_BASE, rows
+        up to its length (S_LOG_CAP). The caller keeps target alive while it is logged into
+        and calls log_into(None) before letting it go (Buffers holds a reference till then)."""
+        t = self.LOG if target is None else target
+        if t.dtype != np.float64 or t.ndim != 2 or t.shape[1] != self.LOG.shape[1] or not t.flags.c_contiguous:
+            raise ValueError(f"log target must be a C-contiguous float64 array of {self.LOG.shape[1]} columns")
+        self.log = t
+        self.LOG_AT[0] = t.ctypes.data
+        self.LOG_AT[1] = t.shape[0]
+        self.S[S_LOG_CAP] = t.shape[0]

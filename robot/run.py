@@ -1,8 +1,8 @@
 """The run loop: one gait, one actuation scheme, fixed-size arrays filled once.
 
-`simulate()` fills the buffers (robot/layout.py), binds the callbacks, steps MuJoCo in
-chunks with no Python per step, and copies each chunk's log out. Everything the user
-sees (Parquet, summary, plots, rerun) is written later from the returned `RunResult`.
+`simulate()` fills the buffers (robot/layout.py), binds the callbacks and steps MuJoCo in
+chunks with no Python per step; the step writes the log straight into the run's array.
+Everything the user sees (Parquet, summary, plots, rerun) is written later from the returned `RunResult`.
 """
 from __future__ import annotations
 
@@ -369,6 +369,8 @@ class Runner:
         if cfg.duration_s is None:
             raise InputError("--duration", None, "(0, 600] s")
         steps = int(round(cfg.duration_s / dt))
+        # the step writes every row straight into the run's log (buf.log_into): no copy per
+        # chunk; the chunks are where the run loop checks for a fall and feeds a recording
         log = np.zeros((steps, buf.LOG.shape[1]))
         chunk = buf.LOG.shape[0]
         legz = L.l_legz(m.nu)
@@ -377,31 +379,34 @@ class Runner:
         bar = _progress(steps, progress)
         t0, c0 = _time.perf_counter(), _time.thread_time()
         done = 0
-        with self.binding:
-            if on_chunk is not None:
-                on_chunk(log[:0])   # the stepping starts now
-            while done < steps:
-                k = min(chunk, steps - done)
-                start_log_chunk(buf)
-                mujoco.mj_step(m, d, nstep=k)
-                self.binding.check()   # every step of this chunk was the bound MjData's
-                log[done:done + k] = buf.LOG[:k]
-                seg = log[done:done + k]
-                bad = (seg[:, L.L_Z] + robot.torso_rest_z_m < FALL_TORSO_Z_M) | (seg[:, legz:legz + 6][:, [0, 1, 3, 4]].min(axis=1)
-                                                                  < CAPSULE_RADIUS_M)
-                done += k
-                if bar:
-                    bar.update(k)
-                if bad.any():
-                    fell = True
-                    i = int(np.argmax(bad))
-                    t_fall = float(seg[i, L.L_TIME])
-                    log = log[:done - k + i + 1]
+        buf.log_into(log)
+        buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]   # step 0 writes row 0
+        try:
+            with self.binding:
                 if on_chunk is not None:
-                    on_chunk(log[:done])   # after a fall, log ends at the fall
-                if fell:
-                    break
-            buf.ACC[:, LG.A_MECH_MJ] += pending_mujoco_work(d, buf)
+                    on_chunk(log[:0])   # the stepping starts now
+                while done < steps:
+                    k = min(chunk, steps - done)
+                    mujoco.mj_step(m, d, nstep=k)
+                    self.binding.check()   # every step of this chunk was the bound MjData's
+                    seg = log[done:done + k]
+                    bad = (seg[:, L.L_Z] + robot.torso_rest_z_m < FALL_TORSO_Z_M) | (
+                        seg[:, legz:legz + 6][:, [0, 1, 3, 4]].min(axis=1) < CAPSULE_RADIUS_M)
+                    done += k
+                    if bar:
+                        bar.update(k)
+                    if bad.any():
+                        fell = True
+                        i = int(np.argmax(bad))
+                        t_fall = float(seg[i, L.L_TIME])
+                        log = log[:done - k + i + 1]
+                    if on_chunk is not None:
+                        on_chunk(log[:done])   # after a fall, log ends at the fall
+                    if fell:
+                        break
+                buf.ACC[:, LG.A_MECH_MJ] += pending_mujoco_work(d, buf)
+        finally:
+            buf.log_into(None)   # the step never writes into the returned log again
         wall, cpu = _time.perf_counter() - t0, _time.thread_time() - c0
         energy1 = _mechanical_energy(m, d)
         if bar:

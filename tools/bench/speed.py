@@ -4,8 +4,8 @@ Every figure is the median of repeated samples, with its interquartile range (`*
 the figure's units; `*_iqr_rel`, over the median):
 - step rates: the same MJCF on MuJoCo's native actuators, stepped with no Python per step,
   against each scheme's full compiled step (playback, balance, recruitment, valves, ledger
-  and the per-step log, stepped in log-sized chunks as a run steps). One sample is the ratio
-  of sums t_native / t_scheme over `SUB_BLOCKS` alternating sub-blocks per side (native,
+  and the per-step log, written into a walk-long log as a run writes it, in a run's chunks).
+  One sample is the ratio of sums t_native / t_scheme over `SUB_BLOCKS` alternating sub-blocks per side (native,
   scheme, native, scheme, ...), each sub-block whole 10 s walk segments from the start pose
   (resets are not timed), the sums at least `block_s` of stepping per side. Both sides step
   the same number of steps, and load or clock drift that comes and goes within a sample
@@ -32,8 +32,8 @@ import mujoco
 import numpy as np
 
 import mckibben_biped.gaits as gaits
-from mckibben_biped.robot import native
-from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state, start_log_chunk
+from mckibben_biped.robot import layout as L, native
+from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.io.files import write_json
 
@@ -84,31 +84,38 @@ def _native_stepper(path: str):
 
 def _scheme_stepper(runner: Runner, actuation: str):
     """stepper(n) -> seconds spent stepping n steps of the full model under `actuation`: 10 s
-    segments from the start state, each stepped in chunks of the log's rows as Runner.run does."""
+    segments from the start state, each stepped in chunks of CHUNK_STEPS as Runner.run steps,
+    the step logging every row straight into a segment-long log (allocated once: a run's own
+    fresh log is in the walk's figures)."""
     cyc = gaits.load_gait("walk")
     cfg = RunConfig(actuation=actuation, duration_s=SEGMENT_S, speed_scale=1.0, compiled=runner.binding.compiled)
     m, d, buf = runner.robot.model, runner.d, runner.buf
     fill_buffers(buf, runner.robot, cyc, cfg, HIP_HEIGHT_M)   # the feedforward table once; state below per segment
-    fresh = {k: v.copy() for k, v in vars(buf).items() if isinstance(v, np.ndarray) and k != "LOG"}
+    fresh = {k: v.copy() for k, v in vars(buf).items() if isinstance(v, np.ndarray) and k not in ("LOG", "LOG_AT", "log")}
     seg = int(round(SEGMENT_S / m.opt.timestep))
     chunk = buf.LOG.shape[0]
+    log = np.zeros((seg, buf.LOG.shape[1]))
 
     def stepper(n: int) -> float:
         spent = 0.0
-        with runner.binding:
-            while n > 0:
-                for k, v in fresh.items():
-                    np.copyto(getattr(buf, k), v)
-                initial_state(runner.robot, d, cyc, cfg, HIP_HEIGHT_M)
-                left = min(seg, n)
-                n -= left
-                t0 = _clock()
-                while left > 0:
-                    k = min(chunk, left)
-                    start_log_chunk(buf)
-                    mujoco.mj_step(m, d, nstep=k)
-                    left -= k
-                spent += _clock() - t0
+        buf.log_into(log)
+        try:
+            with runner.binding:
+                while n > 0:
+                    for k, v in fresh.items():
+                        np.copyto(getattr(buf, k), v)
+                    initial_state(runner.robot, d, cyc, cfg, HIP_HEIGHT_M)
+                    buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
+                    left = min(seg, n)
+                    n -= left
+                    t0 = _clock()
+                    while left > 0:
+                        k = min(chunk, left)
+                        mujoco.mj_step(m, d, nstep=k)
+                        left -= k
+                    spent += _clock() - t0
+        finally:
+            buf.log_into(None)
         return spent
     return stepper
 
