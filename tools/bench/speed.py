@@ -207,8 +207,8 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
 
 def walk_speed(duration_s: float, reps: int, block_s: float = 1.0) -> dict:
     """realtime_factor_walk and rerun_overhead_ratio from `reps` samples, each summed over as many
-    default bundle walks as take >= block_s, alternating with the same walk recorded (what
-    `mckibben walk --rerun` runs)."""
+    default bundle walks as take >= block_s, paired with the same walk recorded (what `mckibben
+    walk --rerun` runs) in the order of `paired_sums`."""
     cfg = RunConfig(gait="walk", actuation="bundle", duration_s=duration_s)
     out = {}
     try:
@@ -225,29 +225,38 @@ def walk_speed(duration_s: float, reps: int, block_s: float = 1.0) -> dict:
         if recording:
             recording.walk_recorded(cfg, Path(tmp) / "warm.rrd")   # warm: rerun's import and first recording
         k = 0
+        loop = {"wall": 0.0, "cpu": 0.0}   # the run loops' own seconds in this sample
+
+        def plain():
+            t0 = time.perf_counter()
+            res = walking.walk(cfg)
+            seconds = time.perf_counter() - t0
+            loop["wall"] += res.wall_s
+            loop["cpu"] += res.meta["cpu_s"]
+            return seconds
+
+        def recorded():
+            # a new file each time, as `walk --rerun FILE` writes one (it refuses to replace a
+            # file without --force): renaming over an existing file makes ext4 allocate and
+            # start writing the new one's blocks at once, 1-8 ms that are not the recording's
+            nonlocal k
+            rrd = Path(tmp) / f"bench{k}.rrd"
+            k += 1
+            t0 = time.perf_counter()
+            recording.walk_recorded(cfg, rrd)
+            seconds = time.perf_counter() - t0
+            rrd.unlink()
+            return seconds
         for _ in range(reps):
-            wall = cpu = t_walk = t_rec = 0.0
-            for _ in range(per):
-                t0 = time.perf_counter()
-                res = walking.walk(cfg)
-                t_walk += time.perf_counter() - t0
-                wall += res.wall_s
-                cpu += res.meta["cpu_s"]
-                if recording:
-                    # a new file each time, as `walk --rerun FILE` writes one (it refuses to replace
-                    # a file without --force): renaming over an existing file makes ext4 allocate
-                    # and start writing the new one's blocks at once, 1-8 ms that are not the
-                    # recording's
-                    rrd = Path(tmp) / f"bench{k}.rrd"
-                    k += 1
-                    t0 = time.perf_counter()
-                    recording.walk_recorded(cfg, rrd)
-                    t_rec += time.perf_counter() - t0
-                    rrd.unlink()
-            rtf.append(per * duration_s / wall)
-            rtf_cpu.append(per * duration_s / cpu)
+            loop["wall"] = loop["cpu"] = 0.0
             if recording:
+                t_walk, t_rec = paired_sums(plain, recorded, per)
                 ratio.append(t_rec / t_walk)
+            else:
+                for _ in range(per):
+                    plain()
+            rtf.append(per * duration_s / loop["wall"])
+            rtf_cpu.append(per * duration_s / loop["cpu"])
     out["walks_per_sample"] = per
     _put(out, "realtime_factor_walk", spread(rtf))
     # the same walks on this thread's CPU clock: what the walk costs, without the waits for the
@@ -258,6 +267,22 @@ def walk_speed(duration_s: float, reps: int, block_s: float = 1.0) -> dict:
     else:
         out["rerun_overhead_ratio"] = None
     return out
+
+
+def paired_sums(first, second, pairs: int) -> tuple[float, float]:
+    """Sums of the seconds `first()` and `second()` return over `pairs` calls each, in the
+    order A B B A A B B A ...: a load or clock drift that grows or fades over the sample then
+    weighs on both sides alike to first order, where A B A B ... charges each pair's drift to
+    B alone."""
+    a = b = 0.0
+    for i in range(pairs):
+        if i % 2 == 0:
+            a += first()
+            b += second()
+        else:
+            b += second()
+            a += first()
+    return a, b
 
 
 def _diagnosis_time() -> dict:

@@ -47,3 +47,20 @@ def test_steps_for_rounds_up_to_whole_segments():
     assert speed.steps_for(lambda n: 1e-5 * n, 1.0, 10000) == 100000
     assert speed.steps_for(lambda n: 1.1e-5 * n, 1.0, 10000) == 100000   # 90,910 -> 10 segments
     assert speed.steps_for(lambda n: 1e-3 * n, 0.25, 10000) == 10000      # never under one segment
+
+
+def test_paired_sums_orders_abba_so_a_linear_drift_cancels():
+    order, clock = [], {"t": 0.0}
+
+    def side(name, cost):
+        def call():
+            order.append(name)
+            clock["t"] += 1.0
+            return cost * (1.0 + 0.05 * clock["t"])   # each call 5 % slower than the one before
+        return call
+    a, b = speed.paired_sums(side("a", 1.0), side("b", 1.1), 4)
+    assert order == ["a", "b", "b", "a", "a", "b", "b", "a"]
+    assert b / a == pytest.approx(1.1, rel=1e-12)   # drift cancels exactly over whole ABBA pairs
+    clock["t"], order[:] = 0.0, []
+    a, b = speed.paired_sums(side("a", 1.0), side("b", 1.1), 3)   # an odd count: one pair left over
+    assert order == ["a", "b", "b", "a", "a", "b"] and b / a > 1.1
