@@ -5,15 +5,15 @@ the figure's units; `*_iqr_rel`, over the median):
 - step rates: the same MJCF on MuJoCo's native actuators, stepped with no Python per step,
   against each scheme's full compiled step (playback, balance, recruitment, valves, ledger
   and the per-step log, written into a walk-long log as a run writes it, in a run's chunks).
-  One sample is the ratio of sums t_native / t_scheme over `SUB_BLOCKS` alternating sub-blocks per side (native,
-  scheme, native, scheme, ...), each sub-block whole 10 s walk segments from the start pose
+  One sample is the ratio of sums t_native / t_scheme over `SUB_BLOCKS` alternating
+  sub-blocks per side (native, scheme, native, scheme, ...), each sub-block whole 10 s walk segments from the start pose
   (resets are not timed), the sums at least `block_s` of stepping per side. Both sides step
   the same number of steps, and load or clock drift that comes and goes within a sample
   hits both sides alike, so it cancels in the ratio instead of in one of its terms;
 - `realtime_factor_walk`: simulated over wall seconds of default 10 s bundle walks (their run
-  loop: stepping, log copies, fall checks; `_cpu`: over the thread's CPU seconds), one sample
-  the sums over as many walks as take at least `block_s`; `rerun_overhead_ratio`: the same
-  walks alternating with the walk recorded, one sample the ratio of the two sums.
+  loop: stepping into a fresh log, fall checks; `_cpu`: over the thread's CPU seconds), one
+  sample the sums over as many walks as take at least `block_s`; `rerun_overhead_ratio`: the
+  same walks paired with the walk recorded (A B B A ...), one sample the ratio of the two sums.
   `native_realtime_factor` is the native model's, from the step-rate samples: the walk cannot
   beat it by more than its step-rate ratio.
 The load average before and after is stored: a loaded machine slows every figure, and the
@@ -37,10 +37,12 @@ from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, i
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.io.files import write_json
 
+# 5: the scheme's step logs into a walk-long log, as a run's step writes its rows in place (4: into
+#    the reused chunk buffer the run copied out of); a walk and its recorded twin in A B B A order
 # 4: a sample is the ratio of sums over SUB_BLOCKS alternating native / scheme sub-blocks (whole
 #    walk segments) totalling >= block_s per side; walk figures summed over walks of >= block_s;
 # 3: one native and one scheme block of >= 1 s back to back per sample; 2: 10,000-step pairs
-BENCH_VERSION = 4
+BENCH_VERSION = 5
 SUB_BLOCKS = 10         # alternations per sample and side
 # Step blocks are timed on this thread's CPU clock: on a shared machine the wall clock also
 # counts the time other processes hold the core, which is no cost of the step (the walk's
