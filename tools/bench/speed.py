@@ -6,10 +6,10 @@ the figure's units; `*_iqr_rel`, over the median):
   against each scheme's full compiled step (playback, balance, recruitment, valves, ledger
   and the per-step log, written into a walk-long log as a run writes it, in a run's chunks).
   One sample is the ratio of sums t_native / t_scheme over `SUB_BLOCKS` alternating
-  sub-blocks per side (native, scheme, native, scheme, ...), each sub-block whole 10 s walk segments from the start pose
-  (resets are not timed), the sums at least `block_s` of stepping per side. Both sides step
-  the same number of steps, and load or clock drift that comes and goes within a sample
-  hits both sides alike, so it cancels in the ratio instead of in one of its terms;
+  sub-blocks per side (native, scheme, native, scheme, ...), each sub-block whole 10 s walk
+  segments from the start pose (resets are not timed), the sums at least `block_s` of
+  stepping per side. Both sides step the same number of steps, and load or clock drift that
+  comes and goes within a sample hits both sides alike, so it cancels in the ratio instead of in one of its terms;
 - `realtime_factor_walk`: simulated over wall seconds of default 10 s bundle walks (their run
   loop: stepping into a fresh log, fall checks; `_cpu`: over the thread's CPU seconds), one
   sample the sums over as many walks as take at least `block_s`; `rerun_overhead_ratio`: the
