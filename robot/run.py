@@ -379,8 +379,7 @@ class Runner:
         bar = _progress(steps, progress)
         t0, c0 = _time.perf_counter(), _time.thread_time()
         done = 0
-        buf.log_into(log)
-        buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]   # step 0 writes row 0
+        log_rows_into(buf, log)
         try:
             with self.binding:
                 if on_chunk is not None:
@@ -427,6 +426,13 @@ def pump_totals(buf, nu: int) -> dict:
     t["pressure_end_Pa"] = float(buf.S[s0 + SUP.SS_P])
     t["pressure_min_Pa"] = float(buf.S[s0 + SUP.SS_SIZE + SUP.SA_SIZE])
     return t
+
+
+def log_rows_into(buf: L.Buffers, log: np.ndarray) -> None:
+    """The next step writes row 0 of `log`, each later step the next row, up to log's length
+    (Buffers.log_into: call buf.log_into(None) before letting log go)."""
+    buf.log_into(log)
+    buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
 
 
 def start_log_chunk(buf: L.Buffers, skip: int = 0) -> None:

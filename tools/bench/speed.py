@@ -32,8 +32,8 @@ import mujoco
 import numpy as np
 
 import mckibben_biped.gaits as gaits
-from mckibben_biped.robot import layout as L, native
-from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state
+from mckibben_biped.robot import native
+from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state, log_rows_into
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.io.files import write_json
 
@@ -100,14 +100,13 @@ def _scheme_stepper(runner: Runner, actuation: str):
 
     def stepper(n: int) -> float:
         spent = 0.0
-        buf.log_into(log)
         try:
             with runner.binding:
                 while n > 0:
                     for k, v in fresh.items():
                         np.copyto(getattr(buf, k), v)
                     initial_state(runner.robot, d, cyc, cfg, HIP_HEIGHT_M)
-                    buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
+                    log_rows_into(buf, log)   # after the state copy: it sets the rows logged
                     left = min(seg, n)
                     n -= left
                     t0 = _clock()
