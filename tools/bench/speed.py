@@ -4,16 +4,16 @@ Every figure is the median of repeated samples, with its interquartile range (`*
 the figure's units; `*_iqr_rel`, over the median):
 - step rates: the same MJCF on MuJoCo's native actuators, stepped with no Python per step,
   against each scheme's full compiled step (playback, balance, recruitment, valves, ledger
-  and the per-step log, stepped in log-sized chunks as a run steps). One sample is the ratio
-  of sums t_native / t_scheme over `SUB_BLOCKS` alternating sub-blocks per side (native,
-  scheme, native, scheme, ...), each sub-block whole 10 s walk segments from the start pose
-  (resets are not timed), the sums at least `block_s` of stepping per side. Both sides step
-  the same number of steps, and load or clock drift that comes and goes within a sample
-  hits both sides alike, so it cancels in the ratio instead of in one of its terms;
+  and the per-step log, written into a walk-long log as a run writes it, in a run's chunks).
+  One sample is the ratio of sums t_native / t_scheme over `SUB_BLOCKS` alternating
+  sub-blocks per side (native, scheme, native, scheme, ...), each sub-block whole 10 s walk
+  segments from the start pose (resets are not timed), the sums at least `block_s` of
+  stepping per side. Both sides step the same number of steps, and load or clock drift that
+  comes and goes within a sample hits both sides alike, so it cancels in the ratio instead of in one of its terms;
 - `realtime_factor_walk`: simulated over wall seconds of default 10 s bundle walks (their run
-  loop: stepping, log copies, fall checks; `_cpu`: over the thread's CPU seconds), one sample
-  the sums over as many walks as take at least `block_s`; `rerun_overhead_ratio`: the same
-  walks alternating with the walk recorded, one sample the ratio of the two sums.
+  loop: stepping into a fresh log, fall checks; `_cpu`: over the thread's CPU seconds), one
+  sample the sums over as many walks as take at least `block_s`; `rerun_overhead_ratio`: the
+  same walks paired with the walk recorded (A B B A ...), one sample the ratio of the two sums.
   `native_realtime_factor` is the native model's, from the step-rate samples: the walk cannot
   beat it by more than its step-rate ratio.
 The load average before and after is stored: a loaded machine slows every figure, and the
@@ -33,14 +33,16 @@ import numpy as np
 
 import mckibben_biped.gaits as gaits
 from mckibben_biped.robot import native
-from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state, start_log_chunk
+from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state, log_rows_into
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.io.files import write_json
 
+# 5: the scheme's step logs into a walk-long log, as a run's step writes its rows in place (4: into
+#    the reused chunk buffer the run copied out of); a walk and its recorded twin in A B B A order
 # 4: a sample is the ratio of sums over SUB_BLOCKS alternating native / scheme sub-blocks (whole
 #    walk segments) totalling >= block_s per side; walk figures summed over walks of >= block_s;
 # 3: one native and one scheme block of >= 1 s back to back per sample; 2: 10,000-step pairs
-BENCH_VERSION = 4
+BENCH_VERSION = 5
 SUB_BLOCKS = 10         # alternations per sample and side
 # Step blocks are timed on this thread's CPU clock: on a shared machine the wall clock also
 # counts the time other processes hold the core, which is no cost of the step (the walk's
@@ -84,31 +86,37 @@ def _native_stepper(path: str):
 
 def _scheme_stepper(runner: Runner, actuation: str):
     """stepper(n) -> seconds spent stepping n steps of the full model under `actuation`: 10 s
-    segments from the start state, each stepped in chunks of the log's rows as Runner.run does."""
+    segments from the start state, each stepped in chunks of CHUNK_STEPS as Runner.run steps,
+    the step logging every row straight into a segment-long log (allocated once: a run's own
+    fresh log is in the walk's figures)."""
     cyc = gaits.load_gait("walk")
     cfg = RunConfig(actuation=actuation, duration_s=SEGMENT_S, speed_scale=1.0, compiled=runner.binding.compiled)
     m, d, buf = runner.robot.model, runner.d, runner.buf
     fill_buffers(buf, runner.robot, cyc, cfg, HIP_HEIGHT_M)   # the feedforward table once; state below per segment
-    fresh = {k: v.copy() for k, v in vars(buf).items() if isinstance(v, np.ndarray) and k != "LOG"}
+    fresh = {k: v.copy() for k, v in vars(buf).items() if isinstance(v, np.ndarray) and k not in ("LOG", "LOG_AT", "log")}
     seg = int(round(SEGMENT_S / m.opt.timestep))
     chunk = buf.LOG.shape[0]
+    log = np.zeros((seg, buf.LOG.shape[1]))
 
     def stepper(n: int) -> float:
         spent = 0.0
-        with runner.binding:
-            while n > 0:
-                for k, v in fresh.items():
-                    np.copyto(getattr(buf, k), v)
-                initial_state(runner.robot, d, cyc, cfg, HIP_HEIGHT_M)
-                left = min(seg, n)
-                n -= left
-                t0 = _clock()
-                while left > 0:
-                    k = min(chunk, left)
-                    start_log_chunk(buf)
-                    mujoco.mj_step(m, d, nstep=k)
-                    left -= k
-                spent += _clock() - t0
+        try:
+            with runner.binding:
+                while n > 0:
+                    for k, v in fresh.items():
+                        np.copyto(getattr(buf, k), v)
+                    initial_state(runner.robot, d, cyc, cfg, HIP_HEIGHT_M)
+                    log_rows_into(buf, log)   # after the state copy: it sets the rows logged
+                    left = min(seg, n)
+                    n -= left
+                    t0 = _clock()
+                    while left > 0:
+                        k = min(chunk, left)
+                        mujoco.mj_step(m, d, nstep=k)
+                        left -= k
+                    spent += _clock() - t0
+        finally:
+            buf.log_into(None)
         return spent
     return stepper
 
@@ -200,8 +208,8 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
 
 def walk_speed(duration_s: float, reps: int, block_s: float = 1.0) -> dict:
     """realtime_factor_walk and rerun_overhead_ratio from `reps` samples, each summed over as many
-    default bundle walks as take >= block_s, alternating with the same walk recorded (what
-    `mckibben walk --rerun` runs)."""
+    default bundle walks as take >= block_s, paired with the same walk recorded (what `mckibben
+    walk --rerun` runs) in the order of `paired_sums`."""
     cfg = RunConfig(gait="walk", actuation="bundle", duration_s=duration_s)
     out = {}
     try:
@@ -218,29 +226,38 @@ def walk_speed(duration_s: float, reps: int, block_s: float = 1.0) -> dict:
         if recording:
             recording.walk_recorded(cfg, Path(tmp) / "warm.rrd")   # warm: rerun's import and first recording
         k = 0
+        loop = {"wall": 0.0, "cpu": 0.0}   # the run loops' own seconds in this sample
+
+        def plain():
+            t0 = time.perf_counter()
+            res = walking.walk(cfg)
+            seconds = time.perf_counter() - t0
+            loop["wall"] += res.wall_s
+            loop["cpu"] += res.meta["cpu_s"]
+            return seconds
+
+        def recorded():
+            # a new file each time, as `walk --rerun FILE` writes one (it refuses to replace a
+            # file without --force): renaming over an existing file makes ext4 allocate and
+            # start writing the new one's blocks at once, 1-8 ms that are not the recording's
+            nonlocal k
+            rrd = Path(tmp) / f"bench{k}.rrd"
+            k += 1
+            t0 = time.perf_counter()
+            recording.walk_recorded(cfg, rrd)
+            seconds = time.perf_counter() - t0
+            rrd.unlink()
+            return seconds
         for _ in range(reps):
-            wall = cpu = t_walk = t_rec = 0.0
-            for _ in range(per):
-                t0 = time.perf_counter()
-                res = walking.walk(cfg)
-                t_walk += time.perf_counter() - t0
-                wall += res.wall_s
-                cpu += res.meta["cpu_s"]
-                if recording:
-                    # a new file each time, as `walk --rerun FILE` writes one (it refuses to replace
-                    # a file without --force): renaming over an existing file makes ext4 allocate
-                    # and start writing the new one's blocks at once, 1-8 ms that are not the
-                    # recording's
-                    rrd = Path(tmp) / f"bench{k}.rrd"
-                    k += 1
-                    t0 = time.perf_counter()
-                    recording.walk_recorded(cfg, rrd)
-                    t_rec += time.perf_counter() - t0
-                    rrd.unlink()
-            rtf.append(per * duration_s / wall)
-            rtf_cpu.append(per * duration_s / cpu)
+            loop["wall"] = loop["cpu"] = 0.0
             if recording:
+                t_walk, t_rec = paired_sums(plain, recorded, per)
                 ratio.append(t_rec / t_walk)
+            else:
+                for _ in range(per):
+                    plain()
+            rtf.append(per * duration_s / loop["wall"])
+            rtf_cpu.append(per * duration_s / loop["cpu"])
     out["walks_per_sample"] = per
     _put(out, "realtime_factor_walk", spread(rtf))
     # the same walks on this thread's CPU clock: what the walk costs, without the waits for the
@@ -251,6 +268,22 @@ def walk_speed(duration_s: float, reps: int, block_s: float = 1.0) -> dict:
     else:
         out["rerun_overhead_ratio"] = None
     return out
+
+
+def paired_sums(first, second, pairs: int) -> tuple[float, float]:
+    """Sums of the seconds `first()` and `second()` return over `pairs` calls each, in the
+    order A B B A A B B A ...: a load or clock drift that grows or fades over the sample then
+    weighs on both sides alike to first order, where A B A B ... charges each pair's drift to
+    B alone."""
+    a = b = 0.0
+    for i in range(pairs):
+        if i % 2 == 0:
+            a += first()
+            b += second()
+        else:
+            b += second()
+            a += first()
+    return a, b
 
 
 def _diagnosis_time() -> dict:
