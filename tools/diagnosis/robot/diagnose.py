@@ -62,6 +62,16 @@ KINDS = ("angle", "pressure", "flow", "fibers", "power", "force")
 # picks a point of a plateau; the mean cycle's coarse profile grows steadily with the parameter
 # error (1 %: 365, 10 %: 850-1060, 50 %: 1700; nominal 9660, truth 1.3). Scores are unchanged.
 FIT_PHASE_BINS = 10
+# The score's floor includes the replay's own switching: a replay that is not bit-identical to the
+# one that made a log drifts from it cycle by cycle (valve switching and fiber recruitment flip at
+# the smallest change), so even the right effect at parameters a hair from the truth leaves more
+# than the sensor noise (a shank mass 7e-5 off its truth closed 0.31 of the gap, the truth 1.01).
+# Each fitted candidate is replayed twice more with its scaled parameters moved by +-HAIR_U (0.1 %
+# of the reference step: 1.5 mN m of friction loss, 2.5e-4 of a mass scale, far below any fit's
+# resolution); the held-out gap between its replay and those two is what a replay of that
+# parameter set can reproduce, and it is added (in quadrature, independent of the sensor noise) to
+# the noise floor of the gap closed: (before - after) / (before - sqrt(floor^2 + drift^2)).
+HAIR_U = 1e-3
 
 
 class BinnedRunGap:
@@ -414,11 +424,43 @@ def _bic(rss, n, k):
     return n * math.log(max(rss, 1e-300) / n) + k * math.log(n)
 
 
-def _closed(before, after, floor):
-    d = before - floor
-    if not (d > 0) or before < 2.0 * floor and floor > 0:
+def _closed(before, after, floor, drift=0.0):
+    """Share of the gap above its floor that a candidate closes. `drift`: the replay's own switching
+    drift (HAIR_U), added to the floor in quadrature; None where the gap before is under 2x the
+    sensor floor (the effect does not show in that figure) or not above the combined floor."""
+    if not (before - floor > 0) or before < 2.0 * floor and floor > 0:
+        return None
+    d = before - math.hypot(floor, drift)
+    if not (d > 0):
         return None
     return float((before - after) / d)
+
+
+def _hairs(eff, tgt, u):
+    """The two setups a hair (HAIR_U in the scaled parameters, inside the bounds) either side of u."""
+    lo, hi = _ubounds(eff)
+    u = np.asarray(u, dtype=float)
+    out = []
+    for sgn in (1.0, -1.0):
+        uh = u + sgn * HAIR_U
+        uh = np.where((uh < lo) | (uh > hi), u - sgn * HAIR_U, uh)   # at a bound: the other side
+        out.append(eff.apply(Setup(), tgt, _vals(eff, uh)))
+    return out
+
+
+def replay_drift(pb: BinnedRunGap, Y, hairs: list, ho: str, E_ref: float) -> dict:
+    """The held-out gap (combined, angle RMS, supply energy) between a replay and its replays a
+    hair apart: the mean over the hairs of their squared gaps, in the units of the score."""
+    n = (pb.n_cycles if ho == "train" else pb.n_cycles - pb.n_train) * D.N_BINS
+    sl = slice(0, pb.n_train) if ho == "train" else slice(pb.n_train, pb.n_cycles)
+    m = pb.kind == "angle"
+    g2, a2, e2 = [], [], []
+    for Yh in hairs:
+        g2.append(float(np.sum(((Y[sl] - Yh[sl]) / pb.scale) ** 2)) / (n * len(pb.chans)))
+        a2.append(float(np.mean((Y[sl][..., m] - Yh[sl][..., m]) ** 2)))
+        e2.append((pb.energy(Yh, ho) - E_ref) ** 2)
+    return {"gap": math.sqrt(np.mean(g2)), "angle_rad": math.sqrt(np.mean(a2)), "energy_J": math.sqrt(np.mean(e2)),
+            "hair_u": HAIR_U, "replays": len(hairs)}
 
 
 def gap_shares(pb: BinnedRunGap, Ysim, label: str) -> dict:
@@ -621,8 +663,9 @@ def _rank(pb: BinnedRunGap, Ynom, pool, top_k, progress, t0, g):
         fits = [(u, info) for u, info, _, _ in got]
         pb.sim.n_sims += sum(x[2] for x in got)
         pb.sim.sim_s += sum(x[3] for x in got)
-        _prefetch(pb, pool, [REGISTRY[s["effect"]].apply(Setup(), s["target"], _vals(REGISTRY[s["effect"]], u))
-                             for s, (u, _) in zip(top, fits)], "all")
+        _prefetch(pb, pool, [st for s, (u, _) in zip(top, fits)
+                             for st in [REGISTRY[s["effect"]].apply(Setup(), s["target"], _vals(REGISTRY[s["effect"]], u))]
+                             + _hairs(REGISTRY[s["effect"]], s["target"], u)], "all")
     else:
         fits = [fit(pb, REGISTRY[s["effect"]], s["target"], s["u"], s["u_axes"]) for s in top]
     ranking = []
@@ -639,6 +682,7 @@ def _rank(pb: BinnedRunGap, Ynom, pool, top_k, progress, t0, g):
             entry.update({"params": _vals(eff, s["u"]), "fit": "screen only (train cycles, linear estimate)",
                           "train_rss": s["screen_rss_fraction"] * pb.rss(Ynom, "train"), "heldout_rss": None,
                           "heldout_gap_before": gap(rss_nom), "heldout_gap_after": None, "gap_closed": None,
+                          "gap_closed_sensor_floor": None, "replay_drift": None,
                           "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": None,
                           "gap_closed_angle": None, "heldout_energy_gap_before_J": e_before,
                           "heldout_energy_gap_after_J": None, "gap_closed_energy": None, "delta_bic": None,
@@ -650,17 +694,22 @@ def _rank(pb: BinnedRunGap, Ynom, pool, top_k, progress, t0, g):
         _stage(progress, t0, f"fitted {i + 1}/{top_k}: {s['effect']} {s['target'] or ''}".rstrip())
         rss = pb.rss(Y, "heldout")
         dbic = bic_nom - _bic(rss, n_ho, k)
-        gc = _closed(gap(rss_nom), gap(rss), g_floor)
+        # what a replay of this parameter set can reproduce (HAIR_U): the score's floor includes it
+        dr = replay_drift(pb, Y, [pb.features(h)[0] for h in _hairs(eff, s["target"], u)], ho, pb.energy(Y, ho))
+        gc = _closed(gap(rss_nom), gap(rss), g_floor, dr["gap"])
         a_after = pb.angle_gap(Y, ho)
         e_after = abs(pb.energy(Y, ho) - E_log)
         entry.update({"params": _vals(eff, u), "fit": "optimised",
                       "train_rss": pb.rss(Y, "train"), "heldout_rss": rss,
                       "heldout_gap_before": gap(rss_nom), "heldout_gap_after": gap(rss),
                       "gap_closed": gc,
+                      # the same against the sensor floor alone (the score before the replay drift)
+                      "gap_closed_sensor_floor": _closed(gap(rss_nom), gap(rss), g_floor),
+                      "replay_drift": dr,
                       "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": a_after,
-                      "gap_closed_angle": _closed(a_before, a_after, a_floor),
+                      "gap_closed_angle": _closed(a_before, a_after, a_floor, dr["angle_rad"]),
                       "heldout_energy_gap_before_J": e_before, "heldout_energy_gap_after_J": e_after,
-                      "gap_closed_energy": _closed(e_before, e_after, e_floor),
+                      "gap_closed_energy": _closed(e_before, e_after, e_floor, dr["energy_J"]),
                       "delta_bic": dbic,
                       "params_interval_95": info.get("interval_95"),
                       "optimizer": info.get("optimizer")})
@@ -817,4 +866,4 @@ def diagnosis_thresholds(max_cycles: int = MAX_CYCLES) -> dict:
             "id_parent_share": RID.PARENT_SHARE, "id_parent_chi2_min": RID.PARENT_CHI2_MIN,
             "id_parent_corr_min": RID.PARENT_CORR_MIN, "id_sys_fraction": RID.SYS_FRACTION,
             "fall_margin_s": D.FALL_MARGIN_S, "min_cycles_for_ranking": D.MIN_CYCLES,
-            "RES": RESOLUTION_FLOOR, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles, "top_k_fitted": TOP_K}
+            "replay_hair_u": HAIR_U, "RES": RESOLUTION_FLOOR, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles, "top_k_fitted": TOP_K}

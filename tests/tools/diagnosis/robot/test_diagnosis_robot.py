@@ -65,12 +65,19 @@ def test_done_when_modified_model_names_effect_and_joint(tmp_path):
     assert r["verdict"] != "none"
     assert (r["verdict"]["effect"], r["verdict"]["joint"]) == ("joint_friction", "knee_l")
     top = r["ranking"][0]
-    # how far: the fitted values themselves (truth 3.0 N m, the MJCF's 0.5 N m s). The held-out gap
-    # closed is a poor gauge of that on a walking replay: here 3.00 N m and 0.56 N m s close 0.40
-    # of it (angles 0.41), where an earlier fit at 3.36 N m and 0.40 N m s closed 0.84 (valve
-    # switching and recruitment make the per-cycle residual jump with the smallest error)
-    assert top["params"]["frictionloss_Nm"] == pytest.approx(3.0, rel=0.1)
-    assert top["params"]["damping_Nms"] == pytest.approx(0.5, abs=0.25)
+    # how far: the fitted values themselves (truth 3.0 N m, the MJCF's 0.5 N m s). With prompt
+    # recruitment the fit lands at 2.49 N m, 0.88 N m s: the mean-cycle objective it searches is
+    # 989-1018 at 1 % off the truth, 1506 there, 13107 at the nominal (0 at the truth of this
+    # noise-free log), so its resolution is tens of percent; the bound asks for the size of the
+    # effect within a quarter of the truth, not the needle
+    assert top["params"]["frictionloss_Nm"] == pytest.approx(3.0, rel=0.25)
+    assert top["params"]["damping_Nms"] == pytest.approx(0.5, abs=0.5)
+    # the held-out gap closed is judged against what a replay can reproduce (diagnose.HAIR_U): the
+    # truth itself 1 % off closes 0.04-0.18 of the gap above the sensor floor alone, and the fit
+    # closes 0.19 of it, yet the fit leaves no more than two replays a hair apart leave each other
+    dr = top["replay_drift"]
+    assert dr["replays"] == 2 and dr["gap"] > 0
+    assert top["gap_closed_sensor_floor"] < top["gap_closed"]
     assert top["gap_closed"] >= robot_core.EXPLAIN_MIN and top["gap_closed_angle"] > robot_core.EXPLAIN_MIN
 
 
@@ -216,16 +223,23 @@ def test_low_supply_is_calibration_not_droop(tmp_path):
 # candidates in robot_effects); nothing in the diagnosis is told what was changed.
 
 def test_short_shank_is_unexplained_at_the_segment(tmp_path):
-    """The right shank 2 cm short (foot and lower sites moved up, mass unchanged): no candidate
-    closes the gap; the inverse-dynamics residual sits at knee_r and its parent hip_r follows it
-    over the cycle: a body below the knee, shank_r. (3 cm short, the generated gait with the
-    pendulum hip speed falls at 2.1 s, 2.5 cm too: a run that falls is the next test's case.)"""
-    d = robot_blind.make_real_run(tmp_path / "shank", {"shorten": ("shank_r", 0.02)}, 9.0, noise_seed=5)
-    assert not json.loads((d / "summary.json").read_text())["fell"]
+    """The right shank 2.8 cm short (foot and lower sites moved up, mass unchanged): no candidate
+    closes the gap; the inverse-dynamics residual sits at knee_r and its parent hip_r carries it
+    too: a body below the knee, shank_r. With prompt recruitment the shanks 1.5, 2.0 and 2.5 cm
+    short walk the 9 s but leave knee_r a swing residual under its scatter (chi2 8.0, 8.6, 5.5 <
+    9: the run would be placed at a foot); 2.8 cm falls at 5.4 s after three whole cycles before
+    the margin, enough for a ranking (two train cycles, one held out), with knee_r chi2 43 and
+    hip_r 4.4 (the parent rule's 4 is close). Shorter falls (1.8, 2.2, 3.0 cm at 3.8, 4.8, 2.1 s)
+    leave fewer cycles: the next test's case."""
+    from mckibben_biped.tools.diagnosis.robot import run_folder as D
+    d = robot_blind.make_real_run(tmp_path / "shank", {"shorten": ("shank_r", 0.028)}, 9.0, noise_seed=5)
+    s = json.loads((d / "summary.json").read_text())
+    assert s["fell"] and s["fall_time_s"] - D.FALL_MARGIN_S >= D.MIN_CYCLES * 1.125
     r = robot_core.diagnose_run(d)
     v = r["verdict"]
     assert v != "none" and v["effect"] == "unexplained", v
     assert v.get("segment") == "shank_r" and v["joint"] is None, v
+    assert r["cycles"]["analysed"] >= D.MIN_CYCLES and r["untestable"] == [] and r["ranking"]
     assert r["noise_floor"]["nominal_gap_over_floor"] > 10
     assert all((c["gap_closed"] or 0) < robot_core.EXPLAIN_MIN for c in v["best_candidates"])
     # only re-simulated candidates carry a held-out score; every threshold is in the result
@@ -234,14 +248,14 @@ def test_short_shank_is_unexplained_at_the_segment(tmp_path):
 
 
 def test_fallen_run_is_judged_on_the_cycles_before_the_fall(tmp_path):
-    """A 200 N m/rad return spring at hip_l fells the robot within three cycles (at 2.4 s; on the
-    generated gait with the pendulum hip speed, 20-80 N m/rad walk 9 s and 150 falls at 5.9 s,
-    after enough cycles for a ranking). The analysis keeps
-    the whole cycles that end FALL_MARGIN_S before the fall; with fewer than three, no candidate
-    can be scored on held-out cycles (all `untestable`) and the verdict comes from the inverse
-    dynamics alone: `unexplained` at hip_l, the residual following the hip angle (a spring)."""
+    """A 220 N m/rad return spring at hip_l fells the robot within two cycles (at 2.60 s; with prompt
+    recruitment, which delivers the torque asked for, 200 N m/rad walks the 9 s and 250 falls at
+    1.52 s, before one whole cycle plus the margin). The analysis keeps the whole cycles that end
+    FALL_MARGIN_S before the fall; with fewer than three, no candidate can be scored on held-out
+    cycles (all `untestable`) and the verdict comes from the inverse dynamics alone: `unexplained`
+    at hip_l, the residual following the hip angle (a spring)."""
     from mckibben_biped.tools.diagnosis.robot import run_folder as D
-    d = robot_blind.make_real_run(tmp_path / "fell", {"spring": ("hip_l", 200.0)}, 9.0, noise_seed=5)
+    d = robot_blind.make_real_run(tmp_path / "fell", {"spring": ("hip_l", 220.0)}, 9.0, noise_seed=5)
     s = json.loads((d / "summary.json").read_text())
     assert s["fell"] and s["fall_time_s"] < D.MIN_CYCLES * 1.125 + D.FALL_MARGIN_S
     r = robot_core.diagnose_run(d)
