@@ -753,7 +753,12 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
     above_train = g_tr > SIG_ABOVE_FLOOR * g_floor_tr
     # where the missing torque lives first: it needs no re-simulation (the logged motion and the
     # nominal replay's own through mj_inverse), and it holds when the gait has diverged
-    idl = RID.localise(log, pb.sim.model_path, pb.n_cycles, cols_nom)
+    scatter = None
+    if pb.short:
+        # fell after 1-2 cycles: the scatter of one cycle of a right model from a longer nominal replay
+        _, cols_long = pb.sim.run(Setup(), RID.SCATTER_CYCLES * log.period_s)
+        scatter = RID.replay_scatter(log, pb.sim.model_path, cols_long, RID.SCATTER_CYCLES)
+    idl = RID.localise(log, pb.sim.model_path, pb.n_cycles, cols_nom, scatter)
     _stage(progress, t0, "inverse-dynamics residuals per joint")
     untestable = []
     if pb.short:
@@ -865,5 +870,6 @@ def diagnosis_thresholds(max_cycles: int = MAX_CYCLES) -> dict:
             "id_check_mismatch_chi2_min": RID.ID_CHI2_MIN,
             "id_parent_share": RID.PARENT_SHARE, "id_parent_chi2_min": RID.PARENT_CHI2_MIN,
             "id_parent_corr_min": RID.PARENT_CORR_MIN, "id_sys_fraction": RID.SYS_FRACTION,
+            "id_scatter_cycles_short_run": RID.SCATTER_CYCLES,
             "fall_margin_s": D.FALL_MARGIN_S, "min_cycles_for_ranking": D.MIN_CYCLES,
             "replay_hair_u": HAIR_U, "RES": RESOLUTION_FLOOR, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles, "top_k_fitted": TOP_K}

@@ -20,11 +20,14 @@ The localisation rule: the joint with the largest chi2 above ID_CHI2_MIN; if its
 in the leg (ankle -> knee -> hip) carries a residual of at least PARENT_SHARE of its RMS (and
 chi2 >= PARENT_CHI2_MIN), the
 missing torque comes from a body between them (a segment: mass, length or shape), else
-from the joint itself.
+from the joint itself. A hip that leads with the knee below it at chi2 >= ID_CHI2_MIN and at least
+PARENT_SHARE of the hip's RMS: the body below that knee.
 """
 from __future__ import annotations
 
 import math
+import warnings
+from types import SimpleNamespace
 
 import mujoco
 import numpy as np
@@ -58,6 +61,13 @@ PARENT_CHI2_MIN = 4.0       # the parent's residual need only be 2 sigma: its sc
 # 30-45 N m/rad in development runs: 0.06-0.09). The noise-level residuals of a nominal run are
 # correlated too (-0.97 to -0.99), which is why the child must first pass ID_CHI2_MIN.
 PARENT_CORR_MIN = 0.7
+# A run that fell after one or two cycles has no cycle-to-cycle scatter of its own to judge a bin
+# by (one cycle: none; two: a two-sample estimate), so every joint's chi2 was the ratio of its
+# residual to SYS_FRACTION of the reference's (a fallen shank_l was placed at hip_r by chi2 3,090
+# on 5 bins against knee_l's 132 on 13). For such a run a nominal replay of SCATTER_CYCLES cycles
+# gives the scatter one cycle of a right model has per swing bin, through the same pipeline; a
+# bin's standard error is then at least that scatter over sqrt(cycles judging it).
+SCATTER_CYCLES = 6
 PARENT = {"knee_r": "hip_r", "ankle_r": "knee_r", "knee_l": "hip_l", "ankle_l": "knee_l"}
 SEGMENT_BELOW = {"hip_r": "thigh_r", "knee_r": "shank_r", "ankle_r": "foot_r",
                  "hip_l": "thigh_l", "knee_l": "shank_l", "ankle_l": "foot_l"}
@@ -131,7 +141,31 @@ def _common_corr(a: dict, b: dict):
     return float(np.corrcoef(x, y)[0, 1]) if np.std(x) > 0 and np.std(y) > 0 else None
 
 
-def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None = None) -> dict:
+def replay_scatter(log: D.RobotLog, model_path, cols: dict, n_cycles: int) -> dict:
+    """Per joint, (N_BINS,) cycle-to-cycle standard deviation of the swing residual of a nominal
+    replay of n_cycles cycles (its own swing, its own bins; NaN where fewer than two cycles judge a
+    bin): the scatter one cycle of a right model shows (SCATTER_CYCLES)."""
+    n = min(cols["time_s"].size, int(round(n_cycles * log.period_s / log.dt)))
+    c = {k: np.asarray(v)[:n] for k, v in cols.items()}
+    res, _, _ = id_residuals(model_path, c, log.dt)
+    rlog = SimpleNamespace(cols={"time_s": c["time_s"]}, period_s=log.period_s)   # what _bin reads
+    out = {}
+    for j, jn in enumerate(JOINTS):
+        with np.errstate(invalid="ignore"):
+            M = _bin((c[f"foot_{D.leg_of(jn)}.normal_force_N"] < D.STANCE_FORCE_N).astype(float), rlog, n_cycles) > 0.95
+        kern = np.ones(2 * EDGE_BINS + 1)
+        M &= np.array([np.convolve(row, kern, mode="same") >= kern.size - 1e-9 for row in M.astype(float)])
+        B = np.where(M, _bin(res[:, j], rlog, n_cycles), np.nan)
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)     # all-NaN bins (stance): NaN
+            sd = np.nanstd(B, axis=0, ddof=1)
+        sd[M.sum(axis=0) < 2] = np.nan
+        out[jn] = sd
+    return out
+
+
+def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None = None,
+             scatter: dict | None = None) -> dict:
     """Per-joint swing inverse-dynamics residuals and where the missing torque lives.
 
     ref_cols: the nominal replay's columns. The same pipeline run on them gives what it leaves on
@@ -190,6 +224,9 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
             n_ok = nb[ok]
             sd = np.nanstd(mask(B), axis=0, ddof=1) if n_cycles >= 2 else np.zeros(int(ok.sum()))
             se = np.where(n_ok >= 2, np.nan_to_num(sd) / np.sqrt(np.maximum(n_ok, 1)), 0.0)
+            if scatter is not None and n_cycles < D.MIN_CYCLES:
+                # a run that fell early: no trustworthy scatter of its own (SCATTER_CYCLES)
+                se = np.maximum(se, np.nan_to_num(scatter[jn][ok]) / np.sqrt(np.maximum(n_ok, 1)))
         se = np.sqrt(se ** 2 + sys_floor ** 2)
         e = float(np.sum(res[:, j] * rate[:, j] * (swing > 0)) * log.dt)
         with np.errstate(invalid="ignore"):
@@ -223,7 +260,19 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
     par = PARENT.get(jn)
     pv = per.get(par) if par else None
     if jn.startswith("hip"):
-        # a hip alone: its own joint, or the thigh; the knee below carries nothing of a thigh effect
+        # a hip leads: its own joint, or the thigh (the knee below carries nothing of a thigh effect)
+        # unless the knee below carries the same missing torque too: a body below the knee loads the
+        # hip with the longer lever, so the hip's residual is the larger, and the knee's is then a
+        # large share of it (a shank_l 2.5-3 cm short that fell after one cycle: knee_l 1.0-1.4 N m
+        # against hip_l 2.4), where a torque local to the hip leaks little into the knee (a 220 N m/rad
+        # hip spring: 3 %). The same PARENT_SHARE, read from the child's side.
+        ch = next((c for c, pp in PARENT.items() if pp == jn and c.startswith("knee")), None)
+        cv = per.get(ch) if ch else None
+        if cv and cv.get("chi2") is not None and cv["chi2"] >= ID_CHI2_MIN \
+                and cv["rms_Nm"] >= PARENT_SHARE * per[jn]["rms_Nm"]:
+            return out | {"joint": None, "segment": SEGMENT_BELOW[ch],
+                          "note": f"{jn} leads and {ch} below it carries {cv['rms_Nm'] / per[jn]['rms_Nm']:.0%} of its "
+                                  f"RMS (chi2 {cv['chi2']:.3g}): a body below {ch}"}
         return out | {"joint": jn, "segment": None}
     corr = _common_corr(per[jn], pv) if pv and pv.get("chi2") is not None else None
     out["parent_corr"] = corr
