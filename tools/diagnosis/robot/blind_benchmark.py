@@ -239,7 +239,7 @@ def truth_ceiling(run_dir, truth: dict, kw: dict, off: float = 0.01) -> dict | N
     how steeply the score falls with a parameter error (valve switching and recruitment)."""
     import math as _m
     from . import run_folder as D
-    from .diagnose import BinnedRunGap, _closed
+    from .diagnose import BinnedRunGap, _closed, _hairs, replay_drift
     from .effects import REGISTRY, Setup
     tc = truth_as_candidate(truth, kw)
     if tc is None:
@@ -258,6 +258,13 @@ def truth_ceiling(run_dir, truth: dict, kw: dict, off: float = 0.01) -> dict | N
         v = {p.name: float(np.clip(vals[p.name] + k * (vals[p.name] - p.nominal), p.lo, p.hi)) for p in eff.params}
         Y = pb.features(eff.apply(Setup(), tgt, v))[0]
         out[key] = _closed(g0, gap(pb.rss(Y, "heldout")), gf)
+        if k == 0.0:
+            # what a replay of the truth a hair apart leaves (diagnose.HAIR_U): the score's replay floor
+            u = np.array([(vals[p.name] - p.nominal) / (p.ref - p.nominal) for p in eff.params])
+            drift = replay_drift(pb, Y, [pb.features(h)[0] for h in _hairs(eff, tgt, u)], "heldout",
+                                 pb.energy(Y, "heldout"))["gap"]
+            out["replay_drift_truth"] = drift
+        out[key + "_replay_floor"] = _closed(g0, gap(pb.rss(Y, "heldout")), gf, drift)
     return out
 
 
@@ -294,6 +301,7 @@ def diagnose_case(d, truth: dict, kw: dict) -> dict:
            "gap_closed_angle": top["gap_closed_angle"] if top else None,
            "gap_closed_energy": top["gap_closed_energy"] if top else None,
            "gap_closed": top["gap_closed"] if top else None,
+           "gap_closed_sensor_floor": top.get("gap_closed_sensor_floor") if top else None,
            "nominal_gap_over_floor": r["noise_floor"]["nominal_gap_over_floor"],
            "fell_at_s": r["cycles"].get("fall_time_s"), "cycles": r["cycles"]["analysed"],
            "localised_by": v.get("localised_by") if isinstance(v, dict) else None,
@@ -344,6 +352,10 @@ def summarise(rows: list, dur: float) -> dict:
     cls = lambda r: r["truth"].get("class") or r["truth"]["effect"]
     ceil = [r["gap_closed_truth"] for r in rows if r.get("gap_closed_truth") is not None]
     ceil1 = [r["gap_closed_truth_1pct_off"] for r in rows if r.get("gap_closed_truth_1pct_off") is not None]
+    ceil1r = [r["gap_closed_truth_1pct_off_replay_floor"] for r in rows
+              if r.get("gap_closed_truth_1pct_off_replay_floor") is not None]
+    gcs = [r["gap_closed_sensor_floor"] for r in rows if r["effect_ok"] and r.get("gap_closed_sensor_floor") is not None
+           and r["truth"]["effect"] not in ("none", "unexplained")]
     perr = [abs(x) for r in rows for x in (r.get("param_error") or {}).values() if x is not None]
     from .diagnose import diagnosis_thresholds
     return {"cases": rows, "labels": labels, "confusion": conf,
@@ -356,6 +368,9 @@ def summarise(rows: list, dur: float) -> dict:
             # what the score can give (truth_ceiling): the generated parameters themselves, and 1 % off
             "median_gap_closed_truth": float(np.median(ceil)) if ceil else None,
             "median_gap_closed_truth_1pct_off": float(np.median(ceil1)) if ceil1 else None,
+            "median_gap_closed_truth_1pct_off_replay_floor": float(np.median(ceil1r)) if ceil1r else None,
+            # the right verdicts' gap closed against the sensor floor alone (the score before version 4)
+            "median_gap_closed_sensor_floor": float(np.median(gcs)) if gcs else None,
             "median_abs_param_error": float(np.median(perr)) if perr else None,
             "median_wall_s": float(np.median([r["wall_s"] for r in rows])) if rows else None,
             "wall_s": [r["wall_s"] for r in rows],
@@ -387,11 +402,13 @@ def format_benchmark(b: dict) -> str:
     if ol.get("n"):
         lines.append(f"outside the candidate list: {ol['n']} cases, unexplained {f(ol['unexplained'])}, "
                      f"localised right {f(ol['localised'])}")
-    lines.append(f"median gap closed on held-out cycles (correct verdicts): all signals {f(b.get('median_gap_closed'))}, "
+    lines.append(f"median gap closed on held-out cycles (correct verdicts): all signals {f(b.get('median_gap_closed'))} "
+                 f"(sensor floor alone {f(b.get('median_gap_closed_sensor_floor'))}), "
                  f"angle {f(b['median_gap_closed_angle'])}, supply energy {f(b['median_gap_closed_energy'])}")
     if b.get("median_gap_closed_truth") is not None:
         lines.append(f"the same score for the generated parameters themselves {f(b['median_gap_closed_truth'])}, "
-                     f"for them 1 % off {f(b.get('median_gap_closed_truth_1pct_off'))}; median |relative error| of "
+                     f"for them 1 % off {f(b.get('median_gap_closed_truth_1pct_off'))} (against the replay floor "
+                 f"{f(b.get('median_gap_closed_truth_1pct_off_replay_floor'))}); median |relative error| of "
                      f"the fitted parameters {f(b.get('median_abs_param_error'))}")
     lines.append("per class (effect right / located right / cases): " + ", ".join(
         f"{t} {f(a)}/{f(b.get('localised_per_class', {}).get(t))}/{b['n_per_class'][t]}"

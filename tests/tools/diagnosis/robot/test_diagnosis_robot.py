@@ -271,6 +271,28 @@ def test_fallen_run_is_judged_on_the_cycles_before_the_fall(tmp_path):
     assert all(p.is_file() for p in write_report(r, tmp_path / "rep"))
 
 
+def test_shank_fallen_after_one_cycle_is_placed_at_the_shank(tmp_path):
+    """The left shank 3 cm short fells the robot at 2.7 s: one whole cycle before the margin. With
+    no cycle-to-cycle scatter of its own, every swing bin is judged against the scatter one cycle
+    of a right model has (a longer nominal replay, inverse_dynamics.SCATTER_CYCLES); hip_l leads
+    and knee_l below it carries more than PARENT_SHARE of its RMS: the body below knee_l. (Without
+    the replay's scatter this run was placed at hip_r, chi2 4,880 on 3 bins; the rule was worked
+    out on this run and the 2.5 cm one, so they are not blind for it.)"""
+    from mckibben_biped.tools.diagnosis.robot import inverse_dynamics as RID
+    from mckibben_biped.tools.diagnosis.robot import run_folder as D
+    d = robot_blind.make_real_run(tmp_path / "fell", {"shorten": ("shank_l", 0.03)}, 9.0, noise_seed=5)
+    s = json.loads((d / "summary.json").read_text())
+    assert s["fell"] and s["fall_time_s"] < 2 * 1.125 + D.FALL_MARGIN_S
+    r = robot_core.diagnose_run(d)
+    assert r["cycles"]["analysed"] == 1 and r["ranking"] == []
+    v = r["verdict"]
+    assert v != "none" and v["effect"] == "unexplained" and v.get("segment") == "shank_l", v
+    pj = r["inverse_dynamics"]["per_joint"]
+    assert pj["hip_l"]["chi2"] >= RID.ID_CHI2_MIN and pj["knee_l"]["chi2"] >= RID.ID_CHI2_MIN
+    assert pj["knee_l"]["rms_Nm"] >= RID.PARENT_SHARE * pj["hip_l"]["rms_Nm"]
+    assert r["thresholds"]["id_scatter_cycles_short_run"] == RID.SCATTER_CYCLES
+
+
 def test_blind_cases_carry_the_outside_classes_and_controls():
     """The full benchmark holds springs, link lengths and foot geometry (unexplained, localised)
     and no-effect controls beside the in-library effects, each outside case of its own class."""
