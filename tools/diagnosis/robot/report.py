@@ -112,12 +112,16 @@ def write_report(result: dict, out_dir) -> list:
                  f"{_f(e['signals'].get('pressure', {}).get('rms'))} |")
     L += ["", f"Stance from {w['stance_source']}.", "", "![gap heat map](gap_heatmap.png)", "",
           "![gap per phase](gap_phase.png)", "", "## Ranking (held-out)", "",
-          "| effect | joint/segment | params | gap before | after | closed | angle closed | energy closed | dBIC | significant | fit |",
-          "|---|---|---|---|---|---|---|---|---|---|---|"]
+          "Closed: of the gap above the sensor floor and the replay's own drift (two replays a hair apart), "
+          "in quadrature; in brackets against the sensor floor alone.", "",
+          "| effect | joint/segment | params | gap before | after | replay drift | closed | angle closed | energy closed | dBIC | significant | fit |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in result["ranking"]:
         L.append(f"| {r['effect']} | {r['joint'] or r['segment'] or '-'} | "
                  + ", ".join(f"{k}={x:.3g}" for k, x in r["params"].items())
-                 + f" | {r['heldout_gap_before']:.3g} | {_f(r['heldout_gap_after'])} | {_f(r['gap_closed'], '{:.2f}')} | "
+                 + f" | {r['heldout_gap_before']:.3g} | {_f(r['heldout_gap_after'])} | "
+                 f"{_f((r.get('replay_drift') or {}).get('gap'))} | {_f(r['gap_closed'], '{:.2f}')} "
+                 f"({_f(r.get('gap_closed_sensor_floor'), '{:.2f}')}) | "
                  f"{_f(r['gap_closed_angle'], '{:.2f}')} | {_f(r['gap_closed_energy'], '{:.2f}')} | {_f(r['delta_bic'], '{:.1f}')} | "
                  f"{r['significant']} | {r['fit'].split(' ')[0]} |")
     L += ["", "Not modelled: " + "; ".join(f"{k}: {x}" for k, x in result["not_modelled"].items())]
