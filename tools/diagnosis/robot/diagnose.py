@@ -600,6 +600,12 @@ def unexplained_verdict(pb: BinnedRunGap, Ynom, ranking, idl, above, above_train
         if r.get("significant") and r.get("train_best") is False:
             words.append(f"{r['effect']} at {r['joint'] or r['segment'] or 'all joints'} closes {r['gap_closed']:.2f} of the "
                          "held-out gap, but another fitted candidate matches the train cycles better: no specific match")
+        dn = r.get("distinct_from_nominal")
+        if dn and not dn["distinct"]:
+            words.append(f"{r['effect']} at {r['joint'] or r['segment'] or 'all joints'} closes {r['gap_closed']:.2f} of the "
+                         f"held-out gap, but its replay is {dn['candidate_vs_nominal']:.3g} from the nominal's, not above "
+                         f"{dn['factor']:g}x the {dn['nominal_drift']:.3g} two replays a hair apart differ by: "
+                         "indistinguishable from the valve switching's own drift")
         if (r.get("inverse_dynamics_check") or {}).get("contradicted"):
             words.append(f"{r['effect']} at {r['joint'] or r['segment'] or 'all joints'} closes {r['gap_closed']:.2f} of the "
                          f"held-out gap but is contradicted by the inverse dynamics: "
@@ -624,6 +630,24 @@ def id_check(pb: BinnedRunGap, log: D.RobotLog, entry: dict, idl: dict, cols_nom
     _, cols = pb.sim.run(eff.apply(Setup(), entry["joint"] or entry["segment"], entry["params"]))
     cand = RID.localise(dataclasses.replace(log, cols=cols), pb.sim.model_path, pb.n_cycles, cols_nom)
     return RID.consistency(idl, cand)
+
+
+def distinct_from_nominal(pb: BinnedRunGap, entry: dict, Y, Ynom, ho: str) -> dict:
+    """Is a candidate's replay further from the nominal's than the nominal's own replays a hair apart
+    are (the same candidate at HAIR_U from its nominal values, two replays)? The held-out gap between the candidate's and the nominal replay must exceed
+    SIG_ABOVE_FLOOR times that drift, the factor the nominal gap must exceed the noise floor by. A
+    candidate that moves the replay no more than a hair does is a lottery ticket of the valve
+    switching: it may land closer to the log on the held-out cycles without reproducing anything
+    (a 0.30 N m hip_r friction fitted to a sole 1.38x longer: 5.6 from the nominal, a hair 6.8)."""
+    n = (pb.n_cycles if ho == "train" else pb.n_cycles - pb.n_train) * D.N_BINS
+    sl = slice(0, pb.n_train) if ho == "train" else slice(pb.n_train, pb.n_cycles)
+    g = lambda A, B: math.sqrt(float(np.sum(((A[sl] - B[sl]) / pb.scale) ** 2)) / (n * len(pb.chans)))
+    eff = REGISTRY[entry["effect"]]
+    hairs = [pb.features(h)[0] for h in _hairs(eff, entry["joint"] or entry["segment"], np.zeros(len(eff.params)))]
+    drift = math.sqrt(np.mean([g(Ynom, h) ** 2 for h in hairs]))
+    sep = g(Y, Ynom)
+    return {"candidate_vs_nominal": sep, "nominal_drift": drift, "factor": SIG_ABOVE_FLOOR,
+            "distinct": bool(sep > SIG_ABOVE_FLOOR * drift), "replays": len(hairs)}
 
 
 def _stage(progress, t0, msg):
@@ -801,6 +825,11 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
     if explained and not b["train_best"]:
         explained = False
     if explained:
+        # the named candidate's replay must differ from the nominal's by more than a hair does
+        b["distinct_from_nominal"] = distinct_from_nominal(pb, b, best_Y, Ynom, ho)
+        _stage(progress, t0, "the best candidate against the nominal's own replay drift")
+        explained = b["distinct_from_nominal"]["distinct"]
+    if explained:
         # the replay residual alone can be matched in part by a wrong effect (a longer sole by a knee's
         # friction): the named candidate must also need the swing torque the log needs
         b["inverse_dynamics_check"] = id_check(pb, log, b, idl, cols_nom)
@@ -866,7 +895,7 @@ def _result(pb, log, verdict, ranking, Ynom, best_Y, res_nom, cols_nom, idl, unt
 def diagnosis_thresholds(max_cycles: int = MAX_CYCLES) -> dict:
     """Every threshold the verdict and the localisation use (docs/diagnosis_robot.md)."""
     return {"delta_bic": SIG_DBIC, "gap_closed": SIG_GAP_CLOSED, "above_floor": SIG_ABOVE_FLOOR,
-            "explain_min_gap_closed": EXPLAIN_MIN, "id_chi2_min": RID.ID_CHI2_MIN,
+            "explain_min_gap_closed": EXPLAIN_MIN, "distinct_from_nominal_factor": SIG_ABOVE_FLOOR, "id_chi2_min": RID.ID_CHI2_MIN,
             "id_check_mismatch_chi2_min": RID.ID_CHI2_MIN,
             "id_parent_share": RID.PARENT_SHARE, "id_parent_chi2_min": RID.PARENT_CHI2_MIN,
             "id_parent_corr_min": RID.PARENT_CORR_MIN, "id_sys_fraction": RID.SYS_FRACTION,

@@ -78,6 +78,9 @@ def test_done_when_modified_model_names_effect_and_joint(tmp_path):
     dr = top["replay_drift"]
     assert dr["replays"] == 2 and dr["gap"] > 0
     assert top["gap_closed_sensor_floor"] < top["gap_closed"]
+    # and its replay is further from the nominal's than a hair's (measured 14.7 against 1.5 x 6.7)
+    dn = top["distinct_from_nominal"]
+    assert dn["distinct"] and dn["candidate_vs_nominal"] > dn["factor"] * dn["nominal_drift"] > 0
     assert top["gap_closed"] >= robot_core.EXPLAIN_MIN and top["gap_closed_angle"] > robot_core.EXPLAIN_MIN
 
 
