@@ -28,7 +28,10 @@ Method (docs/diagnosis_robot.md):
 6. Score on held-out cycles: BIC-equivalent n ln(RSS/n) + k ln(n) with n the number of
    held-out (cycle, bin) pairs (the channels of one bin are strongly correlated, so a bin
    counts as one observation). Significant: dBIC > 10 vs the nominal, combined gap closed
-   >= 0.25 and the nominal held-out gap above 1.5x the noise floor.
+   >= 0.25 (above the noise floor and the replay's own drift a hair apart, HAIR_U) and the
+   nominal held-out gap above 1.5x the noise floor. A named candidate must also fit the train
+   cycles best, move the replay more than 1.5x a hair does (distinct_from_nominal), and not be
+   contradicted by the inverse dynamics (id_check).
 """
 from __future__ import annotations
 
