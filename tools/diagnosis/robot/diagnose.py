@@ -637,11 +637,12 @@ def id_check(pb: BinnedRunGap, log: D.RobotLog, entry: dict, idl: dict, cols_nom
 
 def distinct_from_nominal(pb: BinnedRunGap, entry: dict, Y, Ynom, ho: str) -> dict:
     """Is a candidate's replay further from the nominal's than the nominal's own replays a hair apart
-    are (the same candidate at HAIR_U from its nominal values, two replays)? The held-out gap between the candidate's and the nominal replay must exceed
-    SIG_ABOVE_FLOOR times that drift, the factor the nominal gap must exceed the noise floor by. A
-    candidate that moves the replay no more than a hair does is a lottery ticket of the valve
-    switching: it may land closer to the log on the held-out cycles without reproducing anything
-    (a 0.30 N m hip_r friction fitted to a sole 1.38x longer: 5.6 from the nominal, a hair 6.8)."""
+    are (the same candidate at HAIR_U from its nominal values, two replays)? The held-out gap
+    between the candidate's and the nominal replay must exceed SIG_ABOVE_FLOOR times that drift,
+    the factor the nominal gap must exceed the noise floor by. A candidate that moves the replay no
+    more than a hair does is a lottery ticket of the valve switching: it may land closer to the log
+    on the held-out cycles without reproducing anything (a 0.30 N m hip_r friction fitted to a sole
+    1.38x longer: 5.6 from the nominal, a hair 6.7)."""
     n = (pb.n_cycles if ho == "train" else pb.n_cycles - pb.n_train) * D.N_BINS
     sl = slice(0, pb.n_train) if ho == "train" else slice(pb.n_train, pb.n_cycles)
     g = lambda A, B: math.sqrt(float(np.sum(((A[sl] - B[sl]) / pb.scale) ** 2)) / (n * len(pb.chans)))
