@@ -28,7 +28,10 @@ Method (docs/diagnosis_robot.md):
 6. Score on held-out cycles: BIC-equivalent n ln(RSS/n) + k ln(n) with n the number of
    held-out (cycle, bin) pairs (the channels of one bin are strongly correlated, so a bin
    counts as one observation). Significant: dBIC > 10 vs the nominal, combined gap closed
-   >= 0.25 and the nominal held-out gap above 1.5x the noise floor.
+   >= 0.25 (above the noise floor and the replay's own drift a hair apart, HAIR_U) and the
+   nominal held-out gap above 1.5x the noise floor. A named candidate must also fit the train
+   cycles best, move the replay more than 1.5x a hair does (distinct_from_nominal), and not be
+   contradicted by the inverse dynamics (id_check).
 """
 from __future__ import annotations
 
@@ -62,6 +65,16 @@ KINDS = ("angle", "pressure", "flow", "fibers", "power", "force")
 # picks a point of a plateau; the mean cycle's coarse profile grows steadily with the parameter
 # error (1 %: 365, 10 %: 850-1060, 50 %: 1700; nominal 9660, truth 1.3). Scores are unchanged.
 FIT_PHASE_BINS = 10
+# The score's floor includes the replay's own switching: a replay that is not bit-identical to the
+# one that made a log drifts from it cycle by cycle (valve switching and fiber recruitment flip at
+# the smallest change), so even the right effect at parameters a hair from the truth leaves more
+# than the sensor noise (a shank mass 7e-5 off its truth closed 0.31 of the gap, the truth 1.01).
+# Each fitted candidate is replayed twice more with its scaled parameters moved by +-HAIR_U (0.1 %
+# of the reference step: 1.5 mN m of friction loss, 2.5e-4 of a mass scale, far below any fit's
+# resolution); the held-out gap between its replay and those two is what a replay of that
+# parameter set can reproduce, and it is added (in quadrature, independent of the sensor noise) to
+# the noise floor of the gap closed: (before - after) / (before - sqrt(floor^2 + drift^2)).
+HAIR_U = 1e-3
 
 
 class BinnedRunGap:
@@ -414,11 +427,43 @@ def _bic(rss, n, k):
     return n * math.log(max(rss, 1e-300) / n) + k * math.log(n)
 
 
-def _closed(before, after, floor):
-    d = before - floor
-    if not (d > 0) or before < 2.0 * floor and floor > 0:
+def _closed(before, after, floor, drift=0.0):
+    """Share of the gap above its floor that a candidate closes. `drift`: the replay's own switching
+    drift (HAIR_U), added to the floor in quadrature; None where the gap before is under 2x the
+    sensor floor (the effect does not show in that figure) or not above the combined floor."""
+    if not (before - floor > 0) or before < 2.0 * floor and floor > 0:
+        return None
+    d = before - math.hypot(floor, drift)
+    if not (d > 0):
         return None
     return float((before - after) / d)
+
+
+def _hairs(eff, tgt, u):
+    """The two setups a hair (HAIR_U in the scaled parameters, inside the bounds) either side of u."""
+    lo, hi = _ubounds(eff)
+    u = np.asarray(u, dtype=float)
+    out = []
+    for sgn in (1.0, -1.0):
+        uh = u + sgn * HAIR_U
+        uh = np.where((uh < lo) | (uh > hi), u - sgn * HAIR_U, uh)   # at a bound: the other side
+        out.append(eff.apply(Setup(), tgt, _vals(eff, uh)))
+    return out
+
+
+def replay_drift(pb: BinnedRunGap, Y, hairs: list, ho: str, E_ref: float) -> dict:
+    """The held-out gap (combined, angle RMS, supply energy) between a replay and its replays a
+    hair apart: the mean over the hairs of their squared gaps, in the units of the score."""
+    n = (pb.n_cycles if ho == "train" else pb.n_cycles - pb.n_train) * D.N_BINS
+    sl = slice(0, pb.n_train) if ho == "train" else slice(pb.n_train, pb.n_cycles)
+    m = pb.kind == "angle"
+    g2, a2, e2 = [], [], []
+    for Yh in hairs:
+        g2.append(float(np.sum(((Y[sl] - Yh[sl]) / pb.scale) ** 2)) / (n * len(pb.chans)))
+        a2.append(float(np.mean((Y[sl][..., m] - Yh[sl][..., m]) ** 2)))
+        e2.append((pb.energy(Yh, ho) - E_ref) ** 2)
+    return {"gap": math.sqrt(np.mean(g2)), "angle_rad": math.sqrt(np.mean(a2)), "energy_J": math.sqrt(np.mean(e2)),
+            "hair_u": HAIR_U, "replays": len(hairs)}
 
 
 def gap_shares(pb: BinnedRunGap, Ysim, label: str) -> dict:
@@ -558,6 +603,12 @@ def unexplained_verdict(pb: BinnedRunGap, Ynom, ranking, idl, above, above_train
         if r.get("significant") and r.get("train_best") is False:
             words.append(f"{r['effect']} at {r['joint'] or r['segment'] or 'all joints'} closes {r['gap_closed']:.2f} of the "
                          "held-out gap, but another fitted candidate matches the train cycles better: no specific match")
+        dn = r.get("distinct_from_nominal")
+        if dn and not dn["distinct"]:
+            words.append(f"{r['effect']} at {r['joint'] or r['segment'] or 'all joints'} closes {r['gap_closed']:.2f} of the "
+                         f"held-out gap, but its replay is {dn['candidate_vs_nominal']:.3g} from the nominal's, not above "
+                         f"{dn['factor']:g}x the {dn['nominal_drift']:.3g} two replays a hair apart differ by: "
+                         "indistinguishable from the valve switching's own drift")
         if (r.get("inverse_dynamics_check") or {}).get("contradicted"):
             words.append(f"{r['effect']} at {r['joint'] or r['segment'] or 'all joints'} closes {r['gap_closed']:.2f} of the "
                          f"held-out gap but is contradicted by the inverse dynamics: "
@@ -582,6 +633,25 @@ def id_check(pb: BinnedRunGap, log: D.RobotLog, entry: dict, idl: dict, cols_nom
     _, cols = pb.sim.run(eff.apply(Setup(), entry["joint"] or entry["segment"], entry["params"]))
     cand = RID.localise(dataclasses.replace(log, cols=cols), pb.sim.model_path, pb.n_cycles, cols_nom)
     return RID.consistency(idl, cand)
+
+
+def distinct_from_nominal(pb: BinnedRunGap, entry: dict, Y, Ynom, ho: str) -> dict:
+    """Is a candidate's replay further from the nominal's than the nominal's own replays a hair apart
+    are (the same candidate at HAIR_U from its nominal values, two replays)? The held-out gap
+    between the candidate's and the nominal replay must exceed SIG_ABOVE_FLOOR times that drift,
+    the factor the nominal gap must exceed the noise floor by. A candidate that moves the replay no
+    more than a hair does is a lottery ticket of the valve switching: it may land closer to the log
+    on the held-out cycles without reproducing anything (a 0.30 N m hip_r friction fitted to a sole
+    1.38x longer: 5.6 from the nominal, a hair 6.7)."""
+    n = (pb.n_cycles if ho == "train" else pb.n_cycles - pb.n_train) * D.N_BINS
+    sl = slice(0, pb.n_train) if ho == "train" else slice(pb.n_train, pb.n_cycles)
+    g = lambda A, B: math.sqrt(float(np.sum(((A[sl] - B[sl]) / pb.scale) ** 2)) / (n * len(pb.chans)))
+    eff = REGISTRY[entry["effect"]]
+    hairs = [pb.features(h)[0] for h in _hairs(eff, entry["joint"] or entry["segment"], np.zeros(len(eff.params)))]
+    drift = math.sqrt(np.mean([g(Ynom, h) ** 2 for h in hairs]))
+    sep = g(Y, Ynom)
+    return {"candidate_vs_nominal": sep, "nominal_drift": drift, "factor": SIG_ABOVE_FLOOR,
+            "distinct": bool(sep > SIG_ABOVE_FLOOR * drift), "replays": len(hairs)}
 
 
 def _stage(progress, t0, msg):
@@ -621,8 +691,9 @@ def _rank(pb: BinnedRunGap, Ynom, pool, top_k, progress, t0, g):
         fits = [(u, info) for u, info, _, _ in got]
         pb.sim.n_sims += sum(x[2] for x in got)
         pb.sim.sim_s += sum(x[3] for x in got)
-        _prefetch(pb, pool, [REGISTRY[s["effect"]].apply(Setup(), s["target"], _vals(REGISTRY[s["effect"]], u))
-                             for s, (u, _) in zip(top, fits)], "all")
+        _prefetch(pb, pool, [st for s, (u, _) in zip(top, fits)
+                             for st in [REGISTRY[s["effect"]].apply(Setup(), s["target"], _vals(REGISTRY[s["effect"]], u))]
+                             + _hairs(REGISTRY[s["effect"]], s["target"], u)], "all")
     else:
         fits = [fit(pb, REGISTRY[s["effect"]], s["target"], s["u"], s["u_axes"]) for s in top]
     ranking = []
@@ -639,6 +710,7 @@ def _rank(pb: BinnedRunGap, Ynom, pool, top_k, progress, t0, g):
             entry.update({"params": _vals(eff, s["u"]), "fit": "screen only (train cycles, linear estimate)",
                           "train_rss": s["screen_rss_fraction"] * pb.rss(Ynom, "train"), "heldout_rss": None,
                           "heldout_gap_before": gap(rss_nom), "heldout_gap_after": None, "gap_closed": None,
+                          "gap_closed_sensor_floor": None, "replay_drift": None,
                           "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": None,
                           "gap_closed_angle": None, "heldout_energy_gap_before_J": e_before,
                           "heldout_energy_gap_after_J": None, "gap_closed_energy": None, "delta_bic": None,
@@ -650,17 +722,22 @@ def _rank(pb: BinnedRunGap, Ynom, pool, top_k, progress, t0, g):
         _stage(progress, t0, f"fitted {i + 1}/{top_k}: {s['effect']} {s['target'] or ''}".rstrip())
         rss = pb.rss(Y, "heldout")
         dbic = bic_nom - _bic(rss, n_ho, k)
-        gc = _closed(gap(rss_nom), gap(rss), g_floor)
+        # what a replay of this parameter set can reproduce (HAIR_U): the score's floor includes it
+        dr = replay_drift(pb, Y, [pb.features(h)[0] for h in _hairs(eff, s["target"], u)], ho, pb.energy(Y, ho))
+        gc = _closed(gap(rss_nom), gap(rss), g_floor, dr["gap"])
         a_after = pb.angle_gap(Y, ho)
         e_after = abs(pb.energy(Y, ho) - E_log)
         entry.update({"params": _vals(eff, u), "fit": "optimised",
                       "train_rss": pb.rss(Y, "train"), "heldout_rss": rss,
                       "heldout_gap_before": gap(rss_nom), "heldout_gap_after": gap(rss),
                       "gap_closed": gc,
+                      # the same against the sensor floor alone (the score before the replay drift)
+                      "gap_closed_sensor_floor": _closed(gap(rss_nom), gap(rss), g_floor),
+                      "replay_drift": dr,
                       "heldout_angle_gap_before_rad": a_before, "heldout_angle_gap_after_rad": a_after,
-                      "gap_closed_angle": _closed(a_before, a_after, a_floor),
+                      "gap_closed_angle": _closed(a_before, a_after, a_floor, dr["angle_rad"]),
                       "heldout_energy_gap_before_J": e_before, "heldout_energy_gap_after_J": e_after,
-                      "gap_closed_energy": _closed(e_before, e_after, e_floor),
+                      "gap_closed_energy": _closed(e_before, e_after, e_floor, dr["energy_J"]),
                       "delta_bic": dbic,
                       "params_interval_95": info.get("interval_95"),
                       "optimizer": info.get("optimizer")})
@@ -704,7 +781,12 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
     above_train = g_tr > SIG_ABOVE_FLOOR * g_floor_tr
     # where the missing torque lives first: it needs no re-simulation (the logged motion and the
     # nominal replay's own through mj_inverse), and it holds when the gait has diverged
-    idl = RID.localise(log, pb.sim.model_path, pb.n_cycles, cols_nom)
+    scatter = None
+    if pb.short:
+        # fell after 1-2 cycles: the scatter of one cycle of a right model from a longer nominal replay
+        _, cols_long = pb.sim.run(Setup(), RID.SCATTER_CYCLES * log.period_s)
+        scatter = RID.replay_scatter(log, pb.sim.model_path, cols_long, RID.SCATTER_CYCLES)
+    idl = RID.localise(log, pb.sim.model_path, pb.n_cycles, cols_nom, scatter)
     _stage(progress, t0, "inverse-dynamics residuals per joint")
     untestable = []
     if pb.short:
@@ -746,6 +828,11 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
     b["train_best"] = bool(b["train_rss"] is not None and b["train_rss"] <= min(r["train_rss"] for r in fitted))
     if explained and not b["train_best"]:
         explained = False
+    if explained:
+        # the named candidate's replay must differ from the nominal's by more than a hair does
+        b["distinct_from_nominal"] = distinct_from_nominal(pb, b, best_Y, Ynom, ho)
+        _stage(progress, t0, "the best candidate against the nominal's own replay drift")
+        explained = b["distinct_from_nominal"]["distinct"]
     if explained:
         # the replay residual alone can be matched in part by a wrong effect (a longer sole by a knee's
         # friction): the named candidate must also need the swing torque the log needs
@@ -812,9 +899,10 @@ def _result(pb, log, verdict, ranking, Ynom, best_Y, res_nom, cols_nom, idl, unt
 def diagnosis_thresholds(max_cycles: int = MAX_CYCLES) -> dict:
     """Every threshold the verdict and the localisation use (docs/diagnosis_robot.md)."""
     return {"delta_bic": SIG_DBIC, "gap_closed": SIG_GAP_CLOSED, "above_floor": SIG_ABOVE_FLOOR,
-            "explain_min_gap_closed": EXPLAIN_MIN, "id_chi2_min": RID.ID_CHI2_MIN,
+            "explain_min_gap_closed": EXPLAIN_MIN, "distinct_from_nominal_factor": SIG_ABOVE_FLOOR, "id_chi2_min": RID.ID_CHI2_MIN,
             "id_check_mismatch_chi2_min": RID.ID_CHI2_MIN,
             "id_parent_share": RID.PARENT_SHARE, "id_parent_chi2_min": RID.PARENT_CHI2_MIN,
             "id_parent_corr_min": RID.PARENT_CORR_MIN, "id_sys_fraction": RID.SYS_FRACTION,
+            "id_scatter_cycles_short_run": RID.SCATTER_CYCLES,
             "fall_margin_s": D.FALL_MARGIN_S, "min_cycles_for_ranking": D.MIN_CYCLES,
-            "RES": RESOLUTION_FLOOR, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles, "top_k_fitted": TOP_K}
+            "replay_hair_u": HAIR_U, "RES": RESOLUTION_FLOOR, "train_fraction": TRAIN_FRACTION, "max_cycles": max_cycles, "top_k_fitted": TOP_K}
