@@ -34,7 +34,10 @@ def env_buffers(m) -> L.Buffers:
     copies there cost about 45 us against the native environment's whole keyframe reset's 7.
     The arrays' shapes, contents and C order are those L.Buffers allocates."""
     buf = L.Buffers(m.nu, m.nbody, log_cap=1)
-    arrays = [(name, v) for name, v in vars(buf).items() if isinstance(v, np.ndarray)]
+    # The state arrays only: `log` is an alias of LOG and LOG_AT holds LOG's address (int64),
+    # both re-pointed at LOG's view below, never copied into the float block.
+    arrays = [(name, v) for name, v in vars(buf).items()
+              if isinstance(v, np.ndarray) and name not in ("log", "LOG_AT")]
     block = np.empty(sum(v.size for _, v in arrays))
     c = 0
     for name, v in arrays:
@@ -43,6 +46,7 @@ def env_buffers(m) -> L.Buffers:
         setattr(buf, name, view)
         c += v.size
     _BLOCKS[buf] = block
+    buf.log_into(None)   # the compiled step logs where LOG_AT points: at LOG's view in the block
     return buf
 
 

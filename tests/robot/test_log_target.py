@@ -63,3 +63,20 @@ def test_a_run_leaves_the_step_logging_into_its_buffer_again():
     assert r.buf.log is r.buf.LOG and r.buf.LOG_AT[0] == r.buf.LOG.ctypes.data
     assert res.log.shape[0] == 600 and not np.shares_memory(res.log, r.buf.LOG)
     assert np.all(np.diff(res.log[:, L.L_TIME]) > 0.0) and res.log[0, L.L_TIME] == 0.0
+
+
+def test_environment_buffers_log_into_their_own_block():
+    """env_buffers re-views every state array into one block (one-copy resets): the compiled
+    step must then log into LOG's view there, not the freed array the address pointed at
+    before (that was a segfault), and LOG_AT (an address) is not part of the state copied."""
+    from mckibben_biped.robot import env_step as ES
+    r = walking.runner(None, compiled=True)
+    buf = ES.env_buffers(r.robot.model)
+    block = ES._block(buf)
+    assert buf.log is buf.LOG and buf.LOG_AT[0] == buf.LOG.ctypes.data
+    assert np.shares_memory(buf.LOG, block) and not np.shares_memory(buf.LOG_AT, block)
+    assert buf.LOG_AT.dtype == np.int64 and buf.LOG_AT[1] == buf.LOG.shape[0] == 1
+    start = ES.episode_start(buf)
+    buf.LOG[...] = 7.0
+    ES.restore_episode_start(buf, start)
+    assert np.all(buf.LOG == 0.0) and buf.LOG_AT[0] == buf.LOG.ctypes.data
