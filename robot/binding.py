@@ -33,28 +33,26 @@ from numba.extending import intrinsic
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot.step_logic import control_step
 
+
 class BindingError(RuntimeError):
     """A second model bound in the same process, or a binding used wrongly."""
 
 
-@intrinsic
-def _f64ptr(typingctx, addr):
-    """int64 address -> float64* (a compile-time constant of the cfunc, or the log's, read per step)."""
-    sig = types.CPointer(types.float64)(types.int64)
+def _pointer_from_address(elem):
+    """An intrinsic: int64 address -> elem* (a compile-time constant of the cfunc, or the
+    log's address, read per step)."""
+    @intrinsic
+    def cast(typingctx, addr):
+        sig = types.CPointer(elem)(types.int64)
 
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
-    return sig, codegen
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(elem)))
+        return sig, codegen
+    return cast
 
 
-@intrinsic
-def _i64ptr(typingctx, addr):
-    """int64 address -> int64* (a compile-time constant of the cfunc)."""
-    sig = types.CPointer(types.int64)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.int64)))
-    return sig, codegen
+_f64ptr = _pointer_from_address(types.float64)
+_i64ptr = _pointer_from_address(types.int64)
 
 
 @intrinsic
