@@ -84,8 +84,8 @@ def clear_refusals(buf: L.Buffers) -> None:
 
 @jit
 def begin_step(S, gate, sub_steps):
-    """Before `sub_steps` physics steps: the last of them logs into row 0 (as
-    robot/run.start_log_chunk(buf, sub_steps - 1)), and the control-step count is checked.
+    """Before `sub_steps` physics steps: the last of them logs into row 0 (S_LOG_BASE, the
+    step the log's row 0 belongs to), and the control-step count is checked.
     gate: [count before the announced steps, count expected after them], set here. The count
     must be one of the two (all the announced steps ran, or none did: announced again).
     Otherwise control steps ran outside the announced ones: returns how many more than

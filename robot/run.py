@@ -435,12 +435,6 @@ def log_rows_into(buf: L.Buffers, log: np.ndarray) -> None:
     buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
 
 
-def start_log_chunk(buf: L.Buffers, skip: int = 0) -> None:
-    """The step `skip` steps from now writes log row 0 (a run logs every step of a chunk;
-    an environment that steps n sub-steps per action keeps only the last, skip = n - 1)."""
-    buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP] + skip
-
-
 def pending_mujoco_work(d, buf) -> np.ndarray:
     """Per actuator, J: the work of the last step's applied force, which the step books a step
     late (robot/step_logic.mujoco_work reads MjData's force after MuJoCo computed it). Add it
