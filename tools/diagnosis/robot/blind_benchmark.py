@@ -261,8 +261,7 @@ def truth_ceiling(run_dir, truth: dict, kw: dict, off: float = 0.01) -> dict | N
         if k == 0.0:
             # what a replay of the truth a hair apart leaves (diagnose.HAIR_U): the score's replay floor
             u = np.array([(vals[p.name] - p.nominal) / (p.ref - p.nominal) for p in eff.params])
-            drift = replay_drift(pb, Y, [pb.features(h)[0] for h in _hairs(eff, tgt, u)], "heldout",
-                                 pb.energy(Y, "heldout"))["gap"]
+            drift = replay_drift(pb, Y, [pb.features(h)[0] for h in _hairs(eff, tgt, u)], "heldout")["gap"]
             out["replay_drift_truth"] = drift
         out[key + "_replay_floor"] = _closed(g0, gap(pb.rss(Y, "heldout")), gf, drift)
     return out

@@ -451,9 +451,10 @@ def _hairs(eff, tgt, u):
     return out
 
 
-def replay_drift(pb: BinnedRunGap, Y, hairs: list, ho: str, E_ref: float) -> dict:
+def replay_drift(pb: BinnedRunGap, Y, hairs: list, ho: str) -> dict:
     """The held-out gap (combined, angle RMS, supply energy) between a replay and its replays a
     hair apart: the mean over the hairs of their squared gaps, in the units of the score."""
+    E_ref = pb.energy(Y, ho)
     n = (pb.n_cycles if ho == "train" else pb.n_cycles - pb.n_train) * D.N_BINS
     sl = slice(0, pb.n_train) if ho == "train" else slice(pb.n_train, pb.n_cycles)
     m = pb.kind == "angle"
@@ -723,7 +724,7 @@ def _rank(pb: BinnedRunGap, Ynom, pool, top_k, progress, t0, g):
         rss = pb.rss(Y, "heldout")
         dbic = bic_nom - _bic(rss, n_ho, k)
         # what a replay of this parameter set can reproduce (HAIR_U): the score's floor includes it
-        dr = replay_drift(pb, Y, [pb.features(h)[0] for h in _hairs(eff, s["target"], u)], ho, pb.energy(Y, ho))
+        dr = replay_drift(pb, Y, [pb.features(h)[0] for h in _hairs(eff, s["target"], u)], ho)
         gc = _closed(gap(rss_nom), gap(rss), g_floor, dr["gap"])
         a_after = pb.angle_gap(Y, ho)
         e_after = abs(pb.energy(Y, ho) - E_log)

@@ -141,6 +141,18 @@ def _common_corr(a: dict, b: dict):
     return float(np.corrcoef(x, y)[0, 1]) if np.std(x) > 0 and np.std(y) > 0 else None
 
 
+def _swing_bins(fz, log, n_cycles: int) -> np.ndarray:
+    """(cycle, bin) True where the foot's normal force is under STANCE_FORCE_N for > 95 % of the bin."""
+    with np.errstate(invalid="ignore"):
+        return _bin((np.asarray(fz) < D.STANCE_FORCE_N).astype(float), log, n_cycles) > 0.95
+
+
+def _eroded(M: np.ndarray) -> np.ndarray:
+    """M less the bins within EDGE_BINS of a stance bin of the same cycle (swing's edges)."""
+    kern = np.ones(2 * EDGE_BINS + 1)
+    return M & np.array([np.convolve(row, kern, mode="same") >= kern.size - 1e-9 for row in M.astype(float)])
+
+
 def replay_scatter(log: D.RobotLog, model_path, cols: dict, n_cycles: int) -> dict:
     """Per joint, (N_BINS,) cycle-to-cycle standard deviation of the swing residual of a nominal
     replay of n_cycles cycles (its own swing, its own bins; NaN where fewer than two cycles judge a
@@ -149,12 +161,10 @@ def replay_scatter(log: D.RobotLog, model_path, cols: dict, n_cycles: int) -> di
     c = {k: np.asarray(v)[:n] for k, v in cols.items()}
     res, _, _ = id_residuals(model_path, c, log.dt)
     rlog = SimpleNamespace(cols={"time_s": c["time_s"]}, period_s=log.period_s)   # what _bin reads
+    swing = {leg: _eroded(_swing_bins(c[f"foot_{leg}.normal_force_N"], rlog, n_cycles)) for leg in ("r", "l")}
     out = {}
     for j, jn in enumerate(JOINTS):
-        with np.errstate(invalid="ignore"):
-            M = _bin((c[f"foot_{D.leg_of(jn)}.normal_force_N"] < D.STANCE_FORCE_N).astype(float), rlog, n_cycles) > 0.95
-        kern = np.ones(2 * EDGE_BINS + 1)
-        M &= np.array([np.convolve(row, kern, mode="same") >= kern.size - 1e-9 for row in M.astype(float)])
+        M = swing[D.leg_of(jn)]
         B = np.where(M, _bin(res[:, j], rlog, n_cycles), np.nan)
         with np.errstate(invalid="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)     # all-NaN bins (stance): NaN
@@ -194,17 +204,14 @@ def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None =
         B = _bin(res[:, j], log, n_cycles)
         # swing judged per (cycle, bin): a gait that drifts in phase against the replay (a local
         # effect does that) still has bins where both are in swing, only not in every cycle
-        with np.errstate(invalid="ignore"):
-            M = _bin(swing, log, n_cycles) > 0.95
+        M = _swing_bins(fz, log, n_cycles)
         Bref = None
         if ref is not None:   # swing in the replay too: a stance bin of the replay carries ground reaction
             fr = np.asarray(ref_cols[f"foot_{D.leg_of(jn)}.normal_force_N"])[:nwin]
             fr = np.pad(fr, (0, nwin - fr.size), mode="edge")
-            with np.errstate(invalid="ignore"):
-                M &= _bin((fr < D.STANCE_FORCE_N).astype(float), log, n_cycles) > 0.95
+            M &= _swing_bins(fr, log, n_cycles)
             Bref = _bin(ref[:, j], log, n_cycles)
-        kern = np.ones(2 * EDGE_BINS + 1)
-        M &= np.array([np.convolve(row, kern, mode="same") >= kern.size - 1e-9 for row in M.astype(float)])
+        M = _eroded(M)
         nb = M.sum(axis=0)
         ok = nb >= min(2, n_cycles)        # a bin counts where two cycles (one of a one-cycle run) judge it
         if ok.sum() < 3:
