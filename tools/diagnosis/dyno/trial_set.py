@@ -179,8 +179,9 @@ def read_csv(path: Path, rig: Rig, notices: list) -> dict:
         cols[col] = vals
     check_sampling(cols["time_s"], src)
     nf = cols["active_fibers"]
-    if np.any(nf != np.round(nf)) or nf.min() < 0 or nf.max() > rig.n_fibers:
-        i = int(np.argmax((nf != np.round(nf)) | (nf < 0) | (nf > rig.n_fibers)))
+    # (negatives were refused with LIMITS above)
+    if np.any(nf != np.round(nf)) or nf.max() > rig.n_fibers:
+        i = int(np.argmax((nf != np.round(nf)) | (nf > rig.n_fibers)))
         raise InputError("active_fibers", float(nf[i]), f"integers in [0, n_fibers = {rig.n_fibers}]", src,
                          f"row {i + 2}")
     ps = rig.supply_Pa
