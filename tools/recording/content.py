@@ -8,7 +8,7 @@ selects log rows (a slice).
 * grf(): ground reaction forces from the feet's touch sensors, and where to draw them;
 * muscle_path()/muscle_points(): the drawn muscle segments between attachment points;
 * ledger_series(), cot_so_far(): the running ledger and COT;
-* series_layout()/series_groups(): the time series, one entity per leg and quantity.
+* series_layout()/SeriesReader: the time series, one entity per leg and quantity.
 """
 from __future__ import annotations
 
@@ -224,8 +224,8 @@ def series_layout(robot, actuation: str) -> dict:
 
 
 class SeriesReader:
-    """series_groups() for one robot and scheme, with what needs no run data worked out once:
-    a recording reads the series of many pieces of one run. Every drawn series is one log
+    """The time series of series_layout() for one robot and scheme, with what needs no run
+    data worked out once: a recording reads the series of many pieces of one run. Every drawn series is one log
     column or the sum of a few (robot.results.series_columns); all of them are gathered with
     one indexing per column position, summed in the order robot.results.read sums them."""
 
@@ -257,16 +257,3 @@ class SeriesReader:
         out["ledger"] = np.column_stack([s[rows] for s in led.values()])
         out["cot/so_far"] = cot_so_far(res, rows)[:, None]
         return out
-
-    def groups(self, res, rows=slice(None)) -> dict:
-        vals = self.values(res, rows)
-        return {ent: (names, vals[ent], step) for ent, (names, _, step) in self.layout.items()}
-
-
-def series_groups(res: RunResult, rows=slice(None)) -> dict:
-    """{entity path: (series names, values (samples, k), step plot?)} at log rows `rows`.
-
-    The values are robot.results.timeseries() columns (tests/tools/recording/test_recording.py
-    checks it), read through robot.results.series_columns.
-    """
-    return SeriesReader(res.robot, res.config.actuation).groups(res, rows)

@@ -450,11 +450,6 @@ class _Arrow:
         return self.array
 
 
-def _send_rows(rec, rr, res, lo: int, hi: int, every_n: int, scalar_every: int):
-    """Send log rows [lo, hi) of `res` (a RunResult or content.LogView) in one piece."""
-    Rows(rr, res.robot, res.config.actuation, every_n, scalar_every).send(rec, res, lo, hi)
-
-
 def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None) -> Path:
     """Write a finished run as a rerun recording at `path` (atomically). Returns the path.
     every_n: log steps per 3D frame (default: FRAME_HZ); scalar_every: per time-series sample

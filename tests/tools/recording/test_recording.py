@@ -182,7 +182,7 @@ def test_rows_sent_in_pieces_equal_rows_sent_at_once(run_and_rrd, tmp_path):
         rec = rr.RecordingStream(recording.APP_ID)
         rec.save(tmp_path / f"{name}.rrd")
         for a, b in zip(edges[:-1], edges[1:]):
-            recording._send_rows(rec, rr, res, a, b, 20, 10)
+            recording.Rows(rr, res.robot, res.config.actuation, 20, 10).send(rec, res, a, b)
         rec.disconnect()
     got = _same_content(tmp_path / "pieces.rrd", tmp_path / "whole.rrd")
     assert len(got["/world/robot/foot_r"]["t"]) == n // 20
