@@ -213,52 +213,38 @@ def _foreign_callback(m, d):
     MuJoCo never calls it during those steps."""
 
 
-def rollout(env, acts, install: str = "default", record=None):
+def rollout(env, acts, record=None):
     """Time a rollout step by step: (seconds per step incl. resets, indices after which it reset).
-    `record(i)` (not timed) is called before each step. For the package environment, `install`:
-    "default" (its callback stays installed between steps), "held" (inside `physics.bound()`)
-    or "per_step" (a foreign callback installed: ours is installed and removed every step).
-    Afterwards the package environment's callback is uninstalled (not timed), so that it is not
-    in the way of the native references' steps."""
+    `record(i)` (not timed) is called before each step. The package environment's callback stays
+    installed between its steps, as by default, and is uninstalled afterwards (not timed), so that
+    it is not in the way of the native references' steps."""
     ours = isinstance(env.physics, E.BipedPhysics)
-    if install == "per_step":
-        mujoco.set_mjcb_control(_foreign_callback)
     times = np.zeros(STEPS)
     resets = []
     try:
         t0 = _clock()
         env.reset()
-        t_reset = _clock() - t0
-        i = 0
-        while i < STEPS:
-            with (env.physics.bound() if install == "held" else contextlib.nullcontext()):
-                while i < STEPS:
-                    if record is not None:
-                        record(i)
-                    t0 = _clock()
-                    ts = env.step(acts[i])
-                    times[i] = _clock() - t0 - _COST[0]
-                    i += 1
-                    if ts.last():
-                        break
-            if ts.last() and i < STEPS:
+        times[0] += _clock() - t0
+        for i in range(STEPS):
+            if record is not None:
+                record(i)
+            t0 = _clock()
+            ts = env.step(acts[i])
+            times[i] += _clock() - t0 - _COST[0]
+            if ts.last() and i + 1 < STEPS:
                 t0 = _clock()
                 env.reset()
-                times[i - 1] += _clock() - t0
-                resets.append(i - 1)
-        times[0] += t_reset
+                times[i] += _clock() - t0
+                resets.append(i)
     finally:
-        if install == "per_step":
-            mujoco.set_mjcb_control(None)
         if ours:
             env.physics.release()
     return times, resets
 
 
-def replay(ref, acts, states, resets, raw: bool = False):
-    """Time the reference on the recorded states: env steps (or, raw, bare mj_step(n)) per step."""
-    m, d = ref.physics.model.ptr, ref.physics.data.ptr
-    nsub = int(round(ref.control_timestep() / ref.physics.timestep()))
+def replay(ref, acts, states, resets):
+    """Time the reference's env steps on the recorded states, per step (reset where the package
+    environment reset)."""
     times = np.zeros(STEPS)
     reset_at = set(resets)
     t0 = _clock()
@@ -266,12 +252,6 @@ def replay(ref, acts, states, resets, raw: bool = False):
     times[0] += _clock() - t0
     for i in range(STEPS):
         states[i]()
-        if raw:
-            ref.task.before_step(acts[i], ref.physics)
-            t0 = _clock()
-            mujoco.mj_step(m, d, nsub)
-            times[i] += _clock() - t0 - _COST[0]
-            continue
         t0 = _clock()
         ref.step(acts[i])
         times[i] += _clock() - t0 - _COST[0]
@@ -296,7 +276,9 @@ def paired(env, ref, acts, install: str = "default", chunk: int = CHUNK, raw: bo
     one after the other (bench version 3) let it fall on one of them. A turn of 20 steps, a
     few milliseconds, keeps each side warm in its own caches, as in a rollout.
 
-    `install` as in rollout(). Between turns the package environment's callback is
+    `install`: "default" (the package environment's callback stays installed between steps),
+    "held" (inside `physics.bound()`) or "per_step" (a foreign callback installed: ours is
+    installed and removed every step). Between turns the package environment's callback is
     uninstalled (not timed), so that the native steps never meet it; the first step of a
     turn installs it again (timed: once per turn, where a rollout does it once, which counts
     against the package environment)."""
