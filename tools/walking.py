@@ -41,13 +41,21 @@ def default_duration(cycle: gaits.GaitCycle, speed_scale: float | None) -> float
     return float(min(120.0, max(5.0, math.ceil(1.25 * TARGET_DISTANCE_M / v))))
 
 
-def walk(cfg: RunConfig, progress: bool = False, on_chunk=None) -> RunResult:
-    """One run of cfg (defaults filled in); on_chunk: see robot.run.Runner.run."""
+def resolve(cfg: RunConfig) -> tuple[RunConfig, gaits.GaitCycle]:
+    """cfg checked, with its duration filled in (default_duration) where it has none, and its gait loaded."""
     cfg.validate()
     cycle = gaits.load_gait(cfg.gait, **cfg.gait_options())
     if cfg.duration_s is None:
         cfg = dataclasses.replace(cfg, duration_s=default_duration(cycle, cfg.speed_scale))
     cfg.validate()
+    return cfg, cycle
+
+
+def walk(cfg: RunConfig, progress: bool = False, on_chunk=None, resolved=None) -> RunResult:
+    """One run of cfg (defaults filled in); on_chunk: see robot.run.Runner.run. resolved: what
+    resolve(cfg) returned, from a caller that needed the duration first (the gait is then not
+    loaded twice)."""
+    cfg, cycle = resolved if resolved is not None else resolve(cfg)
     log.debug("walk %s", cfg)
     r = runner(cfg.model, cfg.compiled)
     gaits.check_joint_ranges(cycle, r.robot.joint_range, r.robot.path)

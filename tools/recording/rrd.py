@@ -461,16 +461,11 @@ def walk_recorded(cfg, path, progress: bool = False):
     """A walk with its recording written as it runs (`mckibben walk --rerun`). Returns the
     RunResult; on an error no file is left behind."""
     from mckibben_biped.tools import walking
-    if cfg.duration_s is None:   # filled in as walk() would, so that the recording knows how long the run is
-        import dataclasses
-
-        import mckibben_biped.gaits as gaits
-        cfg.validate()
-        cycle = gaits.load_gait(cfg.gait, **cfg.gait_options())
-        cfg = dataclasses.replace(cfg, duration_s=walking.default_duration(cycle, cfg.speed_scale))
+    # the duration filled in as walk() fills it, so that the recording knows how long the run is
+    cfg, cycle = walking.resolve(cfg)
     rec = Recording(path, walking.runner(cfg.model, cfg.compiled).robot, cfg)
     try:
-        res = walking.walk(cfg, progress=progress, on_chunk=rec.feed)
+        res = walking.walk(cfg, progress=progress, on_chunk=rec.feed, resolved=(cfg, cycle))
     except BaseException:
         rec.abort()
         raise
