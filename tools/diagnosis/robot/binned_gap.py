@@ -97,6 +97,11 @@ class BinnedRunGap:
         d = self.Y[: self.n_train].mean(axis=0) - Y[: self.n_train].mean(axis=0)
         return (d[: w * FIT_PHASE_BINS].reshape(FIT_PHASE_BINS, w, -1).mean(axis=1) / self.scale).ravel()
 
+    def rms_gap(self, rss: float, n_bins: int) -> float:
+        """The gap an RSS stands for: its RMS per (cycle, bin) pair and channel, in units of the
+        channel scales. n_bins: the (cycle, bin) pairs the RSS sums over."""
+        return math.sqrt(rss / (n_bins * len(self.chans)))
+
     def floor_rss(self, part):
         n = self.n_train if part == "train" else self.n_cycles - self.n_train
         return float(n * D.N_BINS * np.sum((self.sigma_bin / self.scale) ** 2))

@@ -42,7 +42,6 @@ inverse_dynamics and stance_kinematics (no re-simulation); this module runs them
 """
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -175,15 +174,15 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
     rss_nom = pb.rss(Ynom, ho)
     floor_ho = pb.floor_rss(ho)
     bic_nom = _bic(rss_nom, n_ho, 0)
-    gap = lambda rss: math.sqrt(rss / (n_ho * len(pb.chans)))
+    gap = lambda rss: pb.rms_gap(rss, n_ho)
     g_floor = gap(floor_ho)
     a_before, a_floor = pb.angle_gap(Ynom, ho), pb.angle_floor()
     E_log = pb.energy(pb.Y, ho)
     e_before, e_floor = abs(pb.energy(Ynom, ho) - E_log), pb.energy_floor(ho)
     above = gap(rss_nom) > SIG_ABOVE_FLOOR * g_floor
     n_tr_bins = pb.n_train * D.N_BINS
-    g_floor_tr = math.sqrt(pb.floor_rss("train") / (n_tr_bins * len(pb.chans)))
-    g_tr = math.sqrt(pb.rss(Ynom, "train") / (n_tr_bins * len(pb.chans)))
+    g_floor_tr = pb.rms_gap(pb.floor_rss("train"), n_tr_bins)
+    g_tr = pb.rms_gap(pb.rss(Ynom, "train"), n_tr_bins)
     above_train = g_tr > SIG_ABOVE_FLOOR * g_floor_tr
     # where the missing torque lives first: it needs no re-simulation (the logged motion and the
     # nominal replay's own through mj_inverse), and it holds when the gait has diverged
@@ -192,31 +191,34 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
         # fell after 1-2 cycles: the scatter of one cycle of a right model from a longer nominal replay
         _, cols_long = pb.sim.run(Setup(), RID.SCATTER_CYCLES * log.period_s)
         scatter = RID.replay_scatter(log, pb.sim.model_path, cols_long, RID.SCATTER_CYCLES)
-    # the nominal replay's own inverse dynamics, kept for the candidates' checks and the stance's
-    idl = RID.localise(log, pb.sim.model_path, pb.n_cycles, cols_nom, scatter, ref_cache=pb.id_ref_cache)
+    # the log's inverse dynamics, once: the swing localisation and the centre of pressure both read
+    # it (the nominal replay's own, their reference, is kept in pb.id_ref_cache for them and for
+    # the candidates' checks)
+    id_log = RID.log_residuals(log, pb.sim.model_path, pb.n_cycles)
+    idl = RID.localise(log, pb.sim.model_path, pb.n_cycles, cols_nom, scatter, ref_cache=pb.id_ref_cache,
+                       residuals=id_log)
     _stage(progress, t0, "inverse-dynamics residuals per joint")
     # where the nominal model puts the soles at the logged pose: a leg length or one foot's contact
     contact = SK.contact_check(log, pb.sim.model_path, pb.n_cycles, cols_nom, float(res_nom.robot.mass_kg) * results.G,
-                               pb.id_ref_cache)
-    idl["stance"] = contact
+                               pb.id_ref_cache, residuals=id_log)
     _stage(progress, t0, "stance kinematics of both feet")
+    # the gap figures every result reports (_result), whatever the verdict's path
+    g_all = dict(g_floor=g_floor, a_floor=a_floor, e_floor=e_floor, gap_nom=gap(rss_nom), E_log=E_log,
+                 g_tr=g_tr, g_floor_tr=g_floor_tr, above=above, above_train=above_train, part=ho)
     untestable = []
     if pb.short:
         why = (f"{pb.n_cycles} whole gait cycle(s) before the fall: no held-out cycles to score a fit on "
                f"(>= {D.MIN_CYCLES} needed)")
         untestable = [{"effect": eid, "reason": why} for eid in REGISTRY]
-        verdict = unexplained_verdict(pb, Ynom, [], idl, above, False) if above else "none"
+        verdict = unexplained_verdict(pb, Ynom, [], idl, above, False, contact) if above else "none"
         if above:
             verdict["points_to"].insert(0, f"the run fell at {log.fall_time_s:.2f} s, the nominal replay walks"
                                         if not res_nom.fell else f"the run fell at {log.fall_time_s:.2f} s")
-        return _result(pb, log, verdict, [], Ynom, None, res_nom, cols_nom, idl, untestable, t0, max_cycles,
-                       dict(g_floor=g_floor, a_floor=a_floor, e_floor=e_floor, gap_nom=gap(rss_nom), E_log=E_log,
-                            g_tr=g_tr, g_floor_tr=g_floor_tr, above=above, above_train=above_train, part=ho))
-    g_all = dict(g_floor=g_floor, a_floor=a_floor, e_floor=e_floor, gap_nom=gap(rss_nom), E_log=E_log,
-                 g_tr=g_tr, g_floor_tr=g_floor_tr, above=above, above_train=above_train, part=ho)
+        return _result(pb, log, verdict, [], Ynom, None, res_nom, cols_nom, idl, contact, untestable, t0, max_cycles,
+                       g_all)
     if not (above or above_train):
         # no significant gap, train or held-out: `none`, and nothing to rank (no replay spent on it)
-        return _result(pb, log, "none", [], Ynom, None, res_nom, cols_nom, idl, untestable, t0, max_cycles, g_all)
+        return _result(pb, log, "none", [], Ynom, None, res_nom, cols_nom, idl, contact, untestable, t0, max_cycles, g_all)
     workers = default_workers() if workers is None else max(1, int(workers))
     pool = _pool(pb, workers)
     try:
@@ -264,13 +266,13 @@ def diagnose_run(run_dir, nominal_model=None, max_cycles: int = MAX_CYCLES, top_
         if b.get("params_interval_95"):
             verdict["params_interval_95"] = b["params_interval_95"]
     elif above or above_train:
-        verdict = unexplained_verdict(pb, Ynom, ranking, idl, above, above_train)
-    return _result(pb, log, verdict, ranking, Ynom, best_Y, res_nom, cols_nom, idl, untestable, t0, max_cycles,
-                   dict(g_floor=g_floor, a_floor=a_floor, e_floor=e_floor, gap_nom=gap(rss_nom), E_log=E_log,
-                        g_tr=g_tr, g_floor_tr=g_floor_tr, above=above, above_train=above_train, part=ho))
+        verdict = unexplained_verdict(pb, Ynom, ranking, idl, above, above_train, contact)
+    return _result(pb, log, verdict, ranking, Ynom, best_Y, res_nom, cols_nom, idl, contact, untestable, t0, max_cycles,
+                   g_all)
 
 
-def _result(pb, log, verdict, ranking, Ynom, best_Y, res_nom, cols_nom, idl, untestable, t0, max_cycles, g) -> dict:
+def _result(pb, log, verdict, ranking, Ynom, best_Y, res_nom, cols_nom, idl, contact, untestable, t0, max_cycles,
+            g) -> dict:
     lab = f"{ranking[0]['effect']} {ranking[0]['joint'] or ranking[0]['segment'] or ''}".strip() if ranking else ""
     return {
         "run": str(log.folder), "time_series": str(log.ts_file),
@@ -300,10 +302,21 @@ def _result(pb, log, verdict, ranking, Ynom, best_Y, res_nom, cols_nom, idl, unt
         "notices": log.notices,
         "simulations": pb.sim.n_sims, "simulated_s": pb.sim.sim_s, "wall_s": time.perf_counter() - t0,
         "inverse_dynamics": idl,
+        # the stance kinematics (stance_kinematics.contact_check); results written before it had a
+        # key of its own hold it under inverse_dynamics (stance_of reads either)
+        "stance": contact,
         "train_gap": {"train_gap": g["g_tr"], "train_floor": g["g_floor_tr"], "significant": g["above_train"],
                       "heldout_significant": g["above"], "train_only": bool(g["above_train"] and not g["above"])},
         "thresholds": diagnosis_thresholds(max_cycles),
     }
+
+
+def stance_of(result: dict) -> dict:
+    """The stance kinematics block of a diagnosis result: its own key, or, in a result written
+    before it had one, inverse_dynamics["stance"]; {} where neither holds it."""
+    if result.get("stance") is not None:
+        return result["stance"]
+    return (result.get("inverse_dynamics") or {}).get("stance") or {}
 
 
 def diagnosis_thresholds(max_cycles: int = MAX_CYCLES) -> dict:

@@ -198,23 +198,47 @@ def reference_residuals(model_path, ref_cols: dict, n: int, dt: float, cache: di
     return out
 
 
+def analysed_window(log: D.RobotLog, n_cycles: int) -> tuple:
+    """(samples, columns cut to them) of the log's analysed window: its first n_cycles whole
+    cycles, and for a run that fell, none of its collapse."""
+    nwin = min(log.cols["time_s"].size, int(round(n_cycles * log.period_s / log.dt)))
+    return nwin, {k: np.asarray(v)[:nwin] for k, v in log.cols.items()}
+
+
+def missing_for_id(log: D.RobotLog) -> str | None:
+    """Why the log's inverse dynamics cannot be judged (columns it lacks), or None."""
+    if not all(f"{j}.torque_Nm" in log.cols for j in JOINTS) or "torso.z_m" not in log.cols:
+        return "the log lacks <joint>.torque_Nm or torso.z_m"
+    if not log.has_force:
+        return "no foot normal forces: swing cannot be told from stance"
+    return None
+
+
+def log_residuals(log: D.RobotLog, model_path, n_cycles: int):
+    """id_residuals of the log's analysed window (analysed_window), or None where the log cannot be
+    judged (missing_for_id). A diagnosis computes it once and hands it to the swing localisation
+    (localise) and the centre-of-pressure check (stance_kinematics.cop_check)."""
+    if missing_for_id(log) is not None:
+        return None
+    return id_residuals(model_path, analysed_window(log, n_cycles)[1], log.dt)
+
+
 def localise(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict | None = None,
-             scatter: dict | None = None, ref_cache: dict | None = None) -> dict:
+             scatter: dict | None = None, ref_cache: dict | None = None, residuals=None) -> dict:
     """Per-joint swing inverse-dynamics residuals and where the missing torque lives.
 
     ref_cols: the nominal replay's columns. The same pipeline run on them gives what it leaves on
     a model that is right (derivative filters, the one-step offset between logged state and
     torque, ...: measured here at 3-5 N m RMS at hips and knees in swing, cause not pinned
     down), and that phase-aligned reference is subtracted bin by bin. ref_cache: a dict that keeps
-    the reference's residuals between calls on the same ref_cols (reference_residuals)."""
-    if not all(f"{j}.torque_Nm" in log.cols for j in JOINTS) or "torso.z_m" not in log.cols:
-        return {"available": False, "reason": "the log lacks <joint>.torque_Nm or torso.z_m"}
-    if not log.has_force:
-        return {"available": False, "reason": "no foot normal forces: swing cannot be told from stance"}
+    the reference's residuals between calls on the same ref_cols (reference_residuals).
+    residuals: log_residuals of this log and n_cycles, where the caller has them (else computed)."""
+    why = missing_for_id(log)
+    if why is not None:
+        return {"available": False, "reason": why}
     # the analysed window only: whole cycles, and for a run that fell, none of its collapse
-    nwin = min(log.cols["time_s"].size, int(round(n_cycles * log.period_s / log.dt)))
-    cols = {k: np.asarray(v)[:nwin] for k, v in log.cols.items()}
-    res, rate, st = id_residuals(model_path, cols, log.dt)
+    nwin, cols = analysed_window(log, n_cycles)
+    res, rate, st = residuals if residuals is not None else id_residuals(model_path, cols, log.dt)
     ref = None
     if ref_cols is not None:
         n = min(ref_cols["time_s"].size, nwin)

@@ -35,7 +35,7 @@ from mckibben_biped.gaits import JOINTS
 from mckibben_biped.actuators.errors import InputError
 
 from . import run_folder as D
-from .inverse_dynamics import _bin, id_residuals, logged_root, reference_residuals
+from .inverse_dynamics import _bin, analysed_window, id_residuals, logged_root, reference_residuals
 from .scores import SIG_ABOVE_FLOOR
 
 # Stance for this purpose: the foot carries a quarter of the robot's weight or more (a foot that
@@ -45,10 +45,16 @@ STANCE_LOAD_FRACTION = 0.25
 # A leg's geometry differs from the MJCF's (a length, a sole) when its foot's stance height
 # profile against the nominal replay differs from the other foot's by more than this RMS over
 # the stance bins both feet judge (after aligning the left foot half a cycle on), and by more
-# than LEG_CHI2_MIN in units of the two profiles' standard errors. 3 mm: five times the cycle-to-
-# cycle standard error seen on no-effect development runs (0.3-0.6 mm), a sixth of the
-# shortest link error the benchmark draws; a ground time constant 4x the nominal moved both soles
-# by 1-3 mm alike (development runs, docs/diagnosis_robot.md).
+# than LEG_CHI2_MIN in units of the two profiles' standard errors. The floor it stands for is
+# the replay scatter: a right model's stance height profile still moves from cycle to cycle
+# (valve switching and fiber recruitment differ between cycles), 0.3-0.6 mm of standard error on
+# the no-effect development runs; 3 mm is five times the largest of them. The sensors' own share
+# is far under it: the encoders' 1e-4 rad, on a lever of at most about 1 m (the 0.84 m leg, the
+# ankle's height and the half sole), moves the sole by at most about 0.1 mm per joint and sample,
+# and a bin mean averages some twenty samples.
+# A global contact effect is no floor here: a ground time constant 4x the nominal moved both soles
+# by 1-3 mm alike, which the difference of the two feet cancels (development runs,
+# docs/diagnosis_robot.md). Not set from the benchmark's drawn link errors.
 LEG_ASYM_MIN_M = 0.003
 LEG_CHI2_MIN = 9.0
 # The flat-foot part of the difference (its mean over the stance bins) against its rolling part
@@ -62,7 +68,9 @@ LENGTH_MEAN_SHARE = 0.5
 # nor the 10 mm separates the development runs on its own: the no-effect and ground-compliance runs
 # departed 4-12 mm on both feet alike (some above 10 mm), the no-effect run's ratio was 3.6 and a
 # knee_r backlash's 2.5; what they lack is a difference between the feet beyond their scatter
-# (chi2 0.0 and 6.4, under 9).
+# (chi2 0.0 and 6.4, under 9). So the floor the rule stands on is that scatter (the replay's own,
+# through the chi2), and COP_MIN_M is a share of the sole, not a measured floor: a lever moved by
+# less is no contact change worth naming, whatever its significance.
 COP_RATIO_MIN = SIG_ABOVE_FLOOR
 COP_MIN_M = 0.010
 
@@ -138,6 +146,47 @@ def _dif_se(P, Pref):
     return dif, np.where(ok, np.sqrt(v + vr), np.nan), ok
 
 
+def _windows(log: D.RobotLog, n_cycles: int, ref_cols: dict) -> tuple:
+    """(samples, the log's columns, the replay's samples, the replay's columns) over the analysed
+    window (inverse_dynamics.analysed_window); a replay that fell early is the shorter."""
+    nwin, cols = analysed_window(log, n_cycles)
+    n_ref = min(ref_cols["time_s"].size, nwin)
+    return nwin, cols, n_ref, {k: np.asarray(v)[:n_ref] for k, v in ref_cols.items()}
+
+
+def _padded(x, nwin: int) -> np.ndarray:
+    """A replay's series held at its last value up to the log's window (a replay that fell early)."""
+    x = np.asarray(x)
+    return np.pad(x, (0, nwin - x.shape[0]), mode="edge")
+
+
+def _profile_stats(dif, se, ok) -> dict:
+    """One foot's log-minus-replay profile over the bins it judges: mean, RMS and standard error."""
+    return {"mean_m": float(np.mean(dif[ok])), "rms_m": float(np.sqrt(np.mean(dif[ok] ** 2))),
+            "se_m": float(np.sqrt(np.mean(se[ok] ** 2)))}
+
+
+def _feet_asymmetry(prof: dict) -> dict:
+    """The right foot's profile difference against the left's half a cycle on (the left foot's
+    stance is the right's half a cycle later: the gait's symmetry), over the bins both judge:
+    {"shared_bins"}, and with three or more of them "asymmetry_rms_m" (the RMS of the two feet's
+    difference) and "chi2" (its mean square in units of both profiles' standard errors).
+    prof: {side: (difference, standard error, judged) per bin} (_dif_se)."""
+    dr, sr, okr = prof["r"]
+    dl, sl, okl = (np.roll(x, -(D.N_BINS // 2)) for x in prof["l"])
+    both = okr & okl
+    if both.sum() < 3:
+        return {"shared_bins": int(both.sum())}
+    a = dr[both] - dl[both]
+    chi2 = float(np.mean(a ** 2 / np.maximum(sr[both] ** 2 + sl[both] ** 2, 1e-12)))
+    return {"asymmetry_rms_m": float(np.sqrt(np.mean(a ** 2))), "chi2": chi2, "shared_bins": int(both.sum())}
+
+
+def _departs_more(per: dict) -> str:
+    """The foot whose own profile departs more from the replay's (the larger RMS; the right on a tie)."""
+    return "r" if per["r"]["rms_m"] >= per["l"]["rms_m"] else "l"
+
+
 def stance_check(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict, weight_N: float) -> dict:
     """Per foot, the stance height profile of the log against the nominal replay's, and whether one
     leg's geometry differs from the MJCF's (LEG_ASYM_MIN_M, LEG_CHI2_MIN): {"available", "per_foot",
@@ -145,26 +194,20 @@ def stance_check(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict, wei
     "segment": the segment it points to}."""
     if not log.has_force or "torso.z_m" not in log.cols:
         return {"available": False, "reason": "no foot normal forces or no torso height in the log"}
-    nwin = min(log.cols["time_s"].size, int(round(n_cycles * log.period_s / log.dt)))
-    cols = {k: np.asarray(v)[:nwin] for k, v in log.cols.items()}
-    n_ref = min(ref_cols["time_s"].size, nwin)
-    rc = {k: np.asarray(v)[:n_ref] for k, v in ref_cols.items()}
+    nwin, cols, n_ref, rc = _windows(log, n_cycles, ref_cols)
     # the torso pitch in both forward-kinematics passes or in neither (the replay always logs it)
     pitch = "torso.pitch_rad" in cols and "torso.pitch_rad" in rc
     got, ref = sole_heights(model_path, cols, pitch), sole_heights(model_path, rc, pitch)
     load = STANCE_LOAD_FRACTION * weight_N
     per, prof = {}, {}
     for s in "rl":
-        f_log = _stance_mask(cols, s, load)
-        f_ref = np.pad(_stance_mask(rc, s, load), (0, nwin - n_ref), mode="edge")
-        h_ref = np.pad(ref["height"][s], (0, nwin - n_ref), mode="edge")
-        P = _profile(got["height"][s], f_log & f_ref, log, n_cycles)
-        Pref = _profile(h_ref, f_log & f_ref, log, n_cycles)
+        st = _stance_mask(cols, s, load) & _padded(_stance_mask(rc, s, load), nwin)
+        P = _profile(got["height"][s], st, log, n_cycles)
+        Pref = _profile(_padded(ref["height"][s], nwin), st, log, n_cycles)
         dif, se, ok = _dif_se(P, Pref)
         prof[s] = (dif, se, ok)
         if ok.sum() >= 3:
-            per[s] = {"stance_bins": int(ok.sum()), "mean_m": float(np.mean(dif[ok])),
-                      "rms_m": float(np.sqrt(np.mean(dif[ok] ** 2))), "se_m": float(np.sqrt(np.mean(se[ok] ** 2))),
+            per[s] = {"stance_bins": int(ok.sum()), **_profile_stats(dif, se, ok),
                       "bins": [int(i) for i in np.flatnonzero(ok)], "height_dif_m": [float(x) for x in dif[ok]]}
         else:
             per[s] = {"stance_bins": int(ok.sum())}
@@ -174,23 +217,14 @@ def stance_check(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict, wei
            "method": "forward kinematics of the logged pose on the nominal MJCF: the lowest corner of each sole "
                      "box, stance bins (normal force over a quarter of the weight in the log and the nominal "
                      "replay), log minus replay, phase-aligned; the left foot half a cycle on"}
-    # the left foot's stance is the right's half a cycle later (the gait's symmetry)
-    half = D.N_BINS // 2
-    dr, sr, okr = prof["r"]
-    dl, sl, okl = (np.roll(x, -half) for x in prof["l"])
-    both = okr & okl
-    if both.sum() < 3:
-        out.update({"available": False, "reason": f"the two feet share {int(both.sum())} stance bins (>= 3 needed)"})
+    asym = _feet_asymmetry(prof)
+    if "chi2" not in asym:
+        out.update({"available": False, "reason": f"the two feet share {asym['shared_bins']} stance bins (>= 3 needed)"})
         return out
-    a = dr[both] - dl[both]
-    se2 = sr[both] ** 2 + sl[both] ** 2
-    rms = float(np.sqrt(np.mean(a ** 2)))
-    chi2 = float(np.mean(a ** 2 / np.maximum(se2, 1e-12)))
-    out.update({"asymmetry_rms_m": rms, "chi2": chi2, "shared_bins": int(both.sum())})
-    if rms < LEG_ASYM_MIN_M or chi2 < LEG_CHI2_MIN:
+    out.update(asym)
+    if asym["asymmetry_rms_m"] < LEG_ASYM_MIN_M or asym["chi2"] < LEG_CHI2_MIN:
         return out
-    # the leg whose own profile departs more from the replay's
-    leg = "r" if per["r"]["rms_m"] >= per["l"]["rms_m"] else "l"
+    leg = _departs_more(per)
     e = per[leg]
     x = np.array(e["height_dif_m"])
     roll = float(np.sqrt(np.mean((x - x.mean()) ** 2)))
@@ -225,20 +259,18 @@ def _longer_segment(axis, stance, log, n_cycles, ok, dif, leg) -> str:
 
 
 def cop_check(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict, weight_N: float,
-              ref_cache: dict | None = None) -> dict:
+              ref_cache: dict | None = None, residuals=None) -> dict:
     """Per foot, where under the ankle the ground pushes while the foot stands: the moment the
     ground reaction exerts about the ankle (the stance ankle's inverse-dynamics residual, contact
     off: tau_ID - tau_logged) over the logged normal force, a centre-of-pressure lever in m, log
     against the nominal replay, phase-aligned (the tangential force's lever, the ankle's 6 cm
     height, is left out: it enters the log and the replay alike). A sole moved or resized under one
-    foot moves that foot's lever; a ground of other stiffness or friction moves both alike."""
+    foot moves that foot's lever; a ground of other stiffness or friction moves both alike.
+    residuals: the log's inverse dynamics (inverse_dynamics.log_residuals), where the caller has it."""
     if not log.has_force or "torso.z_m" not in log.cols or not all(f"{j}.torque_Nm" in log.cols for j in JOINTS):
         return {"available": False, "reason": "no foot normal forces, torso height or joint torques in the log"}
-    nwin = min(log.cols["time_s"].size, int(round(n_cycles * log.period_s / log.dt)))
-    cols = {k: np.asarray(v)[:nwin] for k, v in log.cols.items()}
-    n_ref = min(ref_cols["time_s"].size, nwin)
-    rc = {k: np.asarray(v)[:n_ref] for k, v in ref_cols.items()}
-    r_log, _, _ = id_residuals(model_path, cols, log.dt)
+    nwin, cols, n_ref, rc = _windows(log, n_cycles, ref_cols)
+    r_log = (residuals if residuals is not None else id_residuals(model_path, cols, log.dt))[0]
     r_ref = reference_residuals(model_path, ref_cols, n_ref, log.dt, ref_cache)[0]
     load = STANCE_LOAD_FRACTION * weight_N
     prof = {}
@@ -246,47 +278,42 @@ def cop_check(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict, weight
     for s in "rl":
         j = JOINTS.index(f"ankle_{s}")
         f_log = np.asarray(cols[f"foot_{s}.normal_force_N"], dtype=float)
-        f_ref = np.pad(np.asarray(rc[f"foot_{s}.normal_force_N"], dtype=float), (0, nwin - n_ref), mode="edge")
-        st = (f_log > load) & (f_ref > load)
+        f_ref = _padded(np.asarray(rc[f"foot_{s}.normal_force_N"], dtype=float), nwin)
+        st = _stance_mask(cols, s, load) & _padded(_stance_mask(rc, s, load), nwin)
         x_log = r_log[:, j] / np.maximum(f_log, load)
-        x_ref = np.pad(r_ref[:, j], (0, nwin - n_ref), mode="edge") / np.maximum(f_ref, load)
+        x_ref = _padded(r_ref[:, j], nwin) / np.maximum(f_ref, load)
         P, Pref = _profile(x_log, st, log, n_cycles), _profile(x_ref, st, log, n_cycles)
         dif, se, ok = _dif_se(P, Pref)
         prof[s] = (dif, se, ok)
         per[s] = {"stance_bins": int(ok.sum())}
         if ok.sum() >= 3:
-            per[s].update({"mean_m": float(np.mean(dif[ok])), "rms_m": float(np.sqrt(np.mean(dif[ok] ** 2))),
-                           "se_m": float(np.sqrt(np.mean(se[ok] ** 2)))})
-    half = D.N_BINS // 2
-    dr, sr, okr = prof["r"]
-    dl, sl, okl = (np.roll(x, -half) for x in prof["l"])
-    both = okr & okl
-    out = {"available": bool(both.sum() >= 3 and all("rms_m" in e for e in per.values())), "per_foot": per,
+            per[s].update(_profile_stats(dif, se, ok))
+    asym = _feet_asymmetry(prof)
+    out = {"available": bool("chi2" in asym and all("rms_m" in e for e in per.values())), "per_foot": per,
            "leg": None, "segment": None,
            "thresholds": {"ratio_min": COP_RATIO_MIN, "rms_min_m": COP_MIN_M, "chi2_min": LEG_CHI2_MIN}}
     if not out["available"]:
         return out
-    a = dr[both] - dl[both]
-    chi2 = float(np.mean(a ** 2 / np.maximum(sr[both] ** 2 + sl[both] ** 2, 1e-12)))
-    out.update({"asymmetry_rms_m": float(np.sqrt(np.mean(a ** 2))), "chi2": chi2, "shared_bins": int(both.sum())})
-    big = "r" if per["r"]["rms_m"] >= per["l"]["rms_m"] else "l"
+    out.update(asym)
+    big = _departs_more(per)
     small = "l" if big == "r" else "r"
     ratio = per[big]["rms_m"] / max(per[small]["rms_m"], 1e-12)
     out["ratio"] = ratio
-    if ratio >= COP_RATIO_MIN and per[big]["rms_m"] >= COP_MIN_M and chi2 >= LEG_CHI2_MIN:
+    if ratio >= COP_RATIO_MIN and per[big]["rms_m"] >= COP_MIN_M and asym["chi2"] >= LEG_CHI2_MIN:
         out.update({"leg": big, "segment": f"foot_{big}"})
     return out
 
 
 def contact_check(log: D.RobotLog, model_path, n_cycles: int, ref_cols: dict, weight_N: float,
-                  ref_cache: dict | None = None) -> dict:
+                  ref_cache: dict | None = None, residuals=None) -> dict:
     """Both stance checks: {"heights": stance_check, "centre_of_pressure": cop_check, "length": the
     segment whose length differs (or None), "one_sided_contact": the foot whose contact alone
     changed (or None)}. A length error contradicts every candidate (none of them changes the
     kinematics); a one-sided contact change contradicts the global candidates (ground, supply,
-    lines, calibration act on both legs alike)."""
+    lines, calibration act on both legs alike). residuals: the log's inverse dynamics
+    (inverse_dynamics.log_residuals), where the caller has it."""
     h = stance_check(log, model_path, n_cycles, ref_cols, weight_N)
-    c = cop_check(log, model_path, n_cycles, ref_cols, weight_N, ref_cache)
+    c = cop_check(log, model_path, n_cycles, ref_cols, weight_N, ref_cache, residuals)
     length = h["segment"] if h.get("available") and h.get("form") == "length" else None
     sole = (h["segment"] if h.get("available") and h.get("form") == "sole" else None) or \
         (c["segment"] if c.get("available") else None)

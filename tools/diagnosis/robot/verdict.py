@@ -16,13 +16,14 @@ NOT_IN_LIST = {
 }
 
 
-def unexplained_verdict(pb: BinnedRunGap, Ynom, ranking, idl, above, above_train) -> dict:
-    """{"effect": "unexplained", "joint" | "segment", ...}: where the missing torque lives (the
-    inverse-dynamics residuals, which hold up under gait divergence), else where the replay's
+def unexplained_verdict(pb: BinnedRunGap, Ynom, ranking, idl, above, above_train, contact: dict | None = None) -> dict:
+    """{"effect": "unexplained", "joint" | "segment", ...}: a leg length the stance kinematics reads
+    (contact: stance_kinematics.contact_check), else where the missing torque lives (the
+    inverse-dynamics residuals idl, which hold up under gait divergence), else where the replay's
     residual is largest (weak: a diverged gait spreads it), the best candidates and how little
     each closes, and what the residual points to."""
     v = {"effect": "unexplained", "joint": None}
-    st = idl.get("stance") or {}
+    st = contact or {}
     if st.get("length"):
         # the nominal's sole under the floor (or above it) through one leg's whole stance: that leg's
         # length; a direct geometric reading, ahead of the torque residuals it also moves

@@ -338,3 +338,37 @@ def test_a_prebuilt_binned_gap_fixes_the_cycles_and_the_log(nominal_run):
         robot_core.diagnose_run(nominal_run, binned=pb, max_cycles=5)
     with pytest.raises(ValueError):
         robot_core.diagnose_run(nominal_run, binned=pb, log=D.load_log(nominal_run))
+
+
+def test_the_stance_block_has_its_own_key(self_result):
+    """The stance kinematics sits under `stance` in the result, not inside `inverse_dynamics`;
+    diagnose.stance_of reads it there, and where a result written before holds it."""
+    r = self_result
+    st = r["stance"]
+    assert {"heights", "centre_of_pressure", "length", "one_sided_contact"} <= set(st)
+    assert "stance" not in r["inverse_dynamics"]
+    assert robot_core.stance_of(r) is st
+    old = {"inverse_dynamics": dict(r["inverse_dynamics"], stance=st)}
+    assert robot_core.stance_of(old) is st
+    assert robot_core.stance_of({"inverse_dynamics": {"available": False}}) == {}
+
+
+def test_the_logs_inverse_dynamics_runs_once_per_diagnosis(nominal_run, monkeypatch):
+    """The swing localisation and the centre-of-pressure check read one inverse-dynamics pass over
+    the log (inverse_dynamics.log_residuals), and the nominal replay's reference is computed once
+    too (BinnedRunGap.id_ref_cache): two passes for a diagnosis that ranks nothing."""
+    from mckibben_biped.tools.diagnosis.robot import inverse_dynamics as RID
+    from mckibben_biped.tools.diagnosis.robot import run_folder as D
+    from mckibben_biped.tools.diagnosis.robot import stance_kinematics as SK
+    log = D.load_log(nominal_run)
+    calls = []
+    real = RID.id_residuals
+
+    def counted(model_path, cols, dt):
+        calls.append("log" if np.shares_memory(cols["torso.z_m"], log.cols["torso.z_m"]) else "replay")
+        return real(model_path, cols, dt)
+    monkeypatch.setattr(RID, "id_residuals", counted)
+    monkeypatch.setattr(SK, "id_residuals", counted)
+    r = robot_core.diagnose_run(nominal_run, log=log, workers=1)
+    assert r["verdict"] == "none" and r["inverse_dynamics"]["available"] and r["stance"]["centre_of_pressure"]["available"]
+    assert sorted(calls) == ["log", "replay"], calls

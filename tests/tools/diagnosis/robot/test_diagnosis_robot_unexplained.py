@@ -136,7 +136,7 @@ def test_sole_moved_heelwards_is_not_explained_by_the_ground(tmp_path):
     before the stance kinematics), but only the left foot's centre of pressure moved against the
     replay's: a ground effect acts on both feet alike, so `unexplained`, at foot_l."""
     r = _unexplained_at_segment(tmp_path / "sole", {"foot": ("l", 1.0, -0.022)}, 3001, "foot_l")
-    cop = r["inverse_dynamics"]["stance"]["centre_of_pressure"]
+    cop = r["stance"]["centre_of_pressure"]
     assert cop["leg"] == "l" and cop["ratio"] >= SK.COP_RATIO_MIN
     # the list's best account passes every other check and is rejected by the stance alone
     top = r["ranking"][0]
@@ -152,7 +152,7 @@ def test_walking_short_shank_is_placed_at_the_shank(tmp_path):
     nominal MJCF puts the right sole ~12 mm under the floor through the right stance: `unexplained`
     at shank_r. A development draw (noise seed 3013), not a benchmark case."""
     r = _unexplained_at_segment(tmp_path / "shank", {"shorten": ("shank_r", 0.015)}, 3013, "shank_r")
-    h = r["inverse_dynamics"]["stance"]["heights"]
+    h = r["stance"]["heights"]
     assert h["leg"] == "r" and h["form"] == "length" and h["per_foot"]["r"]["mean_m"] < -0.008
     top = r["ranking"][0]
     assert top["stance_kinematics_check"]["contradicted"] and top["stance_kinematics_check"]["segment"] == "shank_r"
