@@ -45,16 +45,17 @@ STANCE_LOAD_FRACTION = 0.25
 # A leg's geometry differs from the MJCF's (a length, a sole) when its foot's stance height
 # profile against the nominal replay differs from the other foot's by more than this RMS over
 # the stance bins both feet judge (after aligning the left foot half a cycle on), and by more
-# than LEG_CHI2_MIN in units of the two profiles' standard errors. The floor it stands for is
-# the replay scatter: a right model's stance height profile still moves from cycle to cycle
-# (valve switching and fiber recruitment differ between cycles), 0.3-0.6 mm of standard error on
-# the no-effect development runs; 3 mm is five times the largest of them. The sensors' own share
-# is far under it: the encoders' 1e-4 rad, on a lever of at most about 1 m (the 0.84 m leg, the
-# ankle's height and the half sole), moves the sole by at most about 0.1 mm per joint and sample,
-# and a bin mean averages some twenty samples.
-# A global contact effect is no floor here: a ground time constant 4x the nominal moved both soles
-# by 1-3 mm alike, which the difference of the two feet cancels (development runs,
-# docs/diagnosis_robot.md). Not set from the benchmark's drawn link errors.
+# than LEG_CHI2_MIN in units of the two profiles' standard errors. The chi2 weighs the difference
+# against the replay scatter (the profiles' cycle-to-cycle standard errors: 0.05-0.14 mm per foot
+# on the small benchmark's two no-effect runs with this code, 0.3-0.6 mm on the version-5
+# development runs); the encoders' own share is far under it (1e-4 rad on a lever of at most about
+# 1 m, the leg, the ankle's height and the half sole: about 0.1 mm per joint and sample, averaged
+# over the ~22 samples of a 2 % bin). The 3 mm stands for contact sinkage, which needs no leg
+# geometry to explain it: a softer or harder ground sinks both soles by 1-3 mm (a ground time
+# constant 4x the nominal, development runs) but not exactly alike, the feet carrying different
+# loads at the same phase (the small benchmark's ground-compliance case: 0.56 mm between the feet,
+# at chi2 10, above LEG_CHI2_MIN). A length error that moves the sole by less is not read. The
+# value predates these figures and was not set from the benchmark's drawn link errors.
 LEG_ASYM_MIN_M = 0.003
 LEG_CHI2_MIN = 9.0
 # The flat-foot part of the difference (its mean over the stance bins) against its rolling part
