@@ -4,8 +4,22 @@ For each phase sample: tau = RNEA(q_ref, qd_ref, qdd_ref) - J_c^T f_c, with the 
 moving at the gait's speed and no base acceleration, and f_c the ground reaction that
 carries the robot's weight, on the stance foot (shared linearly over double support),
 applied under the ankle. The table feeds the compiled playback; PD closes the rest.
+
+`table()` keeps what it computed for the process (at most CACHE_MAX tables, the least
+recently used let go first): every walk of the same model and gait asks for the same
+table, whose 400 RNEA passes cost 10-15 ms, more than a tenth of a 10 s walk's run loop.
+The key is everything the table is computed from (`table_key`): the MJCF file's bytes,
+the cycle's samples, period, speed and the hip-speed ripple of its meta, the row count,
+the playback speed and the two heights, each float by its bits. The tables handed out are
+read-only, so that no caller can change what the next walk gets.
 """
 from __future__ import annotations
+
+import collections
+import hashlib
+import struct
+import threading
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -27,9 +41,68 @@ def _stance_weights(cycle: GaitCycle, phase: np.ndarray) -> np.ndarray:
     return np.stack([right / tot, left / tot], axis=1)
 
 
+CACHE_MAX = 16   # tables kept per process: a few models and gaits (each about 70 KB)
+_cache: "collections.OrderedDict[bytes, dict]" = collections.OrderedDict()
+_lock = threading.Lock()
+
+
+def _bits(*xs) -> bytes:
+    """The floats' IEEE bits: 0.0 and -0.0 differ, a NaN equals itself (== would not)."""
+    return struct.pack(f"<{len(xs)}d", *(float(x) for x in xs))
+
+
+def table_key(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_height_m: float,
+              torso_rest_z_m: float) -> bytes:
+    """A digest of every input of `table()`: whatever changes the table changes the key.
+
+    The cycle enters through what the table reads of it (its samples, period and speed, and
+    the hip-speed ripple and its phase from meta), not its name or source; the model through
+    the MJCF file's bytes as they are now (Pinocchio reads the file at every computation).
+    """
+    h = hashlib.sha256()
+    h.update(Path(mjcf_path).read_bytes())
+    for arr in (cycle.phase, cycle.q_rad, cycle.right_stance):
+        a = np.ascontiguousarray(arr)
+        h.update(str((a.dtype.str, a.shape)).encode())
+        h.update(a.tobytes())
+    meta = cycle.meta
+    h.update(_bits(cycle.period_s, cycle.speed_m_s, float(meta.get("hip_speed_ripple", 0.0)),
+                   float(meta.get("hip_speed_peak_phase", 0.0)), speed_scale, hip_height_m, torso_rest_z_m))
+    h.update(struct.pack("<q", int(n)))
+    return h.digest()
+
+
 def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_height_m: float,
           torso_rest_z_m: float) -> dict:
-    """Dense q, qd (per unit phase rate) and tau_ff (N m) over one cycle, JOINTS order."""
+    """Dense q, qd (per unit phase rate) and tau_ff (N m) over one cycle, JOINTS order, each
+    array read-only: computed once per distinct input (table_key), then taken from the cache."""
+    key = table_key(mjcf_path, cycle, n, speed_scale, hip_height_m, torso_rest_z_m)
+    with _lock:
+        hit = _cache.get(key)
+        if hit is not None:
+            _cache.move_to_end(key)
+            return hit
+    tab = compute(mjcf_path, cycle, n, speed_scale, hip_height_m, torso_rest_z_m)
+    for v in tab.values():
+        if isinstance(v, np.ndarray):
+            v.setflags(write=False)
+    with _lock:
+        _cache[key] = tab
+        _cache.move_to_end(key)
+        while len(_cache) > CACHE_MAX:
+            _cache.popitem(last=False)
+    return tab
+
+
+def clear_cache() -> None:
+    """Forget every table computed so far."""
+    with _lock:
+        _cache.clear()
+
+
+def compute(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_height_m: float,
+            torso_rest_z_m: float) -> dict:
+    """The table, computed now (no cache): what `table()` returns, writable."""
     model = pin.buildModelFromMJCF(mjcf_path)
     data = model.createData()
     tab = cycle.table(n, speed_scale)
