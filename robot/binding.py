@@ -21,9 +21,24 @@ when its `with` block ends, and the run loop checks after every chunk.
 The callbacks are global to the process, so only one binding may be active: a second
 `with` is refused with a clear error, and leaving restores what was installed before.
 Install only after the model is compiled (robot/model.py compiles with none installed).
+
+MuJoCo's profiling timer is off while a binding is active: MjData.timer's durations read
+zero for the steps of a run (their counts still count). MuJoCo's Python bindings install
+a timer function of their own (`mjcb_time`, a clock reading) that mj_step calls 20-30
+times a step to fill MjData.timer, about 0.7 us of a 7.6 us step, and nothing else reads
+it. `mujoco.set_mjcb_time(None)` puts that default back rather than removing it, so the
+binding sets the C global itself (through ctypes, `timer_slot()`) to null on entering and
+back to exactly what it held on leaving, whatever that was (the default, a user's timer,
+or none), as it does with the control callback. Work that wants MuJoCo's timings runs
+outside a binding; `timer_off()` gives any other stepping, such as the bench's native
+reference, the same timer state for a like-for-like comparison.
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import glob
+import os
 
 import mujoco
 import numba
@@ -36,6 +51,40 @@ from mckibben_biped.robot.step_logic import control_step
 
 class BindingError(RuntimeError):
     """A second model bound in the same process, or a binding used wrongly."""
+
+
+_TIMER = []   # [the mjcb_time slot, or None where it cannot be found], resolved once
+
+
+def timer_slot() -> "ctypes.c_void_p | None":
+    """MuJoCo's C global `mjcb_time` (the timer function mj_step calls) as a ctypes pointer
+    into the libmujoco this process's mujoco module loaded, found once; None where the
+    library or the symbol cannot be found (the timer is then left as it is)."""
+    if not _TIMER:
+        slot = None
+        libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
+        try:
+            # dlopen of the file already loaded returns that library: the same global
+            slot = ctypes.c_void_p.in_dll(ctypes.CDLL(libs[0]), "mjcb_time") if libs else None
+        except (OSError, ValueError):
+            slot = None
+        _TIMER.append(slot)
+    return _TIMER[0]
+
+
+@contextlib.contextmanager
+def timer_off():
+    """MuJoCo's profiling timer off inside the block (as inside a binding), then exactly what it was."""
+    slot = timer_slot()
+    if slot is None:
+        yield
+        return
+    was = slot.value
+    slot.value = None
+    try:
+        yield
+    finally:
+        slot.value = was
 
 
 def _pointer_from_address(elem):
@@ -130,6 +179,8 @@ class Binding:
         fn = self._fns["control"]
         self._installed = fn.ctypes if compiled else fn   # what set_mjcb_control takes
         self._saved = None
+        self._timer = timer_slot()   # MuJoCo's mjcb_time, off while bound (module docstring)
+        self._saved_timer = None
 
     def refused(self) -> int:
         """Control steps refused so far: MuJoCo called the callback with another MjData."""
@@ -148,14 +199,19 @@ class Binding:
         if Binding._active is not None:
             raise BindingError("another model is already bound to MuJoCo's global callbacks in this "
                                "process; leave its `with Binding(...)` block first (one active model per process)")
-        # one get and one set, no more: an environment enters and leaves once per step
+        # one get and one set each, no more: an environment enters and leaves once per step
         self._saved = mujoco.get_mjcb_control()
         mujoco.set_mjcb_control(self._installed)
+        if self._timer is not None:
+            self._saved_timer = self._timer.value
+            self._timer.value = None
         Binding._active = self
         return self
 
     def __exit__(self, exc_type, *exc):
         mujoco.set_mjcb_control(self._saved)
+        if self._timer is not None:
+            self._timer.value = self._saved_timer
         Binding._active = None
         if exc_type is None and self.buf.S[L.S_REFUSED]:
             self.check()

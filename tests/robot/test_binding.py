@@ -68,3 +68,82 @@ def test_model_with_user_actuators_is_refused(tmp_path):
     p.write_text(bad)
     with pytest.raises(InputError, match="knee_r_flexor"):
         robot_model.load(p)
+
+
+def _ensure_timer_default():
+    """The slot as MuJoCo's Python bindings leave it: their clock-reading timer installed."""
+    from mckibben_biped.robot.binding import timer_slot
+    slot = timer_slot()
+    assert slot is not None, "libmujoco's mjcb_time not found"
+    mujoco.set_mjcb_time(None)   # (this restores the bindings' default, it does not null it)
+    assert slot.value   # the default is a C function: a non-null pointer
+    return slot
+
+
+def test_mujoco_timer_is_off_while_bound_and_restored_after():
+    """Inside a binding MuJoCo's mjcb_time is null, so the steps leave MjData.timer's
+    durations at zero; leaving puts back exactly the pointer that was there, and a step then
+    times again."""
+    slot = _ensure_timer_default()
+    before = slot.value
+    r = walking.runner(None)
+    _ready(r)
+    m, d = r.robot.model, r.d
+    step_timer = mujoco.mjtTimer.mjTIMER_STEP
+    d.timer[step_timer].duration = 0.0
+    with r.binding:
+        assert slot.value is None
+        mujoco.mj_step(m, d, nstep=50)
+    assert slot.value == before
+    assert d.timer[step_timer].number == 50 and d.timer[step_timer].duration == 0.0
+    mujoco.mj_step(m, d, nstep=5)   # outside: MuJoCo's timer runs again (no callback: no control step)
+    assert d.timer[step_timer].duration > 0.0
+
+
+def test_leaving_restores_whatever_timer_was_installed():
+    """What was there is what comes back: none, or a user's timer."""
+    slot = _ensure_timer_default()
+    default = slot.value
+    r = walking.runner(None)
+    try:
+        slot.value = None   # someone turned it off before
+        with r.binding:
+            assert slot.value is None
+        assert slot.value is None
+        mujoco.set_mjcb_time(lambda: 0.0)   # a user's Python timer: a trampoline of its own
+        users = slot.value
+        assert users and users != default
+        with r.binding:
+            assert slot.value is None
+        assert slot.value == users
+    finally:
+        mujoco.set_mjcb_time(None)
+    assert slot.value == default
+
+
+def test_a_refused_second_binding_leaves_the_timer_to_the_first():
+    slot = _ensure_timer_default()
+    before = slot.value
+    r, ref = walking.runner(None), walking.runner(None, compiled=False)
+    with r.binding:
+        with pytest.raises(BindingError, match="already bound"):
+            with ref.binding:
+                pass
+        assert slot.value is None   # still off for the first binding's steps
+        with pytest.raises(BindingError, match="already bound"):
+            with r.binding:   # the same binding entered again: refused too
+                pass
+        assert slot.value is None
+    assert slot.value == before
+    assert mujoco.get_mjcb_control() is None
+
+
+def test_timer_off_block_restores_on_error():
+    from mckibben_biped.robot.binding import timer_off
+    slot = _ensure_timer_default()
+    before = slot.value
+    with pytest.raises(RuntimeError):
+        with timer_off():
+            assert slot.value is None
+            raise RuntimeError("inside")
+    assert slot.value == before
