@@ -68,28 +68,31 @@ rest: dm_control's Environment.step itself (termination, the dm_env TimeStep) an
 resets, less the timers' own calibrated cost. Both tasks are built the same way: one
 compiled action write, one compiled read-out into one vector, arrays bound once, the same
 observation dict (api/env.observation_dict).
+
+MuJoCo's profiling timer (bench version 6): inside the package's Binding (robot/binding.py)
+MuJoCo's `mjcb_time` is off, which saves about 0.7 us of a 7.6 us MuJoCo step, and the
+package environment's steps run inside it where they are held in `bound()` or install their
+callback per step; left resident between steps (the default) they run with the timer as
+installed. Each native reference step runs under the same timer state as the package step it
+is paired with (env_bench_turns.package_timer), so no ratio gains from the timer.
+
+The parts: the native environment in api/env_bench_native.py, the rollouts, replays, turns and
+stage timers in api/env_bench_turns.py; their names are importable from here.
 Ratios, not absolute rates, compare machines.
 """
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import time
-from typing import NamedTuple
 
-import mujoco
 import numpy as np
-from dm_control import mujoco as dm_mujoco
-from dm_control.rl import control
-from dm_env import specs
 
 from mckibben_biped import env as E
-from mckibben_biped.actuators.kernels import jit
-from mckibben_biped.gaits import JOINTS
-from mckibben_biped.actuators import ledger as LG
-from mckibben_biped.robot import env_step as ES
-from mckibben_biped.robot import native_model
+# the bench's parts, importable from here as before they had files of their own
+from mckibben_biped.env_bench_native import NativeTask, native_env  # noqa: F401
+from mckibben_biped.env_bench_turns import (  # noqa: F401
+    CHUNK, STEPS, Turns, _actions, _clock, _clock_cost, _COST, _restorer, _snapshots, _stages, paired, replay,
+    rollout)
 
 # 2: like-for-like replay of the same states; medians of interleaved repeats with IQR.
 # 3: the package environment's callback stays installed between steps (per-step install timed
@@ -99,408 +102,10 @@ from mckibben_biped.robot import native_model
 # 5: the package environment's callback installed between turns (not timed) but before the
 #    first, as a rollout installs it once; the resets also summed apart (median_us_per_reset,
 #    ratio_vs_native_env_without_resets).
-BENCH_VERSION = 5
-STEPS = 1000
-CHUNK = 20   # environment steps per turn (paired())
-_COST = [0.0]   # the clock's own cost per interval, s (run() calibrates it)
-# The stepping thread's CPU time, not wall time: on a shared machine, the time the thread
-# waits while other jobs run drops out (what they do to its caches does not). One reading
-# costs about 0.5 us (a system call); _clock_cost() is subtracted from every timed interval.
-_clock = time.thread_time
-
-
-def _clock_cost(n: int = 20000) -> float:
-    """Seconds one timed interval adds by itself: the median of back-to-back readings' differences."""
-    t = np.array([_clock() for _ in range(n)])
-    return float(np.median(np.diff(t)))
-
-
-@jit
-def _native_write(mode, action, lo, hi, ctrl, cyl, gear, muscles):
-    """The action into the native model's ctrl: joint torques onto the motors (mode 0), or
-    the 12 pressure commands onto the native muscles (mode 1)."""
-    if mode == 1:
-        for k in range(12):
-            ctrl[muscles[k]] = ES.clip(action[k], lo[k], hi[k])
-        return
-    for j in range(6):
-        ctrl[cyl[j]] = ES.clip(action[j], lo[j], hi[j]) / gear[j]
-
-
-class NativeTask(control.Task):
-    """The walk task's action, observations, reward and fall check on the native variant."""
-
-    def __init__(self, physics, mode: int, lo, hi, power_weight: float, rate: float, muscle_obs: bool,
-                 torso_z0: float):
-        m = physics.model.ptr
-        self._random = np.random.RandomState(0)
-        self.mode, self.lo, self.hi = mode, lo, hi
-        jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in JOINTS]
-        self.cyl = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{j}_cylinder") for j in JOINTS])
-        self.muscles = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{j}_{s}")
-                                 for j in JOINTS for s in ("flexor", "extensor")])
-        self.gear = m.actuator_gear[self.cyl, 0].copy()
-        self.muscle_actadr = m.actuator_actadr[self.muscles].astype(np.int64)
-        touch = [m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, f"foot_{s}_touch")] for s in "rl"]
-        root = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in ("rootx", "rootz")]
-        legs = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{b}_{s}") for s in "rl" for b in ("thigh", "shank")]
-        d = self.d = physics.data.ptr   # the raw MjData, bound once as the package task binds its arrays
-        self.ctrl = d.ctrl
-        self.layout = E._OBS_MUSCLE if muscle_obs else E._OBS_CYLINDER
-        self.size = sum(n for _, n in self.layout)
-        act_adr = self.muscle_actadr if muscle_obs else np.zeros(6, np.int64)   # cylinders: no pressure state
-        self.read = (d.qpos, d.qvel, d.act, d.sensordata, d.xpos, np.zeros((12, 1 + E.BS_N_ACT)),
-                     np.zeros((1, LG.ACC_COLS)), rate, m.jnt_qposadr[jid].astype(np.int64),
-                     m.jnt_dofadr[jid].astype(np.int64), act_adr, np.array(touch, np.int64),
-                     np.array(legs, np.int64), np.array(root, np.int64))
-        self.power_weight = power_weight
-        self.torso_z0 = torso_z0
-        self.last = np.zeros(3)
-        self.out = None
-
-    def initialize_episode(self, physics):
-        mujoco.mj_resetDataKeyframe(physics.model.ptr, physics.data.ptr, 0)
-        self.out = None
-
-    def action_spec(self, physics):
-        return specs.BoundedArray(self.lo.shape, np.float64, self.lo, self.hi)
-
-    def before_step(self, action, physics):
-        _native_write(self.mode, np.asarray(action, dtype=np.float64), self.lo, self.hi, self.ctrl,
-                      self.cyl, self.gear, self.muscles)
-
-    def _reading(self, physics):
-        out = np.empty(self.size)
-        r, f = ES.read_out(out, self.layout is E._OBS_MUSCLE, *self.read, self.d.time, self.last,
-                           self.power_weight, self.torso_z0, E.FALL_TORSO_Z_M, E.CAPSULE_RADIUS_M)
-        self.out = (out, r, f)
-
-    def after_step(self, physics):
-        self._reading(physics)
-
-    def get_observation(self, physics):
-        if self.out is None:
-            self._reading(physics)
-        return E.observation_dict(self.out[0], self.layout)
-
-    def get_reward(self, physics):
-        return self.out[1]
-
-    def get_termination(self, physics):
-        return 0.0 if self.out[2] else None
-
-
-def native_env(env: control.Environment) -> control.Environment:
-    """The native reference of a package environment: same timestep, action and observations."""
-    spec, _ = native_model.native_spec()
-    for act in spec.actuators:
-        if act.name.endswith("_cylinder"):   # a joint torque motor: ctrl = torque / gear
-            act.dyntype = mujoco.mjtDyn.mjDYN_NONE
-            act.actdim = 0
-            act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
-            act.biastype = mujoco.mjtBias.mjBIAS_NONE
-            g = np.zeros(10)
-            g[0] = 1.0
-            act.gainprm = g
-            act.biasprm = np.zeros(10)
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-    for k in spec.keys:
-        k.ctrl = np.zeros(len(spec.actuators))
-        k.act = np.zeros(12)   # the 12 muscles keep their pressure state; the motors have none
-    physics = dm_mujoco.Physics.from_xml_string(spec.to_xml())
-    task = env.task
-    spec_a = env.action_spec()
-    muscle_obs = "active_fibers" in env.observation_spec()
-    ntask = NativeTask(physics, 1 if task.action == "muscle" else 0, spec_a.minimum, spec_a.maximum,
-                       task.power_weight, ES.gait_rate(env.physics.buffers), muscle_obs,
-                       env.physics.robot.torso_rest_z_m)
-    return control.Environment(physics, ntask, control_timestep=env.control_timestep(), time_limit=float("inf"),
-                               legacy_step=False)
-
-
-def _actions(env, seed: int = 0) -> np.ndarray:
-    spec = env.action_spec()
-    return np.random.default_rng(seed).uniform(spec.minimum, spec.maximum, size=(STEPS,) + spec.shape)
-
-
-def _foreign_callback(m, d):
-    """Another control callback installed beside the package environment: its steps then install
-    their own for each step and restore this one after (the per-step install, timed apart).
-    MuJoCo never calls it during those steps."""
-
-
-def rollout(env, acts, record=None):
-    """Time a rollout step by step: (seconds per step incl. resets, indices after which it reset).
-    `record(i)` (not timed) is called before each step. The package environment's callback stays
-    installed between its steps, as by default, and is uninstalled afterwards (not timed), so that
-    it is not in the way of the native references' steps."""
-    ours = isinstance(env.physics, E.BipedPhysics)
-    times = np.zeros(STEPS)
-    resets = []
-    try:
-        t0 = _clock()
-        env.reset()
-        times[0] += _clock() - t0
-        for i in range(STEPS):
-            if record is not None:
-                record(i)
-            t0 = _clock()
-            ts = env.step(acts[i])
-            times[i] += _clock() - t0 - _COST[0]
-            if ts.last() and i + 1 < STEPS:
-                t0 = _clock()
-                env.reset()
-                times[i] += _clock() - t0
-                resets.append(i)
-    finally:
-        if ours:
-            env.physics.release()
-    return times, resets
-
-
-def replay(ref, acts, states, resets):
-    """Time the reference's env steps on the recorded states, per step (reset where the package
-    environment reset)."""
-    times = np.zeros(STEPS)
-    reset_at = set(resets)
-    t0 = _clock()
-    ref.reset()
-    times[0] += _clock() - t0
-    for i in range(STEPS):
-        states[i]()
-        t0 = _clock()
-        ref.step(acts[i])
-        times[i] += _clock() - t0 - _COST[0]
-        ref._reset_next_step = False   # its episodes end where the package environment's did (below)
-        if i in reset_at:
-            t0 = _clock()
-            ref.reset()
-            times[i] += _clock() - t0
-    return times
-
-
-class Turns(NamedTuple):
-    """What paired() timed: seconds per environment step, resets included where they fell."""
-    ours: np.ndarray            # the package environment
-    native: np.ndarray          # the native environment on its states
-    raw: np.ndarray | None      # raw mj_step of the native model on them (None: not timed)
-    resets: list                # indices of the steps after which the package environment reset
-    ours_resets_s: float        # the package environment's resets within `ours` (the first included)
-    native_resets_s: float      # the native environment's resets within `native`
-
-
-def paired(env, ref, acts, install: str = "default", chunk: int = CHUNK, raw: bool = True) -> Turns:
-    """The package environment's rollout and the native reference on its states, in turns of
-    `chunk` environment steps (Turns: seconds per step of the package environment, of the
-    native environment, of raw mj_step on the same states; the indices after which it reset;
-    each side's resets' seconds).
-
-    Each turn runs `chunk` steps of the package environment (its state recorded before each,
-    not timed), then the native environment on those states (put into each, not timed, and
-    reset where the package environment reset), then raw `mj_step` on them. A disturbance of
-    a shared machine (another job on the core or in its caches, a frequency change) lasts
-    milliseconds to seconds, so it hits both sides of a turn alike; whole 1,000-step rollouts
-    one after the other (bench version 3) let it fall on one of them. A turn of 20 steps, a
-    few milliseconds, keeps each side warm in its own caches, as in a rollout.
-
-    `install`: "default" (the package environment's callback stays installed between steps),
-    "held" (inside `physics.bound()`) or "per_step" (a foreign callback installed: ours is
-    installed and removed every step). Between turns the package environment's callback is
-    uninstalled (not timed), so that the native steps never meet it, and (default) installed
-    again before the next turn (not timed): as in a rollout, only the first step of the first
-    turn installs it, timed."""
-    ph = env.physics
-    src, pstate = ph.data.ptr, ph.buffers.PSTATE
-    times, t_ref, t_raw = np.zeros(STEPS), np.zeros(STEPS), np.zeros(STEPS)
-    resets = []
-    nsub = int(round(ref.control_timestep() / ref.physics.timestep()))
-    m_ref, d_ref = ref.physics.model.ptr, ref.physics.data.ptr
-    t0 = _clock()
-    env.reset()
-    dt = _clock() - t0
-    times[0] += dt
-    r_ours = dt
-    t0 = _clock()
-    ref.reset()
-    dt = _clock() - t0
-    t_ref[0] += dt
-    r_ref = dt
-    i = 0
-    try:
-        while i < STEPS:
-            j0, shots, ends = i, [], []
-            if install == "per_step":
-                mujoco.set_mjcb_control(_foreign_callback)
-            elif install == "default" and i > 0:
-                ph.install()   # as it stays installed in a rollout (its first step installed it)
-            with contextlib.ExitStack() as held:
-                if install == "held":
-                    held.enter_context(ph.bound())
-                while i < STEPS and i - j0 < chunk:
-                    shots.append((src.qpos.copy(), src.qvel.copy(), pstate.copy(), src.qacc_warmstart.copy(),
-                                  src.time))
-                    t0 = _clock()
-                    ts = env.step(acts[i])
-                    times[i] += _clock() - t0 - _COST[0]
-                    ends.append(ts.last())
-                    if ts.last():
-                        resets.append(i)
-                        held.close()   # a reset is refused inside bound()
-                        t0 = _clock()
-                        env.reset()
-                        dt = _clock() - t0
-                        times[i] += dt
-                        r_ours += dt
-                        if install == "held":
-                            held.enter_context(ph.bound())
-                    i += 1
-            if install == "per_step":
-                mujoco.set_mjcb_control(None)
-            ph.release()
-            for n, shot in enumerate(shots):
-                put = _restorer(env, ref, shot)
-                put()
-                t0 = _clock()
-                ref.step(acts[j0 + n])
-                t_ref[j0 + n] += _clock() - t0 - _COST[0]
-                ref._reset_next_step = False   # its episodes end where the package environment's did
-                if ends[n]:
-                    t0 = _clock()
-                    ref.reset()
-                    dt = _clock() - t0
-                    t_ref[j0 + n] += dt
-                    r_ref += dt
-            if raw:
-                for n, shot in enumerate(shots):
-                    _restorer(env, ref, shot)()
-                    ref.task.before_step(acts[j0 + n], ref.physics)
-                    t0 = _clock()
-                    mujoco.mj_step(m_ref, d_ref, nsub)
-                    t_raw[j0 + n] += _clock() - t0 - _COST[0]
-    finally:
-        if install == "per_step":
-            mujoco.set_mjcb_control(None)
-        ph.release()
-    return Turns(times, t_ref, t_raw if raw else None, resets, r_ours, r_ref)
-
-
-def _snapshots(env):
-    """Record the package environment's state before each step, as copy-into-reference closures."""
-    src = env.physics.data.ptr
-    pstate = env.physics.buffers.PSTATE   # the muscles' pressure states live in the step's buffers
-    shots = [None] * STEPS
-
-    def record(i):
-        shots[i] = (src.qpos.copy(), src.qvel.copy(), pstate.copy(), src.qacc_warmstart.copy(), src.time)
-    return shots, record
-
-
-def _restorer(env, ref, shot):
-    dst = ref.physics.data.ptr
-    ours, theirs = env.physics._act_muscle, ref.task.muscle_actadr
-    qpos, qvel, pstate, warm, t = shot
-
-    def put():
-        dst.qpos[:] = qpos
-        dst.qvel[:] = qvel
-        dst.act[theirs] = pstate[ours]
-        dst.qacc_warmstart[:] = warm
-        dst.time = t
-    return put
-
-
-_STAGES = ("action", "physics_step", "mj_step", "reading", "observation_reward")
-
-
-class _Timers:
-    """Per-stage timers of an environment step, put on one environment's instance (and on
-    mujoco.mj_step, which both physics call through the module) and taken off after. Stages:
-    "action" (task.before_step: the action into the step's inputs), "physics_step" (the
-    physics' step: its checks, the callback's install where one is done, MuJoCo's steps),
-    "mj_step" (MuJoCo's steps within it, with the control callback: for the package
-    environment its hydraulics), "reading" (task.after_step: observations, reward and fall
-    into one vector), "observation_reward" (get_reward and get_observation: the observation
-    dict). The rest of an environment step is dm_control's Environment.step itself (its
-    termination check and the dm_env TimeStep)."""
-
-    def __init__(self, env):
-        self.env, self.acc = env, dict.fromkeys(_STAGES, 0.0)
-
-    def _wrap(self, fn, *keys):
-        acc = self.acc
-
-        def timed(*args):
-            t0 = _clock()
-            r = fn(*args)
-            dt = _clock() - t0 - _COST[0]
-            for k in keys:
-                acc[k] += dt
-            return r
-        return timed
-
-    def __enter__(self):
-        task, ph = self.env.task, self.env.physics
-        task.before_step = self._wrap(task.before_step, "action")
-        task.after_step = self._wrap(task.after_step, "reading")
-        task.get_observation = self._wrap(task.get_observation, "observation_reward")
-        task.get_reward = self._wrap(task.get_reward, "observation_reward")
-        ph.step = self._wrap(ph.step, "physics_step")
-        self._mj_step = mujoco.mj_step
-        mujoco.mj_step = self._wrap(self._mj_step, "mj_step")
-        return self
-
-    def __exit__(self, *exc):
-        mujoco.mj_step = self._mj_step
-        for name in ("before_step", "after_step", "get_observation", "get_reward"):
-            delattr(self.env.task, name)
-        del self.env.physics.step
-        return False
-
-
-def _timer_cost() -> float:
-    """Seconds a timed wrapper adds outside its own timed interval (subtracted from the rest)."""
-    acc = {"x": 0.0}
-
-    def noop():
-        return None
-    timers = _Timers.__new__(_Timers)
-    timers.acc = acc
-    wrapped = timers._wrap(noop, "x")
-    n = 20000
-    t0 = _clock()
-    for _ in range(n):
-        wrapped()
-    t_wrapped = _clock() - t0
-    t0 = _clock()
-    for _ in range(n):
-        noop()
-    t_plain = _clock() - t0
-    return max((t_wrapped - t_plain - acc["x"]) / n, 0.0)
-
-
-def _stages(env, ref, acts) -> dict:
-    """Where an environment step goes, for the package environment (its own rollout) and the
-    native one (replaying the same states, resetting where it did), us per environment step."""
-    shots, record = _snapshots(env)
-    with _Timers(env) as ours:
-        t_ours, resets = rollout(env, acts, record=record)
-    states = [_restorer(env, ref, sh) for sh in shots]
-    with _Timers(ref) as theirs:
-        t_ref = replay(ref, acts, states, resets)
-    cost = _timer_cost()
-    out = {}
-    for name, timers, times in (("package_env", ours, t_ours), ("native_env", theirs, t_ref)):
-        acc = timers.acc
-        row = {"total": 1e6 * times.sum() / STEPS}
-        row.update({k: 1e6 * acc[k] / STEPS for k in _STAGES})
-        row["physics_step_outside_mj_step"] = row["physics_step"] - row["mj_step"]
-        # five timed calls per step (six with mj_step inside physics.step), resets not split out
-        row["rest"] = row["total"] - row["action"] - row["physics_step"] - row["reading"] \
-            - row["observation_reward"] - 1e6 * 6 * cost
-        out[name] = row
-    out["resets"] = len(resets)
-    out["timer_cost_us"] = 1e6 * cost
-    return out
+# 6: the native references step under the timer state of the package environment's steps
+#    (MuJoCo's profiling timer off inside its Binding: held and per-step cases); the parts in
+#    api/env_bench_native.py and api/env_bench_turns.py
+BENCH_VERSION = 6
 
 
 def _stats(x) -> dict:
@@ -593,3 +198,4 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+

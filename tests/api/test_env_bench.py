@@ -42,3 +42,36 @@ def test_bad_bench_arguments_are_one_line_exit_2(capsys):
     assert EB.main(["--repeats", "0"]) == 2
     out = capsys.readouterr().out.strip().splitlines()
     assert len(out) == 2 and "--steps-per-turn 0" in out[0] and "--repeats 0" in out[1]
+
+
+def test_native_steps_run_under_the_package_steps_timer_state(monkeypatch):
+    """MuJoCo's profiling timer: off inside the package environment's Binding (held in bound(),
+    installed per step), as installed when its callback stays resident. Every mj_step of a
+    turn, the package environment's and its native references', is seen with the slot's value:
+    each install mode's two sides step under one and the same timer state."""
+    from mckibben_biped import env_bench_turns as EBT
+    from mckibben_biped.robot.binding import timer_slot
+    slot = timer_slot()
+    mujoco.set_mjcb_time(None)   # the bindings' default timer
+    default = slot.value
+    assert default
+    monkeypatch.setattr(EBT, "STEPS", 60)
+    env = E.load(time_limit=0.3)
+    env.reset()
+    ref = EB.native_env(env)
+    acts = EBT._actions(env)
+    ours_d = int(env.physics.data.ptr._address)
+    seen = []
+    real = mujoco.mj_step
+
+    def spy(m, d, nstep=1):
+        seen.append(("ours" if int(d._address) == ours_d else "native", slot.value))
+        return real(m, d, nstep)
+    monkeypatch.setattr(mujoco, "mj_step", spy)
+    for install, off in (("default", False), ("held", True), ("per_step", True)):
+        seen.clear()
+        EB.paired(env, ref, acts, install=install, chunk=7, raw=install == "default")
+        ours = {v for side, v in seen if side == "ours"}
+        native = {v for side, v in seen if side == "native"}
+        assert ours == native == ({None} if off else {default}), install
+        assert slot.value == default
