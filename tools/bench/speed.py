@@ -10,12 +10,22 @@ the figure's units; `*_iqr_rel`, over the median):
   segments from the start pose (resets are not timed), the sums at least `block_s` of
   stepping per side. Both sides step the same number of steps, and load or clock drift that
   comes and goes within a sample hits both sides alike, so it cancels in the ratio instead of in one of its terms;
-- `realtime_factor_walk`: simulated over wall seconds of default 10 s bundle walks (their run
-  loop: stepping into a fresh log, fall checks; `_cpu`: over the thread's CPU seconds), one
-  sample the sums over as many walks as take at least `block_s`; `rerun_overhead_ratio`: the
-  same walks paired with the walk recorded (A B B A ...), one sample the ratio of the two sums.
-  `native_realtime_factor` is the native model's, from the step-rate samples: the walk cannot
-  beat it by more than its step-rate ratio.
+- the walk figures, from default 10 s bundle walks, each timed as `mckibben walk` runs one:
+  `realtime_factor_walk_call` is simulated over wall seconds of the whole `walk()` call
+  (what a user waits for: the gait loaded, the run's setup, its run loop, the result), and
+  `realtime_factor_walk` over the seconds of its run loop alone (the stepping into a
+  fresh log, the fall checks; the call's own `RunResult.wall_s`); `_cpu`: the same over
+  the thread's CPU seconds. A sample is the sums over as many walks as take at least
+  `block_s`, and the walks are dealt to the samples in turn (walk i to sample i mod the
+  samples), so that a disturbance lasting a few walks (another job on the machine for half
+  a second) falls a little on several samples rather than wholly on one.
+  `rerun_overhead_ratio`: each walk paired with the same walk recorded (A B, then B A on
+  the next pass), one sample the ratio of its recorded walks' sum to its plain walks' sum.
+  `native_realtime_factor` is the native model's, from the step-rate samples: the walk's
+  run loop cannot beat it by more than its step-rate ratio.
+MuJoCo's profiling timer (MjData.timer) is off wherever the schemes step, as in every run
+(robot/binding.py), and the native reference steps with it off too, so that the step-rate
+ratio compares like with like.
 The load average before and after is stored: a loaded machine slows every figure, and the
 ratios less than the absolute rates. Every figure's samples are stored under `samples` (and each
 walk's seconds under `samples["walks"]`), so that a wide spread can be traced to the samples
@@ -36,18 +46,26 @@ import numpy as np
 
 import mckibben_biped.gaits as gaits
 from mckibben_biped.robot import native
+from mckibben_biped.robot.binding import timer_off
 from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state, log_rows_into
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.io.files import write_json
 
+# 7: the whole walk() call's realtime factor (`realtime_factor_walk_call`, `_cpu`) beside the
+#    run loop's; walks dealt to the samples in turn, WALK_SAMPLES samples; the native reference
+#    stepped with MuJoCo's profiling timer off, as the schemes' steps (robot/binding.py) are
 # 6: every figure's samples stored (`samples`, and each walk's seconds under samples["walks"])
 # 5: the scheme's step logs into a walk-long log, as a run's step writes its rows in place (4: into
 #    the reused chunk buffer the run copied out of); a walk and its recorded twin in A B B A order
 # 4: a sample is the ratio of sums over SUB_BLOCKS alternating native / scheme sub-blocks (whole
 #    walk segments) totalling >= block_s per side; walk figures summed over walks of >= block_s;
 # 3: one native and one scheme block of >= 1 s back to back per sample; 2: 10,000-step pairs
-BENCH_VERSION = 6
+BENCH_VERSION = 7
 SUB_BLOCKS = 10         # alternations per sample and side
+# Samples of the walk figures: more than the step ratios' 7, since a walk figure is no ratio
+# against a reference in the same sample, so a disturbance does not cancel in it; with 11 the
+# quartiles stand clear of two disturbed samples.
+WALK_SAMPLES = 11
 # Step blocks are timed on this thread's CPU clock: on a shared machine the wall clock also
 # counts the time other processes hold the core, which is no cost of the step (the walk's
 # realtime factor is a wall figure and is timed on the wall clock).
@@ -80,9 +98,10 @@ def _native_stepper(path: str):
             mujoco.mj_resetData(m, d)
             d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = start
             k = min(seg, n)
-            t0 = _clock()
-            mujoco.mj_step(m, d, nstep=k)
-            spent += _clock() - t0
+            with timer_off():   # as the schemes step, inside their binding
+                t0 = _clock()
+                mujoco.mj_step(m, d, nstep=k)
+                spent += _clock() - t0
             n -= k
         return spent
     return stepper
@@ -176,12 +195,14 @@ def _put_median(out: dict, name: str, samples) -> None:
 def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis: bool = True) -> dict:
     block_s = 0.25 if quick else 1.0
     reps = 5 if quick else 7
+    walk_reps = 5 if quick else WALK_SAMPLES
     walk_s = 2.0 if quick else 10.0
     path = str(walking.runner(None).robot.path)
     out = {"bench_version": BENCH_VERSION, "machine": {"python": platform.python_version(),
            "mujoco": mujoco.__version__, "processor": platform.processor() or platform.machine(),
            "cpus": os.cpu_count(), "load_average_1min_before": os.getloadavg()[0]},
-           "quick": quick, "block_s": block_s, "repetitions": reps, "walk_duration_s": walk_s}
+           "quick": quick, "block_s": block_s, "repetitions": reps, "walk_samples": walk_reps,
+           "walk_duration_s": walk_s}
     if quick:
         out["quick_note"] = f"quick: blocks of {block_s} s and {walk_s} s walks, shorter than the full bench's 1 s / 10 s"
     nat = _native_stepper(path)
@@ -209,7 +230,7 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
     py, cc = _scheme_stepper(slow, "bundle"), _scheme_stepper(fast, "bundle")
     n_py = 200 if quick else 500
     _put_median(out, "step_rate_ratio_compiled_vs_python", [py(n_py) / cc(n_py) for _ in range(3)])
-    walk = walk_speed(walk_s, reps, block_s)
+    walk = walk_speed(walk_s, walk_reps, block_s)
     out.setdefault("samples", {}).update(walk.pop("samples"))
     out.update(walk)
     if include_diagnosis:
@@ -224,10 +245,11 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
     return out
 
 
-def walk_speed(duration_s: float, reps: int, block_s: float = 1.0) -> dict:
-    """realtime_factor_walk and rerun_overhead_ratio from `reps` samples, each summed over as many
-    default bundle walks as take >= block_s, paired with the same walk recorded (what `mckibben
-    walk --rerun` runs) in the order of `paired_sums`."""
+def walk_speed(duration_s: float, reps: int = WALK_SAMPLES, block_s: float = 1.0) -> dict:
+    """The walk figures (module docstring) from `reps` samples, each summed over as many
+    default bundle walks as take >= block_s, the walks dealt to the samples in turn and each
+    paired with the same walk recorded (what `mckibben walk --rerun` runs), in the order of
+    `walk_schedule`."""
     cfg = RunConfig(gait="walk", actuation="bundle", duration_s=duration_s)
     out = {}
     try:
@@ -235,12 +257,12 @@ def walk_speed(duration_s: float, reps: int, block_s: float = 1.0) -> dict:
     except ImportError as e:
         recording = None
         out["rerun_overhead_note"] = f"not measured: {e}"
-    rtf, rtf_cpu, ratio = [], [], []
-    # each timed walk's seconds, in the order run: the plain walks' run loop (wall and thread
-    # CPU) and whole call, with the thread's kernel seconds and minor page faults over the call
-    # (a walk that stalls in the kernel shows there), and the recorded walks' whole call
-    walks = {"loop_wall_s": [], "loop_cpu_s": [], "plain_s": [], "kernel_s": [], "minor_faults": [],
-             "recorded_s": []}
+    # each timed walk in the order run, with the sample it went to: the plain walks' run loop
+    # (wall and thread CPU) and whole call (wall: `plain_s`, thread CPU: `call_cpu_s`), with the
+    # thread's kernel seconds and minor page faults over the call (a walk that stalls in the
+    # kernel shows there); the recorded walks' whole call and their sample
+    walks = {"sample": [], "loop_wall_s": [], "loop_cpu_s": [], "plain_s": [], "call_cpu_s": [], "kernel_s": [],
+             "minor_faults": [], "recorded_sample": [], "recorded_s": []}
     with tempfile.TemporaryDirectory() as tmp:
         walking.walk(cfg)   # warm
         t0 = time.perf_counter()
@@ -249,24 +271,24 @@ def walk_speed(duration_s: float, reps: int, block_s: float = 1.0) -> dict:
         if recording:
             recording.walk_recorded(cfg, Path(tmp) / "warm.rrd")   # warm: rerun's import and first recording
         k = 0
-        loop = {"wall": 0.0, "cpu": 0.0}   # the run loops' own seconds in this sample
 
-        def plain():
+        def plain(s):
             r0 = _thread_usage()
+            c0 = _clock()
             t0 = time.perf_counter()
             res = walking.walk(cfg)
             seconds = time.perf_counter() - t0
+            cpu = _clock() - c0
             r1 = _thread_usage()
+            walks["sample"].append(s)
             walks["kernel_s"].append(r1.ru_stime - r0.ru_stime)
             walks["minor_faults"].append(r1.ru_minflt - r0.ru_minflt)
-            loop["wall"] += res.wall_s
-            loop["cpu"] += res.meta["cpu_s"]
             walks["loop_wall_s"].append(float(res.wall_s))
             walks["loop_cpu_s"].append(float(res.meta["cpu_s"]))
             walks["plain_s"].append(seconds)
-            return seconds
+            walks["call_cpu_s"].append(cpu)
 
-        def recorded():
+        def recorded(s):
             # a new file each time, as `walk --rerun FILE` writes one (it refuses to replace a
             # file without --force): renaming over an existing file makes ext4 allocate and
             # start writing the new one's blocks at once, 1-8 ms that are not the recording's
@@ -277,50 +299,68 @@ def walk_speed(duration_s: float, reps: int, block_s: float = 1.0) -> dict:
             recording.walk_recorded(cfg, rrd)
             seconds = time.perf_counter() - t0
             rrd.unlink()
+            walks["recorded_sample"].append(s)
             walks["recorded_s"].append(seconds)
-            return seconds
-        for _ in range(reps):
-            loop["wall"] = loop["cpu"] = 0.0
-            if recording:
-                t_walk, t_rec = paired_sums(plain, recorded, per)
-                ratio.append(t_rec / t_walk)
-            else:
-                for _ in range(per):
-                    plain()
-            rtf.append(per * duration_s / loop["wall"])
-            rtf_cpu.append(per * duration_s / loop["cpu"])
+        for s, kind in walk_schedule(reps, per, recorded=recording is not None):
+            (plain if kind == "plain" else recorded)(s)
     out["walks_per_sample"] = per
-    _put(out, "realtime_factor_walk", rtf)
-    # the same walks on this thread's CPU clock: what the walk costs, without the waits for the
-    # core that other processes cause (equal to the wall figure on an idle machine)
-    _put(out, "realtime_factor_walk_cpu", rtf_cpu)
-    if ratio:
-        _put(out, "rerun_overhead_ratio", ratio)
+    out.update(walk_figures(walks, reps, duration_s))
+    out["samples"]["walks"] = walks
+    return out
+
+
+def walk_schedule(samples: int, per: int, recorded: bool = True) -> list:
+    """The timed walks in order, as (sample, "plain" | "recorded"): `per` passes, each one walk
+    for every sample in turn (walk i of a pass to sample i), so that the walks of a sample
+    lie spread over the whole measurement. With `recorded`, each plain walk is paired with a
+    recorded one, plain first on even passes and recorded first on odd ones: a load or clock
+    drift that grows or fades over the measurement then weighs on both sides of every
+    sample's ratio alike to first order, where plain-first throughout charges each pair's
+    drift to the recorded walk."""
+    order = []
+    for p in range(per):
+        for s in range(samples):
+            if not recorded:
+                order.append((s, "plain"))
+            elif p % 2 == 0:
+                order += [(s, "plain"), (s, "recorded")]
+            else:
+                order += [(s, "recorded"), (s, "plain")]
+    return order
+
+
+def walk_figures(walks: dict, samples: int, duration_s: float) -> dict:
+    """The walk figures from the timed walks (walk_speed's `walks`): per sample, simulated
+    seconds over the sums of its walks' seconds; the rerun ratio the sum of its recorded walks
+    over that of its plain walks' whole calls. With every figure's samples under `samples`."""
+    out = {}
+    idx = np.asarray(walks["sample"], dtype=int)
+
+    def sums(key):
+        return np.bincount(idx, np.asarray(walks[key], dtype=float), minlength=samples)
+    count = np.bincount(idx, minlength=samples)
+    sim = count * duration_s
+    for name, key in (("realtime_factor_walk", "loop_wall_s"), ("realtime_factor_walk_cpu", "loop_cpu_s"),
+                      ("realtime_factor_walk_call", "plain_s"), ("realtime_factor_walk_call_cpu", "call_cpu_s")):
+        # the run loop's figures and (`_call`) the whole walk() call's; `_cpu`: on the thread's
+        # CPU clock, what the walk costs without the waits for the core that other processes
+        # cause (equal to the wall figure on an idle machine)
+        _put(out, name, sim / sums(key))
+    # what a walk() call costs beyond its run loop (setup, result), ms per walk
+    _put_median(out, "walk_outside_loop_ms",
+                [1e3 * (c - w) for c, w in zip(walks["plain_s"], walks["loop_wall_s"])])
+    if walks["recorded_s"]:
+        rec = np.bincount(np.asarray(walks["recorded_sample"], dtype=int),
+                          np.asarray(walks["recorded_s"], dtype=float), minlength=samples)
+        _put(out, "rerun_overhead_ratio", rec / sums("plain_s"))
     else:
         out["rerun_overhead_ratio"] = None
-    out["samples"]["walks"] = walks
     return out
 
 
 def _thread_usage():
     """This thread's resource usage (Linux), else the process's."""
     return resource.getrusage(getattr(resource, "RUSAGE_THREAD", resource.RUSAGE_SELF))
-
-
-def paired_sums(first, second, pairs: int) -> tuple[float, float]:
-    """Sums of the seconds `first()` and `second()` return over `pairs` calls each, in the
-    order A B B A A B B A ...: a load or clock drift that grows or fades over the sample then
-    weighs on both sides alike to first order, where A B A B ... charges each pair's drift to
-    B alone."""
-    a = b = 0.0
-    for i in range(pairs):
-        if i % 2 == 0:
-            a += first()
-            b += second()
-        else:
-            b += second()
-            a += first()
-    return a, b
 
 
 def _diagnosis_times() -> list:

@@ -50,21 +50,57 @@ def test_steps_for_rounds_up_to_whole_segments():
     assert speed.steps_for(lambda n: 1e-3 * n, 0.25, 10000) == 10000      # never under one segment
 
 
-def test_paired_sums_orders_abba_so_a_linear_drift_cancels():
-    order, clock = [], {"t": 0.0}
+def test_walk_schedule_deals_walks_to_samples_in_turn_and_alternates_the_pair_order():
+    order = speed.walk_schedule(3, 4)
+    assert len(order) == 24
+    # each pass: one pair per sample in turn; plain first on even passes, recorded first on odd
+    assert order[:6] == [(0, "plain"), (0, "recorded"), (1, "plain"), (1, "recorded"), (2, "plain"), (2, "recorded")]
+    assert order[6:12] == [(0, "recorded"), (0, "plain"), (1, "recorded"), (1, "plain"), (2, "recorded"), (2, "plain")]
+    for s in range(3):
+        assert sum(1 for k, kind in order if k == s and kind == "plain") == 4
+        assert sum(1 for k, kind in order if k == s and kind == "recorded") == 4
+    assert speed.walk_schedule(2, 3, recorded=False) == [(0, "plain"), (1, "plain")] * 3
 
-    def side(name, cost):
-        def call():
-            order.append(name)
-            clock["t"] += 1.0
-            return cost * (1.0 + 0.05 * clock["t"])   # each call 5 % slower than the one before
-        return call
-    a, b = speed.paired_sums(side("a", 1.0), side("b", 1.1), 4)
-    assert order == ["a", "b", "b", "a", "a", "b", "b", "a"]
-    assert b / a == pytest.approx(1.1, rel=1e-12)   # drift cancels exactly over whole ABBA pairs
-    clock["t"], order[:] = 0.0, []
-    a, b = speed.paired_sums(side("a", 1.0), side("b", 1.1), 3)   # an odd count: one pair left over
-    assert order == ["a", "b", "b", "a", "a", "b"] and b / a > 1.1
+
+def _linear_drift_walks(samples, per, cost_plain, cost_rec, drift):
+    """The walks of walk_schedule timed on a machine that slows down linearly walk by walk."""
+    walks = {k: [] for k in ("sample", "loop_wall_s", "loop_cpu_s", "plain_s", "call_cpu_s",
+                             "recorded_sample", "recorded_s")}
+    for t, (s, kind) in enumerate(speed.walk_schedule(samples, per)):
+        slow = 1.0 + drift * t
+        if kind == "plain":
+            walks["sample"].append(s)
+            walks["plain_s"].append(cost_plain * slow)
+            walks["call_cpu_s"].append(cost_plain * slow)
+            walks["loop_wall_s"].append(0.9 * cost_plain * slow)
+            walks["loop_cpu_s"].append(0.9 * cost_plain * slow)
+        else:
+            walks["recorded_sample"].append(s)
+            walks["recorded_s"].append(cost_rec * slow)
+    return walks
+
+
+def test_a_linear_drift_cancels_in_the_rerun_ratio_over_whole_pairs_of_passes():
+    walks = _linear_drift_walks(5, 4, 0.1, 0.11, 0.01)   # each walk 1 % slower than the one before
+    out = speed.walk_figures(walks, 5, 10.0)
+    assert out["samples"]["rerun_overhead_ratio"] == pytest.approx([1.1] * 5, rel=1e-12)
+    odd = speed.walk_figures(_linear_drift_walks(5, 3, 0.1, 0.11, 0.01), 5, 10.0)   # a pass left over
+    assert all(r > 1.1 for r in odd["samples"]["rerun_overhead_ratio"])
+
+
+def test_dealt_walks_spread_a_short_disturbance_over_the_samples():
+    """Six consecutive walks 30 % slower (another job for half a second): dealt in turn they
+    slow several samples a little; taken in consecutive runs they would slow one sample by
+    the whole disturbance."""
+    walks = _linear_drift_walks(11, 10, 0.1, 0.11, 0.0)
+    plain = [i for i, _ in enumerate(walks["plain_s"])]
+    for i in plain[40:46]:
+        walks["plain_s"][i] *= 1.3
+    out = speed.walk_figures(walks, 11, 10.0)
+    rtf = np.array(out["samples"]["realtime_factor_walk_call"])
+    assert rtf.max() == pytest.approx(100.0) and rtf.min() == pytest.approx(10 * 10.0 / (0.1 * 10.3))
+    consecutive = np.array(walks["plain_s"]).reshape(11, 10).sum(axis=1)   # walks 40-45 all in the fifth
+    assert (10 * 10.0 / consecutive).min() < rtf.min() - 5.0
 
 
 def test_a_figure_stores_its_samples_and_reports_their_median_and_iqr():
@@ -82,9 +118,10 @@ class _Res:
 
 
 def test_walk_figures_are_those_of_the_stored_samples_and_walks(monkeypatch):
-    """walk_speed on fake walks whose loop seconds are known: each sample sums its walks, the
-    samples and every walk's seconds are stored, and the figures are the stored samples' median
-    and IQR. The recorded walks are stubbed out (no rerun)."""
+    """walk_speed on fake walks whose loop seconds are known: each sample sums the walks dealt
+    to it, the samples and every walk's seconds are stored, and the figures are the stored
+    samples' median and IQR, the run loop's and the whole call's. The recorded walks are
+    stubbed out (no rerun)."""
     from mckibben_biped.tools import walking
     from mckibben_biped.tools.recording import rrd
 
@@ -101,14 +138,33 @@ def test_walk_figures_are_those_of_the_stored_samples_and_walks(monkeypatch):
         path.write_bytes(b"")   # the bench removes each recording after timing it
         return _Res(0.0, 0.0)
     monkeypatch.setattr(rrd, "walk_recorded", fake_recorded)
+    ticks = iter(range(1, 1000))
+    monkeypatch.setattr(speed, "_clock", lambda: 0.25 * next(ticks))   # each call: 0.25 s of thread CPU
     out = speed.walk_speed(10.0, reps=8, block_s=0.0)   # one walk per sample
     walks = out["samples"]["walks"]
     assert out["walks_per_sample"] == 1 and walks["loop_wall_s"] == made[2:10]
+    assert walks["sample"] == list(range(8)) and walks["recorded_sample"] == list(range(8))
     assert walks["loop_cpu_s"] == [w / 2 for w in made[2:10]]
     assert len(walks["recorded_s"]) == len(walks["minor_faults"]) == len(walks["kernel_s"]) == 8
     assert out["samples"]["realtime_factor_walk"] == pytest.approx([10.0 / w for w in made[2:10]])
     assert out["samples"]["realtime_factor_walk_cpu"] == pytest.approx([20.0 / w for w in made[2:10]])
-    for name in ("realtime_factor_walk", "realtime_factor_walk_cpu", "rerun_overhead_ratio"):
+    # the whole call: what the bench's own clocks saw around each walk() call
+    assert out["samples"]["realtime_factor_walk_call"] == pytest.approx([10.0 / w for w in walks["plain_s"]])
+    assert out["samples"]["realtime_factor_walk_call_cpu"] == pytest.approx([10.0 / w for w in walks["call_cpu_s"]])
+    assert walks["call_cpu_s"] == [0.25] * 8 and all(p > 0.0 for p in walks["plain_s"])
+    for name in ("realtime_factor_walk", "realtime_factor_walk_cpu", "realtime_factor_walk_call",
+                 "realtime_factor_walk_call_cpu", "rerun_overhead_ratio"):
         q25, q50, q75 = np.percentile(out["samples"][name], [25, 50, 75])
         assert out[name] == q50 and out[f"{name}_iqr"] == q75 - q25 and out[f"{name}_iqr_rel"] == (q75 - q25) / q50
     assert out["realtime_factor_walk"] == pytest.approx(50.0)   # median of 100, 50, 100, 33, 50, 50, 100, 25
+
+
+def test_walk_figures_sum_each_samples_walks():
+    walks = {"sample": [0, 1, 0, 1], "loop_wall_s": [0.1, 0.2, 0.3, 0.2], "loop_cpu_s": [0.1, 0.1, 0.1, 0.1],
+             "plain_s": [0.2, 0.25, 0.4, 0.25], "call_cpu_s": [0.2, 0.2, 0.2, 0.2],
+             "recorded_sample": [0, 1, 0, 1], "recorded_s": [0.3, 0.3, 0.3, 0.3]}
+    out = speed.walk_figures(walks, 2, 10.0)
+    assert out["samples"]["realtime_factor_walk"] == pytest.approx([20.0 / 0.4, 20.0 / 0.4])
+    assert out["samples"]["realtime_factor_walk_call"] == pytest.approx([20.0 / 0.6, 20.0 / 0.5])
+    assert out["samples"]["rerun_overhead_ratio"] == pytest.approx([0.6 / 0.6, 0.6 / 0.5])
+    assert out["samples"]["walk_outside_loop_ms"] == pytest.approx([100.0, 50.0, 100.0, 50.0])
