@@ -10,7 +10,8 @@ the figure's units; `*_iqr_rel`, over the median):
   segments from the start pose (resets are not timed), the sums at least `block_s` of
   stepping per side. Both sides step the same number of steps, and load or clock drift that
   comes and goes within a sample hits both sides alike, so it cancels in the ratio instead of in one of its terms;
-- the walk figures, from default 10 s bundle walks, each timed as `mckibben walk` runs one:
+- the walk figures, from default 10 s bundle walks, each a `tools.walking.walk()` call as
+  `mckibben walk` makes it (without the files it then writes):
   `realtime_factor_walk_call` is simulated over wall seconds of the whole `walk()` call
   (what a user waits for: the gait loaded, the run's setup, its run loop, the result), and
   `realtime_factor_walk` over the seconds of its run loop alone (the stepping into a
@@ -18,7 +19,10 @@ the figure's units; `*_iqr_rel`, over the median):
   the thread's CPU seconds. A sample is the sums over as many walks as take at least
   `block_s`, and the walks are dealt to the samples in turn (walk i to sample i mod the
   samples), so that a disturbance lasting a few walks (another job on the machine for half
-  a second) falls a little on several samples rather than wholly on one.
+  a second) falls a little on several samples rather than wholly on one. The walks are a
+  process's repeated walks, as a library user's or a sweep's: the bench warms up first, so a
+  process's first walk of a model and gait, which also computes the feedforward table
+  (robot/feedforward.py, 10-15 ms), is not among them.
   `rerun_overhead_ratio`: each walk paired with the same walk recorded (A B, then B A on
   the next pass), one sample the ratio of its recorded walks' sum to its plain walks' sum.
   `native_realtime_factor` is the native model's, from the step-rate samples: the walk's
