@@ -85,7 +85,10 @@ def check_bundle(b: BundleParams, source: str | None = None) -> BundleParams:
  BP_TAU, BP_V_SLIP, BP_T_FILT, BP_PS, BP_FMAX_PS, BP_EMAX_PS, BP_FMAX_PT, BP_EMAX_PT, BP_PROMPT) = range(21)
 BP_FCOEF = 21   # the fits at the nominal supply and at the return are evaluated once, in bundle_row
 BP_ECOEF = BP_FCOEF + FIT_SLOTS
-BP_SIZE = BP_ECOEF + FIT_SLOTS
+# and so is k = eps_ideal / eps_max at both (kernels.tuned_force_fit_k): a division per bundle and step each
+BP_KEPS_PS = BP_ECOEF + FIT_SLOTS
+BP_KEPS_PT = BP_KEPS_PS + 1
+BP_SIZE = BP_KEPS_PT + 1
 
 # State row of one bundle. BS_T_CMD: the latest on/off command; BS_MIN_DWELL: the shortest
 # time a level was held (prompt recruitment: any one on/off valve held a position);
@@ -124,6 +127,9 @@ def bundle_row(fiber: FiberParams, b: BundleParams, supply: SupplyParams, valve:
     row[BP_PS] = supply.supply_Pa
     row[BP_FMAX_PS], row[BP_EMAX_PS] = fiber.blocked_force_fit(supply.supply_Pa), fiber.free_strain_fit(supply.supply_Pa)
     row[BP_FMAX_PT], row[BP_EMAX_PT] = fiber.blocked_force_fit(supply.tank_Pa), fiber.free_strain_fit(supply.tank_Pa)
+    # the division the step would do, done once (IEEE in numpy too, so bit for bit; unused where eps_max <= 0)
+    with np.errstate(all="ignore"):
+        row[[BP_KEPS_PS, BP_KEPS_PT]] = row[BP_EIDEAL] / row[[BP_EMAX_PS, BP_EMAX_PT]]
     return row
 
 
@@ -314,7 +320,16 @@ def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     Writes this step's powers into pw (ledger.W_*); returns (tension N, dp/dt Pa/s) for the
     pressure state, which the caller integrates (MuJoCo's act, or the rig's Euler step).
     """
-    return _step(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line, -1.0, 0.0)
+    return _step(prm, st, pw, demand, eps, v_short, K.friction_sign(v_short, prm[BP_V_SLIP]), p, t, dt, ps, c_line,
+                 -1.0, 0.0)
+
+
+@jit_inline
+def step_bundle_signed(prm, st, pw, demand, eps, v_short, sgn, p, t, dt, ps, c_line):
+    """step_bundle given its friction sign, sgn = kernels.friction_sign(v_short, v_slip): a caller
+    that knows it already (an antagonist pair moves at exactly opposite speeds, and the sign is
+    odd) passes it instead of paying for another tanh."""
+    return _step(prm, st, pw, demand, eps, v_short, sgn, p, t, dt, ps, c_line, -1.0, 0.0)
 
 
 @jit
@@ -332,17 +347,18 @@ def step_bundle_commanded(prm, st, pw, p_command, n_command, eps, v_short, p, t,
     n = 0.0 if not n > 0.0 else (nmax if n > nmax else n)   # NaN -> 0
     pt = prm[BP_P_TANK]
     pc = pt if not p_command > pt else (ps if p_command > ps else p_command)
-    return _step(prm, st, pw, 0.0, eps, v_short, p, t, dt, ps, c_line, n, pc)
+    return _step(prm, st, pw, 0.0, eps, v_short, K.friction_sign(v_short, prm[BP_V_SLIP]), p, t, dt, ps, c_line, n, pc)
 
 
 @jit_inline
-def _step(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line, n_command, p_command):
-    """step_bundle's body; n_command >= 0 selects the commanded form (no demand, no recruitment law)."""
+def _step(prm, st, pw, demand, eps, v_short, sgn, p, t, dt, ps, c_line, n_command, p_command):
+    """step_bundle's body; sgn: the friction sign at v_short; n_command >= 0 selects the commanded
+    form (no demand, no recruitment law)."""
     commanded = n_command >= 0.0
     nmax = int(prm[BP_N])
     a, b, me = prm[BP_A], prm[BP_B], prm[BP_EIDEAL]
     r0, l0, al = prm[BP_R0], prm[BP_L0], prm[BP_ALPHA0]
-    pt, vs = prm[BP_P_TANK], prm[BP_V_SLIP]
+    pt = prm[BP_P_TANK]
     fc = prm[BP_FCOEF:BP_FCOEF + FIT_SLOTS]
     ec = prm[BP_ECOEF:BP_ECOEF + FIT_SLOTS]
     LG.clear_powers(pw)
@@ -362,7 +378,7 @@ def _step(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line, n_command, p_
         _command_level(prm, st, int(n_command), t)
     else:
         if ps == prm[BP_PS]:   # the nominal supply: its fits were evaluated once
-            cap = K.tuned_force_fit(prm[BP_FMAX_PS], prm[BP_EMAX_PS], eps, a, b, me)
+            cap = K.tuned_force_fit_k(prm[BP_FMAX_PS], prm[BP_EMAX_PS], prm[BP_KEPS_PS], eps, a, b)
         else:                  # a drooping supply
             cap = K.tuned_force_ab(ps, eps, a, b, me, fc, ec)
         _recruit_command(prm, st, demand, cap, t, dt)
@@ -378,9 +394,8 @@ def _step(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line, n_command, p_
             st[BS_EPS0 + k] = eps
             taut += 1
     t_idle, loss_idle, d_idle, ret_idle, chg = 0.0, 0.0, 0.0, 0.0, 0.0
-    sgn = K.friction_sign(v_short, vs)
     if pt > 0.0 and taut > 0:
-        ft, gap_t = K.branch_tension_fit(pt, prm[BP_FMAX_PT], prm[BP_EMAX_PT], eps, sgn, r0, a, b, me)
+        ft, gap_t = K.branch_tension_fit_k(pt, prm[BP_FMAX_PT], prm[BP_EMAX_PT], prm[BP_KEPS_PT], eps, sgn, r0, a, b)
         t_idle, loss_idle = taut * ft, taut * gap_t * sgn * v_short
         qi = taut * dvde * deps_dt
         d_idle = pt * qi

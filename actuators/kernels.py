@@ -93,6 +93,17 @@ def tuned_force_fit(fmax, emax, eps, a, b, eps_ideal):
 
 
 @jit_inline
+def tuned_force_fit_k(fmax, emax, k_eps, eps, a, b):
+    """tuned_force_fit at a pressure whose k = eps_ideal/eps_max was divided once (a fixed
+    pressure's, the nominal supply's or the return's: bundle_row): the same arithmetic, bit for bit."""
+    if emax <= 0.0 or eps >= emax:
+        return 0.0
+    u = 1.0 - k_eps * eps
+    f = fmax * (a * u ** 2 - b) / (a - b)
+    return 0.0 if f <= 0.0 else f
+
+
+@jit_inline
 def tuned_force_fit_dp(fmax, dfmax, emax, demax, eps, a, b, eps_ideal):
     """(tuned_force_fit, its derivative in pressure) given the fits' slopes dFmax/dP and
     deps_max/dP: k = eps_ideal/eps_max moves with P, so u = 1 - k eps does too."""
@@ -348,6 +359,18 @@ def branch_tension_fit(p, fmax, emax, eps, s, r0, a, b, eps_ideal):
     with the fits already evaluated at p (Fmax(p), eps_max(p))."""
     t, gap, _ = branch_tension_fit_dp(p, fmax, 0.0, emax, 0.0, eps, s, r0, a, b, eps_ideal)
     return t, gap
+
+
+@jit_inline
+def branch_tension_fit_k(p, fmax, emax, k_eps, eps, s, r0, a, b):
+    """branch_tension_fit with k = eps_ideal/eps_max at p already divided (tuned_force_fit_k)."""
+    if p <= 0.0:
+        return 0.0, 0.0
+    f_vw = ideal_force_ab(p, eps, r0, a, b)
+    gap = f_vw - tuned_force_fit_k(fmax, emax, k_eps, eps, a, b)
+    if gap < 0.0:
+        gap = 0.0
+    return f_vw - gap * s, gap
 
 
 @jit_inline

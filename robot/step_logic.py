@@ -26,7 +26,8 @@ Python reference path calls its interpreted twin `control_step.py_func` with the
 from __future__ import annotations
 
 from mckibben_biped.actuators import ledger as LG
-from mckibben_biped.actuators.bundle import BP_L0, BS_N_ACT, step_bundle, step_bundle_commanded
+from mckibben_biped.actuators import kernels as K
+from mckibben_biped.actuators.bundle import BP_L0, BP_V_SLIP, BS_N_ACT, step_bundle_commanded, step_bundle_signed
 from mckibben_biped.actuators.cylinder import CP_SIZE, CS_SIZE, step_cylinder
 from mckibben_biped.actuators.supply import SA_SIZE, SP_SIZE, SS_P, SS_SIZE, demand_flow, step_supply
 from mckibben_biped.actuators.kernels import jit, jit_inline
@@ -110,6 +111,7 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
             ag = 0 if TAU[j] >= 0.0 else 1
             need = abs(TAU[j]) / r
             t_ant = 0.0
+            v_ant, vs_ant, sgn_ant = 0.0, 0.0, 0.0
             for order in range(2):
                 s = 1 - ag if order == 0 else ag
                 k = 2 * j + s
@@ -122,8 +124,17 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
                     tension, pdot = step_bundle_commanded(prm, SB[k], PW, prm[L.M_CMD_P], prm[L.M_CMD_N], eps,
                                                           -avel[a], act[a], t, dt, ps, P[L.LINE_C])
                 else:
-                    tension, pdot = step_bundle(prm, SB[k], PW, demand, eps, -avel[a], act[a], t, dt, ps,
-                                                P[L.LINE_C])
+                    # the friction sign, tanh(v / v_slip), is odd and the pair's tendons move at exactly
+                    # opposite speeds (fixed tendons of opposite coefficients): the agonist's is minus
+                    # the antagonist's, bit for bit, without a second tanh
+                    v, vs = -avel[a], prm[BP_V_SLIP]
+                    if order == 1 and vs > 0.0 and vs == vs_ant and v == -v_ant:
+                        sgn = -sgn_ant
+                    else:
+                        sgn = K.friction_sign(v, vs)
+                    v_ant, vs_ant, sgn_ant = v, vs, sgn
+                    tension, pdot = step_bundle_signed(prm, SB[k], PW, demand, eps, v, sgn, act[a], t, dt, ps,
+                                                       P[L.LINE_C])
                 if order == 0:
                     t_ant = tension
                 ADOT[a] = pdot

@@ -90,3 +90,29 @@ def test_illinois_brackets_the_root_and_stops_on_either_rule():
     # plain regula falsi would keep one end fixed at 2 for many steps; the Illinois rule does not
     _, hi, ok = K.illinois(_cubic, (2.0,), 0.0, 2.0, -2.0, 6.0, 0.0, 0.0, 0.0, 12)
     assert hi < 1.3
+
+
+@pytest.mark.parametrize("p", [psi_to_Pa(15.0), 0.5 * P_MAX, P_MAX])
+def test_fits_with_k_divided_once_are_the_same_arithmetic(p):
+    """tuned_force_fit_k and branch_tension_fit_k (k = eps_ideal/eps_max divided once, as
+    bundle_row stores it for the nominal supply and the return) give tuned_force_fit's and
+    branch_tension_fit's values bit for bit, inside the free strain, beyond it and below zero."""
+    fmax, emax = FIB.blocked_force_fit(p), FIB.free_strain_fit(p)
+    k = EI / emax
+    for eps in np.concatenate([np.linspace(-0.05, 1.2 * emax, 57), [emax, 0.0]]):
+        assert K.tuned_force_fit_k(fmax, emax, k, eps, A, B) == K.tuned_force_fit(fmax, emax, eps, A, B, EI)
+        for s in (-1.0, -0.4, 0.0, 0.9):
+            assert K.branch_tension_fit_k(p, fmax, emax, k, eps, s, FIB.r0_m, A, B) == \
+                K.branch_tension_fit(p, fmax, emax, eps, s, FIB.r0_m, A, B, EI)
+
+
+def test_friction_sign_is_odd_bit_for_bit():
+    """The robot's step gives an antagonist pair's second bundle minus the first one's friction
+    sign (their tendons move at exactly opposite speeds): that needs tanh(-x) == -tanh(x) exactly,
+    over the speeds a joint sees and across the saturation."""
+    v = np.concatenate([np.geomspace(1e-9, 50.0, 4001), np.linspace(0.0, 0.2, 2001)])
+    for vs in (0.02, 0.003):
+        s_pos = np.array([K.friction_sign(x, vs) for x in v])
+        s_neg = np.array([K.friction_sign(-x, vs) for x in v])
+        assert np.array_equal(s_neg, -s_pos)
+        assert np.array_equal(np.signbit(s_neg), np.signbit(-s_pos))
