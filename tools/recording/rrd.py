@@ -13,8 +13,10 @@ On the `sim_time` timeline a recording holds:
   and ledger (cumulative J), cot/so_far, grf/vertical. <leg> is right or left.
 * a default blueprint: the 3D view beside tabs of time-series panels.
 
-What is drawn is computed in tools/recording/content.py; this module only writes it, all
-through `send_columns` over numpy arrays. A `Recording` opened before a run writes the
+What is drawn is computed in tools/recording/content.py; tools/recording/columns.py turns
+log rows into rerun component columns, and this module writes them, all through
+`send_columns` over numpy arrays (tools/recording/cpu_sharing.py: how the writing threads
+share the CPUs with the run). A `Recording` opened before a run writes the
 static part and then the run's rows while the run goes on (MuJoCo releases the GIL while it
 steps, so this runs on the second core); only the run's last chunk of rows, the file's
 footer and the rename are left when the run ends (docs/recording.md has the figures). The file
@@ -22,7 +24,6 @@ is written atomically.
 """
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from pathlib import Path
@@ -34,45 +35,11 @@ from mckibben_biped.actuators.units import Pa_to_psi
 from mckibben_biped.robot import results
 from mckibben_biped.robot.run import CHUNK_STEPS, RunResult, is_cylinder
 from mckibben_biped.tools.recording import content as D
+from mckibben_biped.tools.recording.columns import (FRAME_HZ, SCALAR_HZ, TIMELINE, Rows,  # noqa: F401
+                                                    _rows, _stride, _xyzw)
+from mckibben_biped.tools.recording.cpu_sharing import SWITCH_S, _FastSwitching, _no_wakeup_preemption  # noqa: F401
 
 APP_ID = "mckibben-biped"
-TIMELINE = "sim_time"
-FRAME_HZ = 50.0        # 3D poses, muscles: a frame per 20 ms is smooth at walking speeds
-SCALAR_HZ = 100.0      # time series: 10 ms, the valve's time constant (the log itself is 1 kHz)
-GRF_HZ = 25.0          # ground reaction arrows
-
-
-def _packed(rgba: np.ndarray) -> np.ndarray:
-    """RGBA uint8 (..., 4) as rerun's packed 0xRRGGBBAA uint32 (no per-colour conversion)."""
-    c = rgba.astype(np.uint32)
-    return ((c[..., 0] << 24) | (c[..., 1] << 16) | (c[..., 2] << 8) | c[..., 3]).reshape(-1)
-
-
-def _segments(rr, seg: np.ndarray):
-    """(N, 2, 3) segments as a LineStrip3D arrow array, built without a Python loop."""
-    import pyarrow as pa
-    dt = rr.components.LineStrip3DBatch._ARROW_DATATYPE
-    n = len(seg)
-    pts = _fixed(seg.astype(np.float32), dt.value_type)
-    return pa.ListArray.from_arrays(pa.array(np.arange(0, 2 * n + 1, 2, dtype=np.int32)), pts,
-                                    type=dt)
-
-
-def _stride(timestep: float, hz: float) -> int:
-    """Log steps (of `timestep` s) per recorded sample at `hz`."""
-    return max(1, int(round(1.0 / (hz * timestep))))
-
-
-def _rows(lo: int, hi: int, stride: int) -> slice:
-    """The rows in [lo, hi) on the run-wide grid 0, stride, 2 stride, ...: a recording sent
-    in pieces samples the same rows as one sent at once."""
-    return slice(-(-lo // stride) * stride, hi, stride)
-
-
-
-def _xyzw(wxyz):
-    w = np.asarray(wxyz)
-    return np.concatenate([w[..., 1:], w[..., :1]], axis=-1)
 
 
 def _static_geometry(rec, rr, m):
@@ -198,6 +165,7 @@ class Recording:
         self._wake.set()
 
     def _write(self):
+        _no_wakeup_preemption()   # before rerun starts its threads here: they inherit the policy
         import rerun as rr
         try:
             opening = self._opening(rr)
@@ -295,40 +263,6 @@ class Recording:
             pass
 
 
-class _FastSwitching:
-    """The interpreter's switch interval at SWITCH_S while at least one recording is open, and
-    as it was before once none is. A thread that wants the GIL waits up to the switch interval
-    (5 ms by default) before the holder is made to give it up; with a recording's writer busy
-    when a chunk of the run ends, that wait was the largest part of what recording cost the
-    run (docs/recording.md). Process-wide, so counted over the recordings open."""
-
-    _lock = threading.Lock()
-    _open = 0
-    _saved = None
-
-    def __init__(self):
-        self._held = True
-        with _FastSwitching._lock:
-            if _FastSwitching._open == 0:
-                _FastSwitching._saved = sys.getswitchinterval()
-                sys.setswitchinterval(min(_FastSwitching._saved, SWITCH_S))
-            _FastSwitching._open += 1
-
-    def release(self):
-        with _FastSwitching._lock:
-            if not self._held:
-                return
-            self._held = False
-            _FastSwitching._open -= 1
-            if _FastSwitching._open == 0:
-                sys.setswitchinterval(_FastSwitching._saved)
-
-
-# The run's thread waits up to this for the GIL when a chunk ends while the writer holds it
-# (20 chunk ends in a 10 s walk); the writer, forced to let go that often, loses a few us each.
-SWITCH_S = 0.0001
-
-
 def _send_properties(rec, rr, config):
     """What run this is, readable in the viewer's recording panel and by `rr.dataframe`:
     a recording name ("walk bundle 4 fibers 300 psi") and a `run` property holding the run's
@@ -356,105 +290,6 @@ def _static_styles(rec, rr, robot, actuation: str):
     rec.log("grf/vertical", rr.SeriesLines(names=["foot_r", "foot_l"]), static=True)
     for ent, (names, _, step) in D.series_layout(robot, actuation).items():
         rec.log(ent, rr.SeriesLines(names=names, interpolation_mode="StepAfter" if step else "Linear"), static=True)
-
-
-class Rows:
-    """Sends log rows of one run, a piece at a time, through `send_columns`.
-
-    What does not depend on the rows (entity paths, component descriptors, Arrow types, which
-    log columns each series reads) is worked out once here, so a piece costs a few array
-    operations per time grid and one send_columns per entity, every column handed over as an
-    Arrow array of the component's own type (nothing left for rerun to convert or validate).
-    """
-
-    def __init__(self, rr, robot, actuation: str, every_n: int, scalar_every: int):
-        m = robot.model
-        self.rr = rr
-        self.every_n, self.scalar_every = every_n, scalar_every
-        self.grf_every = max(every_n, _stride(m.opt.timestep, GRF_HZ))
-        self.bodies = [f"world/robot/{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)}" for b in range(1, m.nbody)]
-        self.muscles = not is_cylinder(actuation)
-        self.series = D.SeriesReader(robot, actuation)
-        self.vec3 = rr.components.Translation3DBatch._ARROW_DATATYPE      # fixed_size_list<float32, 3>
-        self.quat = rr.components.RotationQuatBatch._ARROW_DATATYPE
-        self.d_translation = rr.Transform3D.descriptor_translation()
-        self.d_quaternion = rr.Transform3D.descriptor_quaternion()
-        self.d_strips, self.d_colors = rr.LineStrips3D.descriptor_strips(), rr.LineStrips3D.descriptor_colors()
-        self.d_vectors, self.d_origins = rr.Arrows3D.descriptor_vectors(), rr.Arrows3D.descriptor_origins()
-        self.d_scalars = rr.Scalars.descriptor_scalars()
-        self._offsets = {}
-
-    def _column(self, descriptor, values, n: int, k: int):
-        """A component column of n rows of k values each: `values`, an Arrow array of the
-        component's type."""
-        offsets = self._offsets.get((n, k))
-        if offsets is None:   # an Arrow array: ListArray.from_arrays converts a numpy one every time (~15 us)
-            import pyarrow as pa
-            offsets = self._offsets[(n, k)] = pa.array(np.arange(0, n * k + 1, k, dtype=np.int32))
-        return self.rr.ComponentColumn(descriptor, _Arrow(values), offsets=offsets)
-
-    def send(self, rec, res, lo: int, hi: int):
-        """Send log rows [lo, hi) of `res` (a RunResult or content.LogView)."""
-        import pyarrow as pa
-        rr = self.rr
-        t = results.time_s(res.log)
-        rows3 = _rows(lo, hi, self.every_n)
-        n = len(t[rows3])
-        if n:
-            xpos, xquat, xmat = D.fk(res, rows3)
-            idx = [rr.TimeColumn(TIMELINE, duration=t[rows3])]
-            # every body's poses in one Arrow array for translations and one for quaternions, sliced per body
-            tr = _fixed(np.ascontiguousarray(xpos[:, 1:].transpose(1, 0, 2), dtype=np.float32), self.vec3)
-            q = _fixed(np.ascontiguousarray(_xyzw(xquat[:, 1:]).transpose(1, 0, 2), dtype=np.float32), self.quat)
-            for b, ent in enumerate(self.bodies):
-                rec.send_columns(ent, indexes=idx, columns=[self._column(self.d_translation, tr.slice(b * n, n), n, 1),
-                                                            self._column(self.d_quaternion, q.slice(b * n, n), n, 1)])
-            if self.muscles:
-                strips = D.muscle_points(res, xpos, xmat)                          # (F, 12, 2, 3)
-                p = results.pressures_Pa(res.log[rows3], res.robot, res.config.actuation)
-                nm = p.shape[1]
-                colors = pa.array(_packed(D.pressure_colors(p.reshape(-1), res.config.supply_Pa)))
-                rec.send_columns("world/muscles", indexes=idx, columns=[
-                    self._column(self.d_strips, _segments(rr, strips.reshape(n * nm, 2, 3)), n, nm),
-                    self._column(self.d_colors, colors, n, nm)])
-        rowsg = _rows(lo, hi, self.grf_every)
-        n = len(t[rowsg])
-        if n:
-            force, point = D.grf(res, rowsg)
-            idx = [rr.TimeColumn(TIMELINE, duration=t[rowsg])]
-            gone = np.isnan(point)
-            origin = np.where(gone, 0.0, point).astype(np.float32).reshape(-1)
-            vec = np.where(gone, 0.0, force * D.GRF_SCALE_M_PER_N).astype(np.float32).reshape(-1)
-            rec.send_columns("world/grf", indexes=idx, columns=[
-                self._column(self.d_vectors, _fixed(vec, self.vec3), n, 2),
-                self._column(self.d_origins, _fixed(origin, self.vec3), n, 2)])
-            rec.send_columns("grf/vertical", indexes=idx, columns=[
-                self._column(self.d_scalars, pa.array(np.ascontiguousarray(force[:, :, 2]).reshape(-1)), n, 2)])
-        rowss = _rows(lo, hi, self.scalar_every)
-        n = len(t[rowss])
-        if n:
-            idx = [rr.TimeColumn(TIMELINE, duration=t[rowss])]
-            for ent, v in self.series.values(res, rowss).items():
-                k = v.shape[1]
-                rec.send_columns(ent, indexes=idx, columns=[
-                    self._column(self.d_scalars, pa.array(np.ascontiguousarray(v).reshape(-1)), n, k)])
-
-
-def _fixed(values: np.ndarray, arrow_type):
-    """values (..., k), flattened into an Arrow fixed-size-list array of `arrow_type` (k per item)."""
-    import pyarrow as pa
-    return pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), type=arrow_type)
-
-
-class _Arrow:
-    """An Arrow array of a component's own type, as rerun's ComponentBatchLike."""
-    __slots__ = ("array",)
-
-    def __init__(self, array):
-        self.array = array
-
-    def as_arrow_array(self):
-        return self.array
 
 
 def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None) -> Path:

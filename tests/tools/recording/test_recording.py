@@ -301,3 +301,39 @@ def test_a_walk_recorded_in_pieces_passes_reruns_own_verify(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "verified without error" in done.stdout + done.stderr
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "SCHED_BATCH"), reason="SCHED_BATCH is Linux's")
+def test_recording_threads_under_sched_batch_and_the_run_thread_not(tmp_path):
+    """The writer thread, and rerun's file writer that it starts, run under SCHED_BATCH (they
+    never preempt the run's thread on waking); the caller's thread keeps its policy."""
+    import os
+    import time as _time
+    cfg = RunConfig(gait="walk", actuation="bundle", duration_s=1.0)
+    before = os.sched_getscheduler(0)
+    rec = recording.Recording(tmp_path / "a.rrd", walking.runner(None).robot, cfg)
+    policies = {}
+
+    def file_writers():
+        for tid in os.listdir("/proc/self/task"):
+            try:
+                with open(f"/proc/self/task/{tid}/comm") as fh:
+                    if fh.read().strip() == "file_writer":
+                        yield int(tid)
+            except FileNotFoundError:   # a thread that ended meanwhile
+                pass
+
+    def feed(log):
+        rec.feed(log)
+        if len(log) and not policies:
+            # the writer opens the stream (and rerun starts the file sink) in its first piece of
+            # work: wait for that here, the run waits meanwhile
+            t_end = _time.monotonic() + 30.0
+            while not list(file_writers()) and _time.monotonic() < t_end:
+                _time.sleep(0.01)
+            policies["writer"] = os.sched_getscheduler(rec._thread.native_id)
+            policies["file_writer"] = {os.sched_getscheduler(t) for t in file_writers()}
+    rec.finish(walking.walk(cfg, on_chunk=feed))
+    assert policies.get("writer") == os.SCHED_BATCH
+    assert policies.get("file_writer") == {os.SCHED_BATCH}
+    assert os.sched_getscheduler(0) == before != os.SCHED_BATCH
