@@ -310,8 +310,9 @@ def _switch_valves(prm, st, pw, eps, vol, p, ps, t, dt):
     st[BS_N_ACT] = n_act
 
 
-# Inlined into its callers (the robot's actuator step calls it twelve times a step, and the
-# step measured about 0.07 us of its ~2 us faster so); the same arithmetic, bit for bit.
+# Inlined into its callers (the robot's actuator step calls it, as step_bundle_signed, twelve
+# times a step, and the step measured about 0.07 us of its ~2 us faster so); the same
+# arithmetic, bit for bit.
 @jit_inline
 def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     """One step of a bundle at strain eps, shortening speed v_short (m/s), manifold pressure p.

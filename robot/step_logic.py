@@ -6,8 +6,9 @@
 2. `actuator_step`: per joint, allocation (torque / moment arm -> agonist tension demand),
    then the actuators' own component steps, the same ones the dynamometer runs:
    `actuators.bundle.step_bundle` (recruitment -> on/off valves -> proportional valve ->
-   fibers) or `actuators.cylinder.step_cylinder` (valve circuit -> piston), each followed
-   by `actuators.ledger.book` (the ledger, an observer).
+   fibers; called as `step_bundle_signed`, its body given the friction sign, which an
+   antagonist pair shares) or `actuators.cylinder.step_cylinder` (valve circuit -> piston),
+   each followed by `actuators.ledger.book` (the ledger, an observer).
 3. `mujoco_work`: the work of the forces MuJoCo actually applied, from MjData's own
    actuator_force and actuator_velocity (one step late, as MuJoCo computes them), for
    the mechanical closure.
