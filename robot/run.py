@@ -70,7 +70,7 @@ class Runner:
         self._spare_log = None       # the last run's log, reused by the next run once nothing else holds it
         self._spare_alone = 0        # sys.getrefcount of the spare, taken where nothing else held it
 
-    def _fresh_log(self, steps: int) -> np.ndarray:
+    def _fresh_log(self, steps: int, unwritten=((0, None),)) -> np.ndarray:
         """A zeroed (steps, log columns) array for a run's log: the last run's own array when
         it has that shape and nothing but this runner refers to it any more (its RunResult,
         every view of it and every recording of it let go), else a new one.
@@ -80,8 +80,15 @@ class Runner:
         while the run steps (about 7,300 faults of 4 KiB, or 642 where numpy asked for huge
         pages: with transparent huge pages on `madvise` a huge-page fault may compact memory
         first, +190-230 ms in about one walk in 60). Reused, the log is written over pages
-        that are already mapped: zeroing them is one memset. A new log is allocated without
-        numpy's huge-page hint (_no_hugepages), so that no run waits for compaction.
+        that are already mapped. A new log is allocated without numpy's huge-page hint
+        (_no_hugepages), so that no run waits for compaction.
+
+        unwritten: the column ranges the control step leaves alone in this run (the other
+        scheme's actuators, _unwritten_columns). The step writes every other column of every
+        row it steps, and a run's log ends at its last stepped row, so a reused log is zeroed
+        only there: a quarter to a half of its columns instead of a 30 MB memset (a 10 s walk's
+        setup measured 5 ms of zeroing). tests/robot/test_log_target.py fills a reused log with
+        NaN and checks that no NaN is left, for every scheme.
         """
         cols = self.buf.LOG.shape[1]
         spare, self._spare_log = self._spare_log, None
@@ -89,7 +96,8 @@ class Runner:
         # and getrefcount's argument): a RunResult, a view (each holds its base) or a buffer
         # export elsewhere adds one
         if spare is not None and spare.shape == (steps, cols) and sys.getrefcount(spare) == self._spare_alone:
-            spare.fill(0.0)
+            for c0, c1 in unwritten:
+                spare[:, c0:c1] = 0.0
             log = spare
         else:
             del spare
@@ -122,7 +130,7 @@ class Runner:
         steps = int(round(cfg.duration_s / dt))
         # the step writes every row straight into the run's log (buf.log_into): no copy per
         # chunk; the chunks are where the run loop checks for a fall and feeds a recording
-        log = self._fresh_log(steps)
+        log = self._fresh_log(steps, _unwritten_columns(robot, cfg.actuation))
         chunk = self.chunk_steps
         fallen = _fall_check(m.nu, robot.torso_rest_z_m)
         fell, t_fall = False, None
@@ -165,6 +173,21 @@ class Runner:
         if cfg.supply_kind == "pump":
             meta["pump"] = pump_totals(buf, m.nu)
         return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), buf.SB.copy(), active, fell, t_fall, wall, dt, meta)
+
+
+def _unwritten_columns(robot: RobotModel, actuation: str) -> list[tuple[int, int]]:
+    """The log's column ranges that the control step does not write under `actuation`: the
+    per-actuator blocks (layout.L_ACT0 + a * L_ACT_STRIDE) of the other scheme's actuators,
+    adjacent blocks merged."""
+    idle = robot.muscle_act.ravel() if is_cylinder(actuation) else robot.cylinder_act
+    out: list[tuple[int, int]] = []
+    for a in sorted(int(x) for x in idle):
+        c0 = L.L_ACT0 + a * L.L_ACT_STRIDE
+        if out and out[-1][1] == c0:
+            out[-1] = (out[-1][0], c0 + L.L_ACT_STRIDE)
+        else:
+            out.append((c0, c0 + L.L_ACT_STRIDE))
+    return out
 
 
 def _fall_check(nu: int, torso_rest_z_m: float):

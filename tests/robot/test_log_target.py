@@ -189,3 +189,29 @@ def test_table_rows_match_the_modulo_rows_at_the_edges():
             i = int(math.floor(phase * n))
             want = (i % n, (i + 1) % n, phase * n - i)
             assert L.table_rows.py_func(phase, n) == want, (n, phase)
+
+
+@pytest.mark.parametrize("actuation", ["bundle", "cylinder"])
+def test_a_reused_log_keeps_nothing_of_the_run_before(actuation):
+    """A reused log is zeroed only in the columns the step leaves alone (Runner._fresh_log):
+    filled with NaN before the run, it must come back with no NaN, and equal, bit for bit,
+    the log of the same run on a new zeroed array."""
+    r = walking.runner(None, compiled=True)
+    cfg = RunConfig(actuation=actuation, duration_s=0.5)
+    walking.walk(cfg)                    # its log becomes the runner's spare once let go
+    spare = r._spare_log
+    assert spare is not None
+    spare.fill(np.nan)                   # what a previous run could have left anywhere
+    del spare
+    reused = walking.walk(cfg)
+    assert reused.log is r._spare_log    # the spare was taken, not a new array
+    assert not np.isnan(reused.log).any()
+    r._spare_log = None                  # the next run gets a new zeroed array
+    fresh = walking.walk(cfg)
+    assert fresh.log is not reused.log
+    np.testing.assert_array_equal(reused.log, fresh.log)
+    # the columns left alone are the other scheme's actuators, and they read 0
+    other = r.robot.muscle_act.ravel() if actuation == "cylinder" else r.robot.cylinder_act
+    for a in other:
+        c0 = L.L_ACT0 + int(a) * L.L_ACT_STRIDE
+        assert np.all(reused.log[:, c0:c0 + L.L_ACT_STRIDE] == 0.0)
