@@ -31,7 +31,10 @@ binding sets the C global itself (through ctypes, `timer_slot()`) to null on ent
 back to exactly what it held on leaving, whatever that was (the default, a user's timer,
 or none), as it does with the control callback. Work that wants MuJoCo's timings runs
 outside a binding; `timer_off()` gives any other stepping, such as the bench's native
-reference, the same timer state for a like-for-like comparison.
+reference, the same timer state for a like-for-like comparison. Where MuJoCo's library cannot
+be found beside the mujoco module (checked on Linux; macOS and Windows names are tried) the
+timer is left as it is. A timer set with `mujoco.set_mjcb_time` while bound is replaced by
+what was there before when the binding leaves.
 """
 from __future__ import annotations
 
@@ -62,7 +65,9 @@ def timer_slot() -> "ctypes.c_void_p | None":
     library or the symbol cannot be found (the timer is then left as it is)."""
     if not _TIMER:
         slot = None
-        libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
+        here = os.path.dirname(mujoco.__file__)
+        libs = sorted(p for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco*.dll")
+                      for p in glob.glob(os.path.join(here, pattern)))
         try:
             # dlopen of the file already loaded returns that library: the same global
             slot = ctypes.c_void_p.in_dll(ctypes.CDLL(libs[0]), "mjcb_time") if libs else None
@@ -209,10 +214,12 @@ class Binding:
         return self
 
     def __exit__(self, exc_type, *exc):
-        mujoco.set_mjcb_control(self._saved)
-        if self._timer is not None:
-            self._timer.value = self._saved_timer
-        Binding._active = None
+        try:
+            mujoco.set_mjcb_control(self._saved)
+        finally:   # the timer and the active slot are given back even if that raises
+            if self._timer is not None:
+                self._timer.value = self._saved_timer
+            Binding._active = None
         if exc_type is None and self.buf.S[L.S_REFUSED]:
             self.check()
         return False

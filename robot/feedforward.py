@@ -75,13 +75,17 @@ def table_key(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_
 def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_height_m: float,
           torso_rest_z_m: float) -> dict:
     """Dense q, qd (per unit phase rate) and tau_ff (N m) over one cycle, JOINTS order, each
-    array read-only: computed once per distinct input (table_key), then taken from the cache."""
+    array read-only: computed once per distinct input (table_key), then taken from the cache.
+    Each call gets its own dict (of the shared read-only arrays), so a caller that replaces an
+    entry changes no later walk's table. The MJCF enters the key by its own file's bytes: a
+    model that includes other files (`<include>`, meshes) is keyed by its top file only, so
+    after editing an included file call clear_cache()."""
     key = table_key(mjcf_path, cycle, n, speed_scale, hip_height_m, torso_rest_z_m)
     with _lock:
         hit = _cache.get(key)
         if hit is not None:
             _cache.move_to_end(key)
-            return hit
+            return dict(hit)
     tab = compute(mjcf_path, cycle, n, speed_scale, hip_height_m, torso_rest_z_m)
     for v in tab.values():
         if isinstance(v, np.ndarray):
@@ -91,7 +95,7 @@ def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_heig
         _cache.move_to_end(key)
         while len(_cache) > CACHE_MAX:
             _cache.popitem(last=False)
-    return tab
+    return dict(tab)
 
 
 def clear_cache() -> None:

@@ -111,7 +111,17 @@ def test_the_heights_and_float_bits_are_in_the_key(base):
     zero = {**base, "hip_height_m": 0.0}
     assert FF.table_key(*zero.values()) != FF.table_key(*{**zero, "hip_height_m": -0.0}.values())
     nan = {**base, "hip_height_m": float("nan")}
-    assert FF.table_key(*nan.values()) == FF.table_key(*nan.values())
+    assert FF.table_key(*nan.values()) != key
+
+
+def test_a_nan_input_finds_its_own_entry(base, monkeypatch):
+    """A NaN never equals itself, but its bits do: the second call with the same NaN input
+    takes the first's table instead of computing it again."""
+    calls = _counting(monkeypatch)
+    nan = {**base, "torso_rest_z_m": float("nan")}
+    FF.table(**nan)
+    FF.table(**nan)
+    assert len(calls) == 1
 
 
 def test_what_the_table_does_not_read_shares_its_entry(base, monkeypatch):

@@ -191,7 +191,7 @@ def test_table_rows_match_the_modulo_rows_at_the_edges():
             assert L.table_rows.py_func(phase, n) == want, (n, phase)
 
 
-@pytest.mark.parametrize("actuation", ["bundle", "cylinder"])
+@pytest.mark.parametrize("actuation", ["bundle", "single", "cylinder", "cylinder_independent"])
 def test_a_reused_log_keeps_nothing_of_the_run_before(actuation):
     """A reused log is zeroed only in the columns the step leaves alone (Runner._fresh_log):
     filled with NaN before the run, it must come back with no NaN, and equal, bit for bit,
@@ -211,7 +211,7 @@ def test_a_reused_log_keeps_nothing_of_the_run_before(actuation):
     assert fresh.log is not reused.log
     np.testing.assert_array_equal(reused.log, fresh.log)
     # the columns left alone are the other scheme's actuators, and they read 0
-    other = r.robot.muscle_act.ravel() if actuation == "cylinder" else r.robot.cylinder_act
+    other = r.robot.muscle_act.ravel() if actuation.startswith("cylinder") else r.robot.cylinder_act
     for a in other:
         c0 = L.L_ACT0 + int(a) * L.L_ACT_STRIDE
         assert np.all(reused.log[:, c0:c0 + L.L_ACT_STRIDE] == 0.0)

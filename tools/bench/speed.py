@@ -13,7 +13,9 @@ the figure's units; `*_iqr_rel`, over the median):
 - the walk figures, from default 10 s bundle walks, each a `tools.walking.walk()` call as
   `mckibben walk` makes it (without the files it then writes):
   `realtime_factor_walk_call` is simulated over wall seconds of the whole `walk()` call
-  (what a user waits for: the gait loaded, the run's setup, its run loop, the result), and
+  (what a user who walks repeatedly in one process waits for: the gait loaded, the run's
+  setup, its run loop, the result; the walks are warmed up first, so a process's first
+  feedforward table is not counted), and
   `realtime_factor_walk` over the seconds of its run loop alone (the stepping into a
   fresh log, the fall checks; the call's own `RunResult.wall_s`); `_cpu`: the same over
   the thread's CPU seconds. A sample is the sums over as many walks as take at least
@@ -54,6 +56,7 @@ from mckibben_biped.robot.binding import timer_off
 from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state, log_rows_into
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.io.files import write_json
+from mckibben_biped.tools.bench.figures import _put, _put_median, spread, walk_figures, walk_schedule  # noqa: F401
 
 # 7: the whole walk() call's realtime factor (`realtime_factor_walk_call`, `_cpu`) beside the
 #    run loop's; walks dealt to the samples in turn, WALK_SAMPLES samples; the native reference
@@ -76,12 +79,6 @@ WALK_SAMPLES = 11
 _clock = time.thread_time
 SEGMENT_S = 10.0        # simulated seconds per segment: a default walk's length, then the pose resets
 HIP_HEIGHT_M = 0.84
-
-
-def spread(samples) -> dict:
-    """median, IQR (q75 - q25) and IQR over the median of the samples."""
-    q25, q50, q75 = np.percentile(np.asarray(samples, dtype=float), [25, 50, 75])
-    return {"median": float(q50), "iqr": float(q75 - q25), "iqr_rel": float((q75 - q25) / q50) if q50 else math.nan}
 
 
 def _native_stepper(path: str):
@@ -176,24 +173,6 @@ def interleaved_ratio(native_step, scheme_step, steps: int, reps: int, seg: int,
         ts.append(b)
     r = np.array(tn) / np.array(ts)
     return [float(x) for x in r], [t / steps for t in tn], [t / steps for t in ts]
-
-
-def _put(out: dict, name: str, samples) -> None:
-    """The figure `name`: its median, IQR and IQR over the median, from `samples`, which are
-    stored beside them (out["samples"][name])."""
-    samples = [float(x) for x in samples]
-    sp = spread(samples)
-    out[name] = sp["median"]
-    out[f"{name}_iqr"] = sp["iqr"]
-    out[f"{name}_iqr_rel"] = sp["iqr_rel"]
-    out.setdefault("samples", {})[name] = samples
-
-
-def _put_median(out: dict, name: str, samples) -> None:
-    """A figure reported as its median alone (few samples, or a per-step cost), with its samples stored."""
-    samples = [float(x) for x in samples]
-    out[name] = float(np.median(samples))
-    out.setdefault("samples", {})[name] = samples
 
 
 def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis: bool = True) -> dict:
@@ -310,55 +289,6 @@ def walk_speed(duration_s: float, reps: int = WALK_SAMPLES, block_s: float = 1.0
     out["walks_per_sample"] = per
     out.update(walk_figures(walks, reps, duration_s))
     out["samples"]["walks"] = walks
-    return out
-
-
-def walk_schedule(samples: int, per: int, recorded: bool = True) -> list:
-    """The timed walks in order, as (sample, "plain" | "recorded"): `per` passes, each one walk
-    for every sample in turn (walk i of a pass to sample i), so that the walks of a sample
-    lie spread over the whole measurement. With `recorded`, each plain walk is paired with a
-    recorded one, plain first on even passes and recorded first on odd ones: a load or clock
-    drift that grows or fades over the measurement then weighs on both sides of every
-    sample's ratio alike to first order, where plain-first throughout charges each pair's
-    drift to the recorded walk."""
-    order = []
-    for p in range(per):
-        for s in range(samples):
-            if not recorded:
-                order.append((s, "plain"))
-            elif p % 2 == 0:
-                order += [(s, "plain"), (s, "recorded")]
-            else:
-                order += [(s, "recorded"), (s, "plain")]
-    return order
-
-
-def walk_figures(walks: dict, samples: int, duration_s: float) -> dict:
-    """The walk figures from the timed walks (walk_speed's `walks`): per sample, simulated
-    seconds over the sums of its walks' seconds; the rerun ratio the sum of its recorded walks
-    over that of its plain walks' whole calls. With every figure's samples under `samples`."""
-    out = {}
-    idx = np.asarray(walks["sample"], dtype=int)
-
-    def sums(key):
-        return np.bincount(idx, np.asarray(walks[key], dtype=float), minlength=samples)
-    count = np.bincount(idx, minlength=samples)
-    sim = count * duration_s
-    for name, key in (("realtime_factor_walk", "loop_wall_s"), ("realtime_factor_walk_cpu", "loop_cpu_s"),
-                      ("realtime_factor_walk_call", "plain_s"), ("realtime_factor_walk_call_cpu", "call_cpu_s")):
-        # the run loop's figures and (`_call`) the whole walk() call's; `_cpu`: on the thread's
-        # CPU clock, what the walk costs without the waits for the core that other processes
-        # cause (equal to the wall figure on an idle machine)
-        _put(out, name, sim / sums(key))
-    # what a walk() call costs beyond its run loop (setup, result), ms per walk
-    _put_median(out, "walk_outside_loop_ms",
-                [1e3 * (c - w) for c, w in zip(walks["plain_s"], walks["loop_wall_s"])])
-    if walks["recorded_s"]:
-        rec = np.bincount(np.asarray(walks["recorded_sample"], dtype=int),
-                          np.asarray(walks["recorded_s"], dtype=float), minlength=samples)
-        _put(out, "rerun_overhead_ratio", rec / sums("plain_s"))
-    else:
-        out["rerun_overhead_ratio"] = None
     return out
 
 

@@ -91,35 +91,53 @@ def test_synth_terminated_keeps_nothing_half_written(tmp_path):
             assert files == [], files      # the trial CSVs already written are removed with the folder
 
 
-def test_ctrl_c_inside_the_numba_compile_is_honoured(monkeypatch, capsys):
+# Run in its own process: a KeyboardInterrupt that lands inside numba's compiler can leave
+# numba's registries half-loaded for the rest of that process (a later cache load then fails
+# with "generator raised StopIteration"), which a command's process never outlives but the
+# test session would.
+_CTRL_C_IN_COMPILE = r"""
+import os, signal, sys, threading, time, io
+from mckibben_biped.robot import binding
+from mckibben_biped.robot.run import RunConfig
+from mckibben_biped.tools import walking
+from mckibben_biped.tools.io import interrupts
+err = io.StringIO()
+real = binding._compile
+
+def compile_and_interrupt(*a, **k):
+    threading.Timer(0.05, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+    return real(*a, **k)
+
+binding._compile = compile_and_interrupt
+stepped = []
+interrupts.install()
+saved_err, sys.stderr = sys.stderr, err
+try:
+    try:
+        walking.walk(RunConfig(duration_s=5.0), on_chunk=lambda log: stepped.append(len(log)))
+        time.sleep(1.0)   # (only if the walk returned: let a late signal land here)
+        raised = False
+    except KeyboardInterrupt:
+        raised = True
+finally:
+    sys.stderr = saved_err
+print("raised", raised)
+print("ignored", "Exception ignored" in err.getvalue())
+print("pending", interrupts.pending() == signal.SIGINT)
+print("stepped", stepped in ([], [0]), stepped)
+"""
+
+
+def test_ctrl_c_inside_the_numba_compile_is_honoured():
     """The signal arrives while the callbacks compile (where llvmlite's ctypes callbacks
     swallow a KeyboardInterrupt): the walk must still stop, before stepping, without a traceback."""
-    from mckibben_biped.robot import binding
-    from mckibben_biped.robot.run import RunConfig
-    from mckibben_biped.tools import walking
-    from mckibben_biped.tools.io import interrupts
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    real = binding._compile
-
-    def compile_and_interrupt(*a, **k):
-        threading.Timer(0.05, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
-        return real(*a, **k)
-
-    monkeypatch.setattr(binding, "_compile", compile_and_interrupt)
-    monkeypatch.setattr(walking, "_RUNNERS", {})      # a fresh runner: the compile happens here
-    stepped = []
-    try:
-        interrupts.install()
-        with pytest.raises(KeyboardInterrupt):
-            walking.walk(RunConfig(duration_s=5.0), on_chunk=lambda log: stepped.append(len(log)))
-            time.sleep(1.0)   # (only if the walk returned: let a late signal land inside the raises)
-        assert "Exception ignored" not in capsys.readouterr().err
-        assert interrupts.pending() == signal.SIGINT
-        assert stepped in ([], [0]), stepped
-    finally:
-        interrupts.clear()
-        for s, h in saved.items():
-            signal.signal(s, h)
+    p = subprocess.run([sys.executable, "-c", _CTRL_C_IN_COMPILE], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    lines = dict(line.split(" ", 1) for line in p.stdout.strip().splitlines())
+    assert lines["raised"] == "True"          # the walk stopped with a KeyboardInterrupt
+    assert lines["ignored"] == "False"        # and printed no 'Exception ignored' traceback
+    assert lines["pending"] == "True"         # the signal is remembered for the CLI's exit status
+    assert lines["stepped"].startswith("True"), lines["stepped"]   # nothing stepped
 
 
 def test_two_walks_into_one_folder_at_once(tmp_path):
