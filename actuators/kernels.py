@@ -89,13 +89,16 @@ def tuned_force_fit(fmax, emax, eps, a, b, eps_ideal):
     F = Fmax [a(1 - k eps)^2 - b]/(a - b), k = eps_ideal/eps_max, so F(0) = Fmax and
     F(eps_max) = 0; never compression. (Hot paths evaluate the fits once per pressure.)
     """
-    return tuned_force_fit_dp(fmax, 0.0, emax, 0.0, eps, a, b, eps_ideal)[0]
+    if emax <= 0.0 or eps >= emax:
+        return 0.0
+    return tuned_force_fit_k(fmax, emax, eps_ideal / emax, eps, a, b)
 
 
 @jit_inline
 def tuned_force_fit_k(fmax, emax, k_eps, eps, a, b):
-    """tuned_force_fit at a pressure whose k = eps_ideal/eps_max was divided once (a fixed
-    pressure's, the nominal supply's or the return's: bundle_row): the same arithmetic, bit for bit."""
+    """tuned_force_fit given k = eps_ideal/eps_max at this pressure (divided once for a fixed
+    pressure, the nominal supply's or the return's: bundle_row). The law itself is written
+    here only: tuned_force_fit and tuned_force_fit_dp take their value from it."""
     if emax <= 0.0 or eps >= emax:
         return 0.0
     u = 1.0 - k_eps * eps
@@ -110,11 +113,11 @@ def tuned_force_fit_dp(fmax, dfmax, emax, demax, eps, a, b, eps_ideal):
     if emax <= 0.0 or eps >= emax:
         return 0.0, 0.0
     k_eps = eps_ideal / emax
-    u = 1.0 - k_eps * eps
-    g = a * u ** 2 - b
-    f = fmax * g / (a - b)
+    f = tuned_force_fit_k(fmax, emax, k_eps, eps, a, b)
     if f <= 0.0:
         return 0.0, 0.0
+    u = 1.0 - k_eps * eps    # the slope's terms, as tuned_force_fit_k forms them
+    g = a * u ** 2 - b
     du = eps * eps_ideal * demax / (emax * emax)   # d(1 - k eps)/dP, dk/dP = -eps_ideal demax / emax^2
     return f, (dfmax * g + fmax * 2.0 * a * u * du) / (a - b)
 
