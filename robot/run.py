@@ -128,9 +128,10 @@ class Runner:
         if cfg.duration_s is None:
             raise InputError("--duration", None, "(0, 600] s")
         steps = int(round(cfg.duration_s / dt))
+        active = (robot.cylinder_act if is_cylinder(cfg.actuation) else robot.muscle_act.ravel()).copy()
         # the step writes every row straight into the run's log (buf.log_into): no copy per
         # chunk; the chunks are where the run loop checks for a fall and feeds a recording
-        log = self._fresh_log(steps, _unwritten_columns(robot, cfg.actuation))
+        log = self._fresh_log(steps, _unwritten_columns(robot, active))
         chunk = self.chunk_steps
         fallen = _fall_check(m.nu, robot.torso_rest_z_m)
         fell, t_fall = False, None
@@ -167,7 +168,6 @@ class Runner:
         energy1 = _mechanical_energy(m, d)
         if bar:
             bar.close()
-        active = (robot.cylinder_act if is_cylinder(cfg.actuation) else robot.muscle_act.ravel()).copy()
         meta = {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt), "cpu_s": cpu,
                 "energy_start_J": energy0, "energy_end_J": energy1}
         if cfg.supply_kind == "pump":
@@ -175,11 +175,11 @@ class Runner:
         return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), buf.SB.copy(), active, fell, t_fall, wall, dt, meta)
 
 
-def _unwritten_columns(robot: RobotModel, actuation: str) -> list[tuple[int, int]]:
-    """The log's column ranges that the control step does not write under `actuation`: the
-    per-actuator blocks (layout.L_ACT0 + a * L_ACT_STRIDE) of the other scheme's actuators,
-    adjacent blocks merged."""
-    idle = robot.muscle_act.ravel() if is_cylinder(actuation) else robot.cylinder_act
+def _unwritten_columns(robot: RobotModel, active: np.ndarray) -> list[tuple[int, int]]:
+    """The log's column ranges that the control step does not write when `active` (actuator
+    ids) are the scheme's: the per-actuator blocks (layout.L_ACT0 + a * L_ACT_STRIDE) of the
+    other scheme's actuators, adjacent blocks merged."""
+    idle = np.setdiff1d(np.concatenate([robot.muscle_act.ravel(), robot.cylinder_act]), active)
     out: list[tuple[int, int]] = []
     for a in sorted(int(x) for x in idle):
         c0 = L.L_ACT0 + a * L.L_ACT_STRIDE
