@@ -14,8 +14,7 @@ the figure's units; `*_iqr_rel`, over the median):
   `mckibben walk` makes it (without the files it then writes):
   `realtime_factor_walk_call` is simulated over wall seconds of the whole `walk()` call
   (what a user who walks repeatedly in one process waits for: the gait loaded, the run's
-  setup, its run loop, the result; the walks are warmed up first, so a process's first
-  feedforward table is not counted), and
+  setup, its run loop, the result), and
   `realtime_factor_walk` over the seconds of its run loop alone (the stepping into a
   fresh log, the fall checks; the call's own `RunResult.wall_s`); `_cpu`: the same over
   the thread's CPU seconds. A sample is the sums over as many walks as take at least
