@@ -84,7 +84,7 @@ class RunConfig:
     switch_time_s: float = BundleParams.switch_time_s
     min_dwell_s: float = BundleParams.min_dwell_s
     demand_filter_s: float = BundleParams.demand_filter_s
-    prompt_recruitment: int = BundleParams.prompt_recruitment   # 1: actuators/bundle._recruit_command
+    prompt_recruitment: int = BundleParams.prompt_recruitment   # 1: actuators/bundle_valves.recruit_command
     model: str | None = None
     grf: str | None = None             # an OpenSim gait's ground-reaction file (None: gaits.grf_name)
     compiled: bool = True

@@ -1,4 +1,4 @@
-"""The bundle's pressure solve: Newton on the analytic slope, safeguarded (actuators/kernels.py)."""
+"""The bundle's pressure solve: Newton on the analytic slope, safeguarded (actuators/fiber_pressure.py)."""
 import numba
 import numpy as np
 import pytest

@@ -98,7 +98,7 @@ def test_free_pitch_walks_generated_gaits_validly(scheme, speed):
 
 def test_bundle_walks_1_5_m_s_validly():
     # Prompt recruitment (the default: each on/off valve keeps its own dwell, the level is
-    # decided on the demand's envelope, actuators/bundle._recruit_command): measured ratio 1.08,
+    # decided on the demand's envelope, actuators/bundle_valves.recruit_command): measured ratio 1.08,
     # mean slip 0.010 m, torso pitch 3.8 deg RMS, no fall.
     cfg = RunConfig(gait="walk", actuation="bundle", speed_m_s=1.5)
     assert cfg.prompt_recruitment == 1
