@@ -12,11 +12,14 @@ from . import ledger as LG
 from .bundle_params import (BP_A, BP_ALPHA0, BP_B, BP_ECOEF, BP_EIDEAL, BP_EMAX_PS, BP_EMAX_PT, BP_FCOEF,
                             BP_FMAX_PS, BP_FMAX_PT, BP_KEPS_PS, BP_KEPS_PT, BP_KOIL, BP_L0, BP_N, BP_PS,
                             BP_P_TANK, BP_R0, BP_TAU, BP_V_SLIP, BS_DEMAND_F, BS_EPS0, BS_INIT, BS_MIN_DWELL,
-                            BS_N_ACT, BS_P_CMD, BS_T_CMD, BS_T_VALVE0, FIT_SLOTS, NEVER)
-from .bundle_valves import command_level, recruit_command, switch_valves
+                            BS_N_ACT, BS_N_CMD, BS_P_CMD, BS_T_CMD, BS_T_VALVE0, FIT_SLOTS, NEVER)
+from .bundle_valves import command_level, demand_envelope, recruit_command, switch_valves
 from .kernels import jit, jit_inline
 
 
+# Inlined into its callers (the robot's actuator step calls it, as step_bundle_signed, twelve
+# times a step, and the step measured about 0.07 us of its ~2 us faster so); the same
+# arithmetic, bit for bit.
 @jit_inline
 def step_bundle(prm, st, pw, demand, eps, v_short, p, t, dt, ps, c_line):
     """One step of a bundle at strain eps, shortening speed v_short (m/s), manifold pressure p.
@@ -82,11 +85,16 @@ def _step(prm, st, pw, demand, eps, v_short, sgn, p, t, dt, ps, c_line, n_comman
     if commanded:
         command_level(prm, st, int(n_command), t)
     else:
-        if ps == prm[BP_PS]:   # the nominal supply: its fits were evaluated once
-            cap = K.tuned_force_fit_k(prm[BP_FMAX_PS], prm[BP_EMAX_PS], prm[BP_KEPS_PS], eps, a, b)
-        else:                  # a drooping supply
-            cap = K.tuned_force_ab(ps, eps, a, b, me, fc, ec)
-        recruit_command(prm, st, demand, cap, t, dt)
+        e = demand_envelope(prm, st, demand, dt)
+        # Nothing commanded and nothing wanted (an idle antagonist, most of a step's bundles):
+        # kernels.recruit gives 0 whatever the capacity, and a level of 0 from 0 moves no valve,
+        # so the capacity and the command are left out; the state is the same, bit for bit.
+        if not (e <= 0.0 and st[BS_N_CMD] == 0.0):
+            if ps == prm[BP_PS]:   # the nominal supply: its fits were evaluated once
+                cap = K.tuned_force_fit_k(prm[BP_FMAX_PS], prm[BP_EMAX_PS], prm[BP_KEPS_PS], eps, a, b)
+            else:                  # a drooping supply
+                cap = K.tuned_force_ab(ps, eps, a, b, me, fc, ec)
+            recruit_command(prm, st, e, cap, t)
     switch_valves(prm, st, pw, eps, vol, p, ps, t, dt)
     n = int(st[BS_N_ACT])
     deps_dt = v_short / l0

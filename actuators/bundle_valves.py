@@ -12,12 +12,10 @@ from .bundle_params import (BP_A, BP_B, BP_BAND, BP_DWELL, BP_KOIL, BP_L0, BP_N,
 from .kernels import jit, jit_inline
 
 
-# Inlined into its callers (the robot's actuator step calls it, as step_bundle_signed, twelve
-# times a step, and the step measured about 0.07 us of its ~2 us faster so); the same
-# arithmetic, bit for bit.
 @jit_inline
-def recruit_command(prm, st, demand, cap, t, dt):
-    """Recruitment command with hysteresis (kernels.recruit); on/off valve moves held >= the dwell.
+def recruit_command(prm, st, e, cap, t):
+    """Recruitment command with hysteresis (kernels.recruit) on the demand e that recruitment decides
+    on (demand_envelope); on/off valve moves held >= the dwell.
 
     Standard rule (prompt_recruitment=0): it decides on a low-pass copy of the demand
     (the PD term rings at every foot contact, and a valve that followed it would chatter),
@@ -37,6 +35,14 @@ def recruit_command(prm, st, demand, cap, t, dt):
 
     Fiber 0 sits on the proportional valve (no on/off valve), so a command that only moves
     it between vented and pressurised needs no dwell."""
+    n_des = K.recruit(e, cap, int(st[BS_N_CMD]), int(prm[BP_N]), prm[BP_BAND])
+    command_level(prm, st, n_des, t)
+
+
+@jit_inline
+def demand_envelope(prm, st, demand, dt):
+    """The demand recruitment decides on (recruit_command says why): the demand's envelope with
+    prompt recruitment, its low-pass copy with the standard rule; kept in BS_DEMAND_F."""
     tf = prm[BP_T_FILT]
     e = st[BS_DEMAND_F]
     if tf <= 0.0 or (prm[BP_PROMPT] != 0.0 and demand >= e):
@@ -44,8 +50,7 @@ def recruit_command(prm, st, demand, cap, t, dt):
     else:
         e += (demand - e) * (dt / (tf + dt))
     st[BS_DEMAND_F] = e
-    n_des = K.recruit(e, cap, int(st[BS_N_CMD]), int(prm[BP_N]), prm[BP_BAND])
-    command_level(prm, st, n_des, t)
+    return e
 
 
 @jit_inline

@@ -20,7 +20,7 @@ the muscle contracts; tension > 0; flow > 0 into the actuator.
 from __future__ import annotations
 
 from .cylinder_laws import cylinder_force, cylinder_independent, cylinder_servo4
-from .fiber_laws import (MAGIC_ANGLE_RAD, branch_tension, branch_tension_dp, branch_tension_fit,
+from .fiber_laws import (MAGIC_ANGLE_RAD, branch_law, branch_tension, branch_tension_dp, branch_tension_fit,
                          branch_tension_fit_dp, branch_tension_fit_k, dvolume_deps, dvolume_deps_ab, fiber_ab,
                          friction_sign, hysteretic_tension, ideal_force, ideal_force_ab, ideal_free_strain, poly,
                          poly_dx, tuned_force, tuned_force_ab, tuned_force_fit, tuned_force_fit_dp, tuned_force_fit_k,
@@ -30,12 +30,10 @@ from .jit_modes import jit, jit_alloc, jit_inline
 from .root_finding import illinois
 from .valve_laws import orifice_area, orifice_flow, recruit, valve_split
 
-__all__ = [
-    "MAGIC_ANGLE_RAD", "branch_tension", "branch_tension_dp", "branch_tension_fit", "branch_tension_fit_dp",
-    "branch_tension_fit_k", "cylinder_force", "cylinder_independent", "cylinder_servo4", "dvolume_deps",
-    "dvolume_deps_ab", "fiber_ab", "friction_sign", "hysteretic_tension", "ideal_force", "ideal_force_ab",
-    "ideal_free_strain", "illinois", "jit", "jit_alloc", "jit_inline", "orifice_area", "orifice_flow", "poly",
-    "poly_dx", "pressure_for_force", "pressure_for_tension", "pressure_for_tension_s", "recruit", "tuned_force",
-    "tuned_force_ab", "tuned_force_fit", "tuned_force_fit_dp", "tuned_force_fit_k", "valve_split", "volume",
-    "volume_ab",
-]
+__all__ = ["MAGIC_ANGLE_RAD", "branch_law", "branch_tension", "branch_tension_dp", "branch_tension_fit",
+           "branch_tension_fit_dp", "branch_tension_fit_k", "cylinder_force", "cylinder_independent",
+           "cylinder_servo4", "dvolume_deps", "dvolume_deps_ab", "fiber_ab", "friction_sign",
+           "hysteretic_tension", "ideal_force", "ideal_force_ab", "ideal_free_strain", "illinois", "jit",
+           "jit_alloc", "jit_inline", "orifice_area", "orifice_flow", "poly", "poly_dx", "pressure_for_force",
+           "pressure_for_tension", "pressure_for_tension_s", "recruit", "tuned_force", "tuned_force_ab",
+           "tuned_force_fit", "tuned_force_fit_dp", "tuned_force_fit_k", "valve_split", "volume", "volume_ab"]

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mckibben_biped.actuators import bundle as B
+from mckibben_biped.actuators import bundle_valves as BV
 from mckibben_biped.actuators import kernels as K
 from mckibben_biped.actuators import ledger as LG
 from mckibben_biped.actuators.valve import LineParams, SupplyParams, ValveParams
@@ -95,3 +96,36 @@ def test_default_rule_stages_a_rise_by_the_bundle_dwell():
     cap = _cap(prm)
     lv, _ = _levels(prm, lambda t: (1.5 if t < 0.005 - 1e-9 else 3.5) * cap, 60)
     assert lv[10] == 2 and np.all(lv[10:40] == 2) and lv[40] == 4
+
+
+@pytest.mark.parametrize("prompt", [1, 0])
+def test_nothing_commanded_and_nothing_wanted_moves_nothing(prompt):
+    """The step leaves recruitment out for a bundle with no level commanded and a demand envelope
+    <= 0 (an idle antagonist). That holds only if kernels.recruit gives 0 there whatever the
+    capacity, and if commanding level 0 from 0 changes no slot of the state: both checked here."""
+    prm = _row(0.030, prompt=prompt)
+    for e in (0.0, -0.0, -1e-300, -3.0, -1e4, -math.inf):
+        for cap in (_cap(prm), 1e-300, 1.0, 1e9, 0.0, -5.0, math.inf):
+            assert K.recruit(e, cap, 0, 4, 0.1) == 0
+    st, pw = B.new_state(), np.zeros(LG.W_SIZE)
+    for i in range(80):   # a few rises and falls, so the valves' command times are set
+        B.step_bundle(prm, st, pw, 2500.0 if (i // 20) % 2 == 0 else -10.0, EPS, 0.0, 1.5e6, i * DT, DT, PS, 0.0)
+    assert st[B.BS_N_CMD] == 0.0 and st[B.BS_SWITCHES] > 0.0
+    for t in (80 * DT, 1.0):
+        before = st.copy()
+        BV.command_level(prm, st, 0, t)
+        assert np.array_equal(st, before)
+
+
+def test_a_rise_after_an_idle_spell_recruits_at_once():
+    """After many idle steps (the envelope below zero, recruitment left out) a demand that needs
+    two fibers commands them in the same step, as from a fresh bundle."""
+    prm = _row(0.030)
+    st, pw = B.new_state(), np.zeros(LG.W_SIZE)
+    for i in range(200):
+        B.step_bundle(prm, st, pw, -50.0, EPS, 0.0, 1e5, i * DT, DT, PS, 0.0)
+        assert st[B.BS_N_CMD] == 0.0 and st[B.BS_DEMAND_F] < 0.0
+    fresh, pw2 = B.new_state(), np.zeros(LG.W_SIZE)
+    B.step_bundle(prm, fresh, pw2, 1.5 * _cap(prm), EPS, 0.0, 1e5, 0.0, DT, PS, 0.0)
+    B.step_bundle(prm, st, pw, 1.5 * _cap(prm), EPS, 0.0, 1e5, 200 * DT, DT, PS, 0.0)
+    assert st[B.BS_N_CMD] == fresh[B.BS_N_CMD] == 2.0

@@ -116,3 +116,16 @@ def test_friction_sign_is_odd_bit_for_bit():
         s_neg = np.array([K.friction_sign(-x, vs) for x in v])
         assert np.array_equal(s_neg, -s_pos)
         assert np.array_equal(np.signbit(s_neg), np.signbit(-s_pos))
+
+
+@pytest.mark.parametrize("p", [psi_to_Pa(15.0), 0.5 * P_MAX, P_MAX, 0.0])
+def test_slope_form_gives_the_branch_value_bit_for_bit(p):
+    """branch_tension_fit_dp (the pressure solve's Newton evaluation) takes its value from the
+    same branch law as branch_tension_fit_k: the same tension and friction force bit for bit,
+    inside the free strain, beyond it (the gap clipped) and below zero strain."""
+    fmax, emax = FIB.blocked_force_fit(p), FIB.free_strain_fit(p)
+    dfmax, demax = 0.37 * fmax / max(p, 1.0), -0.11 * emax / max(p, 1.0)   # any slopes: the value must not see them
+    for eps in np.concatenate([np.linspace(-0.05, 1.2 * emax, 57), [emax, 0.0]]):
+        for s in (-1.0, -0.4, 0.0, 0.9):
+            t, gap, _ = K.branch_tension_fit_dp(p, fmax, dfmax, emax, demax, eps, s, FIB.r0_m, A, B, EI)
+            assert (t, gap) == K.branch_tension_fit_k(p, fmax, emax, EI / emax, eps, s, FIB.r0_m, A, B)
