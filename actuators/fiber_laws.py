@@ -197,9 +197,9 @@ def branch_tension_fit_dp(p, fmax, dfmax, emax, demax, eps, s, r0, a, b, eps_ide
 
     The value is branch_law's, from the same two forces branch_tension_fit_k gives it; the
     tuned force and its slope come together from tuned_force_fit_dp (whose value is
-    tuned_force_fit_k's), so that neither force is evaluated twice. (Calling
-    branch_tension_fit_k for the value and tuned_force_fit_dp for the slope evaluated the
-    tuned force twice, which LLVM did not merge: +0.07 us per robot step, measured.)"""
+    tuned_force_fit_k's), so that neither force is evaluated twice: calling
+    branch_tension_fit_k for the value and tuned_force_fit_dp for the slope would evaluate the
+    tuned force (two divisions) twice in each Newton step, unless LLVM merged them."""
     if p <= 0.0:
         return 0.0, 0.0, 0.0
     f_vw = ideal_force_ab(p, eps, r0, a, b)
