@@ -108,10 +108,11 @@ def test_nothing_commanded_and_nothing_wanted_moves_nothing(prompt):
         for cap in (_cap(prm), 1e-300, 1.0, 1e9, 0.0, -5.0, math.inf):
             assert K.recruit(e, cap, 0, 4, 0.1) == 0
     st, pw = B.new_state(), np.zeros(LG.W_SIZE)
-    for i in range(80):   # a few rises and falls, so the valves' command times are set
-        B.step_bundle(prm, st, pw, 2500.0 if (i // 20) % 2 == 0 else -10.0, EPS, 0.0, 1.5e6, i * DT, DT, PS, 0.0)
-    assert st[B.BS_N_CMD] == 0.0 and st[B.BS_SWITCHES] > 0.0
-    for t in (80 * DT, 1.0):
+    for i in range(400):   # two rises and falls, so the valves' command times are set
+        demand = 2500.0 if i < 60 or 160 <= i < 220 else -1e4
+        B.step_bundle(prm, st, pw, demand, EPS, 0.0, 1.5e6, i * DT, DT, PS, 0.0)
+    assert st[B.BS_N_CMD] == 0.0 and st[B.BS_SWITCHES] > 0.0 and st[B.BS_DEMAND_F] < 0.0
+    for t in (400 * DT, 1.0):
         before = st.copy()
         BV.command_level(prm, st, 0, t)
         assert np.array_equal(st, before)

@@ -3,6 +3,7 @@ import numba
 import numpy as np
 import pytest
 
+from mckibben_biped.actuators import fiber_pressure as FP
 from mckibben_biped.actuators import kernels as K
 from mckibben_biped.actuators.fiber import FiberParams
 from mckibben_biped.actuators.units import psi_to_Pa
@@ -53,12 +54,12 @@ def test_solve_takes_few_evaluations_from_the_last_answer():
     """Warm-started along a slowly moving demand, the solve needs about two slope evaluations
     (counted through the interpreted solver; the compiled one runs the same code)."""
     calls = {"n": 0}
-    orig = K.branch_tension_dp
+    orig = FP.branch_tension_dp   # the name the solver's module looks up
 
     def counted(*a):
         calls["n"] += 1
         return orig(*a)
-    K.branch_tension_dp = counted
+    FP.branch_tension_dp = counted
     try:
         p, eps = 0.0, 0.05
         forces = 40.0 + 20.0 * np.sin(np.linspace(0.0, 2 * np.pi, 500))   # N, 0.5 s of a 1 Hz demand
@@ -66,7 +67,7 @@ def test_solve_takes_few_evaluations_from_the_last_answer():
             p = K.pressure_for_tension_s.py_func(f, eps, 1.0, FIB.r0_m, A, B, EI, FC, EC, P_MAX, p)
             assert abs(_t(p, eps, 1.0) - f) <= 1e-9 * f
     finally:
-        K.branch_tension_dp = orig
+        FP.branch_tension_dp = orig
     assert forces.size <= calls["n"] < 3.0 * forces.size   # at least one evaluation each, fewer than three
 
 
