@@ -3,9 +3,12 @@
 User gain/bias/dynamics become fixed gain, affine bias and a first-order filter (the
 same act dimension and time constant as the pressure state). The cylinder actuators
 become native PD position servos holding the gait's first pose, so the robot stands
-on its feet with contacts like a walking one; the muscle actuators stay at zero. No
-callback and no Python runs per step. robot/native_model.py builds the stand-alone
-variant (muscles fitted, keyframe ctrl) from the same servo conversion.
+on its feet; the muscle actuators stay at zero. No callback and no Python runs per step.
+`servo_ctrl_for_torque` instead sets the servos to apply given joint torques at a given
+state, so that the model can be started from a walk's state with the forces the walk's own
+actuators apply there (the bench's walk-matched reference, tools/bench/native_reference.py).
+robot/native_model.py builds the stand-alone variant (muscles fitted, keyframe ctrl) from the
+same servo conversion.
 """
 from __future__ import annotations
 
@@ -65,3 +68,14 @@ def servo_ctrl(m: mujoco.MjModel, q_pose: np.ndarray) -> np.ndarray:
         a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{jn}_cylinder")
         ctrl[a] = m.actuator_gear[a, 0] * q_pose[j]
     return ctrl
+
+
+def servo_ctrl_for_torque(m: mujoco.MjModel, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """ctrl for which the servos (`servo`) apply joint torques tau (N m) at joint angles q and
+    rates qd (rad, rad/s; all in JOINTS order), with their filter state at the command: the
+    servo torque kp (q_t - q) - kd qd equals tau for the target q_t = q + (tau + kd qd) / kp.
+    Held, it is a PD pull towards q_t from there on."""
+    kp = np.array([GAINS[jn.split("_")[0]][0] for jn in JOINTS])
+    kd = np.array([GAINS[jn.split("_")[0]][1] for jn in JOINTS])
+    q, qd, tau = (np.asarray(x, dtype=float) for x in (q, qd, tau))
+    return servo_ctrl(m, q + (tau + kd * qd) / kp)

@@ -116,3 +116,26 @@ def test_cli_writes_the_native_variant(tmp_path, capsys):
     assert mujoco.MjModel.from_xml_path(str(out)).nkey == 1
     assert main(["mjcf", "--native", str(tmp_path / "x.xml"), "--supply-psi", "900"]) == 2
     assert "--supply-psi" in capsys.readouterr().err and not (tmp_path / "x.xml").exists()
+
+
+def test_servo_ctrl_for_torque_gives_those_joint_torques_and_a_pd_pull(robot):
+    """robot/native.servo_ctrl_for_torque: at a bent, moving pose the servos apply the torques
+    asked for; moved away from that pose they pull back with the run's PD gains."""
+    from mckibben_biped.robot import native as NA
+    from mckibben_biped.robot.run import GAINS
+    m = NA.native_model(str(robot.path))
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(3)
+    lo, hi = robot.joint_range[:, 0], robot.joint_range[:, 1]
+    q = lo + (hi - lo) * rng.uniform(0.2, 0.8, len(JOINTS))
+    qd = rng.normal(0.0, 2.0, len(JOINTS))
+    tau = rng.normal(0.0, 50.0, len(JOINTS))
+    d.qpos[robot.joint_qadr], d.qvel[robot.joint_dofadr] = q, qd
+    d.ctrl[:] = NA.servo_ctrl_for_torque(m, q, qd, tau)
+    d.act[:] = d.ctrl
+    mujoco.mj_forward(m, d)
+    assert d.qfrc_actuator[robot.joint_dofadr] == pytest.approx(tau, rel=1e-9, abs=1e-9)
+    kp = np.array([GAINS[jn.split("_")[0]][0] for jn in JOINTS])
+    d.qpos[robot.joint_qadr] = q + 0.01
+    mujoco.mj_forward(m, d)
+    assert d.qfrc_actuator[robot.joint_dofadr] == pytest.approx(tau - 0.01 * kp, rel=1e-9, abs=1e-9)

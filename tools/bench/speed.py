@@ -2,14 +2,30 @@
 
 Every figure is the median of repeated samples, with its interquartile range (`*_iqr`, in
 the figure's units; `*_iqr_rel`, over the median):
-- step rates: the same MJCF on MuJoCo's native actuators, stepped with no Python per step,
-  against each scheme's full compiled step (playback, balance, recruitment, valves, ledger
-  and the per-step log, written into a walk-long log as a run writes it, in a run's chunks).
-  One sample is the ratio of sums t_native / t_scheme over `SUB_BLOCKS` alternating
-  sub-blocks per side (native, scheme, native, scheme, ...), each sub-block whole 10 s walk
-  segments from the start pose (resets are not timed), the sums at least `block_s` of
-  stepping per side. Both sides step the same number of steps, and load or clock drift that
-  comes and goes within a sample hits both sides alike, so it cancels in the ratio instead of in one of its terms;
+- step rates: the same MJCF on MuJoCo's native actuators, stepped with no Python per step
+  (tools/bench/native_reference.py), against each scheme's full compiled step (playback,
+  balance, recruitment, valves, ledger and the per-step log, written into a walk-long log as
+  a run writes it, in a run's chunks), the scheme stepping whole 10 s walk segments from the
+  start pose (resets are not timed). Two native references, the same native-actuator model
+  stepped from different states:
+  `step_rate_ratio_<scheme>_vs_native` (the headline, since bench 8) against the
+  walk-matched reference: segments of WALK_SEGMENT_STEPS steps, each from a state of that
+  scheme's own 10 s walk (record_walk), the servos applying the walk's joint torques there,
+  so that the native model steps the walk's contacts; and
+  `step_rate_ratio_<scheme>_vs_native_standing` (the headline of bench 7 and before) against
+  the robot standing in double support in the first gait pose, with about twice the walk's
+  contacts, which makes the native step dearer and the ratio higher than like for like.
+  `step_counts` stores, for each, the means per step of contacts (MjData.ncon), constraint
+  rows (nefc) and solver iterations, beside those of each scheme's walk: the check that the
+  walk-matched reference steps what the walk steps.
+  One sample is the ratios of sums t_reference / t_scheme over `SUB_BLOCKS` sub-blocks per
+  side, each sub-block a whole number of 10 s segments' steps per side, in the order
+  walk-matched reference, scheme, standing reference, and the references swapped on the next
+  sub-block (interleaved_ratios), the sums at least `block_s` of stepping per side. Every side steps the same number of
+  steps, and load or clock drift that comes and goes within a sample hits all sides alike,
+  so it cancels in the ratios instead of in one of their terms. `step_us_native_<scheme>`
+  is the walk-matched reference's per-step seconds against that scheme, `step_us_native`
+  the median over all four schemes' and `step_us_native_standing` the standing one's;
 - the walk figures, from default 10 s bundle walks, each a `tools.walking.walk()` call as
   `mckibben walk` makes it (without the files it then writes):
   `realtime_factor_walk_call` is simulated over wall seconds of the whole `walk()` call
@@ -26,11 +42,11 @@ the figure's units; `*_iqr_rel`, over the median):
   (robot/feedforward.py, 10-15 ms), is not among them.
   `rerun_overhead_ratio`: each walk paired with the same walk recorded (A B, then B A on
   the next pass), one sample the ratio of its recorded walks' sum to its plain walks' sum.
-  `native_realtime_factor` is the native model's, from the step-rate samples: the walk's
-  run loop cannot beat it by more than its step-rate ratio.
+  `native_realtime_factor` is the walk-matched native reference's, from the step-rate
+  samples: the walk's run loop cannot beat it by more than its step-rate ratio.
 MuJoCo's profiling timer (MjData.timer) is off wherever the schemes step, as in every run
-(robot/binding.py), and the native reference steps with it off too, so that the step-rate
-ratio compares like with like.
+(robot/binding.py), and the native references step with it off too, so that the step-rate
+ratios compare like with like.
 The load average before and after is stored: a loaded machine slows every figure, and the
 ratios less than the absolute rates. Every figure's samples are stored under `samples` (and each
 walk's seconds under `samples["walks"]`), so that a wide spread can be traced to the samples
@@ -50,13 +66,16 @@ import mujoco
 import numpy as np
 
 import mckibben_biped.gaits as gaits
-from mckibben_biped.robot import native
-from mckibben_biped.robot.binding import timer_off
 from mckibben_biped.robot.run import SCHEMES, RunConfig, Runner, fill_buffers, initial_state, log_rows_into
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.io.files import write_json
+from mckibben_biped.tools.bench import native_reference as NR
 from mckibben_biped.tools.bench.figures import _put, _put_median, spread, walk_figures, walk_schedule  # noqa: F401
 
+# 8: the headline step ratio against the walk-matched native reference (the native model
+#    stepped from the scheme's own walk, tools/bench/native_reference.py), the standing one
+#    kept as `_vs_native_standing`; contacts, constraint rows and solver iterations per step
+#    of every stepped model (`step_counts`); three sides per sub-block
 # 7: the whole walk() call's realtime factor (`realtime_factor_walk_call`, `_cpu`) beside the
 #    run loop's; walks dealt to the samples in turn, WALK_SAMPLES samples; the native reference
 #    stepped with MuJoCo's profiling timer off, as the schemes' steps (robot/binding.py) are
@@ -66,7 +85,7 @@ from mckibben_biped.tools.bench.figures import _put, _put_median, spread, walk_f
 # 4: a sample is the ratio of sums over SUB_BLOCKS alternating native / scheme sub-blocks (whole
 #    walk segments) totalling >= block_s per side; walk figures summed over walks of >= block_s;
 # 3: one native and one scheme block of >= 1 s back to back per sample; 2: 10,000-step pairs
-BENCH_VERSION = 7
+BENCH_VERSION = 8
 SUB_BLOCKS = 10         # alternations per sample and side
 # Samples of the walk figures: more than the step ratios' 7, since a walk figure is no ratio
 # against a reference in the same sample, so a disturbance does not cancel in it; with 11 the
@@ -80,56 +99,41 @@ SEGMENT_S = 10.0        # simulated seconds per segment: a default walk's length
 HIP_HEIGHT_M = 0.84
 
 
-def _native_stepper(path: str):
-    """stepper(n) -> seconds spent in mj_step for n steps of the native-actuator model."""
-    m = native.native_model(path)
-    d = mujoco.MjData(m)
+def _scheme_segment(runner: Runner, actuation: str):
+    """(start, cfg): start() puts `runner` at the start of a SEGMENT_S walk segment under
+    `actuation` (buffers as filled for the run, the start state, the step logging into a
+    segment-long log allocated once: a run's own fresh log is in the walk's figures); the
+    caller steps it inside runner.binding and ends with runner.buf.log_into(None)."""
     cyc = gaits.load_gait("walk")
-    robot = walking.runner(None).robot
-    initial_state(robot, d, cyc, RunConfig(speed_scale=1.0), HIP_HEIGHT_M)
-    d.ctrl[:] = native.servo_ctrl(m, cyc.sample(0.0)[0])
-    d.act[:] = d.ctrl
-    start = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
-    seg = int(round(SEGMENT_S / m.opt.timestep))
+    cfg = RunConfig(actuation=actuation, duration_s=SEGMENT_S, speed_scale=1.0, compiled=runner.binding.compiled)
+    buf = runner.buf
+    fill_buffers(buf, runner.robot, cyc, cfg, HIP_HEIGHT_M)   # the feedforward table once; state below per segment
+    fresh = {k: v.copy() for k, v in vars(buf).items() if isinstance(v, np.ndarray) and k not in ("LOG", "LOG_AT", "log")}
+    log = np.zeros((int(round(SEGMENT_S / runner.robot.model.opt.timestep)), buf.LOG.shape[1]))
 
-    def stepper(n: int) -> float:
-        spent = 0.0
-        while n > 0:
-            mujoco.mj_resetData(m, d)
-            d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = start
-            k = min(seg, n)
-            with timer_off():   # as the schemes step, inside their binding
-                t0 = _clock()
-                mujoco.mj_step(m, d, nstep=k)
-                spent += _clock() - t0
-            n -= k
-        return spent
-    return stepper
+    def start():
+        for k, v in fresh.items():
+            np.copyto(getattr(buf, k), v)
+        initial_state(runner.robot, runner.d, cyc, cfg, HIP_HEIGHT_M)
+        log_rows_into(buf, log)   # after the state copy: it sets the rows logged
+    return start, cfg
 
 
 def _scheme_stepper(runner: Runner, actuation: str):
     """stepper(n) -> seconds spent stepping n steps of the full model under `actuation`: 10 s
-    segments from the start state, each stepped in chunks of CHUNK_STEPS as Runner.run steps,
-    the step logging every row straight into a segment-long log (allocated once: a run's own
-    fresh log is in the walk's figures)."""
-    cyc = gaits.load_gait("walk")
-    cfg = RunConfig(actuation=actuation, duration_s=SEGMENT_S, speed_scale=1.0, compiled=runner.binding.compiled)
-    m, d, buf = runner.robot.model, runner.d, runner.buf
-    fill_buffers(buf, runner.robot, cyc, cfg, HIP_HEIGHT_M)   # the feedforward table once; state below per segment
-    fresh = {k: v.copy() for k, v in vars(buf).items() if isinstance(v, np.ndarray) and k not in ("LOG", "LOG_AT", "log")}
+    segments from the start state (_scheme_segment), each stepped in chunks of CHUNK_STEPS as
+    Runner.run steps, the step logging every row straight into a segment-long log."""
+    start, _ = _scheme_segment(runner, actuation)
+    m, d = runner.robot.model, runner.d
     seg = int(round(SEGMENT_S / m.opt.timestep))
     chunk = runner.chunk_steps
-    log = np.zeros((seg, buf.LOG.shape[1]))
 
     def stepper(n: int) -> float:
         spent = 0.0
         try:
             with runner.binding:
                 while n > 0:
-                    for k, v in fresh.items():
-                        np.copyto(getattr(buf, k), v)
-                    initial_state(runner.robot, d, cyc, cfg, HIP_HEIGHT_M)
-                    log_rows_into(buf, log)   # after the state copy: it sets the rows logged
+                    start()
                     left = min(seg, n)
                     n -= left
                     t0 = _clock()
@@ -139,9 +143,42 @@ def _scheme_stepper(runner: Runner, actuation: str):
                         left -= k
                     spent += _clock() - t0
         finally:
-            buf.log_into(None)
+            runner.buf.log_into(None)
         return spent
     return stepper
+
+
+def record_walk(runner: Runner, actuation: str, every: int = NR.WALK_SEGMENT_STEPS) -> dict:
+    """One SEGMENT_S segment of the scheme's walk as _scheme_stepper steps it, stepped once one
+    step at a time, untimed: its state every `every` steps (qpos, qvel, qacc_warmstart), the
+    joint torques (N m, JOINTS order) its actuators applied in the step from each of them
+    (MjData.qfrc_actuator at the joints' dofs, as that step computed it), and the walk's means
+    per step of contacts, constraint rows and solver iterations (`step_counts`). What the
+    walk-matched native reference starts from (tools/bench/native_reference.py)."""
+    start, _ = _scheme_segment(runner, actuation)
+    robot, m, d = runner.robot, runner.robot.model, runner.d
+    seg = int(round(SEGMENT_S / m.opt.timestep))
+    out = {"every": int(every), "joint_qadr": np.asarray(robot.joint_qadr), "joint_dofadr": np.asarray(robot.joint_dofadr),
+           "qpos": [], "qvel": [], "qacc_warmstart": [], "joint_torque": []}
+    counts = NR.StepCounts()
+    try:
+        with runner.binding:
+            start()
+            for i in range(seg):
+                if i % every == 0:
+                    out["qpos"].append(d.qpos.copy())
+                    out["qvel"].append(d.qvel.copy())
+                    out["qacc_warmstart"].append(d.qacc_warmstart.copy())
+                mujoco.mj_step(m, d)
+                counts.add(d)
+                if i % every == 0:
+                    out["joint_torque"].append(d.qfrc_actuator[robot.joint_dofadr].copy())
+    finally:
+        runner.buf.log_into(None)
+    for k in ("qpos", "qvel", "qacc_warmstart", "joint_torque"):
+        out[k] = np.array(out[k])
+    out["step_counts"] = counts.means()
+    return out
 
 
 def steps_for(stepper, block_s: float, seg: int) -> int:
@@ -153,25 +190,43 @@ def steps_for(stepper, block_s: float, seg: int) -> int:
     return seg * int(math.ceil(need / seg))
 
 
-def interleaved_ratio(native_step, scheme_step, steps: int, reps: int, seg: int,
-                      sub: int = SUB_BLOCKS) -> tuple[list, list, list]:
-    """The samples of t_native / t_scheme over `reps` samples of `steps` steps per side (whole
-    segments of `seg` steps), each side's steps split into up to `sub` sub-blocks of whole
-    segments that alternate with the other side's; with the per-step seconds of each side
-    per sample."""
+def interleaved_ratios(refs: dict, scheme_step, steps: int, reps: int, seg: int,
+                       sub: int = SUB_BLOCKS) -> tuple[dict, dict, list]:
+    """The samples of t_ref / t_scheme for each reference stepper in `refs` (name -> stepper)
+    over `reps` samples of `steps` steps per side (whole segments of `seg` steps), each side's
+    steps split into up to `sub` sub-blocks of whole segments. Within a sub-block the scheme
+    steps after the first reference and before the others, and the references swap sides on
+    every other sub-block (A S B, B S A, ...), so that a drift within a sample falls on every
+    side alike; with one reference that is (reference, scheme) in every sub-block. Returns the
+    ratio samples and the per-step seconds per sample of each reference, and the scheme's."""
+    names = list(refs)
     nseg = max(1, steps // seg)
     per = [seg * (nseg // sub + (1 if i < nseg % sub else 0)) for i in range(min(sub, nseg))]
     steps = sum(per)
-    tn, ts = [], []
+    tr = {name: [] for name in names}
+    ts = []
     for _ in range(reps):
-        a = b = 0.0
-        for k in per:
-            a += native_step(k)
+        a = dict.fromkeys(names, 0.0)
+        b = 0.0
+        for i, k in enumerate(per):
+            order = names if i % 2 == 0 else names[::-1]
+            a[order[0]] += refs[order[0]](k)
             b += scheme_step(k)
-        tn.append(a)
+            for name in order[1:]:
+                a[name] += refs[name](k)
+        for name in names:
+            tr[name].append(a[name])
         ts.append(b)
-    r = np.array(tn) / np.array(ts)
-    return [float(x) for x in r], [t / steps for t in tn], [t / steps for t in ts]
+    r = {name: [float(x) for x in np.array(tr[name]) / np.array(ts)] for name in names}
+    return r, {name: [t / steps for t in tr[name]] for name in names}, [t / steps for t in ts]
+
+
+def interleaved_ratio(native_step, scheme_step, steps: int, reps: int, seg: int,
+                      sub: int = SUB_BLOCKS) -> tuple[list, list, list]:
+    """interleaved_ratios with one reference: the samples of t_native / t_scheme, with the
+    per-step seconds of each side per sample."""
+    r, tn, ts = interleaved_ratios({"native": native_step}, scheme_step, steps, reps, seg, sub)
+    return r["native"], tn["native"], ts
 
 
 def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis: bool = True) -> dict:
@@ -179,7 +234,6 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
     reps = 5 if quick else 7
     walk_reps = 5 if quick else WALK_SAMPLES
     walk_s = 2.0 if quick else 10.0
-    path = str(walking.runner(None).robot.path)
     out = {"bench_version": BENCH_VERSION, "machine": {"python": platform.python_version(),
            "mujoco": mujoco.__version__, "processor": platform.processor() or platform.machine(),
            "cpus": os.cpu_count(), "load_average_1min_before": os.getloadavg()[0]},
@@ -187,24 +241,36 @@ def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis
            "walk_duration_s": walk_s}
     if quick:
         out["quick_note"] = f"quick: blocks of {block_s} s and {walk_s} s walks, shorter than the full bench's 1 s / 10 s"
-    nat = _native_stepper(path)
-    nat(2000)   # warm
     fast = walking.runner(None, compiled=True)
     dt = fast.robot.model.opt.timestep
     seg = int(round(SEGMENT_S / dt))
-    steps = steps_for(nat, block_s, seg)
+    standing = NR.standing_reference(fast.robot, seg, HIP_HEIGHT_M)
+    standing(2000)   # warm
+    steps = steps_for(standing, block_s, seg)
     out["steps_per_block"] = steps
     out["sub_blocks"] = SUB_BLOCKS
-    native_us = []
+    out["walk_reference_segment_steps"] = NR.WALK_SEGMENT_STEPS
+    counts = {"native_standing": standing.step_counts()}
+    native_us, standing_us = [], []
     for s in SCHEMES:
         sch = _scheme_stepper(fast, s)
         sch(2000)   # warm
-        n = max(steps, steps_for(sch, block_s, seg))   # both sides of a sample step the same count, each >= block_s
-        r, tn, ts = interleaved_ratio(nat, sch, n, reps, seg)
-        _put(out, f"step_rate_ratio_{s}_vs_native", r)
+        walk = record_walk(fast, s)
+        ref = NR.walk_reference(standing.m, walk)
+        counts[s] = {"walk": walk["step_counts"], "native": ref.step_counts()}
+        ref(2000)   # warm
+        # both sides of a sample step the same count, each >= block_s
+        n = max(steps, steps_for(sch, block_s, seg), steps_for(ref, block_s, seg))
+        r, tn, ts = interleaved_ratios({"walk": ref, "standing": standing}, sch, n, reps, seg)
+        _put(out, f"step_rate_ratio_{s}_vs_native", r["walk"])
+        _put(out, f"step_rate_ratio_{s}_vs_native_standing", r["standing"])
         _put_median(out, f"step_us_{s}", [t * 1e6 for t in ts])
-        native_us += tn
+        _put_median(out, f"step_us_native_{s}", [t * 1e6 for t in tn["walk"]])
+        native_us += tn["walk"]
+        standing_us += tn["standing"]
+    out["step_counts"] = counts
     _put_median(out, "step_us_native", [t * 1e6 for t in native_us])
+    _put_median(out, "step_us_native_standing", [t * 1e6 for t in standing_us])
     out["native_steps_per_s"] = 1.0 / float(np.median(native_us))
     _put(out, "native_realtime_factor", [dt / t for t in native_us])
     # the Python reference path: a short block (it is ~100x slower), against the compiled one
@@ -311,6 +377,16 @@ def _diagnosis_times() -> list:
         return [once() for _ in range(3)]
 
 
+def _count_rows(counts: dict):
+    """(label, means) for each stepped model in out["step_counts"], for printing."""
+    for name, c in counts.items():
+        if "ncon" in c:
+            yield name, c
+        else:
+            for side, cc in c.items():
+                yield f"{name} {side}", cc
+
+
 def register(sub):
     p = sub.add_parser("bench", help="speed ratios: callbacks vs native MuJoCo, walk real-time factor, rerun, sweep")
     p.add_argument("--json", nargs="?", const="-", default=None, help="write JSON to FILE (or stdout with no FILE)")
@@ -336,6 +412,9 @@ def _run(args) -> int:
         for k, v in out.items():
             if isinstance(v, float):
                 print(f"{k:42s} {v:10.3f}")
+        print("per step (contacts / constraint rows / solver iterations):")
+        for name, c in _count_rows(out["step_counts"]):
+            print(f"  {name:40s} {c['ncon']:6.2f} {c['nefc']:7.2f} {c['solver_niter']:6.3f}")
         if args.json:
             write_json(args.json, out)
             print(f"wrote {args.json}")

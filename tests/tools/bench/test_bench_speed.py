@@ -168,3 +168,36 @@ def test_walk_figures_sum_each_samples_walks():
     assert out["samples"]["realtime_factor_walk_call"] == pytest.approx([20.0 / 0.6, 20.0 / 0.5])
     assert out["samples"]["rerun_overhead_ratio"] == pytest.approx([0.6 / 0.6, 0.6 / 0.5])
     assert out["samples"]["walk_outside_loop_ms"] == pytest.approx([100.0, 50.0, 100.0, 50.0])
+
+
+def test_two_references_interleave_around_the_scheme_and_swap_sides():
+    calls = []
+    walk, sch, stand = _fake(1.0, calls, "walk"), _fake(1.25, calls, "scheme"), _fake(1.5, calls, "standing")
+    r, tr, ts = speed.interleaved_ratios({"walk": walk, "standing": stand}, sch, 2000, reps=2, seg=100, sub=4)
+    # 20 segments in 4 sub-blocks of 5: the scheme always between the references, which swap sides
+    assert [c[0] for c in calls[:12]] == ["walk", "scheme", "standing", "standing", "scheme", "walk"] * 2
+    assert all(n == 500 for _, n in calls) and len(calls) == 24
+    assert r["walk"] == pytest.approx([1.0 / 1.25] * 2) and r["standing"] == pytest.approx([1.5 / 1.25] * 2)
+    assert tr["walk"] == pytest.approx([1.0] * 2) and tr["standing"] == pytest.approx([1.5] * 2)
+    assert ts == pytest.approx([1.25] * 2)
+
+
+def test_a_linear_drift_cancels_for_both_references_over_pairs_of_sub_blocks():
+    """On a machine slowing down linearly, equal-cost sides come out at a ratio of 1 for both
+    references when the sub-blocks come in pairs (A S B, B S A); in a fixed order (A S B
+    throughout) the drift would push them apart."""
+    clock = {"t": 0.0}
+
+    def drifting(cost):
+        def stepper(n):
+            t0 = clock["t"]
+            clock["t"] += n
+            return cost * n * (1.0 + 1e-5 * (t0 + clock["t"]) / 2.0)   # the drift at the block's middle
+        return stepper
+    r, _, _ = speed.interleaved_ratios({"a": drifting(1.0), "b": drifting(1.0)}, drifting(1.0), 10000,
+                                       reps=1, seg=100, sub=10)
+    assert r["a"] == pytest.approx([1.0], abs=1e-12) and r["b"] == pytest.approx([1.0], abs=1e-12)
+    clock["t"] = 0.0
+    one, _, _ = speed.interleaved_ratios({"a": drifting(1.0), "b": drifting(1.0)}, drifting(1.0), 10000,
+                                         reps=1, seg=100, sub=1)
+    assert one["a"][0] < 0.99 and one["b"][0] > 1.01
