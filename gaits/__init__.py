@@ -6,7 +6,8 @@
     load_gait("trial_IK.mot")         # OpenSim kinematics (+ trial_grf.mot beside it, or grf=FILE)
 
 Every source gives a `GaitCycle`; play it with `.sample(t, speed_scale)` or
-export a dense `.table(n)` for compiled playback.
+export a dense `.table(n)` for compiled playback. A generated gait (a preset) is built
+once per process and set of inputs (gaits/cache.py).
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from pathlib import Path
 from mckibben_biped.actuators.errors import InputError
 from .checks import check_cycle, check_joint_ranges
 from .csv_format import read_gait_csv, write_gait_csv
-from . import retarget
+from . import cache, retarget
 from .generator import PRESETS, LegGeometry, for_speed, generate, preset
 from .opensim import default_trial_dir, grf_name, load_default_trial, load_opensim, load_opensim_moments
 from .reference import JOINTS, GaitCycle
@@ -59,10 +60,13 @@ def load_gait(name_or_path: str, geometry: LegGeometry | None = None, *, speed_m
     if (pelvis_tilt != "auto" or thigh_m is not None or shank_m is not None) and not human:
         raise InputError("--pelvis-tilt/--thigh-m/--shank-m", key, "a human trial (opensim or a .mot/.sto file)")
     if key in PRESETS:
-        if speed_m_s is None and step_length_m is None:
-            return preset(key, geometry)
-        v = PRESETS[key]["speed_m_s"] if speed_m_s is None else speed_m_s
-        return for_speed(v, step_length_m, geometry, name=key)
+        # generated once per process and set of inputs (gaits/cache.py)
+        def build():
+            if speed_m_s is None and step_length_m is None:
+                return preset(key, geometry)
+            v = PRESETS[key]["speed_m_s"] if speed_m_s is None else speed_m_s
+            return for_speed(v, step_length_m, geometry, name=key)
+        return cache.generated(key, geometry, speed_m_s, step_length_m, build)
     opts = {"include_pelvis_tilt": {"auto": "auto", "on": True, "off": False}[pelvis_tilt]}
     if thigh_m is not None:
         opts["thigh_m"] = thigh_m
