@@ -20,9 +20,14 @@ Two references, both the same native-actuator model and differing only in the st
   from the gait's first pose, servos holding it, in double support the whole time: about
   twice the walk's contacts (both feet flat), so each of its steps costs more than a walking
   step's MuJoCo part and a ratio against it flatters the schemes.
-Only `mj_step` is timed: setting a segment's start state (`mj_setState`, one C call, so that
-the step starts with the caches as a running walk leaves them, not as a Python reset does) is
-not. Each timed segment adds one clock reading (under 1 us) to at least 200 steps.
+Only `mj_step` is timed: setting a segment's start state (`mj_setState`, one C call that
+disturbs the caches less than a Python reset of MjData would) is not. What a segment start
+still costs inside the timed window (a clock reading, the call into MuJoCo, caches that the
+Python in between has touched) was measured by splitting every segment in two at the state
+it reached (the same steps, bit for bit, 150 more starts per 10 s): 5-13 us per start
+(medians of 120-200 interleaved pairs, loaded machine, IQR about +-20 us), 0.25-1 % of the
+walk-matched reference's time at 50 starts per 10 s. The reference is slower by that much,
+so its ratio is higher by at most that much.
 """
 from __future__ import annotations
 
@@ -37,11 +42,12 @@ from mckibben_biped.robot.binding import timer_off
 from mckibben_biped.robot.model import RobotModel
 from mckibben_biped.robot.run import RunConfig, initial_state
 
-# Steps per walk-matched segment: long enough that a clock reading and the state set around it
-# are small against the segment (~1.5 ms of stepping), short enough that the native model,
-# its servos holding the command they started with, stays near the walk (measured on the
-# default walk: 4.10 contacts and 12.4 constraint rows per step for the bundle walk and its
-# reference alike at 200 steps; 4.18 / 12.6 at 100, 4.14 / 12.5 at 400).
+# Steps per walk-matched segment: long enough that a segment's start is small against its
+# ~1.5 ms of stepping (module docstring), short enough that the native model, its servos
+# holding the command they started with, stays near the walk. Measured on the default walk,
+# contacts per step of the reference against the walk's: at 200 steps bundle 4.10 / 4.10,
+# single 4.02 / 4.03, cylinder 4.32 / 4.35 (constraint rows within 0.4 %, solver iterations
+# within 4 %); at 100 and 250 steps within 3.3 %, at 500 within 4 %, at 1000 within 9 %.
 WALK_SEGMENT_STEPS = 200
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION   # everything mj_step reads: time, qpos, qvel, act, warm start, ctrl, ...
 # Steps are timed on this thread's CPU clock (tools/bench/speed.py says why).
