@@ -1,7 +1,7 @@
 """One inelastic-bladder hydraulic McKibben fiber: parameters, force and volume.
 
-The formulas live once in `kernels.py`; this module declares the parameters,
-validates them against the physics (a fit may not beat the ideal model, nor give
+The formulas live once in `fiber_laws.py` (gathered in `kernels.py`); this module declares
+the parameters, validates them against the physics (a fit may not beat the ideal model, nor give
 negative force or free strain inside its declared pressure range) and offers the
 numpy-vectorised views used by the dynamometer, the tests and the plots.
 """

@@ -48,8 +48,15 @@ _MODULES = (generator, retarget, reference)
 
 
 def _float(h, x) -> None:
-    """x by its IEEE bits (None apart): 0.0 and -0.0 differ, a NaN finds itself."""
-    h.update(b"N" if x is None else b"F" + struct.pack("<d", float(x)))
+    """x by its IEEE bits (None apart): 0.0 and -0.0 differ, a NaN finds itself. A value that is
+    no number is keyed by its repr, so that the generator, not the key, refuses it (InputError)."""
+    if x is None:
+        h.update(b"N")
+        return
+    try:
+        h.update(b"F" + struct.pack("<d", float(x)))
+    except (TypeError, ValueError, OverflowError):
+        h.update(b"R" + repr(x).encode())
 
 
 def _geometry(h, g: LegGeometry) -> None:
@@ -73,6 +80,12 @@ def _file(h, path) -> None:
     h.update(known[1])
 
 
+def _function(f: types.FunctionType) -> str:
+    """A function by its code's value (bytecode, constants, names: CPython hashes code objects by
+    value, where an id could be reused by a later function) and its defaults."""
+    return f"{hash(f.__code__)}:{f.__defaults__!r}:{f.__kwdefaults__!r}"
+
+
 def _code(h, mod: types.ModuleType) -> None:
     """The module's source file as it is now, its functions' code objects as they run now,
     and its upper-case settings by value."""
@@ -80,9 +93,9 @@ def _code(h, mod: types.ModuleType) -> None:
     parts = []
     for name, v in sorted(vars(mod).items()):
         if isinstance(v, types.FunctionType):
-            parts.append(f"{name}:{id(v.__code__)}")
+            parts.append(f"{name}:{_function(v)}")
         elif isinstance(v, type) and v.__module__ == mod.__name__:   # a class's methods
-            parts += [f"{name}.{a}:{id(f.__code__)}" for a, f in vars(v).items() if isinstance(f, types.FunctionType)]
+            parts += [f"{name}.{a}:{_function(f)}" for a, f in vars(v).items() if isinstance(f, types.FunctionType)]
         elif name.isupper():
             parts.append(f"{name}={v!r}")
     h.update("\n".join(parts).encode())

@@ -191,3 +191,12 @@ def test_a_refused_input_is_refused_every_time():
         with pytest.raises(InputError):
             gaits.load_gait("walk", speed_m_s=5.0)
     assert len(GC._cache) == 0
+
+
+def test_a_geometry_field_that_is_no_number_is_keyed_not_refused_by_the_key():
+    """The key takes a field that is no number by its repr: refusing bad input is the
+    generator's business, and the key must not fail first with an error of its own."""
+    name = dataclasses.fields(generator.LegGeometry)[0].name
+    g = dataclasses.replace(generator.LegGeometry(), **{name: "long"})
+    assert GC.generated_key("walk", g, None, None) not in {GC.generated_key("walk", None, None, None),
+                                                           GC.generated_key("walk", dataclasses.replace(g, **{name: "short"}), None, None)}

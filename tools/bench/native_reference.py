@@ -139,7 +139,7 @@ def standing_reference(robot: RobotModel, seg_steps: int, hip_height_m: float) -
 def walk_reference(m: mujoco.MjModel, walk: dict) -> Reference:
     """The native model `m` (robot/native.native_model of the walk's MJCF) stepped from a
     walk's states (module docstring). walk: what
-    tools/bench/speed.record_walk returns: per start, qpos, qvel, qacc_warmstart (the full
+    tools/bench/scheme_steppers.record_walk returns: per start, qpos, qvel, qacc_warmstart (the full
     model's coordinates, which the native model shares) and the joint torques (JOINTS order)
     the walk's actuators applied in the step from there; `every`, the steps between starts."""
     d = mujoco.MjData(m)

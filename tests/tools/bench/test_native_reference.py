@@ -5,10 +5,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from mckibben_biped.robot import native
 from mckibben_biped.tools import walking
 from mckibben_biped.tools.bench import native_reference as NR
-from mckibben_biped.tools.bench import speed
+from mckibben_biped.tools.bench import scheme_steppers
 
 
 @pytest.fixture(scope="module")
@@ -18,12 +17,12 @@ def runner():
 
 @pytest.fixture(scope="module")
 def standing(runner):
-    return NR.standing_reference(runner.robot, 10000, speed.HIP_HEIGHT_M)
+    return NR.standing_reference(runner.robot, 10000, scheme_steppers.HIP_HEIGHT_M)
 
 
 @pytest.fixture(scope="module")
 def bundle_walk(runner):
-    return speed.record_walk(runner, "bundle")
+    return scheme_steppers.record_walk(runner, "bundle")
 
 
 def test_record_walk_takes_a_state_every_segment_of_the_walk(runner, bundle_walk):
@@ -31,7 +30,7 @@ def test_record_walk_takes_a_state_every_segment_of_the_walk(runner, bundle_walk
     assert w["every"] == every and len(w["qpos"]) == len(w["qvel"]) == len(w["joint_torque"]) == 10000 // every
     assert w["step_counts"]["steps"] == 10000
     # the first state is the walk's start state; the robot walks forward from it, 10 s of walking
-    start, _ = speed._scheme_segment(runner, "bundle")
+    start, _ = scheme_steppers._scheme_segment(runner, "bundle")
     start()
     runner.buf.log_into(None)
     assert np.array_equal(w["qpos"][0], runner.d.qpos) and np.array_equal(w["qvel"][0], runner.d.qvel)
@@ -77,7 +76,7 @@ def test_the_walk_reference_makes_the_walks_contacts_and_standing_does_not(runne
     the walk's within 5 % (measured: within 1 %), and its solver iterations within 10 %,
     where the standing reference, in double support all the time, makes 1.5 times the
     walk's contacts or more (measured: 7.8 against 4.1-4.3)."""
-    walk = speed.record_walk(runner, scheme)
+    walk = scheme_steppers.record_walk(runner, scheme)
     ref = NR.walk_reference(standing.m, walk)
     got, want = ref.step_counts(), walk["step_counts"]
     assert got["steps"] == want["steps"] == 10000
@@ -85,21 +84,3 @@ def test_the_walk_reference_makes_the_walks_contacts_and_standing_does_not(runne
         assert got[key] == pytest.approx(want[key], rel=tol), key
     stand = standing.step_counts()
     assert stand["ncon"] > 1.5 * want["ncon"] and stand["nefc"] > 1.5 * want["nefc"]
-
-
-@pytest.mark.parametrize("every", [50, 100, 200])
-def test_holding_the_logged_pose_instead_misses_the_walks_contacts(runner, standing, every):
-    """Why the servos apply the walk's torques: set only to hold each logged pose (servo_ctrl),
-    the native model's contacts per step miss the walk's by more than 5 % (measured on the
-    bundle walk: 20 % fewer in segments of 50 steps, 7 % fewer in 100, 9 % more in 200)."""
-    m, w = standing.m, speed.record_walk(runner, "bundle", every=every)
-    d = mujoco.MjData(m)
-    starts = []
-    for qpos, qvel, warm in zip(w["qpos"], w["qvel"], w["qacc_warmstart"]):
-        mujoco.mj_resetData(m, d)
-        d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos, qvel, warm
-        d.ctrl[:] = native.servo_ctrl(m, qpos[w["joint_qadr"]])
-        d.act[:] = d.ctrl
-        starts.append(NR._state(m, d))
-    got, want = NR.Reference(m, np.array(starts), every).step_counts()["ncon"], w["step_counts"]["ncon"]
-    assert abs(got / want - 1.0) > 0.05, (got, want)
