@@ -125,6 +125,7 @@ print("raised", raised)
 print("ignored", "Exception ignored" in err.getvalue())
 print("pending", interrupts.pending() == signal.SIGINT)
 print("stepped", stepped in ([], [0]), stepped)
+print("stderr", repr(err.getvalue()[-1500:]))
 """
 
 
@@ -135,7 +136,7 @@ def test_ctrl_c_inside_the_numba_compile_is_honoured():
     assert p.returncode == 0, p.stderr[-2000:]
     lines = dict(line.split(" ", 1) for line in p.stdout.strip().splitlines())
     assert lines["raised"] == "True"          # the walk stopped with a KeyboardInterrupt
-    assert lines["ignored"] == "False"        # and printed no 'Exception ignored' traceback
+    assert lines["ignored"] == "False", lines["stderr"]   # and printed no 'Exception ignored' traceback
     assert lines["pending"] == "True"         # the signal is remembered for the CLI's exit status
     assert lines["stepped"].startswith("True"), lines["stepped"]   # nothing stepped
 
