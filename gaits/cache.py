@@ -25,24 +25,23 @@ made read-only too.
 """
 from __future__ import annotations
 
-import collections
 import copy
 import dataclasses
 import hashlib
 import os
 import struct
-import threading
 import types
 from importlib import resources
 from pathlib import Path
+
+from mckibben_biped.actuators.lru_store import LruStore
 
 from . import generator, reference, retarget
 from .generator import LegGeometry
 from .reference import GaitCycle
 
 CACHE_MAX = 16   # cycles kept per process: the presets at a few speeds (each about 20 KB)
-_cache: "collections.OrderedDict[bytes, GaitCycle]" = collections.OrderedDict()
-_lock = threading.Lock()
+_cache = LruStore()   # generated_key -> GaitCycle
 # the modules whose code and settings build a generated cycle
 _MODULES = (generator, retarget, reference)
 
@@ -142,26 +141,19 @@ def generated(name: str, geometry: LegGeometry | None, speed_m_s: float | None, 
     """The cycle build() makes for these inputs: built once per distinct key
     (generated_key), then taken from the cache. build() must build it from these inputs."""
     key = generated_key(name, geometry, speed_m_s, step_length_m)
-    with _lock:
-        hit = _cache.get(key)
-        if hit is not None:
-            _cache.move_to_end(key)
-            return _handed_out(hit)
+    hit = _cache.get(key)
+    if hit is not None:
+        return _handed_out(hit)
     cycle = build()
     spline = getattr(cycle, "_spline", None)
     for attr in ("c", "x"):
         arr = getattr(spline, attr, None)
         if arr is not None:
             arr.setflags(write=False)
-    with _lock:
-        _cache[key] = cycle
-        _cache.move_to_end(key)
-        while len(_cache) > CACHE_MAX:
-            _cache.popitem(last=False)
+    _cache.put(key, cycle, CACHE_MAX)
     return _handed_out(cycle)
 
 
 def clear_cache() -> None:
     """Forget every cycle generated so far."""
-    with _lock:
-        _cache.clear()
+    _cache.clear()

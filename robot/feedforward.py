@@ -15,15 +15,14 @@ read-only, so that no caller can change what the next walk gets.
 """
 from __future__ import annotations
 
-import collections
 import hashlib
 import struct
-import threading
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from mckibben_biped.actuators.lru_store import LruStore
 from mckibben_biped.gaits import JOINTS, GaitCycle
 
 COP_AHEAD_OF_ANKLE_M = 0.03   # centre of pressure: a little ahead of the ankle, mid-heel
@@ -42,8 +41,7 @@ def _stance_weights(cycle: GaitCycle, phase: np.ndarray) -> np.ndarray:
 
 
 CACHE_MAX = 16   # tables kept per process: a few models and gaits (each about 70 KB)
-_cache: "collections.OrderedDict[bytes, dict]" = collections.OrderedDict()
-_lock = threading.Lock()
+_cache = LruStore()   # table_key -> the table (read-only arrays)
 
 
 def _bits(*xs) -> bytes:
@@ -81,27 +79,20 @@ def table(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_heig
     model that includes other files (`<include>`, meshes) is keyed by its top file only, so
     after editing an included file call clear_cache()."""
     key = table_key(mjcf_path, cycle, n, speed_scale, hip_height_m, torso_rest_z_m)
-    with _lock:
-        hit = _cache.get(key)
-        if hit is not None:
-            _cache.move_to_end(key)
-            return dict(hit)
+    hit = _cache.get(key)
+    if hit is not None:
+        return dict(hit)
     tab = compute(mjcf_path, cycle, n, speed_scale, hip_height_m, torso_rest_z_m)
     for v in tab.values():
         if isinstance(v, np.ndarray):
             v.setflags(write=False)
-    with _lock:
-        _cache[key] = tab
-        _cache.move_to_end(key)
-        while len(_cache) > CACHE_MAX:
-            _cache.popitem(last=False)
+    _cache.put(key, tab, CACHE_MAX)
     return dict(tab)
 
 
 def clear_cache() -> None:
     """Forget every table computed so far."""
-    with _lock:
-        _cache.clear()
+    _cache.clear()
 
 
 def compute(mjcf_path: str, cycle: GaitCycle, n: int, speed_scale: float, hip_height_m: float,
