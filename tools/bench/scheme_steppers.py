@@ -21,7 +21,7 @@ HIP_HEIGHT_M = 0.84
 
 
 def _scheme_segment(runner: Runner, actuation: str):
-    """(start, cfg): start() puts `runner` at the start of a SEGMENT_S walk segment under
+    """(start, steps): start() puts `runner` at the start of a SEGMENT_S walk segment of `steps` steps under
     `actuation` (buffers as filled for the run, the start state, the step logging into a
     segment-long log allocated once: a run's own fresh log is in the walk's figures); the
     caller steps it inside runner.binding and ends with runner.buf.log_into(None)."""
@@ -30,23 +30,23 @@ def _scheme_segment(runner: Runner, actuation: str):
     buf = runner.buf
     fill_buffers(buf, runner.robot, cyc, cfg, HIP_HEIGHT_M)   # the feedforward table once; state below per segment
     fresh = {k: v.copy() for k, v in vars(buf).items() if isinstance(v, np.ndarray) and k not in ("LOG", "LOG_AT", "log")}
-    log = np.zeros((int(round(SEGMENT_S / runner.robot.model.opt.timestep)), buf.LOG.shape[1]))
+    seg = int(round(SEGMENT_S / runner.robot.model.opt.timestep))
+    log = np.zeros((seg, buf.LOG.shape[1]))
 
     def start():
         for k, v in fresh.items():
             np.copyto(getattr(buf, k), v)
         initial_state(runner.robot, runner.d, cyc, cfg, HIP_HEIGHT_M)
         log_rows_into(buf, log)   # after the state copy: it sets the rows logged
-    return start, cfg
+    return start, seg
 
 
 def _scheme_stepper(runner: Runner, actuation: str):
     """stepper(n) -> seconds spent stepping n steps of the full model under `actuation`: 10 s
     segments from the start state (_scheme_segment), each stepped in chunks of CHUNK_STEPS as
     Runner.run steps, the step logging every row straight into a segment-long log."""
-    start, _ = _scheme_segment(runner, actuation)
+    start, seg = _scheme_segment(runner, actuation)
     m, d = runner.robot.model, runner.d
-    seg = int(round(SEGMENT_S / m.opt.timestep))
     chunk = runner.chunk_steps
 
     def stepper(n: int) -> float:
@@ -76,9 +76,8 @@ def record_walk(runner: Runner, actuation: str, every: int = NR.WALK_SEGMENT_STE
     (MjData.qfrc_actuator at the joints' dofs, as that step computed it), and the walk's means
     per step of contacts, constraint rows and solver iterations (`step_counts`). What the
     walk-matched native reference starts from (tools/bench/native_reference.py)."""
-    start, _ = _scheme_segment(runner, actuation)
+    start, seg = _scheme_segment(runner, actuation)
     robot, m, d = runner.robot, runner.robot.model, runner.d
-    seg = int(round(SEGMENT_S / m.opt.timestep))
     out = {"every": int(every), "joint_qadr": np.asarray(robot.joint_qadr), "joint_dofadr": np.asarray(robot.joint_dofadr),
            "qpos": [], "qvel": [], "qacc_warmstart": [], "joint_torque": []}
     counts = NR.StepCounts()

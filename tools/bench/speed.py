@@ -137,14 +137,6 @@ def interleaved_ratios(refs: dict, scheme_step, steps: int, reps: int, seg: int,
     return r, {name: [t / steps for t in tr[name]] for name in names}, [t / steps for t in ts]
 
 
-def interleaved_ratio(native_step, scheme_step, steps: int, reps: int, seg: int,
-                      sub: int = SUB_BLOCKS) -> tuple[list, list, list]:
-    """interleaved_ratios with one reference: the samples of t_native / t_scheme, with the
-    per-step seconds of each side per sample."""
-    r, tn, ts = interleaved_ratios({"native": native_step}, scheme_step, steps, reps, seg, sub)
-    return r["native"], tn["native"], ts
-
-
 def run_bench(quick: bool = False, include_sweep: bool = True, include_diagnosis: bool = True) -> dict:
     block_s = 0.25 if quick else 1.0
     reps = 5 if quick else 7

@@ -12,11 +12,18 @@ def _fake(cost_per_step, calls, name):
     return stepper
 
 
+def _one_reference(native_step, scheme_step, *args, **kw):
+    """interleaved_ratios with the one reference "native": its ratio samples, its per-step
+    seconds and the scheme's."""
+    r, tn, ts = speed.interleaved_ratios({"native": native_step}, scheme_step, *args, **kw)
+    return r["native"], tn["native"], ts
+
+
 def test_interleaved_ratio_alternates_whole_segments_and_sums_each_side():
     calls = []
     nat, sch = _fake(1.0, calls, "native"), _fake(1.25, calls, "scheme")
     seg = 100
-    r, tn, ts = speed.interleaved_ratio(nat, sch, 2300, reps=3, seg=seg, sub=10)
+    r, tn, ts = _one_reference(nat, sch, 2300, reps=3, seg=seg, sub=10)
     # 23 segments in 10 sub-blocks: 3 of 3 segments and 7 of 2, native and scheme alternating
     first = calls[:20]
     assert [c[0] for c in first] == ["native", "scheme"] * 10
@@ -38,9 +45,9 @@ def test_a_drift_within_a_sample_hits_both_sides():
             clock["t"] += n
             return cost * n * (1.0 + clock["t"] * 1e-5)   # 1 % slower every 1000 steps
         return stepper
-    (sub,), _, _ = speed.interleaved_ratio(drifting(1.0), drifting(1.0), 10000, reps=1, seg=100, sub=10)
+    (sub,), _, _ = _one_reference(drifting(1.0), drifting(1.0), 10000, reps=1, seg=100, sub=10)
     clock["t"] = 0.0
-    (one,), _, _ = speed.interleaved_ratio(drifting(1.0), drifting(1.0), 10000, reps=1, seg=100, sub=1)
+    (one,), _, _ = _one_reference(drifting(1.0), drifting(1.0), 10000, reps=1, seg=100, sub=1)
     assert abs(sub - 1.0) < 0.2 * abs(one - 1.0)
 
 
