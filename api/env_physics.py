@@ -33,6 +33,7 @@ import contextlib
 import mujoco
 import numpy as np
 from dm_control import mujoco as dm_mujoco
+from dm_control.mujoco import wrapper as dm_wrapper
 
 from mckibben_biped.actuators.bundle import BS_N_ACT
 from mckibben_biped.robot import env_step as ES
@@ -66,9 +67,10 @@ class BipedPhysics(dm_mujoco.Physics):
 
     @classmethod
     def from_robot(cls, robot: robot_model.RobotModel, compiled: bool = True) -> "BipedPhysics":
-        # Compiled from the same file as robot.model, so every id and address agrees with it;
-        # no callback is installed while it compiles (robot/binding.py).
-        physics = cls.from_xml_path(str(robot.path))
+        # A run model of its own (no MuJoCo actuators: robot/model.py), compiled from the same
+        # file as robot.model, so every id and address agrees with it; no callback is installed
+        # while it compiles (robot/binding.py).
+        physics = cls.from_model(dm_wrapper.MjModel(robot_model.compile_run(robot.path)))
         physics.robot = robot
         # the raw MuJoCo structs: the readings below index them directly (dm_control's
         # wrapper attributes cost microseconds each, and an env step reads a dozen)

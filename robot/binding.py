@@ -1,10 +1,17 @@
 """Owns MuJoCo's process-global control callback for one model and one MjData.
 
 One callback per step: `mjcb_control` runs the whole control step (robot/step_logic.py),
-which writes every actuator's force into MjData's ctrl; the MJCF's actuators are MuJoCo's
-own force actuators (force = ctrl), so MuJoCo applies those forces with no further user
-callback (three per actuator before: 54 calls a step). The pressure states live in the
-binding's buffers (layout.Buffers.PSTATE) and are integrated inside the step.
+which computes every actuator's force and hands the sum per joint to MuJoCo in MjData's
+qfrc_applied. The run model has no MuJoCo actuators (robot/model.py): MuJoCo's force
+actuators (force = ctrl, used until now) cost mj_step about 1 us of its ~9.6 for their
+transmission, moment matrix and qfrc_actuator, forces the step had already computed. The
+pressure states live in the binding's buffers (layout.Buffers.PSTATE) and are integrated
+inside the step.
+
+qfrc_applied at the six actuated joint dofs belongs to the bound MjData's control step: each
+step overwrites it. After a binding leaves it still holds the last step's forces (MuJoCo
+would apply them again to a step taken outside the binding: reset them, or mj_resetData,
+before stepping the MjData some other way); the other dofs' entries are never touched.
 
 Two paths through the same step:
 - compiled: a numba cfunc handed to mujoco.set_mjcb_control as a ctypes function pointer.
@@ -14,8 +21,8 @@ Two paths through the same step:
 
 The cfunc's arrays are the bound MjData's, whatever MjData MuJoCo passes, so it compares
 the MjData pointer it is called with against the bound one's address and refuses any
-other: it does nothing (that MjData gets no actuator force: its ctrl is left as it is)
-and counts the refusal in the buffers; the binding raises BindingError on `check()` and
+other: it does nothing (that MjData gets no actuator force: its qfrc_applied is left as it
+is, whatever it holds) and counts the refusal in the buffers; the binding raises BindingError on `check()` and
 when its `with` block ends, and the run loop checks after every chunk.
 
 The callbacks are global to the process, so only one binding may be active: a second
@@ -121,11 +128,12 @@ def _address(typingctx, ptr):
 
 def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
     """Build the cfunc around the addresses of this MjData's and these buffers' arrays."""
-    nq, nv, nu, nb = m.nq, m.nv, m.nu, m.nbody
+    nq, nv, nu, nb, nt = m.nq, m.nv, buf.FORCE.shape[0], m.nbody, max(m.ntendon, 1)
     d_addr = int(d._address)
-    a_qpos, a_qvel, a_ctrl = d.qpos.ctypes.data, d.qvel.ctypes.data, d.ctrl.ctypes.data
-    a_alen, a_avel = d.actuator_length.ctypes.data, d.actuator_velocity.ctypes.data
-    a_aforce = d.actuator_force.ctypes.data
+    a_qpos, a_qvel, a_qfrc = d.qpos.ctypes.data, d.qvel.ctypes.data, d.qfrc_applied.ctypes.data
+    a_tlen, a_tvel = d.ten_length.ctypes.data, d.ten_velocity.ctypes.data
+    a_AP, sAP = buf.AP.ctypes.data, buf.AP.shape
+    a_AL, a_AV, a_F = buf.ALEN.ctypes.data, buf.AVEL.ctypes.data, buf.FORCE.ctypes.data
     a_bias, a_xpos = d.qfrc_bias.ctypes.data, d.xpos.ctypes.data
     a_xquat, a_sens, ns = d.xquat.ctypes.data, d.sensordata.ctypes.data, max(m.nsensordata, 1)
     a_P, a_JP, a_MP, a_T = buf.P.ctypes.data, buf.JP.ctypes.data, buf.MP.ctypes.data, buf.T.ctypes.data
@@ -146,14 +154,16 @@ def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
             return
         log_at = _i64ptr(a_LOG_AT)
         control_step(carray(_f64ptr(a_qpos), (nq,)), carray(_f64ptr(a_qvel), (nv,)),
-                     carray(_f64ptr(a_alen), (nu,)), carray(_f64ptr(a_avel), (nu,)),
-                     carray(_f64ptr(a_aforce), (nu,)), carray(_f64ptr(a_bias), (nv,)),
+                     carray(_f64ptr(a_tlen), (nt,)), carray(_f64ptr(a_tvel), (nt,)),
+                     carray(_f64ptr(a_bias), (nv,)),
                      carray(_f64ptr(a_xpos), (nb, 3)), carray(_f64ptr(a_xquat), (nb, 4)),
-                     carray(_f64ptr(a_sens), (ns,)), carray(_f64ptr(a_ctrl), (nu,)), carray(_f64ptr(a_P), sP),
+                     carray(_f64ptr(a_sens), (ns,)), carray(_f64ptr(a_qfrc), (nv,)), carray(_f64ptr(a_P), sP),
                      carray(_f64ptr(a_JP), sJP), carray(_f64ptr(a_MP), sMP), carray(_f64ptr(a_SB), sSB),
                      carray(_f64ptr(a_T), sT), carray(_f64ptr(a_S), sS), carray(_f64ptr(a_PW), sPW),
                      carray(_f64ptr(a_TAU), sTAU), carray(_f64ptr(a_ACC), sACC), carray(_f64ptr(a_X), (nu,)),
-                     carray(_f64ptr(a_AD), (nu,)), carray(_f64ptr(log_at[0]), (log_at[1], log_cols)))
+                     carray(_f64ptr(a_AD), (nu,)), carray(_f64ptr(a_AP), sAP), carray(_f64ptr(a_AL), (nu,)),
+                     carray(_f64ptr(a_AV), (nu,)), carray(_f64ptr(a_F), (nu,)),
+                     carray(_f64ptr(log_at[0]), (log_at[1], log_cols)))
 
     return {"control": c_control}
 
@@ -166,9 +176,9 @@ def _python(d: mujoco.MjData, buf: L.Buffers):
         if int(dd._address) != d_addr:
             buf.S[L.S_REFUSED] += 1.0
             return
-        step(dd.qpos, dd.qvel, dd.actuator_length, dd.actuator_velocity, dd.actuator_force,
-             dd.qfrc_bias, dd.xpos, dd.xquat, dd.sensordata, dd.ctrl,
-             buf.P, buf.JP, buf.MP, buf.SB, buf.T, buf.S, buf.PW, buf.TAU, buf.ACC, buf.PSTATE, buf.ADOT, buf.log)
+        step(dd.qpos, dd.qvel, dd.ten_length, dd.ten_velocity, dd.qfrc_bias, dd.xpos, dd.xquat, dd.sensordata,
+             dd.qfrc_applied, buf.P, buf.JP, buf.MP, buf.SB, buf.T, buf.S, buf.PW, buf.TAU, buf.ACC, buf.PSTATE,
+             buf.ADOT, buf.AP, buf.ALEN, buf.AVEL, buf.FORCE, buf.log)
 
     return {"control": control}
 

@@ -36,7 +36,7 @@ def env_buffers(m) -> L.Buffers:
     one per array: a reset after a rollout finds them out of cache, and a dozen separate
     copies there cost about 45 us against the native environment's whole keyframe reset's 7.
     The arrays' shapes, contents and C order are those L.Buffers allocates."""
-    buf = L.Buffers(m.nu, m.nbody, log_cap=1)
+    buf = L.Buffers(L.NACT, m.nbody, log_cap=1)
     # The state arrays only: `log` is an alias of LOG and LOG_AT holds LOG's address (int64),
     # both re-pointed at LOG's view below, never copied into the float block.
     arrays = [(name, v) for name, v in vars(buf).items()

@@ -40,6 +40,15 @@ PUMP_ROW0 = 40    # SP_SIZE slots: the pump node's parameter row (actuators/supp
 P_SIZE = PUMP_ROW0 + SP_SIZE
 SCHEME_CYLINDER, SCHEME_MUSCLE = 0.0, 1.0
 
+# The package's actuators (robot/model.RobotModel.nact): 12 muscles and 6 cylinders, ids in the
+# MJCF's declaration order. The run model has no MuJoCo actuator (m.nu = 0).
+NACT = 18
+
+# Per actuator (NACT rows) in AP: its transmission (robot/model._transmissions), from which the
+# step computes its length and velocity and hands its force to MuJoCo (step_logic.hand_over)
+AP_TENDON, AP_QADR, AP_DOFADR, AP_GEAR, AP_MOMENT = range(5)   # tendon id (-1: the joint's own)
+AP_COLS = 5
+
 # Per joint (6 rows) in JP
 J_QADR, J_DOFADR, J_KP, J_KD, J_ARM, J_CYL_AREA, J_ACT_FLEX, J_ACT_EXT, J_ACT_CYL = range(9)
 J_CYL_ROW = 9     # CP_SIZE slots: the joint's cylinder parameter row (actuators/cylinder.CP_*)
@@ -91,7 +100,7 @@ S_STEP, S_LOG_BASE, S_LOG_CAP = 0, 1, 2
 S_QSUP = 3        # total supply flow of the previous step (m^3/s), for the droop
 S_QENC = 4        # 6 slots: encoder-side angle of each joint behind its backlash
 S_REFUSED = 10    # steps the callback refused: MuJoCo called it with an MjData it is not bound to
-S_AVEL0 = 11      # nu slots: actuator_velocity of the previous step (MuJoCo-side work)
+S_QVEL0 = 11      # 6 slots: each joint's qvel at the previous step (the MuJoCo-side work)
 # then 6 * CS_SIZE slots: each joint's cylinder state row (its chamber pressures), at s_cyl(nu);
 # then the pump node's state row (SS_SIZE), its ledger (SA_SIZE, J) and its least pressure (Pa)
 # at s_sup(nu) (unused with the ideal source)
@@ -99,8 +108,9 @@ S_AVEL0 = 11      # nu slots: actuator_velocity of the previous step (MuJoCo-sid
 
 @jit_inline   # compiled, so the step reads the same offsets as the Python side
 def s_cyl(nu: int) -> int:
-    """First slot of joint 0's cylinder state row; joint j's starts at s_cyl(nu) + j * CS_SIZE."""
-    return S_AVEL0 + nu
+    """First slot of joint 0's cylinder state row; joint j's starts at s_cyl(nu) + j * CS_SIZE.
+    (nu, the actuator count, no longer moves it: the slots before it are per joint.)"""
+    return S_QVEL0 + 6
 
 
 @jit_inline
@@ -186,9 +196,16 @@ class Buffers:
         self.ACC = np.zeros((nu, ACC_COLS))
         # Each actuator's pressure state (Pa): a bundle's manifold pressure, a cylinder's
         # pressure difference. The control step integrates it (explicit Euler, as MuJoCo
-        # integrates act) from its rate ADOT (scratch); the forces go to MjData's ctrl.
+        # integrates act) from its rate ADOT (scratch).
         self.PSTATE = np.zeros(nu)
         self.ADOT = np.zeros(nu)
+        # Each actuator's transmission (AP_*, filled from the robot model: fill_actuators), and
+        # scratch of the step: its length and velocity (m) and the force it computed (N), which
+        # the step hands to MjData's qfrc_applied (there are no MuJoCo actuators)
+        self.AP = np.zeros((nu, AP_COLS))
+        self.ALEN = np.zeros(nu)
+        self.AVEL = np.zeros(nu)
+        self.FORCE = np.zeros(nu)
         self.LOG = np.zeros((log_cap, log_cols(nu, nbody)))
         # The array the step logs into (LOG unless a run gives its own, `log_into`) and, for
         # the compiled step, its address and rows: a run's step writes its rows in place, with
@@ -199,6 +216,16 @@ class Buffers:
         self.P[TABLE_N] = table_n
         self.P[NU] = nu
         self.P[NBODY] = nbody
+
+    def fill_actuators(self, robot) -> None:
+        """AP from the robot model's transmissions (robot/model.RobotModel.act_*)."""
+        if robot.nact != self.AP.shape[0]:
+            raise ValueError(f"buffers for {self.AP.shape[0]} actuators, the robot has {robot.nact}")
+        self.AP[:, AP_TENDON] = robot.act_tendon
+        self.AP[:, AP_QADR] = robot.act_qadr
+        self.AP[:, AP_DOFADR] = robot.act_dofadr
+        self.AP[:, AP_GEAR] = robot.act_gear
+        self.AP[:, AP_MOMENT] = robot.act_moment
 
     def log_into(self, target: np.ndarray | None) -> None:
         """Log rows into `target` (a C-contiguous float64 array of LOG's columns) from now on,

@@ -4,6 +4,17 @@ Everything the callbacks need about the model is gathered here once: joint
 addresses, actuator ids, moment arms from the tendon coefficients, the muscle
 strain map and the actuator sizing. A model that lacks an expected joint, tendon
 or actuator is refused with one clear line naming the file and the element.
+
+The MJCF's `<actuator>` block declares the robot's 18 actuators (names, transmission:
+tendon or joint, gear); the model the runs step has no MuJoCo actuator. `load` reads each
+declaration's transmission from the MjSpec, deletes the declarations and compiles the rest
+(`run_spec`): the control step (robot/step_logic.py) computes each actuator's length and
+velocity from the tendon or joint itself and hands the generalized forces to MuJoCo through
+qfrc_applied. MuJoCo's force actuators cost mj_step about 1 us of its 8.7 (per actuator:
+transmission, moment matrix, force and qfrc_actuator) for forces the step computed anyway.
+The package's actuator ids are the declarations' order (`RobotModel.nact`, 18); MuJoCo's
+m.nu of the run model is 0. robot/native_model.py turns the same declarations into native
+MuJoCo actuators.
 """
 from __future__ import annotations
 
@@ -42,7 +53,7 @@ class MuscleDesign:
 @dataclass
 class RobotModel:
     path: str
-    model: mujoco.MjModel
+    model: mujoco.MjModel         # the run model: the MJCF without its actuator declarations
     joint_qadr: np.ndarray        # (6,) qpos address per JOINTS entry
     joint_dofadr: np.ndarray      # (6,)
     joint_range: np.ndarray       # (6, 2)
@@ -59,6 +70,20 @@ class RobotModel:
     foot_geoms: tuple = ()
     leg_bodies: np.ndarray = None  # (6,) thigh/shank bodies whose origins mark hips and knees
     touch_adr: tuple = ()          # sensordata address of the right and left foot touch sensors
+    # The declared actuators, package ids 0 .. nact-1 in the MJCF's order (MuJoCo's order were
+    # they MuJoCo actuators): each acts on one joint dof, through a fixed tendon or the joint.
+    actuator_names: tuple = ()
+    act_tendon: np.ndarray = None   # (nact,) tendon id, or -1 for a joint transmission
+    act_qadr: np.ndarray = None     # (nact,) qpos address of the joint it acts on
+    act_dofadr: np.ndarray = None   # (nact,) dof address of that joint
+    act_gear: np.ndarray = None     # (nact,) gear: length = gear x tendon length (1) or x joint angle
+    act_moment: np.ndarray = None   # (nact,) generalized force per N of actuator force: gear x tendon
+    #                                 coefficient, or the gear (MuJoCo's actuator_moment)
+
+    @property
+    def nact(self) -> int:
+        """The package's own actuator count (18): what its buffers, log and ledger hold per actuator."""
+        return len(self.actuator_names)
 
     @property
     def torso_rest_z_m(self) -> float:
@@ -95,12 +120,8 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
     supply_Pa is the design supply the actuators are sized at; a run may use another.
     """
     path = str(path or default_model_path())
-    if not Path(path).is_file():
-        raise InputError("--model", path, "an existing MJCF file", path)
-    try:
-        m = mujoco.MjModel.from_xml_path(path)
-    except ValueError as e:
-        raise InputError("MJCF", path, "a model MuJoCo compiles", path, str(e).splitlines()[0]) from None
+    spec, decl = _declarations(path)
+    m = _compile(run_spec(spec), path)
     J = mujoco.mjtObj.mjOBJ_JOINT
     qadr, dadr, rng = [], [], []
     for name in JOINTS:
@@ -128,13 +149,9 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
                                  "(flexor length = -r q, extensor = +r q)", path)
             if side == "flexor":
                 arms.append(abs(coef))
-            a = _id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, tname, "actuator", path)
-            _check_user(m, a, tname, path)
-            row.append(a)
+            row.append(_declared(decl, tname, path))
         acts.append(row)
-        a = _id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{jn}_cylinder", "actuator", path)
-        _check_user(m, a, f"{jn}_cylinder", path)
-        cyl.append(a)
+        cyl.append(_declared(decl, f"{jn}_cylinder", path))
     sizing = np.array([_numeric(m, f"sizing_torque_{jn.split('_')[0]}", path)[0] for jn in JOINTS])
     window = _numeric(m, "strain_window", path, 2)
     rng = np.array(rng)
@@ -151,22 +168,102 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
                             for s in "rl")
     if m.nbody > 20:
         raise InputError("bodies", m.nbody, "<= 20 (the log holds 19 body poses)", path)
+    _transmissions(robot, m, decl, path)
     robot.muscles = design_muscles(robot, window, supply_Pa, margin)
     return robot
 
 
-def _check_user(m, a, name, path):
-    """Each actuator must be MuJoCo's plain force actuator, force = ctrl: the control step
-    (robot/step_logic.py) writes every force into ctrl, so a gain, bias or dynamics would
-    turn it into another force. A ctrl or force limit is left to MuJoCo: it is a limit on
-    what reaches the load, and the mechanical closure (the fluid side against MjData's
-    actuator_force x actuator_velocity) shows whatever it takes away."""
-    ok = (m.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED and m.actuator_gainprm[a, 0] == 1.0
-          and m.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
-          and m.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE and m.actuator_actnum[a] == 0)
+def _compile(spec, path):
+    try:
+        return spec.compile()
+    except ValueError as e:
+        raise InputError("MJCF", path, "a model MuJoCo compiles", path, str(e).splitlines()[0]) from None
+
+
+def _declarations(path: str):
+    """(the file's MjSpec, its actuator declarations as [(name, trntype, target, gear)]),
+    each declaration checked to be a plain force actuator (_check_plain)."""
+    try:
+        spec = mujoco.MjSpec.from_file(path)
+    except ValueError as e:
+        raise InputError("MJCF", path, "a model MuJoCo compiles", path, str(e).splitlines()[0]) from None
+    decl = []
+    for a in spec.actuators:
+        _check_plain(a, path)
+        decl.append((a.name, a.trntype, a.target, float(a.gear[0])))
+    return spec, decl
+
+
+def run_spec(spec):
+    """The spec with its actuator declarations deleted (in place; returned): what the runs
+    compile. Keyframes lose their ctrl, which had one entry per declaration."""
+    for a in list(spec.actuators):
+        spec.delete(a)
+    for k in spec.keys:
+        if len(k.ctrl):
+            k.ctrl = np.zeros(0)
+    return spec
+
+
+def compile_run(path: str | Path) -> mujoco.MjModel:
+    """A fresh run model (no MuJoCo actuators) compiled from the MJCF at `path`: the same model
+    `load` gives, for a physics of its own (the dm_control environment)."""
+    path = str(path)
+    return _compile(run_spec(_declarations(path)[0]), path)
+
+
+def _declared(decl, name, path):
+    for i, d in enumerate(decl):
+        if d[0] == name:
+            return i
+    raise InputError("actuator", name, "an element of that name in the MJCF", path, "the model lacks it")
+
+
+def _transmissions(robot: RobotModel, m, decl, path):
+    """Each declaration's transmission on the run model: a tendon (one fixed tendon on one joint,
+    gear 1: its length is the tendon's) or a hinge joint (length = gear x angle)."""
+    T = mujoco.mjtObj.mjOBJ_TENDON
+    ten, qadr, dadr, gear, moment = [], [], [], [], []
+    for name, trn, target, g in decl:
+        if trn == mujoco.mjtTrn.mjTRN_TENDON:
+            t = _id(m, T, target, f"actuator {name} tendon", path)
+            if m.tendon_num[t] != 1 or m.wrap_type[m.tendon_adr[t]] != mujoco.mjtWrap.mjWRAP_JOINT:
+                raise InputError(f"actuator {name} tendon", target, "a fixed tendon on one joint", path)
+            if g != 1.0:
+                raise InputError(f"actuator {name} gear", g, "1 (a muscle's length is its tendon's)", path)
+            j = int(m.wrap_objid[m.tendon_adr[t]])
+            ten.append(t)
+            moment.append(g * float(m.wrap_prm[m.tendon_adr[t]]))   # MuJoCo's moment: gear x ten_J
+        elif trn == mujoco.mjtTrn.mjTRN_JOINT:
+            j = _id(m, mujoco.mjtObj.mjOBJ_JOINT, target, f"actuator {name} joint", path)
+            ten.append(-1)
+            moment.append(g)
+        else:
+            raise InputError(f"actuator {name} transmission", str(trn), "a tendon or a joint", path)
+        if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            raise InputError(f"actuator {name} joint type", int(m.jnt_type[j]), "hinge", path)
+        qadr.append(int(m.jnt_qposadr[j]))
+        dadr.append(int(m.jnt_dofadr[j]))
+        gear.append(g)
+    robot.actuator_names = tuple(d[0] for d in decl)
+    robot.act_tendon, robot.act_qadr, robot.act_dofadr = np.array(ten), np.array(qadr), np.array(dadr)
+    robot.act_gear, robot.act_moment = np.array(gear), np.array(moment)
+
+
+def _check_plain(a, path):
+    """Each declaration must be a plain force actuator, force = the control step's value: the
+    step (robot/step_logic.py) computes every force and hands it to MuJoCo through qfrc_applied,
+    so a gain, bias, dynamics, limit or actuator damping would be a force nothing applies."""
+    off = mujoco.mjtLimited.mjLIMITED_FALSE
+    limited = any(lim == mujoco.mjtLimited.mjLIMITED_TRUE or (lim != off and rng[0] < rng[1])
+                  for lim, rng in ((a.ctrllimited, a.ctrlrange), (a.forcelimited, a.forcerange),
+                                   (a.actlimited, a.actrange)))
+    ok = (a.gaintype == mujoco.mjtGain.mjGAIN_FIXED and a.gainprm[0] == 1.0
+          and a.biastype == mujoco.mjtBias.mjBIAS_NONE and a.dyntype == mujoco.mjtDyn.mjDYN_NONE
+          and a.actdim <= 0 and not limited and not np.any(np.asarray(a.damping)) and not np.any(np.asarray(a.armature)))
     if not ok:
-        raise InputError(f"actuator {name}", "not a plain force actuator",
-                         'gaintype="fixed" gainprm="1" biastype="none" dyntype="none"', path)
+        raise InputError(f"actuator {a.name}", "not a plain force actuator",
+                         'gaintype="fixed" gainprm="1" biastype="none" dyntype="none", no limits', path)
 
 
 def design_muscles(robot: RobotModel, window, supply_Pa: float, margin: float) -> list:

@@ -104,7 +104,7 @@ def running_ledger_J(log: np.ndarray, nu: int, nbody: int) -> dict:
 def timeseries(res: RunResult) -> dict:
     """Columns named <thing>.<signal>_<unit> (CONVENTIONS.md), one row per step."""
     lg = res.log
-    nu, nbody = res.robot.model.nu, res.robot.model.nbody
+    nu, nbody = res.robot.nact, res.robot.model.nbody
     cols = {"time_s": time_s(lg), "torso.x_m": torso_x_m(lg), "torso.z_m": torso_z_m(lg, res.robot)}
     b = L.l_balance(nu, nbody)
     cols["torso.pitch_rad"] = lg[:, b + L.LB_PITCH]

@@ -64,7 +64,7 @@ class Runner:
     def __init__(self, robot: RobotModel, compiled: bool = True, log_cap: int = CHUNK_STEPS):
         self.robot = robot
         self.d = mujoco.MjData(robot.model)
-        self.buf = L.Buffers(robot.model.nu, robot.model.nbody, log_cap=log_cap)
+        self.buf = L.Buffers(robot.nact, robot.model.nbody, log_cap=log_cap)
         self.binding = Binding(robot.model, self.d, self.buf, compiled=compiled)
         self.chunk_steps = log_cap   # steps per chunk: the run checks for a fall and feeds on_chunk after each
         self._spare_log = None       # the last run's log, reused by the next run once nothing else holds it
@@ -133,7 +133,7 @@ class Runner:
         # chunk; the chunks are where the run loop checks for a fall and feeds a recording
         log = self._fresh_log(steps, _unwritten_columns(robot, active))
         chunk = self.chunk_steps
-        fallen = _fall_check(m.nu, robot.torso_rest_z_m)
+        fallen = _fall_check(robot.nact, robot.torso_rest_z_m)
         fell, t_fall = False, None
         energy0 = _mechanical_energy(m, d)
         bar = _progress(steps, progress)
@@ -171,7 +171,7 @@ class Runner:
         meta = {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt), "cpu_s": cpu,
                 "energy_start_J": energy0, "energy_end_J": energy1}
         if cfg.supply_kind == "pump":
-            meta["pump"] = pump_totals(buf, m.nu)
+            meta["pump"] = pump_totals(buf, robot.nact)
         return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), buf.SB.copy(), active, fell, t_fall, wall, dt, meta)
 
 
@@ -263,11 +263,17 @@ def log_rows_into(buf: L.Buffers, log: np.ndarray) -> None:
 
 
 def pending_mujoco_work(d, buf) -> np.ndarray:
-    """Per actuator, J: the work of the last step's applied force, which the step books a step
-    late (robot/step_logic.mujoco_work reads MjData's force after MuJoCo computed it). Add it
-    to the ledger's mechanical_applied wherever the stepping stops."""
-    nu = d.actuator_force.shape[0]
-    return d.actuator_force * buf.S[L.S_AVEL0:L.S_AVEL0 + nu] * buf.P[L.DT]
+    """Per actuator, J: the work of the generalized forces MuJoCo applied in the last step,
+    which the step books a step late (robot/step_logic.mujoco_work reads qfrc_applied at the
+    next step), on the rows mujoco_work books them on (each joint's first actuator of the
+    scheme in use). Add it to the ledger's mechanical_applied wherever the stepping stops."""
+    out = np.zeros(buf.ACC.shape[0])
+    col = L.J_ACT_FLEX if buf.P[L.SCHEME] == L.SCHEME_MUSCLE else L.J_ACT_CYL
+    if buf.S[L.S_STEP] == 0.0:
+        return out   # no step taken: nothing applied
+    for j in range(6):
+        out[int(buf.JP[j, col])] += d.qfrc_applied[int(buf.JP[j, L.J_DOFADR])] * buf.S[L.S_QVEL0 + j] * buf.P[L.DT]
+    return out
 
 
 def _mechanical_energy(m, d) -> dict:

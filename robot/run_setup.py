@@ -62,7 +62,7 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
         buf.JP[j, L.J_ACT_FLEX], buf.JP[j, L.J_ACT_EXT] = robot.muscle_act[j]
         buf.JP[j, L.J_ACT_CYL] = robot.cylinder_act[j]
         # the piston's stroke spans the joint's range at the crank radius (actuator length = gear q)
-        r, (q_lo, q_hi) = float(m.actuator_gear[robot.cylinder_act[j], 0]), robot.joint_range[j]
+        r, (q_lo, q_hi) = float(robot.act_gear[robot.cylinder_act[j]]), robot.joint_range[j]
         cyl = CylinderParams(area_m2=areas[j], circuit=int(P[L.CIRCUIT]), stroke_m=r * (q_hi - q_lo))
         cylinder_row(cyl, supply, valve, line, x0_m=r * q_lo, out=buf.JP[j, L.J_CYL_ROW:L.J_CYL_ROW + L.CP_SIZE])
         for s in range(2):
@@ -72,13 +72,14 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
             buf.MP[k, L.M_EPS0] = design.eps0
     buf.SB[:] = 0.0   # bundle states: step_bundle initialises them on its first call
     buf.S[:] = 0.0    # (and the cylinders' chamber states: step_cylinder initialises them)
+    buf.fill_actuators(robot)   # each actuator's transmission: what the step reads and writes MjData through
     buf.S[L.S_LOG_CAP] = buf.LOG.shape[0]
     # the pump node starts charged: at its dead-head pressure, the pump running, nothing drawn
     P[L.PUMP_ON] = 1.0 if cfg.supply_kind == "pump" else 0.0
     P[L.PUMP_ROW0:L.PUMP_ROW0 + SUP.SP_SIZE] = 0.0
     if cfg.supply_kind == "pump":
         sp = SUP.supply_row(cfg.pump(), line, out=P[L.PUMP_ROW0:L.PUMP_ROW0 + SUP.SP_SIZE])
-        s0 = L.s_sup(m.nu)
+        s0 = L.s_sup(robot.nact)
         SUP.new_state(sp, out=buf.S[s0:s0 + SUP.SS_SIZE])
         buf.S[s0 + SUP.SS_SIZE + SUP.SA_SIZE] = buf.S[s0 + SUP.SS_P]
     buf.ACC[:] = 0.0

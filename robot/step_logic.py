@@ -1,5 +1,9 @@
 """One control step, composed of separable compiled parts over flat arrays (robot/layout.py):
 
+0. `actuator_kinematics`: each actuator's length and velocity from its transmission
+   (layout.AP): a muscle's are its fixed tendon's (MjData.ten_length, ten_velocity), a
+   cylinder's the joint's qpos and qvel times its gear; bit for bit what MuJoCo's own
+   actuator_length and actuator_velocity were (tests/robot/test_hand_over.py).
 1. `controller_step`: playback of the gait table, PD + feedforward -> joint torque demand
    (TAU), and the joint-side log; then `robot.balance.balance_step` replaces the hips'
    demands when the torso's pitch is free (SIMBICON-style balance).
@@ -9,19 +13,24 @@
    fibers; called as `step_bundle_signed`, its body given the friction sign, which an
    antagonist pair shares) or `actuators.cylinder.step_cylinder` (valve circuit -> piston),
    each followed by `actuators.ledger.book` (the ledger, an observer).
-3. `mujoco_work`: the work of the forces MuJoCo actually applied, from MjData's own
-   actuator_force and actuator_velocity (one step late, as MuJoCo computes them), for
-   the mechanical closure.
-4. `integrate_pressures`: the pressure states (layout.Buffers.PSTATE) take one explicit
+3. `mujoco_work` (first, before this step's forces are handed over): the work of the
+   generalized forces MuJoCo applied on the previous step, per joint, from MjData's own
+   qfrc_applied and that step's qvel, for the mechanical closure.
+4. `hand_over`: the actuators' forces into MjData's qfrc_applied at the joints' dofs.
+5. `integrate_pressures`: the pressure states (layout.Buffers.PSTATE) take one explicit
    Euler step from the rates the components returned, p + dp/dt * dt, the same update
    MuJoCo applies to act, so moving the state out of act changes no result.
 
 Every stage is inlined into control_step (kernels.jit_inline): each call would pass a dozen
 arrays, seven words each, and the step measured 0.07-0.11 us faster inlined.
 
-It runs as MuJoCo's one control callback (robot/binding.py) and writes every actuator's
-force into ctrl, which MuJoCo's own force actuators (gain 1, no bias, no dynamics) apply
-unchanged. The compiled callback calls `control_step` through pointers into MjData; the
+It runs as MuJoCo's one control callback (robot/binding.py). The run model has no MuJoCo
+actuators (robot/model.py): the step hands the forces over as generalized forces, in
+qfrc_applied, summed per dof exactly as MuJoCo summed moment x force into qfrc_actuator
+(actuator order, from zero), so qacc is the same bit for bit (MuJoCo adds qfrc_applied and
+qfrc_actuator into qfrc_smooth, and qfrc_actuator is zero with no actuators). The step owns
+qfrc_applied at the six actuated joint dofs; the other dofs' entries are left as they are.
+The compiled callback calls `control_step` through pointers into MjData; the
 Python reference path calls its interpreted twin `control_step.py_func` with the same arrays.
 """
 from __future__ import annotations
@@ -79,7 +88,7 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
     """Allocation and the actuators' component steps; returns the total supply flow (m^3/s).
 
     act: the pressure states (read only: integrate_pressures steps them from ADOT);
-    FOUT: MjData's ctrl, where each actuator's force (N) goes."""
+    FOUT: where each actuator's force (N) goes (layout.Buffers.FORCE, then hand_over)."""
     dt = P[L.DT]
     t = S[L.S_STEP] * dt
     # A drooping supply (an effect the diagnosis looks for) loses pressure with the flow it
@@ -196,15 +205,46 @@ def _finish(acc, PW, dt, LOG, row, log, a, p, n, force, demand, eps, v):
 
 
 @jit_inline
-def mujoco_work(aforce, avel, P, S, ACC):
-    """Work of the force MuJoCo applied on the previous step: its actuator_force (computed
-    after this callback, so still the last step's) times the velocity it moved at then."""
+def actuator_kinematics(qpos, qvel, tlen, tvel, AP, ALEN, AVEL):
+    """Each actuator's length and velocity (m), as MuJoCo's transmission computed them: a
+    tendon's length and velocity (gear 1), or the joint's angle and rate times the gear."""
+    for a in range(AP.shape[0]):
+        t = int(AP[a, L.AP_TENDON])
+        if t >= 0:
+            ALEN[a] = tlen[t]
+            AVEL[a] = tvel[t]
+        else:
+            g = AP[a, L.AP_GEAR]
+            ALEN[a] = qpos[int(AP[a, L.AP_QADR])] * g
+            AVEL[a] = qvel[int(AP[a, L.AP_DOFADR])] * g
+
+
+@jit_inline
+def hand_over(FORCE, AP, JP, qfrc):
+    """The forces to MuJoCo: at each actuated joint dof, the sum of moment x force over the
+    actuators on it, from zero, in actuator order: MuJoCo's own sum for qfrc_actuator
+    (moment' force), so that the same forces give the same qacc bit for bit."""
+    for j in range(6):
+        qfrc[int(JP[j, L.J_DOFADR])] = 0.0
+    for a in range(AP.shape[0]):
+        qfrc[int(AP[a, L.AP_DOFADR])] += AP[a, L.AP_MOMENT] * FORCE[a]
+
+
+@jit_inline
+def mujoco_work(qfrc, qvel, P, JP, S, ACC):
+    """Work of the generalized force MuJoCo applied at each joint on the previous step: its
+    qfrc_applied (what the previous step handed over, which MuJoCo then applied; read before
+    this step writes it) times the joint's qvel at that step. A joint's, not an actuator's
+    (MuJoCo applies one force per dof): booked on the joint's first actuator of the scheme in
+    use, its flexor or its cylinder, so that the joint's and the run's sums are the ledger's."""
     dt = P[L.DT]
     first = S[L.S_STEP] == 0.0
-    for a in range(aforce.shape[0]):
+    col = L.J_ACT_FLEX if P[L.SCHEME] == L.SCHEME_MUSCLE else L.J_ACT_CYL
+    for j in range(6):
+        da = int(JP[j, L.J_DOFADR])
         if not first:
-            ACC[a, LG.A_MECH_MJ] += aforce[a] * S[L.S_AVEL0 + a] * dt
-        S[L.S_AVEL0 + a] = avel[a]
+            ACC[int(JP[j, col]), LG.A_MECH_MJ] += qfrc[da] * S[L.S_QVEL0 + j] * dt
+        S[L.S_QVEL0 + j] = qvel[da]
 
 
 @jit_inline
@@ -215,14 +255,15 @@ def integrate_pressures(pstate, rate, dt):
 
 
 @jit
-def control_step(qpos, qvel, alen, avel, aforce, qbias, xpos, xquat, sdata, ctrl, P, JP, MP, SB, T, S, PW, TAU,
-                 ACC, pstate, ADOT, LOG):
-    """One step: MjData's arrays (qpos .. sdata read, ctrl written), then the buffers."""
+def control_step(qpos, qvel, tlen, tvel, qbias, xpos, xquat, sdata, qfrc, P, JP, MP, SB, T, S, PW, TAU,
+                 ACC, pstate, ADOT, AP, ALEN, AVEL, FORCE, LOG):
+    """One step: MjData's arrays (qpos .. sdata read, qfrc_applied read, then written), then the buffers."""
     step = S[L.S_STEP]
     nu = int(P[L.NU])
     row = int(step - S[L.S_LOG_BASE])
     log = 0 <= row < int(S[L.S_LOG_CAP])
-    mujoco_work(aforce, avel, P, S, ACC)
+    mujoco_work(qfrc, qvel, P, JP, S, ACC)
+    actuator_kinematics(qpos, qvel, tlen, tvel, AP, ALEN, AVEL)
     if log:
         LOG[row, L.L_TIME] = step * P[L.DT]
         LOG[row, L.L_X] = qpos[0]
@@ -232,7 +273,8 @@ def control_step(qpos, qvel, alen, avel, aforce, qbias, xpos, xquat, sdata, ctrl
     controller_step(qpos, qvel, qbias, P, JP, T, S, TAU, LOG, row, log, i0, i1, w)
     # a pitch-free torso: the hips' torques come from the balance law (robot/balance.py)
     B.balance_step(qpos, qvel, xpos, sdata, P, JP, T, S, TAU, LOG, row, log, i0, i1, w)
-    S[L.S_QSUP] = actuator_step(pstate, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, ctrl, ADOT, LOG, row, log)
+    S[L.S_QSUP] = actuator_step(pstate, ALEN, AVEL, P, JP, MP, SB, S, PW, TAU, ACC, FORCE, ADOT, LOG, row, log)
+    hand_over(FORCE, AP, JP, qfrc)
     integrate_pressures(pstate, ADOT, P[L.DT])
     if log:
         _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nu)

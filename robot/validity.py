@@ -84,8 +84,8 @@ def metrics(res, distance_m: float) -> dict:
     v = cyc.speed_m_s * scale if (scale is not None and math.isfinite(cyc.speed_m_s)) else math.nan
     nominal = v * duration
     ratio = distance_m / nominal if nominal > 0 else math.nan
-    slips = stance_slips(log, robot, m.nu, m.nbody, res.dt)
-    c = L.l_balance(m.nu, m.nbody)
+    slips = stance_slips(log, robot, robot.nact, m.nbody, res.dt)
+    c = L.l_balance(robot.nact, m.nbody)
     pitch = log[:, c + L.LB_PITCH]
     boom = log[:, c + L.LB_BOOM]
     out = {

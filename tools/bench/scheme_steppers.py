@@ -73,7 +73,7 @@ def record_walk(runner: Runner, actuation: str, every: int = NR.WALK_SEGMENT_STE
     """One SEGMENT_S segment of the scheme's walk as _scheme_stepper steps it, stepped once one
     step at a time, untimed: its state every `every` steps (qpos, qvel, qacc_warmstart), the
     joint torques (N m, JOINTS order) its actuators applied in the step from each of them
-    (MjData.qfrc_actuator at the joints' dofs, as that step computed it), and the walk's means
+    (MjData.qfrc_applied at the joints' dofs, as that step handed them to MuJoCo), and the walk's means
     per step of contacts, constraint rows and solver iterations (`step_counts`). What the
     walk-matched native reference starts from (tools/bench/native_reference.py)."""
     start, seg = _scheme_segment(runner, actuation)
@@ -92,7 +92,7 @@ def record_walk(runner: Runner, actuation: str, every: int = NR.WALK_SEGMENT_STE
                 mujoco.mj_step(m, d)
                 counts.add(d)
                 if i % every == 0:
-                    out["joint_torque"].append(d.qfrc_actuator[robot.joint_dofadr].copy())
+                    out["joint_torque"].append(d.qfrc_applied[robot.joint_dofadr].copy())
     finally:
         runner.buf.log_into(None)
     for k in ("qpos", "qvel", "qacc_warmstart", "joint_torque"):

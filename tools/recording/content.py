@@ -70,7 +70,7 @@ def fk(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     so nothing is replayed; the world body (0) is the identity.
     """
     m = res.robot.model
-    poses = results.body_poses(res.log[rows], m.nu, m.nbody)
+    poses = results.body_poses(res.log[rows], res.robot.nact, m.nbody)
     n = len(poses)
     xpos = np.zeros((n, m.nbody, 3))
     xquat = np.zeros((n, m.nbody, 4))
@@ -106,7 +106,7 @@ def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
     the sole's centre on the floor; NaN while the foot carries under 1 N.
     """
     m = res.robot.model
-    fz = results.foot_normal_forces_N(res.log[rows], m.nu)
+    fz = results.foot_normal_forces_N(res.log[rows], res.robot.nact)
     n = len(fz)
     force = np.zeros((n, 2, 3))
     force[:, :, 2] = fz
@@ -174,7 +174,7 @@ def ledger_series(res: RunResult) -> dict:
     are the same accumulators the run's totals come from.
     """
     m = res.robot.model
-    return results.running_ledger_J(res.log, m.nu, m.nbody)
+    return results.running_ledger_J(res.log, res.robot.nact, m.nbody)
 
 
 def cot_so_far(res: RunResult, rows=slice(None)) -> np.ndarray:
