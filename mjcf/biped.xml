@@ -140,14 +140,19 @@
     <fixed name="ankle_l_extensor"><joint joint="ankle_l" coef="0.04"/></fixed>
   </tendon>
 
-  <!-- Actuators: MuJoCo's own force actuators, force = ctrl (gain 1, no bias, no
-       dynamics, no ctrl or force limits). robot/binding.py's one control callback
-       computes every actuator's force per step (the muscles on the tendons, the
-       cylinders on the joints with gear = the cylinder's crank radius, the same as the
-       muscles' moment arm) and writes it into ctrl; the pressure states (each bundle's
-       manifold pressure, each cylinder's pressure difference, Pa) are integrated in that
-       step (robot/layout.Buffers.PSTATE), not in MuJoCo's act. The scheme not in use
-       produces no force. -->
+  <!-- Actuators: the declaration of the robot's 18 actuators (name, transmission, gear),
+       as plain force actuators (gain 1, no bias, no dynamics, no ctrl or force limits):
+       the muscles on the tendons (gear 1), the cylinders on the joints with gear = the
+       cylinder's crank radius, the same as the muscles' moment arm. The model the runs step
+       has no MuJoCo actuator: robot/model.py reads each declaration's transmission and
+       deletes them before compiling, and robot/binding.py's one control callback computes
+       every actuator's length, velocity and force per step and hands the forces to MuJoCo as
+       generalized forces in qfrc_applied (the same qacc, bit for bit, as these actuators
+       with ctrl = force). robot/native_model.py turns the same declarations into native
+       MuJoCo actuators. The pressure states (each bundle's manifold pressure, each
+       cylinder's pressure difference, Pa) are integrated in the step
+       (robot/layout.Buffers.PSTATE), not in MuJoCo's act. The scheme not in use produces
+       no force. -->
   <actuator>
     <general name="hip_r_flexor" tendon="hip_r_flexor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>
     <general name="hip_r_extensor" tendon="hip_r_extensor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" ctrllimited="false" forcelimited="false"/>

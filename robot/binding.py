@@ -3,7 +3,7 @@
 One callback per step: `mjcb_control` runs the whole control step (robot/step_logic.py),
 which computes every actuator's force and hands the sum per joint to MuJoCo in MjData's
 qfrc_applied. The run model has no MuJoCo actuators (robot/model.py): MuJoCo's force
-actuators (force = ctrl, used until now) cost mj_step about 1 us of its ~9.6 for their
+actuators (force = ctrl, used until now) cost mj_step about 0.9 us of its ~9.6 for their
 transmission, moment matrix and qfrc_actuator, forces the step had already computed. The
 pressure states live in the binding's buffers (layout.Buffers.PSTATE) and are integrated
 inside the step.

@@ -10,8 +10,8 @@ tendon or joint, gear); the model the runs step has no MuJoCo actuator. `load` r
 declaration's transmission from the MjSpec, deletes the declarations and compiles the rest
 (`run_spec`): the control step (robot/step_logic.py) computes each actuator's length and
 velocity from the tendon or joint itself and hands the generalized forces to MuJoCo through
-qfrc_applied. MuJoCo's force actuators cost mj_step about 1 us of its 8.7 (per actuator:
-transmission, moment matrix, force and qfrc_actuator) for forces the step computed anyway.
+qfrc_applied. MuJoCo's force actuators cost mj_step about 0.9 us of 9.6 (standing pose: their
+transmission, moment matrix, forces and qfrc_actuator) for forces the step computed anyway.
 The package's actuator ids are the declarations' order (`RobotModel.nact`, 18); MuJoCo's
 m.nu of the run model is 0. robot/native_model.py turns the same declarations into native
 MuJoCo actuators.

@@ -1,7 +1,9 @@
 """A stand-alone MJCF of the robot on MuJoCo's native actuators, for viewers, MJX and dm_control.
 
-The project's own MJCF (mjcf/biped.xml) drives every actuator through `user` callbacks,
-so outside this package its robot has no force and collapses. This generator writes a
+The project's own MJCF (mjcf/biped.xml) declares its actuators as plain force actuators
+whose force this package's control step computes (its runs compile the model without them
+and hand the forces to MuJoCo in qfrc_applied: robot/model.py), so outside this package
+its robot has no force and collapses. This generator turns the same declarations into a
 variant that needs no callback:
 
 * each muscle becomes a native pressure actuator: ctrl = pressure command (Pa, 0 to the

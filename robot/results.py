@@ -146,7 +146,7 @@ def recruitment(res: RunResult) -> dict:
 
 
 def mujoco_energy(res: RunResult, o: dict) -> dict:
-    """How the actuators' work (MuJoCo's own actuator_force x velocity) splits into the
+    """How the actuators' work (MuJoCo's applied qfrc_applied x qvel at the joints) splits into the
     change of MuJoCo's kinetic + potential energy and what contacts, joint damping and
     friction dissipated: dissipated = work - delta(kinetic + potential)."""
     e0, e1 = res.meta["energy_start_J"], res.meta["energy_end_J"]

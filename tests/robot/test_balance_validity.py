@@ -14,9 +14,10 @@ from mckibben_biped.tools.cli.main import main
 
 
 def test_balance_column_matches_layout():
-    m = load().model
-    assert balance.balance_col(m.nu, m.nbody) == L.l_balance(m.nu, m.nbody)
-    assert L.l_balance(m.nu, m.nbody) + L.BALANCE_COLS == L.log_cols(m.nu, m.nbody)
+    robot = load()
+    m = robot.model
+    assert balance.balance_col(robot.nact, m.nbody) == L.l_balance(robot.nact, m.nbody)
+    assert L.l_balance(robot.nact, m.nbody) + L.BALANCE_COLS == L.log_cols(robot.nact, m.nbody)
 
 
 def test_slip_metric_on_an_analytic_log():
@@ -25,19 +26,19 @@ def test_slip_metric_on_an_analytic_log():
     robot = load()
     m = robot.model
     n = 1000
-    log = np.zeros((n, L.log_cols(m.nu, m.nbody)))
+    log = np.zeros((n, L.log_cols(robot.nact, m.nbody)))
     log[:, L.L_TIME] = np.arange(n) * 1e-3
     b = int(robot.leg_bodies[2])
-    c = L.l_pose(m.nu) + (b - 1) * L.POSE_STRIDE
+    c = L.l_pose(robot.nact) + (b - 1) * L.POSE_STRIDE
     log[:, c + 3] = 1.0                       # identity quaternion
     loaded = slice(300, 600)
-    log[loaded, L.l_touch(m.nu)] = 300.0
+    log[loaded, L.l_touch(robot.nact)] = 300.0
     log[:, c] = np.clip((np.arange(n) - 300) / 300, 0, 1) * 0.05
-    slips = validity.stance_slips(log, robot, m.nu, m.nbody, 1e-3)
+    slips = validity.stance_slips(log, robot, robot.nact, m.nbody, 1e-3)
     assert slips == [pytest.approx(0.05, abs=1e-3)]
     # a 20 ms unloaded gap inside the stance is a bounce, not two stances
-    log[450:470, L.l_touch(m.nu)] = 0.0
-    assert len(validity.stance_slips(log, robot, m.nu, m.nbody, 1e-3)) == 1
+    log[450:470, L.l_touch(robot.nact)] = 0.0
+    assert len(validity.stance_slips(log, robot, robot.nact, m.nbody, 1e-3)) == 1
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +77,7 @@ def test_free_pitch_walks_ten_metres(scheme):
     # every scheme walks the default gait validly (README, walking table)
     assert s["valid"], (scheme, s["invalid_reasons"])
     # the torso really is free and really is held: it moves, but within a few degrees
-    pitch = res.log[:, L.l_balance(res.robot.model.nu, res.robot.model.nbody)]
+    pitch = res.log[:, L.l_balance(res.robot.nact, res.robot.model.nbody)]
     assert 0.1 < s["torso_pitch_rms_deg"] < 3.0, s["torso_pitch_rms_deg"]
     assert np.max(np.abs(np.degrees(pitch))) < 15.0
     assert s["ledger_closure_rel"] < 1e-6

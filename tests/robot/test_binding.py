@@ -1,4 +1,4 @@
-"""The one control callback: bound to one MjData, forces handed over through ctrl."""
+"""The one control callback: bound to one MjData, forces handed over through qfrc_applied."""
 import mujoco
 import numpy as np
 import pytest
@@ -27,34 +27,42 @@ def test_a_second_mjdata_is_refused_while_bound(compiled):
     m = r.robot.model
     other = mujoco.MjData(m)
     initial_state(r.robot, other, cyc, cfg, 0.84)
+    mark = np.linspace(-3.0, 3.0, m.nv)   # what the other MjData's qfrc_applied holds: left as it is
+    other.qfrc_applied[:] = mark
     with pytest.raises(BindingError, match="not bound"):
         with r.binding:
             mujoco.mj_step(m, r.d, nstep=20)        # the bound one: steps normally
             step, acc = r.buf.S[L.S_STEP], r.buf.ACC.copy()
-            assert step == 20 and np.abs(r.d.ctrl).max() > 0.0
+            handed = r.d.qfrc_applied.copy()
+            assert step == 20 and np.abs(handed[r.robot.joint_dofadr]).max() > 0.0
             mujoco.mj_step(m, other, nstep=3)
             assert r.binding.refused() == 3
-            assert np.all(other.ctrl == 0.0) and np.all(other.actuator_force == 0.0)
+            np.testing.assert_array_equal(other.qfrc_applied, mark)
+            np.testing.assert_array_equal(r.d.qfrc_applied, handed)
             assert r.buf.S[L.S_STEP] == step and np.array_equal(r.buf.ACC, acc)
     assert r.binding.refused() == 0   # reported once
     assert mujoco.get_mjcb_control() is None
 
 
-def test_forces_reach_mujoco_through_ctrl_unchanged():
-    """MuJoCo's force actuators apply exactly what the step wrote (gain 1, no bias), so the
-    MuJoCo-side work actuator_force x actuator_velocity is of the computed forces."""
+def test_forces_reach_mujoco_through_qfrc_applied():
+    """The run model has no MuJoCo actuator and no act; the step's forces reach MuJoCo as
+    qfrc_applied at the joints' dofs (moment x force per actuator, summed), and the log's
+    tension is the force handed over (a tendon pulls with negative force)."""
     r = walking.runner(None)
     _ready(r)
     m = r.robot.model
-    assert m.na == 0   # no act: the pressure states are the step's own
+    assert m.na == 0 and m.nu == 0   # the pressure states are the step's own, the actuators too
     with r.binding:
         mujoco.mj_step(m, r.d, nstep=200)
-    assert np.abs(r.d.actuator_force).max() > 10.0
-    np.testing.assert_array_equal(r.d.actuator_force, r.d.ctrl)
-    # the last log row's tension is the force MuJoCo applied (a tendon pulls with negative force)
+    f = r.buf.FORCE
+    assert np.abs(f).max() > 10.0
+    for j, dof in enumerate(r.robot.joint_dofadr):
+        fl, ex = r.robot.muscle_act[j]
+        arm = r.robot.moment_arm_m[j]
+        assert r.d.qfrc_applied[dof] == (-arm) * f[fl] + arm * f[ex] + arm * f[r.robot.cylinder_act[j]]
     row = int(r.buf.S[L.S_STEP] - r.buf.S[L.S_LOG_BASE]) - 1
     for a in r.robot.muscle_act.ravel():
-        assert r.buf.LOG[row, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_FORCE] == -r.d.actuator_force[a]
+        assert r.buf.LOG[row, L.L_ACT0 + a * L.L_ACT_STRIDE + L.LA_FORCE] == -f[a]
 
 
 def test_model_with_user_actuators_is_refused(tmp_path):

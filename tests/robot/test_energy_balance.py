@@ -1,7 +1,6 @@
 """The second law in the fiber, and energy balances that can fail (and do when broken)."""
 import math
 
-import mujoco
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -10,8 +9,8 @@ from mckibben_biped.actuators import energetics as E
 from mckibben_biped.actuators import kernels as K
 from mckibben_biped.actuators.fiber import Fiber, FiberParams
 from mckibben_biped.actuators.units import psi_to_Pa
+from mckibben_biped.gaits import JOINTS, load_gait
 from mckibben_biped.robot import results
-from mckibben_biped.robot.model import default_model_path
 from mckibben_biped.robot.run import RunConfig
 from mckibben_biped.tools import walking
 
@@ -102,18 +101,29 @@ def test_walk_balances_close_with_any_return_pressure(tank_psi):
         assert s["charge_J"] > 0.0 and s["returned_J"] > 0.0
 
 
-def test_balance_fails_when_mujoco_applies_another_force(tmp_path):
-    """Break one term on purpose: the knee muscles get a MuJoCo force limit, so MuJoCo applies
-    less than the fluid side computes. The mechanical closure (fluid side against MjData's
-    actuator_force x actuator_velocity) and the supply closure must both see it."""
-    spec = mujoco.MjSpec.from_file(str(default_model_path()))
-    for a in spec.actuators:
-        if a.name.startswith("knee") and not a.name.endswith("cylinder"):
-            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            a.forcerange = np.array([-400.0, 0.0])
-    path = tmp_path / "clamped.xml"
-    path.write_text(spec.to_xml())
-    s = results.summary(walking.walk(RunConfig(actuation="bundle", duration_s=2.0, model=str(path))))
+def test_balance_fails_when_mujoco_applies_another_force():
+    """Break one term on purpose: after each control step the knees' generalized forces are cut
+    by a fifth before MuJoCo applies them, so MuJoCo applies less than the fluid side computes.
+    The mechanical closure (fluid side against MjData's qfrc_applied x qvel) and the supply
+    closure must both see it; the same run untouched closes."""
+    from mckibben_biped.robot.run import Runner
+    from mckibben_biped.robot.model import load
+    cfg = RunConfig(actuation="bundle", duration_s=1.0, compiled=False)
+    r = Runner(load(), compiled=False)
+    honest = results.summary(r.run(load_gait("walk"), cfg))
+    assert honest["mechanical_closure_rel"] < 1e-9 and honest["ledger_closure_rel"] < 1e-9
+    step = r.binding._installed
+    knees = [int(r.robot.joint_dofadr[j]) for j, jn in enumerate(JOINTS) if jn.startswith("knee")]
+
+    def cut(m, d):
+        step(m, d)
+        d.qfrc_applied[knees] *= 0.8
+
+    r.binding._installed = cut
+    try:
+        s = results.summary(r.run(load_gait("walk"), cfg))
+    finally:
+        r.binding._installed = step
     assert s["mechanical_closure_rel"] > 1e-3
     assert s["ledger_closure_rel"] > 1e-4
 

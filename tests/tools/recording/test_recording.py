@@ -122,7 +122,7 @@ def test_foot_transform_equals_mujoco(run_and_rrd):
         row = res.log[k]
         d.qpos[:] = 0.0
         d.qpos[0], d.qpos[1] = row[L.L_X], row[L.L_Z]
-        d.qpos[2] = row[L.l_balance(m.nu, m.nbody) + L.LB_PITCH]   # the torso's free pitch (rooty)
+        d.qpos[2] = row[L.l_balance(res.robot.nact, m.nbody) + L.LB_PITCH]   # the torso's free pitch (rooty)
         d.qpos[res.robot.joint_qadr] = row[L.L_Q:L.L_Q + 6]
         mujoco.mj_kinematics(m, d)
         for foot in ("foot_r", "foot_l"):
