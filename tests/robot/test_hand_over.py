@@ -90,6 +90,16 @@ def test_qfrc_applied_gives_mujocos_qacc_bit_for_bit(actuation):
     np.testing.assert_array_equal(r.d.qfrc_applied, dd.qfrc_actuator)
     np.testing.assert_array_equal(r.d.qacc, dd.qacc)
     np.testing.assert_array_equal(r.d.sensordata, dd.sensordata)
+    # and a whole step from there (no callback installed: the same forces stay applied)
+    q0 = r.d.qpos.copy()
+    mujoco.mj_step(md, dd, nstep=3)
+    mujoco.mj_step(r.robot.model, r.d, nstep=3)
+    assert not np.array_equal(r.d.qpos, q0)
+    for name in ("qpos", "qvel", "qacc"):
+        np.testing.assert_array_equal(getattr(r.d, name), getattr(dd, name))
+    _same_state(md, dd, r.d)
+    mujoco.mj_forward(md, dd)
+    mujoco.mj_forward(r.robot.model, r.d)
     # a wrong sum is seen: one muscle's force handed over with the other sign
     wrong = force.copy()
     wrong[0] = -wrong[0] if wrong[0] else 100.0
