@@ -102,6 +102,13 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
         ADOT[a] = -act[a] / tau_v   # actuators of the other scheme stay vented
     muscle = P[L.SCHEME] == L.SCHEME_MUSCLE
     commanded = muscle and P[L.MUSCLE_CMD] != 0.0
+    # The friction signs of the six pairs (their antagonists'), all taken before the bundles step:
+    # six independent tanh calls overlap, where one inside each pair's step waited on its
+    # speed and held the step up until it returned
+    sg = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if muscle and not commanded:
+        sg = (_ant_sign(0, JP, MP, TAU, avel), _ant_sign(1, JP, MP, TAU, avel), _ant_sign(2, JP, MP, TAU, avel),
+              _ant_sign(3, JP, MP, TAU, avel), _ant_sign(4, JP, MP, TAU, avel), _ant_sign(5, JP, MP, TAU, avel))
     for j in range(6):
         r = JP[j, L.J_ARM]
         tau_out = 0.0
@@ -129,7 +136,9 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
                     # opposite speeds (fixed tendons of opposite coefficients): the agonist's is minus
                     # the antagonist's, bit for bit, without a second tanh
                     v, vs = -avel[a], prm[BP_V_SLIP]
-                    if order == 1 and vs > 0.0 and vs == vs_ant and v == -v_ant:
+                    if order == 0:
+                        sgn = sg[j]
+                    elif vs > 0.0 and vs == vs_ant and v == -v_ant:
                         sgn = -sgn_ant
                     else:
                         sgn = K.friction_sign(v, vs)
@@ -168,6 +177,14 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
         if p1 < S[s_sup + SS_SIZE + SA_SIZE]:
             S[s_sup + SS_SIZE + SA_SIZE] = p1
     return q_supply
+
+
+@jit_inline
+def _ant_sign(j, JP, MP, TAU, avel):
+    """The friction sign of joint j's antagonist (the bundle that steps first: actuator_step)."""
+    s = 1 if TAU[j] >= 0.0 else 0
+    a = int(JP[j, L.J_ACT_FLEX + s])
+    return K.friction_sign(-avel[a], MP[2 * j + s, BP_V_SLIP])
 
 
 @jit_inline
