@@ -14,9 +14,15 @@ from .jit_modes import jit, jit_inline
 # Angle at which a McKibben muscle produces no force at rest: cos^2 = 1/3.
 MAGIC_ANGLE_RAD = math.acos(1.0 / math.sqrt(3.0))
 
+# The fits are cubics in four slots (bundle_params.FIT_SLOTS), but the compiled steps see the slots
+# as a slice of runtime length: the loops below ran as loops, a counter and a branch per term of
+# each fit in every Newton step. The four-term case is written out in the loop's own operations
+# and order (the first term still 0 x + c3), so it gives the loop's result bit for bit.
 @jit_inline
 def poly(coef, x):
     """Horner evaluation of sum_k coef[k] x^k."""
+    if coef.shape[0] == 4:
+        return (((0.0 * x + coef[3]) * x + coef[2]) * x + coef[1]) * x + coef[0]
     acc = 0.0
     for k in range(coef.shape[0] - 1, -1, -1):
         acc = acc * x + coef[k]
@@ -26,6 +32,14 @@ def poly(coef, x):
 @jit_inline
 def poly_dx(coef, x):
     """(sum_k coef[k] x^k, its derivative in x) by Horner together; the value is poly's, bit for bit."""
+    if coef.shape[0] == 4:
+        a3 = 0.0 * x + coef[3]
+        d3 = 0.0 * x + 0.0
+        a2 = a3 * x + coef[2]
+        d2 = d3 * x + a3
+        a1 = a2 * x + coef[1]
+        d1 = d2 * x + a2
+        return a1 * x + coef[0], d1 * x + a1
     acc = 0.0
     der = 0.0
     for k in range(coef.shape[0] - 1, -1, -1):

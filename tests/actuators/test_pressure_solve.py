@@ -130,3 +130,35 @@ def test_slope_form_gives_the_branch_value_bit_for_bit(p):
         for s in (-1.0, -0.4, 0.0, 0.9):
             t, gap, _ = K.branch_tension_fit_dp(p, fmax, dfmax, emax, demax, eps, s, FIB.r0_m, A, B, EI)
             assert (t, gap) == K.branch_tension_fit_k(p, fmax, emax, EI / emax, eps, s, FIB.r0_m, A, B)
+
+
+def _horner_loop(coef, x):
+    """poly_dx's loop, term by term in plain Python floats (the same IEEE operations)."""
+    acc, der = 0.0, 0.0
+    for c in reversed([float(v) for v in coef]):
+        der = der * x + acc
+        acc = acc * x + c
+    return acc, der
+
+
+def test_four_term_fits_give_the_loop_result_bit_for_bit():
+    """poly and poly_dx write the four-slot case out (the compiled step's cubic fits): the same
+    value and slope as the loop over the terms, bit for bit, for the fiber's own fits and
+    random cubics, at pressures over and beyond the range, zero of either sign, inf and NaN;
+    other lengths still go through the loop."""
+    rng = np.random.default_rng(7)
+    # the fiber's fits padded to the four slots, as bundle_params.bundle_row lays them out
+    coefs = [np.pad(c, (0, 4 - len(c))) for c in (FC, EC)] + [rng.normal(size=4) * 10.0 ** rng.uniform(-12, 3, size=4) for _ in range(20)]
+    xs = np.concatenate([np.linspace(-2.0, 2.0, 41) * P_MAX, rng.uniform(-1e9, 1e9, 200),
+                         [0.0, -0.0, 1e-300, np.inf, -np.inf, np.nan]])
+    for coef in coefs:
+        coef = np.ascontiguousarray(coef, dtype=float)
+        assert coef.shape == (4,)
+        for x in xs:
+            want = np.array(_horner_loop(coef, float(x)))
+            got = np.array(K.poly_dx(coef, x))
+            assert got.tobytes() == want.tobytes(), (coef, x)
+            assert np.float64(K.poly(coef, x)).tobytes() == want[:1].tobytes()
+    for n in (1, 2, 3, 5):
+        coef = rng.normal(size=n)
+        assert np.array(K.poly_dx(coef, 0.37)).tobytes() == np.array(_horner_loop(coef, 0.37)).tobytes()
