@@ -18,10 +18,24 @@ MAGIC_ANGLE_RAD = math.acos(1.0 / math.sqrt(3.0))
 # as a slice of runtime length: the loops below ran as loops, a counter and a branch per term of
 # each fit in every Newton step. The four-term case is written out in the loop's own operations
 # and order (the first term still 0 x + c3), so it gives the loop's result bit for bit.
+#
+# A linear fit padded with zeros (the default fiber's two fits) takes one multiply-add instead of
+# four, with the loop's result bit for bit: at a finite x the two zero terms leave a signed zero,
+# and a signed zero plus c1 != 0 is exactly c1, so the loop's value is c1 x + c0 and its slope
+# exactly c1. (At an infinite or NaN x, 0 x is NaN, and c1 = 0 leaves a zero whose sign the terms
+# decide: those go through the written-out form.) Each Newton step of the pressure solve
+# evaluates both fits, one after the other on its chain of dependent operations.
+@jit_inline
+def _padded_linear(coef, x):
+    return coef[3] == 0.0 and coef[2] == 0.0 and coef[1] != 0.0 and abs(x) < math.inf
+
+
 @jit_inline
 def poly(coef, x):
     """Horner evaluation of sum_k coef[k] x^k."""
     if coef.shape[0] == 4:
+        if _padded_linear(coef, x):
+            return coef[1] * x + coef[0]
         return (((0.0 * x + coef[3]) * x + coef[2]) * x + coef[1]) * x + coef[0]
     acc = 0.0
     for k in range(coef.shape[0] - 1, -1, -1):
@@ -33,6 +47,8 @@ def poly(coef, x):
 def poly_dx(coef, x):
     """(sum_k coef[k] x^k, its derivative in x) by Horner together; the value is poly's, bit for bit."""
     if coef.shape[0] == 4:
+        if _padded_linear(coef, x):
+            return coef[1] * x + coef[0], coef[1]
         a3 = 0.0 * x + coef[3]
         d3 = 0.0 * x + 0.0
         a2 = a3 * x + coef[2]

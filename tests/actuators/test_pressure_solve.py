@@ -142,15 +142,21 @@ def _horner_loop(coef, x):
 
 
 def test_four_term_fits_give_the_loop_result_bit_for_bit():
-    """poly and poly_dx write the four-slot case out (the compiled step's cubic fits): the same
-    value and slope as the loop over the terms, bit for bit, for the fiber's own fits and
-    random cubics, at pressures over and beyond the range, zero of either sign, inf and NaN;
+    """poly and poly_dx write the four-slot case out (the compiled step's cubic fits), and a padded
+    linear fit as one multiply-add: the same value and slope as the loop over the terms, bit for
+    bit, for the fiber's own (linear) fits, random cubics and padded lines with zeros of either
+    sign, at pressures over and beyond the range, tiny and huge, zero of either sign, inf and NaN;
     other lengths still go through the loop."""
     rng = np.random.default_rng(7)
     # the fiber's fits padded to the four slots, as bundle_params.bundle_row lays them out
     coefs = [np.pad(c, (0, 4 - len(c))) for c in (FC, EC)] + [rng.normal(size=4) * 10.0 ** rng.uniform(-12, 3, size=4) for _ in range(20)]
+    # padded linear fits (their one multiply-add), with zeros of either sign, and the cases that
+    # must not take it: c1 = 0 of either sign, a nonzero c2 or c3
+    for c0, c1 in ((2.5, -3e-6), (-1e-3, 4.0), (0.0, 1.0), (-0.0, -2.0), (7.0, 0.0), (7.0, -0.0), (-0.0, -0.0)):
+        for c2, c3 in ((0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (-0.0, -0.0), (1e-300, 0.0), (0.0, -1e-300)):
+            coefs.append(np.array([c0, c1, c2, c3]))
     xs = np.concatenate([np.linspace(-2.0, 2.0, 41) * P_MAX, rng.uniform(-1e9, 1e9, 200),
-                         [0.0, -0.0, 1e-300, np.inf, -np.inf, np.nan]])
+                         [0.0, -0.0, 1e-300, -1e-300, 1e300, -1e300, np.inf, -np.inf, np.nan]])
     for coef in coefs:
         coef = np.ascontiguousarray(coef, dtype=float)
         assert coef.shape == (4,)
