@@ -31,6 +31,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mckibben_biped.actuators.lru_store import LruStore
 from mckibben_biped.actuators.units import Pa_to_psi
 from mckibben_biped.robot import results
 from mckibben_biped.robot.run import CHUNK_STEPS, RunResult, is_cylinder
@@ -42,7 +43,8 @@ from mckibben_biped.tools.recording.cpu_sharing import SWITCH_S, _FastSwitching,
 APP_ID = "mckibben-biped"
 
 
-def _static_geometry(rec, rr, m):
+def _static_geometry(rr, m):
+    """(entity path, archetype) of every geom of the compiled model, in body coordinates."""
     for g in range(m.ngeom):
         b = int(m.geom_bodyid[g])
         gname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
@@ -54,24 +56,22 @@ def _static_geometry(rec, rr, m):
         rot = rr.Quaternion(xyzw=quat)
         if typ == mujoco.mjtGeom.mjGEOM_PLANE:
             hx, hy = (size[0] or 50.0), (size[1] or 50.0)
-            rec.log(path, rr.Boxes3D(half_sizes=[[hx, hy, 0.001]], centers=[pos - [0, 0, 0.001]],
-                                     colors=[color], fill_mode="solid"), static=True)
+            yield path, rr.Boxes3D(half_sizes=[[hx, hy, 0.001]], centers=[pos - [0, 0, 0.001]], colors=[color],
+                                   fill_mode="solid")
         elif typ == mujoco.mjtGeom.mjGEOM_BOX:
-            rec.log(path, rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=[rot], colors=[color],
-                                     fill_mode="solid"), static=True)
+            yield path, rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=[rot], colors=[color],
+                                   fill_mode="solid")
         elif typ == mujoco.mjtGeom.mjGEOM_CAPSULE or typ == mujoco.mjtGeom.mjGEOM_CYLINDER:
             R = np.empty(9)
             mujoco.mju_quat2Mat(R, m.geom_quat[g])
             axis = R.reshape(3, 3)[:, 2]
-            rec.log(path, rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]],
-                                        translations=[pos - size[1] * axis], quaternions=[rot],
-                                        colors=[color]), static=True)
+            yield path, rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[pos - size[1] * axis],
+                                      quaternions=[rot], colors=[color])
         elif typ == mujoco.mjtGeom.mjGEOM_SPHERE:
-            rec.log(path, rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], centers=[pos], colors=[color],
-                                          fill_mode="solid"), static=True)
+            yield path, rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], centers=[pos], colors=[color], fill_mode="solid")
         elif typ == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
-            rec.log(path, rr.Ellipsoids3D(half_sizes=[size], centers=[pos], quaternions=[rot], colors=[color],
-                                          fill_mode="solid"), static=True)
+            yield path, rr.Ellipsoids3D(half_sizes=[size], centers=[pos], quaternions=[rot], colors=[color],
+                                        fill_mode="solid")
 
 
 def blueprint(actuation: str):
@@ -204,24 +204,22 @@ class Recording:
         return n - self._sent >= self.batch_rows
 
     def _opening(self, rr):
-        """The static content in three pieces (each a few ms): stream and blueprint, geometry,
-        series names and styles."""
+        """The static content: stream, blueprint, properties, geometry, names and styles
+        (about 1 ms, most of it made once per process)."""
         rec = rr.RecordingStream(APP_ID, send_properties=False)
-        rec.save(self._tmp, default_blueprint=blueprint(self.config.actuation))
+        _save(rec, self._tmp, self.config.actuation)
         _send_properties(rec, rr, self.config)
+        rec.send_chunks(_static_chunks(rr, self.robot, self.config.actuation))
         self._rec = rec
-        yield True
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        _static_geometry(rec, rr, self.robot.model)
-        yield True
-        _static_styles(rec, rr, self.robot, self.config.actuation)
-        rec.flush()   # rows logged with log() wait in rerun's batcher; out of it now, not at the end
+        rec.flush()   # out of rerun's batcher now, not at the end
         yield True
 
     def _send(self, rr, log):
         if len(log) > self._sent:
             if self._rows is None:
-                self._rows = Rows(rr, self.robot, self.config.actuation, self.every_n, self.scalar_every)
+                key = ("rows", id(self.robot), self.config.actuation, self.every_n, self.scalar_every)
+                self._rows = _once(key, lambda: (self.robot, Rows(rr, self.robot, self.config.actuation, self.every_n,
+                                                                  self.scalar_every)))
             self._rows.send(self._rec, D.LogView(self.robot, self.config, log), self._sent, len(log))
             self._sent = len(log)
 
@@ -279,17 +277,71 @@ def _send_properties(rec, rr, config):
         config_json=json.dumps(dataclasses.asdict(config), default=str)))
 
 
-def _static_styles(rec, rr, robot, actuation: str):
-    """Names, colours and plot styles of every temporal entity, logged once as static."""
+def _static_styles(rr, robot, actuation: str):
+    """(entity path, archetype): names, colours and plot styles of every temporal entity."""
     if not is_cylinder(actuation):
-        rec.log("world/muscles", rr.LineStrips3D.from_fields(
-            radii=[0.012], labels=[n for _, n in results.labels_for(robot, actuation)], show_labels=False),
-            static=True)
-    rec.log("world/grf", rr.Arrows3D.from_fields(colors=[[20, 160, 60]], radii=[0.01],
-                                                  labels=["foot_r", "foot_l"], show_labels=False), static=True)
-    rec.log("grf/vertical", rr.SeriesLines(names=["foot_r", "foot_l"]), static=True)
+        yield "world/muscles", rr.LineStrips3D.from_fields(
+            radii=[0.012], labels=[n for _, n in results.labels_for(robot, actuation)], show_labels=False)
+    yield "world/grf", rr.Arrows3D.from_fields(colors=[[20, 160, 60]], radii=[0.01], labels=["foot_r", "foot_l"],
+                                               show_labels=False)
+    yield "grf/vertical", rr.SeriesLines(names=["foot_r", "foot_l"])
     for ent, (names, _, step) in D.series_layout(robot, actuation).items():
-        rec.log(ent, rr.SeriesLines(names=names, interpolation_mode="StepAfter" if step else "Linear"), static=True)
+        yield ent, rr.SeriesLines(names=names, interpolation_mode="StepAfter" if step else "Linear")
+
+
+# What a recording holds whatever the run, made once per process and sent to every recording
+# as it is (docs/recording.md, Cost): building rerun's archetypes and blueprint objects is
+# Python work of ~7 ms per recording, sending the finished chunks ~0.3 ms.
+_MADE = LruStore()
+
+
+def _once(key, make):
+    hit = _MADE.get(key)
+    if hit is None:
+        hit = make()
+        _MADE.put(key, hit, max_items=16)
+    return hit[1]
+
+
+def _static_chunks(rr, robot, actuation: str) -> list:
+    """The static content as rerun chunks: view coordinates, the model's geoms, the names and
+    styles of every temporal entity (one static row each, as `log(..., static=True)` writes)."""
+    from rerun.chunk import Chunk
+
+    def make():
+        parts = [("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP), *_static_geometry(rr, robot.model),
+                 *_static_styles(rr, robot, actuation)]
+        return robot, [Chunk.from_columns(path, indexes=[], columns=[
+            b.partition([len(b.as_arrow_array())]) for b in arch.as_component_batches()]) for path, arch in parts]
+    return _once(("static", id(robot), actuation), make)
+
+
+def _blueprint_chunks(actuation: str) -> list:
+    """blueprint(actuation) as the blueprint store's chunks (rerun's own .rbl writer, read back)."""
+    import tempfile
+
+    from rerun.chunk import RrdReader
+
+    def make():
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "blueprint.rbl"
+            blueprint(actuation).save(APP_ID, path)
+            reader = RrdReader(path)
+            return None, [c._internal for c in reader.stream(store=reader.blueprints()[0]).to_chunks()]
+    return _once(("blueprint", actuation), make)
+
+
+def _save(rec, path, actuation: str):
+    """rec.save(path, default_blueprint=blueprint(actuation)) with the blueprint's chunks made
+    once per process: the same calls rerun's save() makes (a blueprint stream into memory, handed
+    to the file sink as the default blueprint), its rows sent as made instead of built anew."""
+    import rerun_bindings as bindings
+
+    bp = bindings.new_blueprint(application_id=APP_ID, make_default=False, make_thread_default=False,
+                                default_enabled=True)
+    storage = bindings.memory_recording(recording=bp)
+    bindings.send_chunks(_blueprint_chunks(actuation), recording=bp)
+    bindings.save(path=str(path), default_blueprint=storage, recording=rec.to_native(), write_footer=True)
 
 
 def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None) -> Path:
