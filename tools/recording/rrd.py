@@ -115,7 +115,7 @@ class Recording:
     (~5 ms for 0.5 s of sim on the development machine), so Python on the second core is
     free then, but when the chunk ends the run's thread needs the GIL back at once. So the
     writer does one short piece of work per chunk, started by feed() just as the next chunk
-    begins: a part of the static content (blueprint, geometry, styles), or the rows logged so
+    begins: the static content (blueprint, geometry, styles; made once per process), or the rows logged so
     far once there are BATCH_S of them. While a recording is open the interpreter's switch
     interval is SWITCH_S (0.1 ms) instead of 5 ms (_FastSwitching): a piece that runs past the chunk's
     end then holds the run's thread up for at most that. Knowing how long the run is
@@ -181,7 +181,7 @@ class Recording:
                     self._send(rr, final.log)
                     return
                 if next(opening, False):
-                    continue          # one piece per chunk: this one was part of the opening
+                    continue          # one piece per chunk: this one was the opening
                 log = self._fed
                 if log is not None and self._due(len(log)):
                     self._send(rr, log)

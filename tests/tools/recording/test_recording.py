@@ -337,3 +337,41 @@ def test_recording_threads_under_sched_batch_and_the_run_thread_not(tmp_path):
     assert policies.get("writer") == os.SCHED_BATCH
     assert policies.get("file_writer") == {os.SCHED_BATCH}
     assert os.sched_getscheduler(0) == before != os.SCHED_BATCH
+
+
+def _blueprint_content(path):
+    """The blueprint store of a file: sorted (kind of entity, component, value) with the ids
+    that rerun draws anew for every blueprint object (views', containers') taken out."""
+    import re
+    reader = RrdReader(str(path))
+    uuid = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
+    out = []
+    for ch in reader.stream(store=reader.blueprints()[0]):
+        rb = ch.to_record_batch()
+        kind = uuid.sub("ID", str(ch.entity_path))
+        for n in rb.schema.names:
+            if ":" in n and not n.endswith(("contents", "root_container")):   # those hold the ids
+                out.append((kind, n, str(rb.column(n).to_pylist())))
+    return sorted(out)
+
+
+def test_static_content_made_once_is_what_each_recording_holds(tmp_path):
+    """The blueprint, geometry and styles are made once per process and sent to every
+    recording as made: a second and a third recording in the process hold the same static
+    entities and the same blueprint as a file written by rerun's own save() with the blueprint
+    built for it."""
+    res = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=0.6))
+    for name in ("first", "second", "third"):
+        recording.write_rrd(res, tmp_path / f"{name}.rrd")
+    ref = rr.RecordingStream(recording.APP_ID, send_properties=False)
+    ref.save(tmp_path / "ref.rrd", default_blueprint=recording.blueprint("bundle"))
+    ref.disconnect()
+    want = _blueprint_content(tmp_path / "ref.rrd")
+    assert len(want) > 30 and any("display_name" in c and "joint angle right" in v for _, c, v in want)
+    static = [_read(tmp_path / f"{name}.rrd")[1] for name in ("first", "second", "third")]
+    for name, st in zip(("second", "third"), static[1:]):
+        assert _blueprint_content(tmp_path / f"{name}.rrd") == want, name
+        assert st.keys() == static[0].keys(), name
+        for ent, cols in static[0].items():
+            assert {c: str(v) for c, v in st[ent].items()} == {c: str(v) for c, v in cols.items()}, (name, ent)
+    assert "/world/floor" in static[2] and "/world/robot/torso/torso_box" in static[2]
