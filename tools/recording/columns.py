@@ -1,6 +1,6 @@
 """A run's log rows as rerun component columns, a piece of rows at a time (tools/recording/rrd.py
 writes them): entity paths, descriptors and Arrow types worked out once per recording, every
-column handed to rerun (the call `send_columns` makes) as an Arrow array of the component's own type."""
+column handed to `send_columns` as an Arrow array of the component's own type."""
 from __future__ import annotations
 
 import mujoco
@@ -50,13 +50,12 @@ def _xyzw(wxyz):
 
 
 class Rows:
-    """Sends log rows of a run, a piece at a time, one rerun chunk per entity.
+    """Sends log rows of one run, a piece at a time, through `send_columns`.
 
     What does not depend on the rows (entity paths, component descriptors, Arrow types, which
-    log columns each series reads) is worked out once here (and a Rows serves every recording
-    of its robot, scheme and rates in a process), so a piece costs a few array operations per
-    time grid and one chunk per entity, every column handed over as an Arrow array of the
-    component's own type (nothing left for rerun to convert or validate).
+    log columns each series reads) is worked out once here, so a piece costs a few array
+    operations per time grid and one send_columns per entity, every column handed over as an
+    Arrow array of the component's own type (nothing left for rerun to convert or validate).
     """
 
     def __init__(self, rr, robot, actuation: str, every_n: int, scalar_every: int):
@@ -75,30 +74,15 @@ class Rows:
         self.d_vectors, self.d_origins = rr.Arrows3D.descriptor_vectors(), rr.Arrows3D.descriptor_origins()
         self.d_scalars = rr.Scalars.descriptor_scalars()
         self._offsets = {}
-        import rerun_bindings
-        self._native_send = rerun_bindings.send_arrow_chunk
 
-    def _list(self, values, n: int, k: int):
-        """n rows of k values each: `values`, an Arrow array of the component's type, as the
-        list array rerun stores a component column as."""
-        import pyarrow as pa
+    def _column(self, descriptor, values, n: int, k: int):
+        """A component column of n rows of k values each: `values`, an Arrow array of the
+        component's type."""
         offsets = self._offsets.get((n, k))
         if offsets is None:   # an Arrow array: ListArray.from_arrays converts a numpy one every time (~15 us)
+            import pyarrow as pa
             offsets = self._offsets[(n, k)] = pa.array(np.arange(0, n * k + 1, k, dtype=np.int32))
-        return pa.ListArray.from_arrays(offsets, values)
-
-    def _chunk(self, rec, entity: str, times, columns):
-        """One rerun chunk: `columns` ((descriptor, values, n, k), ...) at `times` (an Arrow
-        duration array). What rr.send_columns hands to rerun's bindings, without its per-call
-        wrapping (ComponentColumn, TimeColumn, length checks, ~40 us a call, 20 calls a piece):
-        the columns here are made to fit. An error raises instead of becoming a logged warning,
-        so that a recording that lost a chunk fails (Recording.finish removes it)."""
-        self._native_send(entity, timelines={TIMELINE: times},
-                          components={d: self._list(v, n, k) for d, v, n, k in columns}, recording=rec.to_native())
-
-    @staticmethod
-    def _times(rr, t):
-        return rr.TimeColumn(TIMELINE, duration=t).as_arrow_array()
+        return self.rr.ComponentColumn(descriptor, _Arrow(values), offsets=offsets)
 
     def send(self, rec, res, lo: int, hi: int):
         """Send log rows [lo, hi) of `res` (a RunResult or content.LogView)."""
@@ -107,50 +91,58 @@ class Rows:
         t = results.time_s(res.log)
         rows3 = _rows(lo, hi, self.every_n)
         n = len(t[rows3])
-        frames = None
         if n:
-            xpos, xquat, xmat = frames = D.fk(res, rows3)
-            times = self._times(rr, t[rows3])
+            xpos, xquat, xmat = D.fk(res, rows3)
+            idx = [rr.TimeColumn(TIMELINE, duration=t[rows3])]
             # every body's poses in one Arrow array for translations and one for quaternions, sliced per body
             tr = _fixed(np.ascontiguousarray(xpos[:, 1:].transpose(1, 0, 2), dtype=np.float32), self.vec3)
             q = _fixed(np.ascontiguousarray(_xyzw(xquat[:, 1:]).transpose(1, 0, 2), dtype=np.float32), self.quat)
             for b, ent in enumerate(self.bodies):
-                self._chunk(rec, ent, times, ((self.d_translation, tr.slice(b * n, n), n, 1),
-                                              (self.d_quaternion, q.slice(b * n, n), n, 1)))
+                rec.send_columns(ent, indexes=idx, columns=[self._column(self.d_translation, tr.slice(b * n, n), n, 1),
+                                                            self._column(self.d_quaternion, q.slice(b * n, n), n, 1)])
             if self.muscles:
                 strips = D.muscle_points(res, xpos, xmat)                          # (F, 12, 2, 3)
                 p = results.pressures_Pa(res.log[rows3], res.robot, res.config.actuation)
                 nm = p.shape[1]
                 colors = pa.array(_packed(D.pressure_colors(p.reshape(-1), res.config.supply_Pa)))
-                self._chunk(rec, "world/muscles", times, ((self.d_strips, _segments(rr, strips.reshape(n * nm, 2, 3)), n, nm),
-                                                          (self.d_colors, colors, n, nm)))
+                rec.send_columns("world/muscles", indexes=idx, columns=[
+                    self._column(self.d_strips, _segments(rr, strips.reshape(n * nm, 2, 3)), n, nm),
+                    self._column(self.d_colors, colors, n, nm)])
         rowsg = _rows(lo, hi, self.grf_every)
         n = len(t[rowsg])
         if n:
-            # the GRF grid is a subset of the 3D grid (grf_every a multiple of every_n): its frames' poses are those
-            sub = None
-            if frames is not None and self.grf_every % self.every_n == 0:
-                sub = tuple(a[(rowsg.start - rows3.start) // self.every_n::self.grf_every // self.every_n][:n]
-                            for a in frames)
-            force, point = D.grf(res, rowsg, sub)
-            times = self._times(rr, t[rowsg])
+            force, point = D.grf(res, rowsg)
+            idx = [rr.TimeColumn(TIMELINE, duration=t[rowsg])]
             gone = np.isnan(point)
             origin = np.where(gone, 0.0, point).astype(np.float32).reshape(-1)
             vec = np.where(gone, 0.0, force * D.GRF_SCALE_M_PER_N).astype(np.float32).reshape(-1)
-            self._chunk(rec, "world/grf", times, ((self.d_vectors, _fixed(vec, self.vec3), n, 2),
-                                                  (self.d_origins, _fixed(origin, self.vec3), n, 2)))
-            self._chunk(rec, "grf/vertical", times,
-                        ((self.d_scalars, pa.array(np.ascontiguousarray(force[:, :, 2]).reshape(-1)), n, 2),))
+            rec.send_columns("world/grf", indexes=idx, columns=[
+                self._column(self.d_vectors, _fixed(vec, self.vec3), n, 2),
+                self._column(self.d_origins, _fixed(origin, self.vec3), n, 2)])
+            rec.send_columns("grf/vertical", indexes=idx, columns=[
+                self._column(self.d_scalars, pa.array(np.ascontiguousarray(force[:, :, 2]).reshape(-1)), n, 2)])
         rowss = _rows(lo, hi, self.scalar_every)
         n = len(t[rowss])
         if n:
-            times = self._times(rr, t[rowss])
+            idx = [rr.TimeColumn(TIMELINE, duration=t[rowss])]
             for ent, v in self.series.values(res, rowss).items():
                 k = v.shape[1]
-                self._chunk(rec, ent, times, ((self.d_scalars, pa.array(np.ascontiguousarray(v).reshape(-1)), n, k),))
+                rec.send_columns(ent, indexes=idx, columns=[
+                    self._column(self.d_scalars, pa.array(np.ascontiguousarray(v).reshape(-1)), n, k)])
 
 
 def _fixed(values: np.ndarray, arrow_type):
     """values (..., k), flattened into an Arrow fixed-size-list array of `arrow_type` (k per item)."""
     import pyarrow as pa
     return pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), type=arrow_type)
+
+
+class _Arrow:
+    """An Arrow array of a component's own type, as rerun's ComponentBatchLike."""
+    __slots__ = ("array",)
+
+    def __init__(self, array):
+        self.array = array
+
+    def as_arrow_array(self):
+        return self.array
