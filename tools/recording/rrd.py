@@ -331,16 +331,39 @@ def _blueprint_chunks(actuation: str) -> list:
     return _once(("blueprint", actuation), make)
 
 
+_BINDINGS_USED = ("new_blueprint", "memory_recording", "send_chunks", "save")
+
+
+def _internals_present() -> bool:
+    """Whether rerun-sdk still has the binding calls `_save` uses (checked, not assumed: they are
+    not rerun's public API, and a rerun other than the pinned 0.41 may lack them)."""
+    try:
+        import rerun_bindings as bindings
+    except ImportError:
+        return False
+    return all(hasattr(bindings, n) for n in _BINDINGS_USED)
+
+
 def _save(rec, path, actuation: str):
     """rec.save(path, default_blueprint=blueprint(actuation)) with the blueprint's chunks made
     once per process: the same calls rerun's save() makes (a blueprint stream into memory, handed
-    to the file sink as the default blueprint), its rows sent as made instead of built anew."""
+    to the file sink as the default blueprint), its rows sent as made instead of built anew.
+    Without those internals, rerun's public save() writes the same file at the old cost."""
+    chunks = None
+    if _internals_present():
+        try:
+            chunks = _blueprint_chunks(actuation)
+        except AttributeError:   # Chunk._internal gone: nothing has been written yet
+            chunks = None
+    if chunks is None:
+        rec.save(path, default_blueprint=blueprint(actuation))
+        return
     import rerun_bindings as bindings
 
     bp = bindings.new_blueprint(application_id=APP_ID, make_default=False, make_thread_default=False,
                                 default_enabled=True)
     storage = bindings.memory_recording(recording=bp)
-    bindings.send_chunks(_blueprint_chunks(actuation), recording=bp)
+    bindings.send_chunks(chunks, recording=bp)
     bindings.save(path=str(path), default_blueprint=storage, recording=rec.to_native(), write_footer=True)
 
 

@@ -375,3 +375,20 @@ def test_static_content_made_once_is_what_each_recording_holds(tmp_path):
         for ent, cols in static[0].items():
             assert {c: str(v) for c, v in st[ent].items()} == {c: str(v) for c, v in cols.items()}, (name, ent)
     assert "/world/floor" in static[2] and "/world/robot/torso/torso_box" in static[2]
+
+
+def test_recording_without_rerun_internals_falls_back_to_public_save(tmp_path, monkeypatch):
+    """Where rerun-sdk lacks the binding calls the cached blueprint goes through, rerun's public
+    save() writes the blueprint: the file holds the same blueprint as with the cached path."""
+    from mckibben_biped.tools.recording import rrd
+    res = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=0.3))
+    recording.write_rrd(res, tmp_path / "cached.rrd")
+    calls = []
+    monkeypatch.setattr(rrd, "_internals_present", lambda: False)
+    monkeypatch.setattr(rrd, "_blueprint_chunks", lambda a: calls.append(a))
+    recording.write_rrd(res, tmp_path / "public.rrd")
+    assert calls == []   # the cached chunks were not asked for
+    want = _blueprint_content(tmp_path / "cached.rrd")
+    assert len(want) > 30
+    assert _blueprint_content(tmp_path / "public.rrd") == want
+    assert _read(tmp_path / "public.rrd")[1].keys() == _read(tmp_path / "cached.rrd")[1].keys()
