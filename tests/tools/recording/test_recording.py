@@ -369,6 +369,18 @@ def test_static_content_made_once_is_what_each_recording_holds(tmp_path):
     want = _blueprint_content(tmp_path / "ref.rrd")
     assert len(want) > 30 and any("display_name" in c and "joint angle right" in v for _, c, v in want)
     static = [_read(tmp_path / f"{name}.rrd")[1] for name in ("first", "second", "third")]
+    # the static entities as rerun's log(..., static=True) writes the same archetypes, built anew
+    from mckibben_biped.tools.recording import static_content as sc
+    logged = rr.RecordingStream(recording.APP_ID, send_properties=False)
+    logged.save(tmp_path / "logged.rrd")
+    logged.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    for path, arch in [*sc._static_geometry(rr, res.robot.model), *sc._static_styles(rr, res.robot, "bundle")]:
+        logged.log(path, arch, static=True)
+    logged.disconnect()
+    ref_static = _read(tmp_path / "logged.rrd")[1]
+    assert len(ref_static) > 20
+    for ent, cols in ref_static.items():
+        assert {c: str(v) for c, v in static[0][ent].items()} == {c: str(v) for c, v in cols.items()}, ent
     for name, st in zip(("second", "third"), static[1:]):
         assert _blueprint_content(tmp_path / f"{name}.rrd") == want, name
         assert st.keys() == static[0].keys(), name
@@ -380,15 +392,23 @@ def test_static_content_made_once_is_what_each_recording_holds(tmp_path):
 def test_recording_without_rerun_internals_falls_back_to_public_save(tmp_path, monkeypatch):
     """Where rerun-sdk lacks the binding calls the cached blueprint goes through, rerun's public
     save() writes the blueprint: the file holds the same blueprint as with the cached path."""
-    from mckibben_biped.tools.recording import rrd
+    from mckibben_biped.tools.recording import static_content as sc
     res = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=0.3))
     recording.write_rrd(res, tmp_path / "cached.rrd")
-    calls = []
-    monkeypatch.setattr(rrd, "_internals_present", lambda: False)
-    monkeypatch.setattr(rrd, "_blueprint_chunks", lambda a: calls.append(a))
-    recording.write_rrd(res, tmp_path / "public.rrd")
-    assert calls == []   # the cached chunks were not asked for
     want = _blueprint_content(tmp_path / "cached.rrd")
     assert len(want) > 30
-    assert _blueprint_content(tmp_path / "public.rrd") == want
-    assert _read(tmp_path / "public.rrd")[1].keys() == _read(tmp_path / "cached.rrd")[1].keys()
+    calls = []
+    with monkeypatch.context() as mp:   # the bindings missing: the cached chunks are not asked for
+        mp.setattr(sc, "_internals_present", lambda: False)
+        mp.setattr(sc, "_blueprint_chunks", lambda a: calls.append(a))
+        recording.write_rrd(res, tmp_path / "public.rrd")
+    assert calls == []
+
+    def changed(a):   # the internals there but changed (Chunk._internal gone)
+        raise AttributeError("'Chunk' object has no attribute '_internal'")
+    with monkeypatch.context() as mp:
+        mp.setattr(sc, "_blueprint_chunks", changed)
+        recording.write_rrd(res, tmp_path / "changed.rrd")
+    for name in ("public", "changed"):
+        assert _blueprint_content(tmp_path / f"{name}.rrd") == want, name
+        assert _read(tmp_path / f"{name}.rrd")[1].keys() == _read(tmp_path / "cached.rrd")[1].keys(), name
