@@ -36,7 +36,7 @@ from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import wrapper as dm_wrapper
 
 from mckibben_biped.actuators.bundle import BS_N_ACT
-from mckibben_biped.robot import env_step as ES
+from mckibben_biped.robot import env_step as ES, layout as L
 from mckibben_biped.robot import model as robot_model
 from mckibben_biped.robot.binding import Binding, BindingError
 from mckibben_biped.robot.run import CAPSULE_RADIUS_M, FALL_TORSO_Z_M, is_cylinder
@@ -75,7 +75,7 @@ class BipedPhysics(dm_mujoco.Physics):
         # the raw MuJoCo structs: the readings below index them directly (dm_control's
         # wrapper attributes cost microseconds each, and an env step reads a dozen)
         physics._m, physics._d = m, d = physics.model.ptr, physics.data.ptr
-        physics.buffers = ES.env_buffers(m)
+        physics.buffers = ES.env_buffers(m, robot.nact)
         physics.binding = Binding(m, d, physics.buffers, compiled=compiled)
         # what the binding installs (and MuJoCo's get_mjcb_control then returns): the per-step
         # check compares the installed callback with it
@@ -109,8 +109,11 @@ class BipedPhysics(dm_mujoco.Physics):
         this MjData since the last one (a raw mj_forward or mj_step while the callback sat
         installed), that the callback installed is ours (otherwise it is installed for these
         steps only, and what was there is restored), and afterwards that it ran once per
-        physics step. A failed check raises BindingError; the steps never run silently
-        without the hydraulics.
+        physics step, and that nothing wrote qfrc_applied at the actuated dofs between steps
+        (robot/binding.py: perturb through the root's dofs or xfrc_applied). A failed check
+        raises BindingError; the steps never run silently without the hydraulics. With
+        actuation disabled (mjDSBL_ACTUATION) no control step runs, and the last hand-over
+        is taken back first (ES.drop_hand_over): no actuator force, as MuJoCo's actuators gave.
         """
         if self._announced == nstep:   # the task's action write did begin_step (one compiled call)
             self._announced = 0
@@ -119,6 +122,13 @@ class BipedPhysics(dm_mujoco.Physics):
             stray = ES.begin_step(self._S, self._gate, nstep)   # the control-step count check
             if stray:
                 self.refuse_stray(stray)
+        if self._m.opt.disableflags & _NO_ACTUATION:
+            # MuJoCo runs no control callback then but still adds qfrc_applied: the last
+            # hand-over is taken back, so that disabled actuation means no actuator force
+            ES.drop_hand_over(self.buffers, self._d, self._dadr)
+            with self.check_invalid_state():
+                mujoco.mj_step(self._m, self._d, nstep)
+            return
         with self.check_invalid_state():
             if (self._resident or self._held) and mujoco.get_mjcb_control() is self._cb:
                 mujoco.mj_step(self._m, self._d, nstep)
@@ -129,6 +139,8 @@ class BipedPhysics(dm_mujoco.Physics):
             self._gate[1] = self._count[0]
             raise BindingError(f"the package's control step ran {ran:g} time(s) in {nstep} physics step(s): "
                                "another control callback replaced it while MuJoCo stepped")
+        if self._S[L.S_OVERWRITTEN]:   # qfrc_applied written at an actuated dof between steps
+            self.binding.check()
 
     def refuse_stray(self, stray: float):
         """Raise for control steps that ran on this MjData outside its steps (ES.begin_step)."""

@@ -9,9 +9,14 @@ pressure states live in the binding's buffers (layout.Buffers.PSTATE) and are in
 inside the step.
 
 qfrc_applied at the six actuated joint dofs belongs to the bound MjData's control step: each
-step overwrites it. After a binding leaves it still holds the last step's forces (MuJoCo
-would apply them again to a step taken outside the binding: reset them, or mj_resetData,
-before stepping the MjData some other way); the other dofs' entries are never touched.
+step overwrites it, keeps what it handed over and books that as the work MuJoCo applied.
+A write there between steps would be a force the ledger never sees: the next step finds it
+(qfrc_applied no longer the kept torques), counts the step, and `check()` raises
+BindingError (the run loop checks after every chunk). Perturb the robot through the other
+dofs' qfrc_applied (the root's: never touched) or through xfrc_applied. After a binding
+leaves, qfrc_applied still holds the last step's forces (MuJoCo would apply them again to a
+step taken outside the binding: reset them, or mj_resetData, before stepping the MjData
+some other way).
 
 Two paths through the same step:
 - compiled: a numba cfunc handed to mujoco.set_mjcb_control as a ctypes function pointer.
@@ -22,8 +27,9 @@ Two paths through the same step:
 The cfunc's arrays are the bound MjData's, whatever MjData MuJoCo passes, so it compares
 the MjData pointer it is called with against the bound one's address and refuses any
 other: it does nothing (that MjData gets no actuator force: its qfrc_applied is left as it
-is, whatever it holds) and counts the refusal in the buffers; the binding raises BindingError on `check()` and
-when its `with` block ends, and the run loop checks after every chunk.
+is, whatever it holds) and counts the refusal in the buffers; the binding raises
+BindingError on `check()` and when its `with` block ends, and the run loop checks after
+every chunk.
 
 The callbacks are global to the process, so only one binding may be active: a second
 `with` is refused with a clear error, and leaving restores what was installed before.
@@ -201,14 +207,26 @@ class Binding:
         """Control steps refused so far: MuJoCo called the callback with another MjData."""
         return int(self.buf.S[L.S_REFUSED])
 
+    def overwritten(self) -> int:
+        """Control steps that found qfrc_applied at a joint dof changed since the last hand-over."""
+        return int(self.buf.S[L.S_OVERWRITTEN])
+
     def check(self):
-        """Raise if any step of another MjData reached this binding's callback."""
+        """Raise if any step of another MjData reached this binding's callback, or if something
+        wrote qfrc_applied at the actuated joint dofs between steps."""
         n = self.refused()
         if n:
             self.buf.S[L.S_REFUSED] = 0.0
             raise BindingError(f"MuJoCo stepped an MjData this binding is not bound to ({n} control "
                                "step(s) refused: that MjData got no actuator forces); step the bound "
                                "MjData, or bind the other one in its own `with Binding(...)` block")
+        n = self.overwritten()
+        if n:
+            self.buf.S[L.S_OVERWRITTEN] = 0.0
+            raise BindingError(f"qfrc_applied at an actuated joint dof was written between control steps "
+                               f"({n} step(s) found it changed): the control step owns those entries and "
+                               "overwrote the write, which MuJoCo applied for one step outside the ledger; "
+                               "perturb through the root's dofs or xfrc_applied")
 
     def __enter__(self):
         if Binding._active is not None:
@@ -230,6 +248,6 @@ class Binding:
             if self._timer is not None:
                 self._timer.value = self._saved_timer
             Binding._active = None
-        if exc_type is None and self.buf.S[L.S_REFUSED]:
+        if exc_type is None and (self.buf.S[L.S_REFUSED] or self.buf.S[L.S_OVERWRITTEN]):
             self.check()
         return False

@@ -22,13 +22,15 @@ from mckibben_biped.actuators.bundle import BP_N, BP_P_TANK, BS_N_ACT
 from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot.run import pending_mujoco_work
+from mckibben_biped.robot.step_logic import applied_work
 
 # The action modes of write_action
 MODE_TORQUE, MODE_MUSCLE = 0, 1
 
 
-def env_buffers(m) -> L.Buffers:
-    """The step's buffers for one environment physics, with one log row (which an environment
+def env_buffers(m, nact: int) -> L.Buffers:
+    """The step's buffers for one environment physics (its run model m, the robot's nact
+    actuators: robot/model.RobotModel.nact), with one log row (which an environment
     leaves unwritten: `log_off`).
 
     Every array is a view into one contiguous block (`_BLOCK`), so that an episode's start
@@ -36,7 +38,7 @@ def env_buffers(m) -> L.Buffers:
     one per array: a reset after a rollout finds them out of cache, and a dozen separate
     copies there cost about 45 us against the native environment's whole keyframe reset's 7.
     The arrays' shapes, contents and C order are those L.Buffers allocates."""
-    buf = L.Buffers(L.NACT, m.nbody, log_cap=1)
+    buf = L.Buffers(nact, m.nbody, log_cap=1)
     # The state arrays only: `log` is an alias of LOG and LOG_AT holds LOG's address (int64),
     # both re-pointed at LOG's view below, never copied into the float block.
     arrays = [(name, v) for name, v in vars(buf).items()
@@ -83,6 +85,17 @@ def clear_refusals(buf: L.Buffers) -> None:
     """Forget the steps the callback refused (robot/binding.py counts them): MjData of other
     models stepped while this callback sat installed, which it left alone."""
     buf.S[L.S_REFUSED] = 0.0
+
+
+def drop_hand_over(buf: L.Buffers, d, dofadr) -> None:
+    """Before physics steps with actuation disabled (mjDSBL_ACTUATION), which run no control
+    step: MuJoCo would still add qfrc_applied, so the last hand-over would go on acting. Its
+    one step of work is booked (applied_work, as the next control step would have), and the
+    actuated dofs' qfrc_applied and the kept torques are zeroed: no actuator force, as when
+    the forces were MuJoCo actuators, and the next control step finds what it left."""
+    applied_work(buf.P, buf.JP, buf.S, buf.ACC)
+    buf.S[L.S_QFRC0:L.S_QFRC0 + 6] = 0.0
+    d.qfrc_applied[dofadr] = 0.0
 
 
 @jit
@@ -193,7 +206,7 @@ def supply_energy(buf: L.Buffers) -> float:
 def ledger(buf: L.Buffers, d) -> dict:
     """The ledger totals over all actuators, J (actuators/ledger.TERMS), as at a run's end."""
     tot = buf.ACC.sum(axis=0)
-    tot[LG.A_MECH_MJ] += float(pending_mujoco_work(d, buf).sum())
+    tot[LG.A_MECH_MJ] += float(pending_mujoco_work(buf).sum())
     return {name: float(tot[i]) for i, name in enumerate(LG.TERMS)}
 
 

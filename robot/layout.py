@@ -101,23 +101,24 @@ S_QSUP = 3        # total supply flow of the previous step (m^3/s), for the droo
 S_QENC = 4        # 6 slots: encoder-side angle of each joint behind its backlash
 S_REFUSED = 10    # steps the callback refused: MuJoCo called it with an MjData it is not bound to
 S_QVEL0 = 11      # 6 slots: each joint's qvel at the previous step (the MuJoCo-side work)
-# then 6 * CS_SIZE slots: each joint's cylinder state row (its chamber pressures), at s_cyl(nu);
+S_QFRC0 = 17      # 6 slots: the generalized force the previous step handed over at each joint's dof
+S_OVERWRITTEN = 23   # steps that found qfrc_applied at a joint dof changed since the last hand-over
+# then 6 * CS_SIZE slots: each joint's cylinder state row (its chamber pressures), at s_cyl();
 # then the pump node's state row (SS_SIZE), its ledger (SA_SIZE, J) and its least pressure (Pa)
 # at s_sup(nu) (unused with the ideal source)
 
 
 @jit_inline   # compiled, so the step reads the same offsets as the Python side
-def s_cyl(nu: int) -> int:
-    """First slot of joint 0's cylinder state row; joint j's starts at s_cyl(nu) + j * CS_SIZE.
-    (nu, the actuator count, no longer moves it: the slots before it are per joint.)"""
-    return S_QVEL0 + 6
+def s_cyl() -> int:
+    """First slot of joint 0's cylinder state row; joint j's starts at s_cyl() + j * CS_SIZE."""
+    return S_OVERWRITTEN + 1
 
 
 @jit_inline
 def s_sup(nu: int) -> int:
     """First slot of the pump node's state row; its ledger follows at + SS_SIZE, its least
     pressure at + SS_SIZE + SA_SIZE."""
-    return s_cyl(nu) + 6 * CS_SIZE
+    return s_cyl() + 6 * CS_SIZE
 
 
 def s_size(nu: int) -> int:

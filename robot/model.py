@@ -30,6 +30,7 @@ from mckibben_biped.actuators.cylinder import DEFAULT_MARGIN, size_area
 from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.fiber import FiberParams, validate_fiber
 from mckibben_biped.gaits import JOINTS
+from mckibben_biped.robot.layout import NACT
 
 SIDES = ("flexor", "extensor")
 KINDS = ("hip", "knee", "ankle")
@@ -120,7 +121,12 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
     supply_Pa is the design supply the actuators are sized at; a run may use another.
     """
     path = str(path or default_model_path())
+    if not Path(path).is_file():
+        raise InputError("--model", path, "an existing MJCF file", path)
     spec, decl = _declarations(path)
+    if len(decl) != NACT:
+        raise InputError("actuator declarations", len(decl), f"{NACT}: {{joint}}_flexor, {{joint}}_extensor and "
+                         f"{{joint}}_cylinder for each of {', '.join(JOINTS)}", path)
     m = _compile(run_spec(spec), path)
     J = mujoco.mjtObj.mjOBJ_JOINT
     qadr, dadr, rng = [], [], []
@@ -169,6 +175,7 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
     if m.nbody > 20:
         raise InputError("bodies", m.nbody, "<= 20 (the log holds 19 body poses)", path)
     _transmissions(robot, m, decl, path)
+    _check_joints_plain(robot, m, path)
     robot.muscles = design_muscles(robot, window, supply_Pa, margin)
     return robot
 
@@ -222,6 +229,7 @@ def _declared(decl, name, path):
 def _transmissions(robot: RobotModel, m, decl, path):
     """Each declaration's transmission on the run model: a tendon (one fixed tendon on one joint,
     gear 1: its length is the tendon's) or a hinge joint (length = gear x angle)."""
+    _check_targets(robot, decl, path)
     T = mujoco.mjtObj.mjOBJ_TENDON
     ten, qadr, dadr, gear, moment = [], [], [], [], []
     for name, trn, target, g in decl:
@@ -248,6 +256,42 @@ def _transmissions(robot: RobotModel, m, decl, path):
     robot.actuator_names = tuple(d[0] for d in decl)
     robot.act_tendon, robot.act_qadr, robot.act_dofadr = np.array(ten), np.array(qadr), np.array(dadr)
     robot.act_gear, robot.act_moment = np.array(gear), np.array(moment)
+    _check_roles(robot, m, decl, path)
+
+
+def _check_targets(robot: RobotModel, decl, path):
+    """Each declaration found by its name must act where the step assumes it does: a muscle
+    {joint}_{flexor|extensor} on its own tendon (the one of that name), a cylinder
+    {joint}_cylinder on its own joint."""
+    for j, jn in enumerate(JOINTS):
+        for s, side in enumerate(SIDES):
+            name, trn, target, _ = decl[int(robot.muscle_act[j][s])]
+            if trn != mujoco.mjtTrn.mjTRN_TENDON or target != name:
+                raise InputError(f"actuator {name} tendon", target or "(none)",
+                                 f'tendon="{name}" (a muscle acts on its own tendon)', path)
+        name, trn, target, _ = decl[int(robot.cylinder_act[j])]
+        if trn != mujoco.mjtTrn.mjTRN_JOINT or target != jn:
+            raise InputError(f"actuator {name} joint", target or "(none)",
+                             f'joint="{jn}" (a cylinder acts on its own joint)', path)
+
+
+def _check_roles(robot: RobotModel, m, decl, path):
+    """Each muscle's tendon on its joint's dof, each cylinder's gear = the joint's moment arm
+    (the step's cylinder force is TAU / r, robot.moment_arm_m, and the hand-over applies gear x
+    force). With the count checked (load: NACT declarations, each of the NACT names found),
+    every actuator then acts on one of the six joint dofs, the ones step_logic.hand_over
+    zeroes and owns."""
+    for j, jn in enumerate(JOINTS):
+        for a in robot.muscle_act[j]:
+            if robot.act_dofadr[a] != robot.joint_dofadr[j]:
+                t = int(robot.act_tendon[a])
+                on = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.wrap_objid[m.tendon_adr[t]]))
+                raise InputError(f"tendon {decl[a][0]} joint", on, f"{jn} (the joint its muscle is named for)", path)
+        name, g = decl[int(robot.cylinder_act[j])][0], decl[int(robot.cylinder_act[j])][3]
+        r = float(robot.moment_arm_m[j])
+        if g != r:
+            raise InputError(f"actuator {name} gear", g, f"{r:g}, the joint's moment arm (|coef| of tendon "
+                             f"{jn}_flexor): the step's cylinder force is torque / r", path)
 
 
 def _check_plain(a, path):
@@ -264,6 +308,20 @@ def _check_plain(a, path):
     if not ok:
         raise InputError(f"actuator {a.name}", "not a plain force actuator",
                          'gaintype="fixed" gainprm="1" biastype="none" dyntype="none", no limits', path)
+
+
+def _check_joints_plain(robot: RobotModel, m, path):
+    """The actuated joints must not limit or gravity-compensate actuator force: MuJoCo would
+    clamp qfrc_actuator at actuatorfrcrange and add gravity compensation to it, but never
+    touches qfrc_applied, where the step hands its forces over (there is no qfrc_actuator)."""
+    for j, jn in enumerate(JOINTS):
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, jn)
+        if m.jnt_actfrclimited[jid]:
+            raise InputError(f"joint {jn} actuatorfrclimited", "true", 'actuatorfrclimited="false" (the step '
+                             "hands its forces over in qfrc_applied, which MuJoCo does not clamp)", path)
+        if m.jnt_actgravcomp[jid]:
+            raise InputError(f"joint {jn} actuatorgravcomp", "true", 'actuatorgravcomp="false" (MuJoCo would '
+                             "add gravity compensation to qfrc_actuator only, which the run model has none of)", path)
 
 
 def design_muscles(robot: RobotModel, window, supply_Pa: float, margin: float) -> list:

@@ -28,6 +28,7 @@ from mckibben_biped.gaits import JOINTS, GaitCycle
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot.binding import Binding
 from mckibben_biped.robot.model import RobotModel
+from mckibben_biped.robot.step_logic import applied_work
 # what a run is and how it starts, importable from here as before the split
 from mckibben_biped.robot.run_config import (  # noqa: F401
     BOOM_PITCH, CYLINDER_SCHEMES, SCHEMES, SUPPLY_KINDS, RunConfig, config_kwargs, is_cylinder)
@@ -161,7 +162,7 @@ class Runner:
                         on_chunk(log[:done])   # after a fall, log ends at the fall
                     if fell:
                         break
-                buf.ACC[:, LG.A_MECH_MJ] += pending_mujoco_work(d, buf)
+                applied_work(buf.P, buf.JP, buf.S, buf.ACC)   # the last step's, booked a step late
         finally:
             buf.log_into(None)   # the step never writes into the returned log again
         wall, cpu = _time.perf_counter() - t0, _time.thread_time() - c0
@@ -262,18 +263,14 @@ def log_rows_into(buf: L.Buffers, log: np.ndarray) -> None:
     buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
 
 
-def pending_mujoco_work(d, buf) -> np.ndarray:
+def pending_mujoco_work(buf) -> np.ndarray:
     """Per actuator, J: the work of the generalized forces MuJoCo applied in the last step,
-    which the step books a step late (robot/step_logic.mujoco_work reads qfrc_applied at the
-    next step), on the rows mujoco_work books them on (each joint's first actuator of the
-    scheme in use). Add it to the ledger's mechanical_applied wherever the stepping stops."""
-    out = np.zeros(buf.ACC.shape[0])
-    col = L.J_ACT_FLEX if buf.P[L.SCHEME] == L.SCHEME_MUSCLE else L.J_ACT_CYL
-    if buf.S[L.S_STEP] == 0.0:
-        return out   # no step taken: nothing applied
-    for j in range(6):
-        out[int(buf.JP[j, col])] += d.qfrc_applied[int(buf.JP[j, L.J_DOFADR])] * buf.S[L.S_QVEL0 + j] * buf.P[L.DT]
-    return out
+    which the step books a step late (robot/step_logic.applied_work, the rule mujoco_work
+    books by), on the rows it books them on. Add it to the ledger's mechanical_applied
+    wherever the stepping stops (a run adds it with applied_work itself)."""
+    acc = np.zeros_like(buf.ACC)
+    applied_work(buf.P, buf.JP, buf.S, acc)
+    return acc[:, LG.A_MECH_MJ]
 
 
 def _mechanical_energy(m, d) -> dict:

@@ -1,23 +1,25 @@
 """One control step, composed of separable compiled parts over flat arrays (robot/layout.py):
 
-0. `actuator_kinematics`: each actuator's length and velocity from its transmission
+1. `mujoco_work`: the work of the generalized forces MuJoCo applied on the previous step,
+   per joint, the torques that step handed over (kept in S) times that step's qvel, for the
+   mechanical closure (`applied_work`, one step late); and the check that qfrc_applied at
+   the joint dofs still holds them (nothing wrote there between the steps).
+2. `actuator_kinematics`: each actuator's length and velocity from its transmission
    (layout.AP): a muscle's are its fixed tendon's (MjData.ten_length, ten_velocity), a
    cylinder's the joint's qpos and qvel times its gear; bit for bit what MuJoCo's own
    actuator_length and actuator_velocity were (tests/robot/test_hand_over.py).
-1. `controller_step`: playback of the gait table, PD + feedforward -> joint torque demand
+3. `controller_step`: playback of the gait table, PD + feedforward -> joint torque demand
    (TAU), and the joint-side log; then `robot.balance.balance_step` replaces the hips'
    demands when the torso's pitch is free (SIMBICON-style balance).
-2. `actuator_step`: per joint, allocation (torque / moment arm -> agonist tension demand),
+4. `actuator_step`: per joint, allocation (torque / moment arm -> agonist tension demand),
    then the actuators' own component steps, the same ones the dynamometer runs:
    `actuators.bundle.step_bundle` (recruitment -> on/off valves -> proportional valve ->
    fibers; called as `step_bundle_signed`, its body given the friction sign, which an
    antagonist pair shares) or `actuators.cylinder.step_cylinder` (valve circuit -> piston),
    each followed by `actuators.ledger.book` (the ledger, an observer).
-3. `mujoco_work` (first, before this step's forces are handed over): the work of the
-   generalized forces MuJoCo applied on the previous step, per joint, from MjData's own
-   qfrc_applied and that step's qvel, for the mechanical closure.
-4. `hand_over`: the actuators' forces into MjData's qfrc_applied at the joints' dofs.
-5. `integrate_pressures`: the pressure states (layout.Buffers.PSTATE) take one explicit
+5. `hand_over`: the actuators' forces into MjData's qfrc_applied at the joints' dofs, and
+   each joint's torque kept in S for the next step's mujoco_work.
+6. `integrate_pressures`: the pressure states (layout.Buffers.PSTATE) take one explicit
    Euler step from the rates the components returned, p + dp/dt * dt, the same update
    MuJoCo applies to act, so moving the state out of act changes no result.
 
@@ -167,7 +169,7 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
             # the cylinder integrates its own chamber pressures (a state row in S); its pressure
             # state (act, integrated from ADOT) mirrors their difference, p_A - p_B, for observers
             a = int(JP[j, L.J_ACT_CYL])
-            c0 = L.s_cyl(nu) + j * CS_SIZE
+            c0 = L.s_cyl() + j * CS_SIZE
             cs = S[c0:c0 + CS_SIZE]
             force, dpdot = step_cylinder(JP[j, L.J_CYL_ROW:L.J_CYL_ROW + CP_SIZE], cs, PW, TAU[j] / r, alen[a],
                                          avel[a], ps, dt)
@@ -237,31 +239,51 @@ def actuator_kinematics(qpos, qvel, tlen, tvel, AP, ALEN, AVEL):
 
 
 @jit_inline
-def hand_over(FORCE, AP, JP, qfrc):
+def hand_over(FORCE, AP, JP, qfrc, S):
     """The forces to MuJoCo: at each actuated joint dof, the sum of moment x force over the
     actuators on it, from zero, in actuator order: MuJoCo's own sum for qfrc_actuator
-    (moment' force), so that the same forces give the same qacc bit for bit."""
-    for j in range(6):
-        qfrc[int(JP[j, L.J_DOFADR])] = 0.0
+    (moment' force), so that the same forces give the same qacc bit for bit. Every dof it adds
+    into is zeroed first (robot/model._transmissions refuses a declaration on any dof but its
+    own joint's, so these are the six joint dofs), and each joint's sum is kept in S_QFRC0:
+    the next step books that (mujoco_work) and checks qfrc_applied still holds it."""
+    for a in range(AP.shape[0]):
+        qfrc[int(AP[a, L.AP_DOFADR])] = 0.0
     for a in range(AP.shape[0]):
         qfrc[int(AP[a, L.AP_DOFADR])] += AP[a, L.AP_MOMENT] * FORCE[a]
+    for j in range(6):
+        S[L.S_QFRC0 + j] = qfrc[int(JP[j, L.J_DOFADR])]
+
+
+@jit_inline
+def applied_work(P, JP, S, ACC):
+    """Add to ACC's mechanical_applied the work of the generalized forces the last step handed
+    over (S_QFRC0, which MuJoCo then applied) at each joint's qvel of that step (S_QVEL0):
+    a joint's, not an actuator's (MuJoCo applies one force per dof), booked on the joint's
+    first actuator of the scheme in use, its flexor or its cylinder, so that the joint's and
+    the run's sums are the ledger's. Nothing before the first step."""
+    if S[L.S_STEP] == 0.0:
+        return
+    dt = P[L.DT]
+    col = L.J_ACT_FLEX if P[L.SCHEME] == L.SCHEME_MUSCLE else L.J_ACT_CYL
+    for j in range(6):
+        ACC[int(JP[j, col]), LG.A_MECH_MJ] += S[L.S_QFRC0 + j] * S[L.S_QVEL0 + j] * dt
 
 
 @jit_inline
 def mujoco_work(qfrc, qvel, P, JP, S, ACC):
-    """Work of the generalized force MuJoCo applied at each joint on the previous step: its
-    qfrc_applied (what the previous step handed over, which MuJoCo then applied; read before
-    this step writes it) times the joint's qvel at that step. A joint's, not an actuator's
-    (MuJoCo applies one force per dof): booked on the joint's first actuator of the scheme in
-    use, its flexor or its cylinder, so that the joint's and the run's sums are the ledger's."""
-    dt = P[L.DT]
-    first = S[L.S_STEP] == 0.0
-    col = L.J_ACT_FLEX if P[L.SCHEME] == L.SCHEME_MUSCLE else L.J_ACT_CYL
+    """The work MuJoCo applied on the previous step, booked one step late (applied_work), and
+    the check that qfrc_applied at the joint dofs still holds what that step handed over: the
+    step owns those entries, and a write between steps (a force MuJoCo applied that the ledger
+    never saw) counts a step in S_OVERWRITTEN, which the binding raises on (robot/binding.py)."""
+    applied_work(P, JP, S, ACC)
+    changed = False
     for j in range(6):
         da = int(JP[j, L.J_DOFADR])
-        if not first:
-            ACC[int(JP[j, col]), LG.A_MECH_MJ] += qfrc[da] * S[L.S_QVEL0 + j] * dt
+        if qfrc[da] != S[L.S_QFRC0 + j]:
+            changed = True
         S[L.S_QVEL0 + j] = qvel[da]
+    if changed and S[L.S_STEP] != 0.0:
+        S[L.S_OVERWRITTEN] += 1.0
 
 
 @jit_inline
@@ -291,7 +313,7 @@ def control_step(qpos, qvel, tlen, tvel, qbias, xpos, xquat, sdata, qfrc, P, JP,
     # a pitch-free torso: the hips' torques come from the balance law (robot/balance.py)
     B.balance_step(qpos, qvel, xpos, sdata, P, JP, T, S, TAU, LOG, row, log, i0, i1, w)
     S[L.S_QSUP] = actuator_step(pstate, ALEN, AVEL, P, JP, MP, SB, S, PW, TAU, ACC, FORCE, ADOT, LOG, row, log)
-    hand_over(FORCE, AP, JP, qfrc)
+    hand_over(FORCE, AP, JP, qfrc, S)
     integrate_pressures(pstate, ADOT, P[L.DT])
     if log:
         _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nu)

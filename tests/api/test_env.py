@@ -324,11 +324,14 @@ def test_a_step_restores_what_was_installed_and_bound_refuses_another_mjdata():
     assert mujoco.get_mjcb_control() is env.physics._cb
     m = env.physics.model.ptr
     other = mujoco.MjData(m)
+    # a pattern at every dof, the actuated joints' included: the refused step writes none of it
+    pattern = 0.25 + 0.5 * np.arange(m.nv)
+    other.qfrc_applied[:] = pattern
     with pytest.raises(BindingError, match="not bound"):
         with env.physics.bound():
             env.step(np.zeros(6))
             mujoco.mj_step(m, other, nstep=2)
-            assert np.all(other.ctrl == 0.0)
+            np.testing.assert_array_equal(other.qfrc_applied, pattern)
     assert mujoco.get_mjcb_control() is env.physics._cb   # as before the block
     env.close()
     assert mujoco.get_mjcb_control() is None

@@ -78,7 +78,7 @@ def test_qfrc_applied_gives_mujocos_qacc_bit_for_bit(actuation):
     force = r.buf.FORCE.copy()
     if actuation == "all":
         force = np.random.default_rng(3).uniform(-900.0, 900.0, 18)
-        step_logic.hand_over.py_func(force, r.buf.AP, r.buf.JP, r.d.qfrc_applied)
+        step_logic.hand_over.py_func(force, r.buf.AP, r.buf.JP, r.d.qfrc_applied, r.buf.S.copy())
     active = r.robot.muscle_act.ravel() if actuation != "cylinder" else r.robot.cylinder_act
     assert np.abs(force[active]).min() > 0.0
     md = _declared_model(r.robot)
@@ -103,7 +103,7 @@ def test_qfrc_applied_gives_mujocos_qacc_bit_for_bit(actuation):
     # a wrong sum is seen: one muscle's force handed over with the other sign
     wrong = force.copy()
     wrong[0] = -wrong[0] if wrong[0] else 100.0
-    step_logic.hand_over.py_func(wrong, r.buf.AP, r.buf.JP, r.d.qfrc_applied)
+    step_logic.hand_over.py_func(wrong, r.buf.AP, r.buf.JP, r.d.qfrc_applied, r.buf.S.copy())
     mujoco.mj_forward(r.robot.model, r.d)
     assert not np.array_equal(r.d.qacc, dd.qacc)
 

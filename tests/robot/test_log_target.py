@@ -71,7 +71,7 @@ def test_environment_buffers_log_into_their_own_block():
     before (that was a segfault), and LOG_AT (an address) is not part of the state copied."""
     from mckibben_biped.robot import env_step as ES
     r = walking.runner(None, compiled=True)
-    buf = ES.env_buffers(r.robot.model)
+    buf = ES.env_buffers(r.robot.model, r.robot.nact)
     block = ES._block(buf)
     assert buf.log is buf.LOG and buf.LOG_AT[0] == buf.LOG.ctypes.data
     assert np.shares_memory(buf.LOG, block) and not np.shares_memory(buf.LOG_AT, block)
