@@ -8,17 +8,14 @@ term. The ledger never feeds anything back into the simulation.
 Two closures compare independent computations (neither term is defined as the
 difference of the others):
 - mechanical: the fluid side, delivered - fiber_loss (p dV less the friction law's own
-  loss), against the work of the forces MuJoCo applied, read from MjData
-  (`mechanical_applied`): in the robot each joint's qfrc_applied x qvel;
+  loss), against the work of the force that actually reached the load, measured outside
+  the fluid model by whoever drives the component (`mechanical_applied`);
 - supply: the source's own p_s q against the sum of the terms, each from its own
   pressure drop times flow (meter-in, meter-out, returned), the fiber losses, the
   switching and refill costs, the energy stored in compressed oil and the applied
   mechanical work.
-`mechanical_applied` is the work of the force that actually reached the load, measured
-outside the fluid model: in the robot the generalized force MuJoCo applied at each joint
-(MjData.qfrc_applied, which the control step fills: the run model has no MuJoCo actuators)
-times the joint's qvel, read one step late (robot/step_logic.mujoco_work; a joint's, booked on
-its first actuator of the scheme in use), on the rig the load cell x stroke rate.
+What measures `mechanical_applied` is the driver's business, not the ledger's: the robot's
+is described in robot/step_logic.py (mujoco_work), the rig's is its load cell x stroke rate.
 """
 from __future__ import annotations
 

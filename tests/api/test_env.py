@@ -583,3 +583,42 @@ def test_a_task_that_overrides_the_episode_start_gets_dm_controls_full_reset(mon
     finally:
         env.physics._m.opt.enableflags = flags
     env.close()
+
+
+def test_disabled_actuation_steps_without_the_last_hand_over():
+    """With mjDSBL_ACTUATION MuJoCo runs no control callback but still adds qfrc_applied:
+    the physics takes the last hand-over back, so the robot moves as with no actuator force
+    (the same step of a copy whose joint dofs' qfrc_applied is zero), the work of the step
+    already taken stays in the ledger, and actuated steps then resume unchecked."""
+    env = E.load(time_limit=0.5)
+    env.reset()
+    for _ in range(5):
+        env.step(np.zeros(6))
+    ph = env.physics
+    m, d = ph.model.ptr, ph.data.ptr
+    dadr = ph.robot.joint_dofadr
+    assert np.abs(d.qfrc_applied[dadr]).max() > 1.0   # a hand-over to take back
+    mech = ph.ledger()["mechanical_applied"]
+    ref = mujoco.MjData(m)
+    mujoco.mj_copyData(ref, m, d)
+    ref.qfrc_applied[dadr] = 0.0
+    steps = ph.buffers.S[L.S_STEP]
+    flags = m.opt.disableflags
+    m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
+    try:
+        ph.step(3)
+        saved = mujoco.get_mjcb_control()
+        mujoco.set_mjcb_control(None)
+        try:
+            mujoco.mj_step(m, ref, nstep=3)
+        finally:
+            mujoco.set_mjcb_control(saved)
+    finally:
+        m.opt.disableflags = flags
+    assert ph.buffers.S[L.S_STEP] == steps   # no control step ran
+    np.testing.assert_array_equal(d.qfrc_applied[dadr], 0.0)
+    np.testing.assert_array_equal(d.qpos, ref.qpos)
+    assert ph.ledger()["mechanical_applied"] == pytest.approx(mech, rel=1e-12, abs=1e-12)
+    env.step(np.zeros(6))   # actuated again: no write between steps is reported
+    assert ph.buffers.S[L.S_STEP] > steps and np.abs(d.qfrc_applied[dadr]).max() > 1.0
+    env.close()
