@@ -276,7 +276,8 @@ def _check_targets(robot: RobotModel, decl, path):
 
 
 def _check_roles(robot: RobotModel, m, decl, path):
-    """Each muscle's tendon on its joint's dof, each cylinder's gear = the joint's moment arm
+    """Each muscle's tendon on its joint's dof, the extensor's coef minus the flexor's (the
+    joint's moment arm r), each cylinder's gear = r
     (the step's cylinder force is TAU / r, robot.moment_arm_m, and the hand-over applies gear x
     force). With the count checked (load: NACT declarations, each of the NACT names found),
     every actuator then acts on one of the six joint dofs, the ones step_logic.hand_over
@@ -287,8 +288,12 @@ def _check_roles(robot: RobotModel, m, decl, path):
                 t = int(robot.act_tendon[a])
                 on = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, int(m.wrap_objid[m.tendon_adr[t]]))
                 raise InputError(f"tendon {decl[a][0]} joint", on, f"{jn} (the joint its muscle is named for)", path)
-        name, g = decl[int(robot.cylinder_act[j])][0], decl[int(robot.cylinder_act[j])][3]
         r = float(robot.moment_arm_m[j])
+        ext = int(robot.muscle_act[j][1])
+        if abs(float(robot.act_moment[ext])) != r:   # the step sizes both muscles' tensions by r
+            raise InputError(f"tendon {jn}_extensor coef", float(robot.act_moment[ext]),
+                             f"{r:g}, minus the flexor's coef (one moment arm per joint)", path)
+        name, g = decl[int(robot.cylinder_act[j])][0], decl[int(robot.cylinder_act[j])][3]
         if g != r:
             raise InputError(f"actuator {name} gear", g, f"{r:g}, the joint's moment arm (|coef| of tendon "
                              f"{jn}_flexor): the step's cylinder force is torque / r", path)

@@ -104,8 +104,13 @@ def test_walk_balances_close_with_any_return_pressure(tank_psi):
 def test_balance_fails_when_mujoco_applies_another_force():
     """Break one term on purpose: after each control step the knees' generalized forces are cut
     by a fifth before MuJoCo applies them, so MuJoCo applies less than the fluid side computes.
-    The mechanical closure (fluid side against MjData's qfrc_applied x qvel) and the supply
-    closure must both see it; the same run untouched closes."""
+    Cut in qfrc_applied alone, the next step finds qfrc_applied changed and the run stops with
+    BindingError (the step owns those entries). Cut in the torques the step kept for its
+    booking too (so the owner check passes), the mechanical closure (fluid side against the
+    work of the handed-over torques x qvel) and the supply closure must both see it; the same
+    run untouched closes."""
+    from mckibben_biped.robot import layout as L
+    from mckibben_biped.robot.binding import BindingError
     from mckibben_biped.robot.run import Runner
     from mckibben_biped.robot.model import load
     cfg = RunConfig(actuation="bundle", duration_s=1.0, compiled=False)
@@ -113,14 +118,23 @@ def test_balance_fails_when_mujoco_applies_another_force():
     honest = results.summary(r.run(load_gait("walk"), cfg))
     assert honest["mechanical_closure_rel"] < 1e-9 and honest["ledger_closure_rel"] < 1e-9
     step = r.binding._installed
-    knees = [int(r.robot.joint_dofadr[j]) for j, jn in enumerate(JOINTS) if jn.startswith("knee")]
+    kj = [j for j, jn in enumerate(JOINTS) if jn.startswith("knee")]
+    knees = [int(r.robot.joint_dofadr[j]) for j in kj]
+    kept = [L.S_QFRC0 + j for j in kj]
 
     def cut(m, d):
         step(m, d)
         d.qfrc_applied[knees] *= 0.8
 
+    def cut_and_book(m, d):
+        cut(m, d)
+        r.buf.S[kept] *= 0.8
+
     r.binding._installed = cut
     try:
+        with pytest.raises(BindingError, match="qfrc_applied at an actuated joint dof"):
+            r.run(load_gait("walk"), cfg)
+        r.binding._installed = cut_and_book
         s = results.summary(r.run(load_gait("walk"), cfg))
     finally:
         r.binding._installed = step

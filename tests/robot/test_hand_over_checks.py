@@ -36,6 +36,9 @@ def _edited(tmp_path, old, new):
     # a muscle's tendon (its own) on another joint
     ('<fixed name="ankle_r_flexor"><joint joint="ankle_r"', '<fixed name="ankle_r_flexor"><joint joint="knee_r"',
      "tendon ankle_r_flexor joint"),
+    # an extensor's tendon with another moment arm than its flexor's
+    ('<fixed name="hip_l_extensor"><joint joint="hip_l" coef="0.05"/>', '<fixed name="hip_l_extensor"><joint joint="hip_l" coef="0.06"/>',
+     "tendon hip_l_extensor coef"),
     # a cylinder on another joint, with that joint's arm
     ('name="hip_l_cylinder" joint="hip_l" gear="0.05"', 'name="hip_l_cylinder" joint="knee_l" gear="0.04"',
      "actuator hip_l_cylinder joint"),
