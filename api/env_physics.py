@@ -36,7 +36,7 @@ from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import wrapper as dm_wrapper
 
 from mckibben_biped.actuators.bundle import BS_N_ACT
-from mckibben_biped.robot import env_step as ES, layout as L
+from mckibben_biped.robot import env_step as ES
 from mckibben_biped.robot import model as robot_model
 from mckibben_biped.robot.binding import Binding, BindingError
 from mckibben_biped.robot.run import CAPSULE_RADIUS_M, FALL_TORSO_Z_M, is_cylinder
@@ -84,6 +84,7 @@ class BipedPhysics(dm_mujoco.Physics):
         physics._warning_counts = d.warning.number
         physics._S = physics.buffers.S
         physics._count = ES.step_counter(physics.buffers)   # control steps run (a view)
+        physics._overwritten = ES.overwrite_counter(physics.buffers)   # (a view)
         physics._gate = np.zeros(2)
         physics.sync_steps()
         # index arrays, computed once: each reading is then one numpy take
@@ -139,7 +140,7 @@ class BipedPhysics(dm_mujoco.Physics):
             self._gate[1] = self._count[0]
             raise BindingError(f"the package's control step ran {ran:g} time(s) in {nstep} physics step(s): "
                                "another control callback replaced it while MuJoCo stepped")
-        if self._S[L.S_OVERWRITTEN]:   # qfrc_applied written at an actuated dof between steps
+        if self._overwritten[0]:   # qfrc_applied written at an actuated dof between steps
             self.binding.check()
 
     def refuse_stray(self, stray: float):

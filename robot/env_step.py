@@ -81,6 +81,12 @@ def step_counter(buf: L.Buffers) -> np.ndarray:
     return buf.S[L.S_STEP:L.S_STEP + 1]
 
 
+def overwrite_counter(buf: L.Buffers) -> np.ndarray:
+    """A one-element view of the control steps that found qfrc_applied at an actuated dof
+    changed since the last hand-over (robot/binding.py raises on it in check())."""
+    return buf.S[L.S_OVERWRITTEN:L.S_OVERWRITTEN + 1]
+
+
 def clear_refusals(buf: L.Buffers) -> None:
     """Forget the steps the callback refused (robot/binding.py counts them): MjData of other
     models stepped while this callback sat installed, which it left alone."""

@@ -622,3 +622,19 @@ def test_disabled_actuation_steps_without_the_last_hand_over():
     env.step(np.zeros(6))   # actuated again: no write between steps is reported
     assert ph.buffers.S[L.S_STEP] > steps and np.abs(d.qfrc_applied[dadr]).max() > 1.0
     env.close()
+
+
+def test_a_write_at_an_actuated_dof_between_env_steps_is_caught():
+    """The step owns qfrc_applied at the joint dofs: a push written there between env steps
+    raises BindingError at the next step; a push at the root's dofs does not."""
+    from mckibben_biped.robot.binding import BindingError
+    env = E.load(time_limit=0.5)
+    env.reset()
+    env.step(np.zeros(6))
+    d = env.physics.data.ptr
+    d.qfrc_applied[0] = 4.0   # the root's x: free for a push
+    env.step(np.zeros(6))
+    d.qfrc_applied[int(env.physics.robot.joint_dofadr[2])] += 10.0
+    with pytest.raises(BindingError, match="qfrc_applied at an actuated joint dof"):
+        env.step(np.zeros(6))
+    env.close()
