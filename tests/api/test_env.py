@@ -324,11 +324,14 @@ def test_a_step_restores_what_was_installed_and_bound_refuses_another_mjdata():
     assert mujoco.get_mjcb_control() is env.physics._cb
     m = env.physics.model.ptr
     other = mujoco.MjData(m)
+    # a pattern at every dof, the actuated joints' included: the refused step writes none of it
+    pattern = 0.25 + 0.5 * np.arange(m.nv)
+    other.qfrc_applied[:] = pattern
     with pytest.raises(BindingError, match="not bound"):
         with env.physics.bound():
             env.step(np.zeros(6))
             mujoco.mj_step(m, other, nstep=2)
-            assert np.all(other.ctrl == 0.0)
+            np.testing.assert_array_equal(other.qfrc_applied, pattern)
     assert mujoco.get_mjcb_control() is env.physics._cb   # as before the block
     env.close()
     assert mujoco.get_mjcb_control() is None
@@ -579,4 +582,59 @@ def test_a_task_that_overrides_the_episode_start_gets_dm_controls_full_reset(mon
         assert len(calls) == 1
     finally:
         env.physics._m.opt.enableflags = flags
+    env.close()
+
+
+def test_disabled_actuation_steps_without_the_last_hand_over():
+    """With mjDSBL_ACTUATION MuJoCo runs no control callback but still adds qfrc_applied:
+    the physics takes the last hand-over back, so the robot moves as with no actuator force
+    (the same step of a copy whose joint dofs' qfrc_applied is zero), the work of the step
+    already taken stays in the ledger, and actuated steps then resume unchecked."""
+    env = E.load(time_limit=0.5)
+    env.reset()
+    for _ in range(5):
+        env.step(np.zeros(6))
+    ph = env.physics
+    m, d = ph.model.ptr, ph.data.ptr
+    dadr = ph.robot.joint_dofadr
+    assert np.abs(d.qfrc_applied[dadr]).max() > 1.0   # a hand-over to take back
+    mech = ph.ledger()["mechanical_applied"]
+    ref = mujoco.MjData(m)
+    mujoco.mj_copyData(ref, m, d)
+    ref.qfrc_applied[dadr] = 0.0
+    steps = ph.buffers.S[L.S_STEP]
+    flags = m.opt.disableflags
+    m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
+    try:
+        ph.step(3)
+        saved = mujoco.get_mjcb_control()
+        mujoco.set_mjcb_control(None)
+        try:
+            mujoco.mj_step(m, ref, nstep=3)
+        finally:
+            mujoco.set_mjcb_control(saved)
+    finally:
+        m.opt.disableflags = flags
+    assert ph.buffers.S[L.S_STEP] == steps   # no control step ran
+    np.testing.assert_array_equal(d.qfrc_applied[dadr], 0.0)
+    np.testing.assert_array_equal(d.qpos, ref.qpos)
+    assert ph.ledger()["mechanical_applied"] == pytest.approx(mech, rel=1e-12, abs=1e-12)
+    env.step(np.zeros(6))   # actuated again: no write between steps is reported
+    assert ph.buffers.S[L.S_STEP] > steps and np.abs(d.qfrc_applied[dadr]).max() > 1.0
+    env.close()
+
+
+def test_a_write_at_an_actuated_dof_between_env_steps_is_caught():
+    """The step owns qfrc_applied at the joint dofs: a push written there between env steps
+    raises BindingError at the next step; a push at the root's dofs does not."""
+    from mckibben_biped.robot.binding import BindingError
+    env = E.load(time_limit=0.5)
+    env.reset()
+    env.step(np.zeros(6))
+    d = env.physics.data.ptr
+    d.qfrc_applied[0] = 4.0   # the root's x: free for a push
+    env.step(np.zeros(6))
+    d.qfrc_applied[int(env.physics.robot.joint_dofadr[2])] += 10.0
+    with pytest.raises(BindingError, match="qfrc_applied at an actuated joint dof"):
+        env.step(np.zeros(6))
     env.close()
