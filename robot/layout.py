@@ -105,7 +105,7 @@ S_QFRC0 = 17      # 6 slots: the generalized force the previous step handed over
 S_OVERWRITTEN = 23   # steps that found qfrc_applied at a joint dof changed since the last hand-over
 # then 6 * CS_SIZE slots: each joint's cylinder state row (its chamber pressures), at s_cyl();
 # then the pump node's state row (SS_SIZE), its ledger (SA_SIZE, J) and its least pressure (Pa)
-# at s_sup(nu) (unused with the ideal source)
+# at s_sup() (unused with the ideal source)
 
 
 @jit_inline   # compiled, so the step reads the same offsets as the Python side
@@ -115,14 +115,14 @@ def s_cyl() -> int:
 
 
 @jit_inline
-def s_sup(nu: int) -> int:
+def s_sup() -> int:
     """First slot of the pump node's state row; its ledger follows at + SS_SIZE, its least
     pressure at + SS_SIZE + SA_SIZE."""
     return s_cyl() + 6 * CS_SIZE
 
 
-def s_size(nu: int) -> int:
-    return s_sup(nu) + SS_SIZE + SA_SIZE + 1
+def s_size() -> int:
+    return s_sup() + SS_SIZE + SA_SIZE + 1
 
 
 # Ledger accumulators ACC (nu rows): actuators/ledger.A_* columns
@@ -193,7 +193,7 @@ class Buffers:
         self.PW = np.zeros(LG.W_SIZE)     # one component step's powers (scratch)
         self.TAU = np.zeros(6)            # the controller's joint torque demand (scratch)
         self.T = np.zeros((table_n, T_COLS))
-        self.S = np.zeros(s_size(nu))
+        self.S = np.zeros(s_size())
         self.ACC = np.zeros((nu, ACC_COLS))
         # Each actuator's pressure state (Pa): a bundle's manifold pressure, a cylinder's
         # pressure difference. The control step integrates it (explicit Euler, as MuJoCo

@@ -172,7 +172,7 @@ class Runner:
         meta = {"hip_height_m": hip_height, "stepped_s": float(buf.S[L.S_STEP] * dt), "cpu_s": cpu,
                 "energy_start_J": energy0, "energy_end_J": energy1}
         if cfg.supply_kind == "pump":
-            meta["pump"] = pump_totals(buf, robot.nact)
+            meta["pump"] = pump_totals(buf)
         return RunResult(cfg, robot, cycle, log, buf.ACC.copy(), buf.SB.copy(), active, fell, t_fall, wall, dt, meta)
 
 
@@ -246,9 +246,9 @@ class _no_hugepages:
         return False
 
 
-def pump_totals(buf, nu: int) -> dict:
+def pump_totals(buf) -> dict:
     """The pump node's ledger (J), its closure, and its pressures (Pa) at the end and at the least."""
-    s0 = L.s_sup(nu)
+    s0 = L.s_sup()
     t = SUP.totals(buf.S[s0 + SUP.SS_SIZE:s0 + SUP.SS_SIZE + SUP.SA_SIZE])
     t["supply_closure_rel"] = SUP.closure_rel(t)
     t["pressure_end_Pa"] = float(buf.S[s0 + SUP.SS_P])

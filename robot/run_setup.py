@@ -79,7 +79,7 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     P[L.PUMP_ROW0:L.PUMP_ROW0 + SUP.SP_SIZE] = 0.0
     if cfg.supply_kind == "pump":
         sp = SUP.supply_row(cfg.pump(), line, out=P[L.PUMP_ROW0:L.PUMP_ROW0 + SUP.SP_SIZE])
-        s0 = L.s_sup(robot.nact)
+        s0 = L.s_sup()
         SUP.new_state(sp, out=buf.S[s0:s0 + SUP.SS_SIZE])
         buf.S[s0 + SUP.SS_SIZE + SUP.SA_SIZE] = buf.S[s0 + SUP.SS_P]
     buf.ACC[:] = 0.0

@@ -96,8 +96,7 @@ def actuator_step(act, alen, avel, P, JP, MP, SB, S, PW, TAU, ACC, FOUT, ADOT, L
     # A drooping supply (an effect the diagnosis looks for) loses pressure with the flow it
     # delivered on the previous step; an ideal supply has DROOP = 0. With the pump node the
     # supply pressure is its state (layout.s_sup), advanced below by what the actuators drew.
-    nu = int(P[L.NU])
-    s_sup = L.s_sup(nu)
+    s_sup = L.s_sup()
     pumped = P[L.PUMP_ON] != 0.0
     if pumped:
         ps = S[s_sup + SS_P]
