@@ -253,6 +253,8 @@ class BipedPhysics(dm_mujoco.Physics):
         # dm_control's reset runs its forward passes with actuation disabled, and MuJoCo then
         # calls no control callback: ours may stay installed (forward() below)
         super().reset(keyframe_id)
+        # mj_resetData zeroed qfrc_applied: the step's kept torques go with it
+        ES.forget_hand_over(self.buffers)
 
     def after_reset(self):
         """dm_control's after_reset: a forward pass with actuation disabled (MuJoCo then calls
@@ -330,7 +332,7 @@ class BipedPhysics(dm_mujoco.Physics):
 
     def ledger(self) -> dict:
         """The ledger since the episode began, J, over all actuators (actuators/ledger.TERMS)."""
-        return ES.ledger(self.buffers, self._d)
+        return ES.ledger(self.buffers)
 
     def fallen(self) -> bool:
         """robot/run.py's fall rule: torso below 0.55 m, or a hip or knee touching the floor."""

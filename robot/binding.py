@@ -2,16 +2,17 @@
 
 One callback per step: `mjcb_control` runs the whole control step (robot/step_logic.py),
 which computes every actuator's force and hands the sum per joint to MuJoCo in MjData's
-qfrc_applied. The run model has no MuJoCo actuators (robot/model.py): MuJoCo's force
-actuators (force = ctrl, used until now) cost mj_step about 0.9 us of its ~9.6 for their
-transmission, moment matrix and qfrc_actuator, forces the step had already computed. The
+qfrc_applied. The run model has no MuJoCo actuators (robot/model.py): 18 pass-through force
+actuators (force = ctrl) would cost mj_step about 0.9 us of its ~9.6 for their transmission,
+moment matrix and qfrc_actuator, forces the step has already computed. The
 pressure states live in the binding's buffers (layout.Buffers.PSTATE) and are integrated
 inside the step.
 
 qfrc_applied at the six actuated joint dofs belongs to the bound MjData's control step: each
 step overwrites it, keeps what it handed over and books that as the work MuJoCo applied.
-A write there between steps would be a force the ledger never sees: the next step finds it
-(qfrc_applied no longer the kept torques), counts the step, and `check()` raises
+A write there between steps would be lost unseen: the next step's hand-over overwrites it
+before MuJoCo applies it (mjcb_control runs before the acceleration stage). So that step finds
+it (qfrc_applied no longer the kept torques), counts the step, and `check()` raises
 BindingError (the run loop checks after every chunk). Perturb the robot through the other
 dofs' qfrc_applied (the root's: never touched) or through xfrc_applied. After a binding
 leaves, qfrc_applied still holds the last step's forces (MuJoCo would apply them again to a
@@ -225,7 +226,7 @@ class Binding:
             self.buf.S[L.S_OVERWRITTEN] = 0.0
             raise BindingError(f"qfrc_applied at an actuated joint dof was written between control steps "
                                f"({n} step(s) found it changed): the control step owns those entries and "
-                               "overwrote the write, which MuJoCo applied for one step outside the ledger; "
+                               "overwrote the write before MuJoCo applied it, so the push was lost; "
                                "perturb through the root's dofs or xfrc_applied")
 
     def __enter__(self):

@@ -93,15 +93,23 @@ def clear_refusals(buf: L.Buffers) -> None:
     buf.S[L.S_REFUSED] = 0.0
 
 
-def drop_hand_over(buf: L.Buffers, d, dofadr) -> None:
-    """Before physics steps with actuation disabled (mjDSBL_ACTUATION), which run no control
-    step: MuJoCo would still add qfrc_applied, so the last hand-over would go on acting. Its
-    one step of work is booked (applied_work, as the next control step would have), and the
-    actuated dofs' qfrc_applied and the kept torques are zeroed: no actuator force, as when
-    the forces were MuJoCo actuators, and the next control step finds what it left."""
+def forget_hand_over(buf: L.Buffers) -> None:
+    """After MjData was reset (mj_resetData zeroes qfrc_applied): the last step's work is booked
+    (applied_work, as the next control step would have) and its kept torques are forgotten, so
+    that the next control step does not take the reset's zeros for a write between steps."""
     applied_work(buf.P, buf.JP, buf.S, buf.ACC)
     buf.S[L.S_QFRC0:L.S_QFRC0 + 6] = 0.0
-    d.qfrc_applied[dofadr] = 0.0
+
+
+def drop_hand_over(buf: L.Buffers, d, dofadr) -> None:
+    """Before physics steps with actuation disabled (mjDSBL_ACTUATION), which run no control
+    step: MuJoCo would still add qfrc_applied, so the last hand-over would go on acting. The
+    kept torques are taken out of qfrc_applied at the joint dofs (dofadr, in JOINTS order) and
+    forgotten, their step's work booked (forget_hand_over): no actuator force, as with MuJoCo's
+    own actuators, while whatever else is there stays (a push written at a joint dof goes on
+    acting, and the first actuated step reports it as a write between steps)."""
+    d.qfrc_applied[dofadr] -= buf.S[L.S_QFRC0:L.S_QFRC0 + 6]
+    forget_hand_over(buf)
 
 
 @jit
@@ -209,7 +217,7 @@ def supply_energy(buf: L.Buffers) -> float:
     return float(buf.ACC[:, LG.A_SUPPLY].sum())
 
 
-def ledger(buf: L.Buffers, d) -> dict:
+def ledger(buf: L.Buffers) -> dict:
     """The ledger totals over all actuators, J (actuators/ledger.TERMS), as at a run's end."""
     tot = buf.ACC.sum(axis=0)
     tot[LG.A_MECH_MJ] += float(pending_mujoco_work(buf).sum())

@@ -272,8 +272,9 @@ def applied_work(P, JP, S, ACC):
 def mujoco_work(qfrc, qvel, P, JP, S, ACC):
     """The work MuJoCo applied on the previous step, booked one step late (applied_work), and
     the check that qfrc_applied at the joint dofs still holds what that step handed over: the
-    step owns those entries, and a write between steps (a force MuJoCo applied that the ledger
-    never saw) counts a step in S_OVERWRITTEN, which the binding raises on (robot/binding.py)."""
+    step owns those entries, and a write between steps (which hand_over overwrites before
+    MuJoCo applies it: the push would be lost unseen) counts a step in S_OVERWRITTEN, which the
+    binding raises on (robot/binding.py)."""
     applied_work(P, JP, S, ACC)
     changed = False
     for j in range(6):

@@ -156,9 +156,10 @@ def _save(rec, path, actuation: str):
                                         default_enabled=True)
             storage = bindings.memory_recording(recording=bp)
             bindings.send_chunks(chunks, recording=bp)
+            # a changed signature fails in argument binding, before anything is written
+            bindings.save(path=str(path), default_blueprint=storage, recording=rec.to_native(), write_footer=True)
         except (AttributeError, TypeError):   # internals changed: nothing is written to `path` yet
             pass
         else:
-            bindings.save(path=str(path), default_blueprint=storage, recording=rec.to_native(), write_footer=True)
             return
     rec.save(path, default_blueprint=blueprint(actuation))
