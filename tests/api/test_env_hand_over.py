@@ -12,15 +12,21 @@ from mckibben_biped.robot import layout as L
 from mckibben_biped.robot.binding import BindingError
 
 
+def _stepped_env(n: int):
+    """A walking environment after its reset and n zero-action steps (the hand-over in place)."""
+    env = E.load(time_limit=0.5)
+    env.reset()
+    for _ in range(n):
+        env.step(np.zeros(6))
+    return env
+
+
 def test_disabled_actuation_steps_without_the_last_hand_over():
     """With mjDSBL_ACTUATION MuJoCo runs no control callback but still adds qfrc_applied:
     the physics takes the last hand-over back, so the robot moves as with no actuator force
     (the same step of a copy whose joint dofs' qfrc_applied is zero), the work of the step
     already taken stays in the ledger, and actuated steps then resume unchecked."""
-    env = E.load(time_limit=0.5)
-    env.reset()
-    for _ in range(5):
-        env.step(np.zeros(6))
+    env = _stepped_env(5)
     ph = env.physics
     m, d = ph.model.ptr, ph.data.ptr
     dadr = ph.robot.joint_dofadr
@@ -69,10 +75,7 @@ def test_a_write_at_an_actuated_dof_between_env_steps_is_caught():
 def test_a_physics_reset_then_a_step_is_not_taken_for_a_write_between_steps():
     """dm_control's own reset (mj_resetData zeroes qfrc_applied) forgets the kept hand-over:
     the next steps run, and their hand-over is there again."""
-    env = E.load(time_limit=0.5)
-    env.reset()
-    for _ in range(3):
-        env.step(np.zeros(6))
+    env = _stepped_env(3)
     ph = env.physics
     dadr = ph.robot.joint_dofadr
     assert np.abs(ph.data.ptr.qfrc_applied[dadr]).max() > 1.0
@@ -86,10 +89,7 @@ def test_a_physics_reset_then_a_step_is_not_taken_for_a_write_between_steps():
 def test_a_push_at_a_joint_dof_survives_disabled_actuation_and_is_reported_after():
     """With actuation disabled only the step's own hand-over is taken back: a push written at a
     joint dof stays in qfrc_applied while MuJoCo steps, and the first actuated step reports it."""
-    env = E.load(time_limit=0.5)
-    env.reset()
-    for _ in range(3):
-        env.step(np.zeros(6))
+    env = _stepped_env(3)
     ph = env.physics
     m, d = ph.model.ptr, ph.data.ptr
     knee = int(ph.robot.joint_dofadr[1])
