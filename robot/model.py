@@ -180,11 +180,16 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
     return robot
 
 
+def _not_compiled(path, e: ValueError) -> InputError:
+    """The one line for an MJCF that MuJoCo cannot parse or compile (its first line of error)."""
+    return InputError("MJCF", path, "a model MuJoCo compiles", path, str(e).splitlines()[0])
+
+
 def _compile(spec, path):
     try:
         return spec.compile()
     except ValueError as e:
-        raise InputError("MJCF", path, "a model MuJoCo compiles", path, str(e).splitlines()[0]) from None
+        raise _not_compiled(path, e) from None
 
 
 def _declarations(path: str):
@@ -193,7 +198,7 @@ def _declarations(path: str):
     try:
         spec = mujoco.MjSpec.from_file(path)
     except ValueError as e:
-        raise InputError("MJCF", path, "a model MuJoCo compiles", path, str(e).splitlines()[0]) from None
+        raise _not_compiled(path, e) from None
     decl = []
     for a in spec.actuators:
         _check_plain(a, path)
