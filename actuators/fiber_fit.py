@@ -22,7 +22,8 @@ Method: weighted least squares (scipy.optimize.least_squares, trust-region refle
 each residual group (force; flow) weighted by its own noise level, re-estimated from the
 group's residuals after a first pass. Covariance from the Jacobian J at the solution, in
 the sandwich form (J^T J)^-1 J^T diag(r^2) J (J^T J)^-1 N/(N-p), which is s^2 (J^T J)^-1
-when all residuals share one variance; 95 % intervals are +-1.96 sd (asymptotic normal).
+when all residuals share one variance; 95 % intervals are +-1.96 sd (asymptotic normal). A
+parameter along a direction J does not resolve at all has no finite variance (see _covariance).
 Flow residuals are taken on every w-th sample, w the derivative window, so that they are
 close to independent.
 
@@ -50,6 +51,9 @@ from .fiber_test_data import Test, force_samples, prepare, steady_samples
 from .kernels import jit_alloc
 
 RANK_TOL = 1e-6     # singular-value ratio of the column-normalised Jacobian below which a direction is null
+# a parameter whose component in a direction J does not resolve at all exceeds this has no finite
+# variance (rounding leaves components of about eps sv[0]/sv[k] elsewhere)
+NULL_LOAD_TOL = 1e-8
 REL_CI_MAX = 0.10   # a 95 % interval wider than +-10 % of the value: not identified
 Z95 = 1.959964
 ALPHA0_BOUNDS_DEG = (5.0, 54.0)
@@ -231,19 +235,40 @@ def _solve(model: _Model, th0):
 
 
 def _covariance(r):
+    """Covariance of the estimate from the Jacobian at the solution, and its SVD.
+
+    Where J^T J is singular to working precision (a zero column, or a direction whose singular
+    value is below numpy's matrix_rank tolerance, sv[0] max(N, p) eps), the data carry no
+    information along that direction: a parameter with a component in it has no finite variance,
+    so its diagonal entry is +inf and its covariances are NaN (undefined); the identifiability
+    rules flag it, and the report gives it a reason instead of an interval. A pseudo-inverse
+    would report the spread of the minimum-norm solution instead, which is 0 along the null
+    directions: a certainty the data do not hold. The other (estimable) parameters keep the
+    covariance computed on the range of J, which is the same for every generalised inverse.
+    Directions that are small but resolved (below RANK_TOL, above rounding) keep their large,
+    finite variance: that is what the data say, and the identifiability rules judge it.
+    """
     J = r.jac
-    dof = max(J.shape[0] - J.shape[1], 1)
+    n, p = J.shape
+    dof = max(n - p, 1)
     s2 = float(np.sum(r.fun ** 2)) / dof
     norms = np.linalg.norm(J, axis=0)
     safe = np.where(norms > 0, norms, 1.0)
     Jn = J / safe
+    if n < p:   # zero rows leave J^T J as it is and give vt all p directions
+        Jn = np.vstack([Jn, np.zeros((p - n, p))])
     u, sv, vt = np.linalg.svd(Jn, full_matrices=False)
-    inv = (vt.T / np.maximum(sv, 1e-300) ** 2) @ vt
+    rank = int(np.sum(sv > sv[0] * max(Jn.shape) * np.finfo(float).eps))
+    # a column normalised to 1 gives sv[0] >= 1, so sv^2 of a resolved direction cannot underflow
+    inv = (vt[:rank].T / sv[:rank] ** 2) @ vt[:rank]
     # sandwich (heteroscedasticity-consistent, dof-corrected) form: pressure-sensor noise makes the
     # force residual's variance grow with dF/dP; with equal variances it is s^2 (J^T J)^-1
-    meat = (Jn * r.fun[:, None]).T @ (Jn * r.fun[:, None]) * J.shape[0] / dof
-    cov_n = inv @ meat @ inv
-    cov = cov_n / np.outer(safe, safe)
+    meat = (Jn[:n] * r.fun[:, None]).T @ (Jn[:n] * r.fun[:, None]) * n / dof
+    cov = (inv @ meat @ inv) / np.outer(safe, safe)
+    unseen = np.linalg.norm(vt[rank:], axis=0) > NULL_LOAD_TOL
+    cov[unseen, :] = np.nan
+    cov[:, unseen] = np.nan
+    cov[unseen, unseen] = np.inf
     return cov, sv, vt, norms, s2
 
 
@@ -254,7 +279,12 @@ def _curve_band(model: _Model, th, cov, which: str, P):
     V = np.vander(P / model.p_ref, d, increasing=True)
     val = V @ th[off:off + d]
     c = cov[off:off + d, off:off + d]
+    # a coefficient without a finite variance (see _covariance) leaves the band unbounded wherever
+    # it enters the curve; elsewhere the band comes from the estimable coefficients' block
+    unseen = ~np.isfinite(np.diag(c))
+    c = np.where(unseen[:, None] | unseen[None, :], 0.0, c)
     half = Z95 * np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", V, c, V), 0.0))
+    half[np.any(V[:, unseen] != 0, axis=1)] = np.inf
     return val, half
 
 
@@ -274,6 +304,8 @@ def identifiability(model: _Model, r, P_grid):
             others = [m for m in members if m != name]
             flags.setdefault(name, "confounded with " + ", ".join(others) if others else "rank-deficient")
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    for i in np.flatnonzero(np.isinf(sd)):
+        flags.setdefault(model.names[i], "the data do not determine it (a null direction of the Jacobian)")
     d = model.deg + 1
     for i, name in enumerate(model.free_geom):
         j = 2 * d + i

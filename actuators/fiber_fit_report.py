@@ -17,8 +17,10 @@ from .fiber_test_data import Test
 from .params import PolyFit
 
 
-def _param_entry(value, sd, scale=1.0):
+def _param_entry(value, sd, scale=1.0, reason=None):
     v, s = value * scale, sd * scale
+    if not math.isfinite(s):   # no finite variance (fiber_fit._covariance): a reason, not an interval
+        return {"value": v, "sd": None, "ci95": None, "reason": reason}
     return {"value": v, "sd": s, "ci95": [v - Z95 * s, v + Z95 * s]}
 
 
@@ -28,10 +30,8 @@ def report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, grid, tests, s
     d = model.deg + 1
     scale = model.p_ref ** -np.arange(d)
     params = {}
-    for k in range(d):
-        params[f"blocked_force_fit.c{k}"] = _param_entry(r.x[k], sd[k], scale[k])
-    for k in range(d):
-        params[f"free_strain_fit.c{k}"] = _param_entry(r.x[d + k], sd[d + k], scale[k])
+    for i, name in enumerate(model.names[:2 * d]):
+        params[name] = _param_entry(r.x[i], sd[i], scale[i % d], flags.get(name))
     unident = []
     for g in GEOM:
         stated = getattr(spec, g)
@@ -67,9 +67,11 @@ def report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, grid, tests, s
                             fit_min_Pa=fit_min, rating_Pa=rating, friction_slip_m_s=gv["friction_slip_m_s"])
         validate_fiber(fiber, spec.source)
         block = fiber_block(fiber)
-    corr = cov / np.outer(np.maximum(sd, 1e-300), np.maximum(sd, 1e-300))
+    # among the parameters with a finite variance; the others have no correlation to report
+    seen = np.flatnonzero(np.isfinite(sd))
+    corr = cov[np.ix_(seen, seen)] / np.outer(np.maximum(sd[seen], 1e-300), np.maximum(sd[seen], 1e-300))
     np.fill_diagonal(corr, 0.0)
-    k = np.unravel_index(int(np.argmax(np.abs(corr))), corr.shape) if corr.size > 1 else (0, 0)
+    k = np.unravel_index(int(np.argmax(np.abs(corr))), corr.shape) if corr.size > 1 else None
     report = {
         "method": ("weighted least squares, scipy.optimize.least_squares (trf); force and flow residual groups "
                    "each weighted by their own residual RMS; covariance from the Jacobian at the solution, sandwich "
@@ -86,8 +88,8 @@ def report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, grid, tests, s
         "residuals": dict(model.nrmse_groups(r.x), **_branch_rms(model, r.x)),
         "s2": s2,
         "singular_values": sv.tolist(),
-        "max_correlation": {"value": float(corr[k]) if corr.size > 1 else 0.0,
-                            "between": [model.names[k[0]], model.names[k[1]]]},
+        "max_correlation": ({"value": float(corr[k]), "between": [model.names[seen[k[0]]], model.names[seen[k[1]]]]}
+                            if k is not None else {"value": None, "between": []}),
         "tests": [_test_summary(t, model, r.x) for t in tests],
         "first_pass": first_pass,
         "pressure_scale_Pa": model.p_ref,

@@ -1,5 +1,6 @@
 """`fiber fit` on synthetic tester data made from the model with known parameters, and `fiber plots`."""
 import json
+import math
 
 import pytest
 
@@ -184,3 +185,58 @@ def test_fitted_block_closes_the_calibration_gap_in_diagnose(tmp_path):
         write_dataset(tmp_path / name, dict(rig.rig_json(), fiber=block), trials)
         verdicts[name] = diagnose(tmp_path / name)["verdict"]
     assert verdicts == {"fitted": "none", "wrong": "calibration_only"}
+
+
+def test_covariance_of_a_rank_deficient_jacobian():
+    # Columns: a, b, 2b (a pair the data cannot tell apart) and 0 (a parameter the residuals ignore).
+    # The pair and the ignored parameter have no finite variance: +inf, and NaN covariances (the
+    # identifiability rules then flag them). The first parameter is estimable: its variance is the one
+    # of the model without the blind directions, [a, b], whose column space is the same.
+    import types
+    import warnings
+
+    import numpy as np
+
+    from mckibben_biped.actuators.fiber_fit import _covariance
+    rng = np.random.default_rng(0)
+    a, b, fun = rng.normal(size=40), rng.normal(size=40), rng.normal(size=40)
+    full = types.SimpleNamespace(jac=np.column_stack([a, b, 2.0 * b, np.zeros(40)]), fun=fun)
+    reduced = types.SimpleNamespace(jac=np.column_stack([a, b]), fun=fun)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cov = _covariance(full)[0]
+        ref = _covariance(reduced)[0]
+    # the reduced model has 2 fewer parameters, so its dof correction N/(N - p) differs
+    assert cov[0, 0] == pytest.approx(ref[0, 0] * (40 - 2) / (40 - 4), rel=1e-9)
+    assert np.all(np.isinf(np.diag(cov)[1:])) and np.all(np.isfinite(ref))
+    undefined = np.zeros((4, 4), dtype=bool)
+    undefined[1:, :] = undefined[:, 1:] = True
+    np.fill_diagonal(undefined, False)
+    assert np.array_equal(np.isnan(cov), undefined)
+
+
+def test_degenerate_fit_reports_reasons_not_intervals(tmp_path, capsys):
+    # Found by tests/tools/cli/test_fuzz.py: one test's contraction with its sign flipped (l - l0
+    # logged instead of l0 - l). The refit conditional on the placeholder alpha0 predicts a force that
+    # no parameter moves (a zero Jacobian); its covariance used to be 0/0 (NaN sd, RuntimeWarnings).
+    import warnings
+
+    folder = fiber_synth.paper_isobaric_set(tmp_path / "tests", TRUE, seed=1)
+    csv = folder / "isobaric_45psi.csv"
+    lines = csv.read_text().splitlines()
+    col = lines[0].split(",").index("contraction_m")
+    rows = [ln.split(",") for ln in lines[1:]]
+    for row in rows:
+        row[col] = repr(-float(row[col]))
+    csv.write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
+    js = tmp_path / "f.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert main(["fiber", "fit", str(folder), "--json", str(js), "--plots", str(tmp_path / "plots")]) == 1
+    out = json.loads(js.read_text())
+    assert out["fiber"] is None
+    p = out["fit"]["parameters"]
+    for k in ("blocked_force_fit.c0", "blocked_force_fit.c1", "free_strain_fit.c0", "free_strain_fit.c1"):
+        assert p[k]["sd"] is None and p[k]["ci95"] is None and p[k]["reason"], (k, p[k])
+    assert all(math.isinf(h) for h in _fit(folder)["fit"]["curves"]["blocked_force_N"]["ci95_half"])
+    assert "blocked_force_fit" in out["fit"]["incomplete"]
