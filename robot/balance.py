@@ -64,9 +64,9 @@ def balance_step(qpos, qvel, xpos, sdata, P, JP, T, S, TAU, LOG, row, log, i0, i
 
 
 @jit_inline
-def balance_col(nu, nbody):
+def balance_col(nact, nbody):
     """layout.l_balance inside compiled code (the same sum; a test checks they agree)."""
-    return L.L_ACT0 + nu * L.L_ACT_STRIDE + 6 + 2 + (nbody - 1) * L.POSE_STRIDE + L.LEDGER_COLS
+    return L.L_ACT0 + nact * L.L_ACT_STRIDE + 6 + 2 + (nbody - 1) * L.POSE_STRIDE + L.LEDGER_COLS
 
 
 @jit_inline

@@ -135,7 +135,7 @@ def _address(typingctx, ptr):
 
 def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
     """Build the cfunc around the addresses of this MjData's and these buffers' arrays."""
-    nq, nv, nu, nb, nt = m.nq, m.nv, buf.FORCE.shape[0], m.nbody, max(m.ntendon, 1)
+    nq, nv, nact, nb, nt = m.nq, m.nv, buf.FORCE.shape[0], m.nbody, max(m.ntendon, 1)
     d_addr = int(d._address)
     a_qpos, a_qvel, a_qfrc = d.qpos.ctypes.data, d.qvel.ctypes.data, d.qfrc_applied.ctypes.data
     a_tlen, a_tvel = d.ten_length.ctypes.data, d.ten_velocity.ctypes.data
@@ -167,9 +167,9 @@ def _compile(d: mujoco.MjData, m: mujoco.MjModel, buf: L.Buffers):
                      carray(_f64ptr(a_sens), (ns,)), carray(_f64ptr(a_qfrc), (nv,)), carray(_f64ptr(a_P), sP),
                      carray(_f64ptr(a_JP), sJP), carray(_f64ptr(a_MP), sMP), carray(_f64ptr(a_SB), sSB),
                      carray(_f64ptr(a_T), sT), carray(_f64ptr(a_S), sS), carray(_f64ptr(a_PW), sPW),
-                     carray(_f64ptr(a_TAU), sTAU), carray(_f64ptr(a_ACC), sACC), carray(_f64ptr(a_X), (nu,)),
-                     carray(_f64ptr(a_AD), (nu,)), carray(_f64ptr(a_AP), sAP), carray(_f64ptr(a_AL), (nu,)),
-                     carray(_f64ptr(a_AV), (nu,)), carray(_f64ptr(a_F), (nu,)),
+                     carray(_f64ptr(a_TAU), sTAU), carray(_f64ptr(a_ACC), sACC), carray(_f64ptr(a_X), (nact,)),
+                     carray(_f64ptr(a_AD), (nact,)), carray(_f64ptr(a_AP), sAP), carray(_f64ptr(a_AL), (nact,)),
+                     carray(_f64ptr(a_AV), (nact,)), carray(_f64ptr(a_F), (nact,)),
                      carray(_f64ptr(log_at[0]), (log_at[1], log_cols)))
 
     return {"control": c_control}

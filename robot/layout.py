@@ -17,7 +17,8 @@ from mckibben_biped.actuators.kernels import jit_inline
 from mckibben_biped.actuators.supply import SA_SIZE, SP_SIZE, SS_SIZE
 
 # Scalars in P
-DT, P_SUPPLY, P_TANK, SCHEME, CIRCUIT, TAU_VALVE, TABLE_N, RATE, PHASE0, USE_BIAS, NU = range(11)
+# NACT_SLOT: the actuator count the buffers were made for (NACT, below; the compiled step reads it here)
+DT, P_SUPPLY, P_TANK, SCHEME, CIRCUIT, TAU_VALVE, TABLE_N, RATE, PHASE0, USE_BIAS, NACT_SLOT = range(11)
 LEG_BODY0 = 11   # 6 slots: body ids whose origin heights are logged (fall check)
 TOUCH_ADR0 = 17  # 2 slots: sensordata address of the right and left foot touch sensors
 NBODY = 19       # model.nbody: the poses of bodies 1 .. nbody-1 are logged (world excluded)
@@ -125,7 +126,7 @@ def s_size() -> int:
     return s_sup() + SS_SIZE + SA_SIZE + 1
 
 
-# Ledger accumulators ACC (nu rows): actuators/ledger.A_* columns
+# Ledger accumulators ACC (nact rows): actuators/ledger.A_* columns
 A_SUPPLY, A_THROTTLING, A_DELIVERED, A_MECH_POS = LG.A_SUPPLY, LG.A_THROTTLING, LG.A_DELIVERED, LG.A_MECH_POS
 ACC_COLS = LG.ACC_COLS
 ACC_NAMES = LG.TERMS
@@ -154,38 +155,38 @@ LB_PITCH, LB_PITCH_RATE, LB_BOOM = range(3)
 BALANCE_COLS = 3
 
 
-def log_cols(nu: int, nbody: int) -> int:
+def log_cols(nact: int, nbody: int) -> int:
     # actuators, z of the 6 leg-body origins (fall check), 2 foot forces, body poses, ledger, balance
-    return L_ACT0 + nu * L_ACT_STRIDE + 6 + 2 + (nbody - 1) * POSE_STRIDE + LEDGER_COLS + BALANCE_COLS
+    return L_ACT0 + nact * L_ACT_STRIDE + 6 + 2 + (nbody - 1) * POSE_STRIDE + LEDGER_COLS + BALANCE_COLS
 
 
-def l_legz(nu: int) -> int:
-    return L_ACT0 + nu * L_ACT_STRIDE
+def l_legz(nact: int) -> int:
+    return L_ACT0 + nact * L_ACT_STRIDE
 
 
-def l_touch(nu: int) -> int:
-    return l_legz(nu) + 6
+def l_touch(nact: int) -> int:
+    return l_legz(nact) + 6
 
 
-def l_pose(nu: int) -> int:
+def l_pose(nact: int) -> int:
     """First column of body 1's pose; body b starts at l_pose + (b - 1) * POSE_STRIDE."""
-    return l_touch(nu) + 2
+    return l_touch(nact) + 2
 
 
-def l_ledger(nu: int, nbody: int) -> int:
+def l_ledger(nact: int, nbody: int) -> int:
     """First of the LEDGER_COLS running ledger totals over all actuators (the other scheme's are 0)."""
-    return l_pose(nu) + (nbody - 1) * POSE_STRIDE
+    return l_pose(nact) + (nbody - 1) * POSE_STRIDE
 
 
-def l_balance(nu: int, nbody: int) -> int:
+def l_balance(nact: int, nbody: int) -> int:
     """First of the BALANCE_COLS columns (torso pitch, its rate, the boom's moment)."""
-    return l_ledger(nu, nbody) + LEDGER_COLS
+    return l_ledger(nact, nbody) + LEDGER_COLS
 
 
 class Buffers:
     """The arrays one binding writes and reads; allocated once, refilled per run."""
 
-    def __init__(self, nu: int, nbody: int, table_n: int = 400, log_cap: int = 2000):
+    def __init__(self, nact: int, nbody: int, table_n: int = 400, log_cap: int = 2000):
         self.P = np.zeros(P_SIZE)
         self.JP = np.zeros((6, JP_COLS))
         self.MP = np.zeros((12, MP_COLS))
@@ -194,20 +195,20 @@ class Buffers:
         self.TAU = np.zeros(6)            # the controller's joint torque demand (scratch)
         self.T = np.zeros((table_n, T_COLS))
         self.S = np.zeros(s_size())
-        self.ACC = np.zeros((nu, ACC_COLS))
+        self.ACC = np.zeros((nact, ACC_COLS))
         # Each actuator's pressure state (Pa): a bundle's manifold pressure, a cylinder's
         # pressure difference. The control step integrates it (explicit Euler, as MuJoCo
         # integrates act) from its rate ADOT (scratch).
-        self.PSTATE = np.zeros(nu)
-        self.ADOT = np.zeros(nu)
+        self.PSTATE = np.zeros(nact)
+        self.ADOT = np.zeros(nact)
         # Each actuator's transmission (AP_*, filled from the robot model: fill_actuators), and
         # scratch of the step: its length and velocity (m) and the force it computed (N), which
         # the step hands to MjData's qfrc_applied (there are no MuJoCo actuators)
-        self.AP = np.zeros((nu, AP_COLS))
-        self.ALEN = np.zeros(nu)
-        self.AVEL = np.zeros(nu)
-        self.FORCE = np.zeros(nu)
-        self.LOG = np.zeros((log_cap, log_cols(nu, nbody)))
+        self.AP = np.zeros((nact, AP_COLS))
+        self.ALEN = np.zeros(nact)
+        self.AVEL = np.zeros(nact)
+        self.FORCE = np.zeros(nact)
+        self.LOG = np.zeros((log_cap, log_cols(nact, nbody)))
         # The array the step logs into (LOG unless a run gives its own, `log_into`) and, for
         # the compiled step, its address and rows: a run's step writes its rows in place, with
         # no copy per chunk out of LOG.
@@ -215,7 +216,7 @@ class Buffers:
         self.LOG_AT = np.array([self.LOG.ctypes.data, log_cap], dtype=np.int64)
         self.S[S_LOG_CAP] = log_cap
         self.P[TABLE_N] = table_n
-        self.P[NU] = nu
+        self.P[NACT_SLOT] = nact
         self.P[NBODY] = nbody
 
     def fill_actuators(self, robot) -> None:

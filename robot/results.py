@@ -77,40 +77,40 @@ def torso_z_m(log: np.ndarray, robot) -> np.ndarray:
     return log[:, L.L_Z] + robot.torso_rest_z_m
 
 
-def body_poses(log: np.ndarray, nu: int, nbody: int) -> np.ndarray:
+def body_poses(log: np.ndarray, nact: int, nbody: int) -> np.ndarray:
     """(rows, nbody - 1, 7): xpos (3) and xquat (4, wxyz) of bodies 1 .. nbody-1, as MuJoCo
     computed them in the step (the world body is not logged)."""
-    c0 = L.l_pose(nu)
+    c0 = L.l_pose(nact)
     return log[:, c0:c0 + (nbody - 1) * L.POSE_STRIDE].reshape(len(log), nbody - 1, L.POSE_STRIDE)
 
 
-def foot_normal_forces_N(log: np.ndarray, nu: int) -> np.ndarray:
+def foot_normal_forces_N(log: np.ndarray, nact: int) -> np.ndarray:
     """(rows, 2): the right and left feet's touch sensors (normal contact force summed over
     each sole), as logged by the step one step late."""
-    c = L.l_touch(nu)
+    c = L.l_touch(nact)
     return log[:, c:c + 2]
 
 
 RUNNING_LEDGER = ("supply", "throttling", "delivered", "mechanical_positive")
 
 
-def running_ledger_J(log: np.ndarray, nu: int, nbody: int) -> dict:
+def running_ledger_J(log: np.ndarray, nact: int, nbody: int) -> dict:
     """The ledger so far (J) at every logged step, over all actuators: the same accumulators
     the run's totals come from."""
-    c = L.l_ledger(nu, nbody)
+    c = L.l_ledger(nact, nbody)
     return {n: log[:, c + i] for i, n in enumerate(RUNNING_LEDGER)}
 
 
 def timeseries(res: RunResult) -> dict:
     """Columns named <thing>.<signal>_<unit> (CONVENTIONS.md), one row per step."""
     lg = res.log
-    nu, nbody = res.robot.nact, res.robot.model.nbody
+    nact, nbody = res.robot.nact, res.robot.model.nbody
     cols = {"time_s": time_s(lg), "torso.x_m": torso_x_m(lg), "torso.z_m": torso_z_m(lg, res.robot)}
-    b = L.l_balance(nu, nbody)
+    b = L.l_balance(nact, nbody)
     cols["torso.pitch_rad"] = lg[:, b + L.LB_PITCH]
     cols["torso.pitch_rate_rad_s"] = lg[:, b + L.LB_PITCH_RATE]
     cols["torso.boom_moment_Nm"] = lg[:, b + L.LB_BOOM]
-    feet = foot_normal_forces_N(lg, nu)
+    feet = foot_normal_forces_N(lg, nact)
     cols["foot_r.normal_force_N"] = feet[:, 0]
     cols["foot_l.normal_force_N"] = feet[:, 1]
     for name, c in series_columns(res.robot, res.config.actuation).items():

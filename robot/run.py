@@ -48,7 +48,7 @@ class RunResult:
     robot: RobotModel
     cycle: GaitCycle
     log: np.ndarray            # (steps, cols), layout.L_*
-    acc: np.ndarray            # (nu, ledger.ACC_COLS) ledger totals per actuator, J
+    acc: np.ndarray            # (nact, ledger.ACC_COLS) ledger totals per actuator, J
     recruitment: np.ndarray    # (12, bundle.BS_SIZE) final bundle states: switch counts, least dwell
     active: np.ndarray         # actuator ids of the scheme in use
     fell: bool
@@ -191,13 +191,13 @@ def _unwritten_columns(robot: RobotModel, active: np.ndarray) -> list[tuple[int,
     return out
 
 
-def _fall_check(nu: int, torso_rest_z_m: float):
+def _fall_check(nact: int, torso_rest_z_m: float):
     """fallen(rows) -> the first row of `rows` (log rows) where the robot is down, or None: the
     torso (hip level) below FALL_TORSO_Z_M, or a hip or knee origin within CAPSULE_RADIUS_M of
     the floor. It runs after every chunk, so the common case, no row down, is decided from
     one least value per column (np.fmin skips NaN as the row-wise test does not flag it);
     only then is the row found."""
-    legz = L.l_legz(nu)
+    legz = L.l_legz(nact)
     hips_knees = [legz + i for i in (0, 1, 3, 4)]
 
     def down(rows):

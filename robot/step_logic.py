@@ -298,7 +298,7 @@ def control_step(qpos, qvel, tlen, tvel, qbias, xpos, xquat, sdata, qfrc, P, JP,
                  ACC, pstate, ADOT, AP, ALEN, AVEL, FORCE, LOG):
     """One step: MjData's arrays (qpos .. sdata read, qfrc_applied read, then written), then the buffers."""
     step = S[L.S_STEP]
-    nu = int(P[L.NU])
+    nact = int(P[L.NACT_SLOT])
     row = int(step - S[L.S_LOG_BASE])
     log = 0 <= row < int(S[L.S_LOG_CAP])
     mujoco_work(qfrc, qvel, P, JP, S, ACC)
@@ -316,14 +316,14 @@ def control_step(qpos, qvel, tlen, tvel, qbias, xpos, xquat, sdata, qfrc, P, JP,
     hand_over(FORCE, AP, JP, qfrc, S)
     integrate_pressures(pstate, ADOT, P[L.DT])
     if log:
-        _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nu)
-        B.log_balance(LOG, row, B.balance_col(nu, int(P[L.NBODY])), qpos, qvel, P)
+        _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nact)
+        B.log_balance(LOG, row, B.balance_col(nact, int(P[L.NBODY])), qpos, qvel, P)
     S[L.S_STEP] = step + 1.0
 
 
 @jit_inline
-def _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nu):
-    base = L.L_ACT0 + nu * L.L_ACT_STRIDE
+def _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nact):
+    base = L.L_ACT0 + nact * L.L_ACT_STRIDE
     for b in range(6):
         LOG[row, base + b] = xpos[int(P[L.LEG_BODY0 + b]), 2]
     for f in range(2):
@@ -339,7 +339,7 @@ def _log_bodies(xpos, xquat, sdata, P, ACC, LOG, row, nu):
     # four sums in one pass, each still in actuator order (the same rounding), so that their
     # additions overlap instead of each waiting on the one before
     t0, t1, t2, t3 = 0.0, 0.0, 0.0, 0.0
-    for a in range(nu):
+    for a in range(nact):
         t0 += ACC[a, L.A_SUPPLY]
         t1 += ACC[a, L.A_THROTTLING]
         t2 += ACC[a, L.A_DELIVERED]

@@ -55,13 +55,13 @@ def _sole_x(log, c):
     return x + r00 * ox + r01 * oy + r02 * oz
 
 
-def stance_slips(log, robot, nu: int, nbody: int, res_dt: float) -> list[float]:
+def stance_slips(log, robot, nact: int, nbody: int, res_dt: float) -> list[float]:
     """Horizontal travel (m) of each loaded stance, both feet, in time order per foot."""
     thr = LOADED_SHARE * robot.mass_kg * G
     out = []
     for f, b in enumerate((robot.leg_bodies[2], robot.leg_bodies[5])):
-        force = log[:, L.l_touch(nu) + f]
-        x = _sole_x(log, L.l_pose(nu) + (int(b) - 1) * L.POSE_STRIDE)
+        force = log[:, L.l_touch(nact) + f]
+        x = _sole_x(log, L.l_pose(nact) + (int(b) - 1) * L.POSE_STRIDE)
         loaded = _debounced(force > thr, int(round(DEBOUNCE_S / res_dt)))
         edges = np.diff(loaded.astype(np.int8))
         starts = np.nonzero(edges == 1)[0] + 1

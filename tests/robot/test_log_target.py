@@ -138,9 +138,9 @@ def test_the_fall_check_finds_the_row_the_row_wise_test_finds():
     hip or knee origin within CAPSULE_RADIUS_M of the floor), NaN rows included: same row, or none."""
     from mckibben_biped.robot import run as RUN
     r = walking.runner(None)
-    nu, rest = r.robot.nact, r.robot.torso_rest_z_m
-    legz = L.l_legz(nu)
-    fallen = RUN._fall_check(nu, rest)
+    nact, rest = r.robot.nact, r.robot.torso_rest_z_m
+    legz = L.l_legz(nact)
+    fallen = RUN._fall_check(nact, rest)
 
     def row_wise(seg):
         bad = (seg[:, L.L_Z] + rest < RUN.FALL_TORSO_Z_M) | (
