@@ -7,7 +7,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.gaits import load_gait
 from mckibben_biped.robot import layout as L, model as robot_model, step_logic
 from mckibben_biped.robot.run import RunConfig, fill_buffers, initial_state
@@ -124,23 +123,3 @@ def test_a_step_leaves_the_unactuated_dofs_qfrc_applied_alone():
         expect[r.robot.act_dofadr[a]] += r.robot.act_moment[a] * r.buf.FORCE[a]
     np.testing.assert_array_equal(r.d.qfrc_applied[r.robot.joint_dofadr], expect[r.robot.joint_dofadr])
     assert np.abs(expect).max() > 10.0
-
-
-@pytest.mark.parametrize("edit, field", [
-    ('name="knee_r_flexor" tendon="knee_r_flexor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" '
-     'ctrllimited="false" forcelimited="false"',
-     "knee_r_flexor"),
-    ('name="hip_l_cylinder" joint="hip_l" gear="0.05" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" '
-     'ctrllimited="false" forcelimited="false"', "hip_l_cylinder"),
-])
-def test_a_declaration_the_step_cannot_hand_over_is_refused(tmp_path, edit, field):
-    """A force limit (or a gear on a muscle) would be a force nothing applies: refused, naming it."""
-    src = robot_model.default_model_path().read_text()
-    assert edit in src
-    limited = edit.replace('forcelimited="false"', 'forcelimited="true" forcerange="-400 400"')
-    geared = edit.replace('gaintype=', 'gear="2" gaintype=') if "tendon=" in edit else None
-    for bad in filter(None, (limited, geared)):
-        p = tmp_path / "biped.xml"
-        p.write_text(src.replace(edit, bad, 1))
-        with pytest.raises(InputError, match=field):
-            robot_model.load(p)

@@ -45,6 +45,9 @@ def _edited(tmp_path, old, new):
     # a cylinder on its joint with a gear other than the joint's moment arm
     ('name="knee_r_cylinder" joint="knee_r" gear="0.04"', 'name="knee_r_cylinder" joint="knee_r" gear="0.05"',
      "actuator knee_r_cylinder gear"),
+    # a muscle with a gear (its length would be gear x its tendon's, its force gear x the tension)
+    ('name="knee_r_flexor" tendon="knee_r_flexor"', 'name="knee_r_flexor" tendon="knee_r_flexor" gear="2"',
+     "actuator knee_r_flexor gear"),
     # a nineteenth declaration
     ('<general name="hip_r_cylinder"', f'<general name="extra" joint="hip_r" gear="0.05" {_PLAIN}/>\n'
      '    <general name="hip_r_cylinder"', "actuator declarations"),
@@ -85,6 +88,10 @@ def test_a_missing_model_file_is_one_line(tmp_path):
      'ctrllimited="false"',
      'name="hip_r_extensor" tendon="hip_r_extensor" gaintype="fixed" gainprm="1" biastype="none" dyntype="none" '
      'ctrllimited="true" ctrlrange="-900 900"', "actuator hip_r_extensor"),
+    ('name="hip_l_cylinder" joint="hip_l" gear="0.05" ' + _PLAIN,
+     'name="hip_l_cylinder" joint="hip_l" gear="0.05" ' + _PLAIN.replace('forcelimited="false"',
+                                                                        'forcelimited="true" forcerange="-400 400"'),
+     "actuator hip_l_cylinder"),
 ])
 def test_a_force_nothing_would_apply_is_refused(tmp_path, old, new, field):
     """MuJoCo would clamp, compensate, damp or limit qfrc_actuator (or the actuator's force);
