@@ -29,6 +29,7 @@ step's buffers stay in robot/: this module reaches them through robot/env_step.p
 from __future__ import annotations
 
 import contextlib
+import copy
 
 import mujoco
 import numpy as np
@@ -67,10 +68,15 @@ class BipedPhysics(dm_mujoco.Physics):
 
     @classmethod
     def from_robot(cls, robot: robot_model.RobotModel, compiled: bool = True) -> "BipedPhysics":
-        # A run model of its own (no MuJoCo actuators: robot/model.py), compiled from the same
-        # file as robot.model, so every id and address agrees with it; no callback is installed
-        # while it compiles (robot/binding.py).
-        physics = cls.from_model(dm_wrapper.MjModel(robot_model.compile_run(robot.path)))
+        # A model of its own, not robot.model itself: dm_control's wrapper wraps the struct it is
+        # given without copying, and this physics edits its model (after_reset sets
+        # opt.disableflags for a forward pass; users of a dm_control physics edit physics.model,
+        # and dm_control's own Physics.copy copies the model by default), while the environments
+        # of a process share one RobotModel (api/env.py caches them). A copy of the run model
+        # (mj_copyModel), not a second compile of the MJCF: the same struct, byte for byte, at
+        # about a sixth of the cost. The boom's pitch settings, which a run sets on robot.model
+        # (run_setup._set_boom), the first episode sets on this copy too (WalkTask._first_episode).
+        physics = cls.from_model(dm_wrapper.MjModel(copy.copy(robot.model)))
         physics.robot = robot
         # the raw MuJoCo structs: the readings below index them directly (dm_control's
         # wrapper attributes cost microseconds each, and an env step reads a dozen)

@@ -217,13 +217,6 @@ def run_spec(spec):
     return spec
 
 
-def compile_run(path: str | Path) -> mujoco.MjModel:
-    """A fresh run model (no MuJoCo actuators) compiled from the MJCF at `path`: the same model
-    `load` gives, for a physics of its own (the dm_control environment)."""
-    path = str(path)
-    return _compile(run_spec(_declarations(path)[0]), path)
-
-
 def _declared(decl, name, path):
     for i, d in enumerate(decl):
         if d[0] == name:
