@@ -75,7 +75,7 @@ class BipedPhysics(dm_mujoco.Physics):
         # of a process share one RobotModel (api/env.py caches them). A copy of the run model
         # (mj_copyModel), not a second compile of the MJCF: the same struct, byte for byte, at
         # about a sixth of the cost. The boom's pitch settings, which a run sets on robot.model
-        # (run_setup._set_boom), the first episode sets on this copy too (WalkTask._first_episode).
+        # (run_setup._set_boom), the first episode sets on this copy too (WalkTask._boom_as_set).
         physics = cls.from_model(dm_wrapper.MjModel(copy.copy(robot.model)))
         physics.robot = robot
         # the raw MuJoCo structs: the readings below index them directly (dm_control's

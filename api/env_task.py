@@ -111,7 +111,7 @@ class WalkTask(control.Task):
         buf = physics.buffers
         # fill_buffers tabulates the feedforward (Pinocchio RNEA over the cycle, ~10 ms)
         fill_buffers(buf, physics.robot, self.cycle, cfg, hip)
-        _boom_as_set(physics.robot.model, physics._m)
+        self._boom_as_set(physics)
         initial_state(physics.robot, physics._d, self.cycle, cfg, hip)
         self._ff = ES.feedforward(buf)                     # the gait's feedforward table
         ES.set_muscle_commands(buf, on=False)
@@ -132,6 +132,17 @@ class WalkTask(control.Task):
         mujoco.mj_getState(m, d, state, _START_STATE)
         return _EpisodeStart(physics, ES.episode_start(buf), state,
                              np.array([d.qpos[0], physics.supply_energy(), d.time]))
+
+    @staticmethod
+    def _boom_as_set(physics: BipedPhysics):
+        """The boom's pitch spring and damper, as fill_buffers just set them on the robot's run
+        model (run_setup._set_boom; the buffers' BOOM_K and BOOM_B hold the same), onto the
+        physics' own copy of it (BipedPhysics.from_robot), which MuJoCo integrates."""
+        run_model, own = physics.robot.model, physics._m
+        j = mujoco.mj_name2id(run_model, mujoco.mjtObj.mjOBJ_JOINT, "rooty")
+        dof = run_model.jnt_dofadr[j]
+        own.jnt_stiffness[j] = run_model.jnt_stiffness[j]
+        own.dof_damping[dof] = run_model.dof_damping[dof]
 
     def _arrays(self, physics: BipedPhysics):
         """The arrays the compiled read-out takes (their addresses never change)."""
@@ -193,13 +204,3 @@ class _EpisodeStart(NamedTuple):
     buffers: np.ndarray   # the step's buffers' block (ES.episode_start)
     state: np.ndarray     # MjData's integration state (_START_STATE)
     reading: np.ndarray   # x (m), supply energy (J), time (s): the first reward's reference
-
-
-def _boom_as_set(run_model, own):
-    """The boom's pitch spring and damper, as fill_buffers just set them on the robot's run model
-    (run_setup._set_boom; the buffers' BOOM_K and BOOM_B hold the same), onto the physics' own
-    copy of it, which MuJoCo integrates."""
-    j = mujoco.mj_name2id(run_model, mujoco.mjtObj.mjOBJ_JOINT, "rooty")
-    dof = run_model.jnt_dofadr[j]
-    own.jnt_stiffness[j] = run_model.jnt_stiffness[j]
-    own.dof_damping[dof] = run_model.dof_damping[dof]
