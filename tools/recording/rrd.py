@@ -148,7 +148,9 @@ class Recording:
 
     def _opening(self, rr):
         """The static content: stream, blueprint, properties, geometry, names and styles
-        (about 1 ms, most of it made once per process)."""
+        (about 1 ms, most of it made once per process), after the threads of the recordings
+        closed before are let go."""
+        _release_closed_recordings(rr)
         rec = rr.RecordingStream(APP_ID, send_properties=False)
         _save(rec, self._tmp, self.config.actuation)
         _send_properties(rec, rr, self.config)
@@ -202,6 +204,29 @@ class Recording:
             self._ctx.__exit__(type(exc), exc, None)
         except BaseException:
             pass
+
+
+def _release_closed_recordings(rr):
+    """Let rerun end the threads of the streams this process no longer holds. rerun keeps every
+    stream it makes in a list of its own, and a dropped stream's threads (its batcher, which
+    wakes every 200 ms, and its forwarding thread) end only when that list is swept, which
+    `rr.init` does and a `RecordingStream` made directly never does: a process that recorded
+    many walks (the bench, a sweep, a notebook) kept four idle threads per recording, two of
+    the data stream's and two of its blueprint stream's (static_content._save). Run by the
+    writer as it opens the next recording, so the run does not wait for it; only the last
+    recording's threads stay. The sweep flushes the streams still held and clears the
+    process's global recording (`rr.init`'s), which is put back; without the call (a rerun
+    other than 0.41) the threads stay as before."""
+    import rerun_bindings as bindings
+    sweep = getattr(bindings, "flush_and_cleanup_orphaned_recordings", None)
+    if sweep is None:
+        return
+    keep = rr.get_global_data_recording()
+    try:
+        sweep()
+    finally:
+        if keep is not None:
+            rr.set_global_data_recording(keep)
 
 
 def _send_properties(rec, rr, config):

@@ -129,37 +129,37 @@ def _blueprint_chunks(actuation: str) -> list:
     return _once(("blueprint", actuation), make)
 
 
-_BINDINGS_USED = ("new_blueprint", "memory_recording", "send_chunks", "save")
-
-
-def _internals_present() -> bool:
-    """Whether rerun-sdk still has the binding calls `_save` uses (checked, not assumed: they are
-    not rerun's public API, and a rerun other than the pinned 0.41 may lack them)."""
-    try:
-        import rerun_bindings as bindings
-    except ImportError:
-        return False
-    return all(hasattr(bindings, n) for n in _BINDINGS_USED)
-
-
 def _save(rec, path, actuation: str):
     """rec.save(path, default_blueprint=blueprint(actuation)) with the blueprint's chunks made
     once per process: the same calls rerun's save() makes (a blueprint stream into memory, handed
     to the file sink as the default blueprint), its rows sent as made instead of built anew.
-    Without those internals (missing, or their signatures changed: rerun-sdk is pinned to 0.41.*,
-    whose internals these are), rerun's public save() writes the same file at the old cost."""
-    if _internals_present():
+    These binding calls are not rerun's public API (rerun-sdk is pinned to 0.41.*, whose
+    internals they are): where one is missing (looked up before anything is made) or its
+    signature changed (a TypeError in argument binding, before anything is written to `path`),
+    rerun's public save() writes the same file at the old cost.
+
+    The blueprint stream is disconnected once the file sink has its rows: its memory sink holds
+    the stream itself, so without that the stream, and its batcher and forwarding threads, lived
+    as long as the process (rerun's own save() leaves them so; _release_closed_recordings in
+    tools/recording/rrd.py then ends them)."""
+    try:
         import rerun_bindings as bindings
+        calls = (bindings.new_blueprint, bindings.memory_recording, bindings.send_chunks, bindings.save,
+                 bindings.disconnect)
+    except (ImportError, AttributeError):
+        calls = None
+    if calls is not None:
+        new_blueprint, memory_recording, send_chunks, save, disconnect = calls
         try:
             chunks = _blueprint_chunks(actuation)
-            bp = bindings.new_blueprint(application_id=APP_ID, make_default=False, make_thread_default=False,
-                                        default_enabled=True)
-            storage = bindings.memory_recording(recording=bp)
-            bindings.send_chunks(chunks, recording=bp)
-            # a changed signature fails in argument binding, before anything is written
-            bindings.save(path=str(path), default_blueprint=storage, recording=rec.to_native(), write_footer=True)
+            bp = new_blueprint(application_id=APP_ID, make_default=False, make_thread_default=False,
+                               default_enabled=True)
+            storage = memory_recording(recording=bp)
+            send_chunks(chunks, recording=bp)
+            save(path=str(path), default_blueprint=storage, recording=rec.to_native(), write_footer=True)
         except (AttributeError, TypeError):   # internals changed: nothing is written to `path` yet
             pass
         else:
+            disconnect(recording=bp)
             return
     rec.save(path, default_blueprint=blueprint(actuation))

@@ -1,0 +1,116 @@
+"""A recording's life in its process: no file left on an abort or an error, the switch interval
+while it is open, its threads' scheduling policy, and rerun's threads let go after it closes."""
+from __future__ import annotations
+
+import pytest
+
+rr = pytest.importorskip("rerun")
+import numpy as np  # noqa: E402
+
+from mckibben_biped.robot.run import RunConfig  # noqa: E402
+from mckibben_biped.tools import walking  # noqa: E402
+from mckibben_biped.tools.recording import rrd as recording  # noqa: E402
+
+
+def test_abort_leaves_nothing(tmp_path):
+    cfg = RunConfig(gait="walk", actuation="bundle", duration_s=1.0)
+    rec = recording.Recording(tmp_path / "gone.rrd", walking.runner(None).robot, cfg)
+    rec.feed(np.zeros((0, 1)))
+    rec.abort()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_error_in_the_run_leaves_no_file(tmp_path, monkeypatch):
+    def boom(*a, **k):
+        raise RuntimeError("the run failed")
+    monkeypatch.setattr(walking, "walk", boom)
+    with pytest.raises(RuntimeError, match="the run failed"):
+        recording.walk_recorded(RunConfig(gait="walk", actuation="bundle", duration_s=1.0), tmp_path / "x.rrd")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_switch_interval_short_while_a_recording_is_open_and_restored(tmp_path):
+    import sys
+    before = sys.getswitchinterval()
+    seen = []
+    cfg = RunConfig(gait="walk", actuation="bundle", duration_s=1.0)
+    rec = recording.Recording(tmp_path / "a.rrd", walking.runner(None).robot, cfg)
+    other = recording.Recording(tmp_path / "b.rrd", walking.runner(None).robot, cfg)
+
+    def feed(log):
+        seen.append(sys.getswitchinterval())
+        rec.feed(log)
+    rec.finish(walking.walk(cfg, on_chunk=feed))
+    assert max(seen) <= recording.SWITCH_S < before
+    assert sys.getswitchinterval() <= recording.SWITCH_S     # `other` is still open
+    other.abort()
+    assert sys.getswitchinterval() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["a.rrd"]
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "SCHED_BATCH"), reason="SCHED_BATCH is Linux's")
+def test_recording_threads_under_sched_batch_and_the_run_thread_not(tmp_path):
+    """The writer thread, and rerun's file writer that it starts, run under SCHED_BATCH (they
+    never preempt the run's thread on waking); the caller's thread keeps its policy."""
+    import os
+    import time as _time
+    cfg = RunConfig(gait="walk", actuation="bundle", duration_s=1.0)
+    before = os.sched_getscheduler(0)
+    rec = recording.Recording(tmp_path / "a.rrd", walking.runner(None).robot, cfg)
+    policies = {}
+
+    def file_writers():
+        for tid in os.listdir("/proc/self/task"):
+            try:
+                with open(f"/proc/self/task/{tid}/comm") as fh:
+                    if fh.read().strip() == "file_writer":
+                        yield int(tid)
+            except FileNotFoundError:   # a thread that ended meanwhile
+                pass
+
+    def feed(log):
+        rec.feed(log)
+        if len(log) and not policies:
+            # the writer opens the stream (and rerun starts the file sink) in its first piece of
+            # work: wait for that here, the run waits meanwhile
+            t_end = _time.monotonic() + 30.0
+            while not list(file_writers()) and _time.monotonic() < t_end:
+                _time.sleep(0.01)
+            policies["writer"] = os.sched_getscheduler(rec._thread.native_id)
+            policies["file_writer"] = {os.sched_getscheduler(t) for t in file_writers()}
+    rec.finish(walking.walk(cfg, on_chunk=feed))
+    assert policies.get("writer") == os.SCHED_BATCH
+    assert policies.get("file_writer") == {os.SCHED_BATCH}
+    assert os.sched_getscheduler(0) == before != os.SCHED_BATCH
+
+
+def _rerun_threads():
+    """How many of this process's threads are rerun's batchers and forwarding threads (Linux's
+    /proc names them "ChunkBatcher::c..." and "RecordingStream...")."""
+    import os
+    n = 0
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/comm") as fh:
+                n += fh.read().startswith(("ChunkBatcher", "RecordingStream"))
+        except FileNotFoundError:   # a thread that ended meanwhile
+            pass
+    return n
+
+
+@pytest.mark.skipif(not __import__("os").path.isdir("/proc/self/task"), reason="counts threads in Linux's /proc")
+def test_rerun_threads_do_not_pile_up_over_many_recordings(tmp_path):
+    """rerun ends a closed stream's threads only when its list of streams is swept; without the
+    sweep at each opening (rrd._release_closed_recordings) and the blueprint stream's disconnect
+    (static_content._save), every recording left four idle threads in the process. A user's
+    global recording (rr.init) is left as it was."""
+    rr.init("mckibben-biped-test-user")
+    user = rr.get_global_data_recording().get_recording_id()
+    cfg = RunConfig(gait="walk", actuation="bundle", duration_s=0.3)
+    counts = []
+    for i in range(5):
+        recording.walk_recorded(cfg, tmp_path / f"r{i}.rrd")
+        counts.append(_rerun_threads())
+    assert counts[-1] <= counts[1], counts   # bounded, not four more per recording
+    assert rr.get_global_data_recording().get_recording_id() == user
+    rr.set_global_data_recording(None)
