@@ -214,19 +214,15 @@ def _release_closed_recordings(rr):
     many walks (the bench, a sweep, a notebook) kept four idle threads per recording, two of
     the data stream's and two of its blueprint stream's (static_content._save). Run by the
     writer as it opens the next recording, so the run does not wait for it; only the last
-    recording's threads stay. The sweep flushes the streams still held and clears the
-    process's global recording (`rr.init`'s), which is put back; without the call (a rerun
-    other than 0.41) the threads stay as before."""
+    recording's threads stay. The sweep flushes the streams still held (a file's or memory's
+    in a moment; a viewer connection's within its flush timeout) and clears the process's
+    global recording, so it is left out where one is set (`rr.init`'s, whose next `rr.init`
+    sweeps): another thread logging to it meanwhile would lose its rows. Without the call (a
+    rerun other than 0.41) the threads stay as before."""
     import rerun_bindings as bindings
     sweep = getattr(bindings, "flush_and_cleanup_orphaned_recordings", None)
-    if sweep is None:
-        return
-    keep = rr.get_global_data_recording()
-    try:
+    if sweep is not None and rr.get_global_data_recording() is None:
         sweep()
-    finally:
-        if keep is not None:
-            rr.set_global_data_recording(keep)
 
 
 def _send_properties(rec, rr, config):

@@ -102,15 +102,30 @@ def _rerun_threads():
 def test_rerun_threads_do_not_pile_up_over_many_recordings(tmp_path):
     """rerun ends a closed stream's threads only when its list of streams is swept; without the
     sweep at each opening (rrd._release_closed_recordings) and the blueprint stream's disconnect
-    (static_content._save), every recording left four idle threads in the process. A user's
-    global recording (rr.init) is left as it was."""
-    rr.init("mckibben-biped-test-user")
-    user = rr.get_global_data_recording().get_recording_id()
+    (static_content._save), every recording left four idle threads in the process."""
+    assert rr.get_global_data_recording() is None
     cfg = RunConfig(gait="walk", actuation="bundle", duration_s=0.3)
     counts = []
     for i in range(5):
         recording.walk_recorded(cfg, tmp_path / f"r{i}.rrd")
         counts.append(_rerun_threads())
     assert counts[-1] <= counts[1], counts   # bounded, not four more per recording
-    assert rr.get_global_data_recording().get_recording_id() == user
-    rr.set_global_data_recording(None)
+
+
+def test_a_global_recording_is_left_alone(tmp_path):
+    """The sweep clears the process's global recording, so it is not run while one is set
+    (rr.init's): the user's recording stays global and keeps taking rows during the walk."""
+    user = rr.RecordingStream("mckibben-biped-test-user", send_properties=False)
+    rr.set_global_data_recording(user)
+    try:
+        user_file = tmp_path / "user.rrd"
+        user.save(user_file)
+        recording.walk_recorded(RunConfig(gait="walk", actuation="bundle", duration_s=0.3), tmp_path / "w.rrd")
+        got = rr.get_global_data_recording()
+        assert got is not None and got.get_recording_id() == user.get_recording_id()
+        rr.log("user/value", rr.Scalars(1.5))   # to the global recording
+        user.disconnect()
+    finally:
+        rr.set_global_data_recording(None)
+    from rerun.chunk import RrdReader
+    assert "/user/value" in {str(ch.entity_path) for ch in RrdReader(str(user_file)).store().stream()}
