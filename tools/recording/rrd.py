@@ -148,7 +148,9 @@ class Recording:
 
     def _opening(self, rr):
         """The static content: stream, blueprint, properties, geometry, names and styles
-        (about 1 ms, most of it made once per process)."""
+        (about 1 ms, most of it made once per process), after the threads of the recordings
+        closed before are let go."""
+        _release_closed_recordings(rr)
         rec = rr.RecordingStream(APP_ID, send_properties=False)
         _save(rec, self._tmp, self.config.actuation)
         _send_properties(rec, rr, self.config)
@@ -202,6 +204,25 @@ class Recording:
             self._ctx.__exit__(type(exc), exc, None)
         except BaseException:
             pass
+
+
+def _release_closed_recordings(rr):
+    """Let rerun end the threads of the streams this process no longer holds. rerun keeps every
+    stream it makes in a list of its own, and a dropped stream's threads (its batcher, which
+    wakes every 200 ms, and its forwarding thread) end only when that list is swept, which
+    `rr.init` does and a `RecordingStream` made directly never does: a process that recorded
+    many walks (the bench, a sweep, a notebook) kept four idle threads per recording, two of
+    the data stream's and two of its blueprint stream's (static_content._save). Run by the
+    writer as it opens the next recording, so the run does not wait for it; only the last
+    recording's threads stay. The sweep flushes the streams still held (a file's or memory's
+    in a moment; a viewer connection's within its flush timeout) and clears the process's
+    global recording, so it is left out where one is set (`rr.init`'s, whose next `rr.init`
+    sweeps): another thread logging to it meanwhile would lose its rows. Without the call (a
+    rerun other than 0.41) the threads stay as before."""
+    import rerun_bindings as bindings
+    sweep = getattr(bindings, "flush_and_cleanup_orphaned_recordings", None)
+    if sweep is not None and rr.get_global_data_recording() is None:
+        sweep()
 
 
 def _send_properties(rec, rr, config):
