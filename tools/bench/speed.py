@@ -226,7 +226,7 @@ def walk_speed(duration_s: float, reps: int = WALK_SAMPLES, block_s: float = 1.0
         walking.walk(cfg)
         per = max(1, int(math.ceil(block_s / max(time.perf_counter() - t0, 1e-9))))
         if recording:
-            recording.walk_recorded(cfg, Path(tmp) / "warm.rrd")   # warm: rerun's import and first recording
+            recording.walk_recorded(cfg, Path(tmp) / "warm.rrd", release_streams=True)   # warm: rerun's import and first recording
         k = 0
 
         def plain(s):
@@ -253,7 +253,7 @@ def walk_speed(duration_s: float, reps: int = WALK_SAMPLES, block_s: float = 1.0
             rrd = Path(tmp) / f"bench{k}.rrd"
             k += 1
             t0 = time.perf_counter()
-            recording.walk_recorded(cfg, rrd)
+            recording.walk_recorded(cfg, rrd, release_streams=True)
             seconds = time.perf_counter() - t0
             rrd.unlink()
             walks["recorded_sample"].append(s)

@@ -22,7 +22,7 @@ def register(sub):
 
 def _record(res, path):
     from mckibben_biped.tools.recording import rrd as recording
-    recording.write_rrd(res, path)
+    recording.write_rrd(res, path, release_streams=True)
     print(f"wrote {path}")
 
 

@@ -40,7 +40,7 @@ def _walk(args) -> int:
             raise InputError("--fps", args.fps, f"[{video.FPS_RANGE[0]:g}, {video.FPS_RANGE[1]:g}] frames per second")
     if args.rerun:
         from mckibben_biped.tools.recording import rrd as recording
-        res = recording.walk_recorded(cfg, args.rerun, progress=True)
+        res = recording.walk_recorded(cfg, args.rerun, progress=True, release_streams=True)
     else:
         res = walking.walk(cfg, progress=True)
     s = results.summary(res)

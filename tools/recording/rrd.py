@@ -54,6 +54,12 @@ class Recording:
     `finish(res)` sends what is left, closes the file and renames it into place; `abort()`
     removes it. `write_rrd` opens and finishes at once, for a run that is already over.
 
+    `release_streams=True` (off by default) sweeps rerun's list of streams as the recording
+    opens, so that the threads of the recordings closed before end (_release_closed_recordings).
+    The sweep flushes, and can block on, every live stream in the process, the caller's own
+    included: it is for a process the project owns (`mckibben walk/compare --rerun`, the
+    bench's walk figures), not for a library caller's.
+
     Why the writer works the way it does: MuJoCo releases the GIL while it steps a chunk
     (~5 ms for 0.5 s of sim on the development machine), so Python on the second core is
     free then, but when the chunk ends the run's thread needs the GIL back at once. So the
@@ -68,7 +74,7 @@ class Recording:
     """
 
     def __init__(self, path, robot, config, every_n: int | None = None, scalar_every: int | None = None,
-                 chunk_steps: int = CHUNK_STEPS):
+                 chunk_steps: int = CHUNK_STEPS, release_streams: bool = False):
         from mckibben_biped.tools.io.files import atomic_path
 
         self.path = Path(path)
@@ -89,6 +95,7 @@ class Recording:
         self._stop = False        # set by abort()
         self._sent = 0            # log rows sent so far
         self._chunk = chunk_steps  # log rows per chunk of the run (robot.run.Runner.chunk_steps)
+        self._release_streams = release_streams
         self._wake = threading.Event()
         self._thread = threading.Thread(target=self._write, name="rrd-writer", daemon=True)
         self._switching = _FastSwitching()
@@ -149,8 +156,9 @@ class Recording:
     def _opening(self, rr):
         """The static content: stream, blueprint, properties, geometry, names and styles
         (about 1 ms, most of it made once per process), after the threads of the recordings
-        closed before are let go."""
-        _release_closed_recordings(rr)
+        closed before are let go (with release_streams)."""
+        if self._release_streams:
+            _release_closed_recordings(rr)
         rec = rr.RecordingStream(APP_ID, send_properties=False)
         _save(rec, self._tmp, self.config.actuation)
         _send_properties(rec, rr, self.config)
@@ -211,18 +219,27 @@ def _release_closed_recordings(rr):
     stream it makes in a list of its own, and a dropped stream's threads (its batcher, which
     wakes every 200 ms, and its forwarding thread) end only when that list is swept, which
     `rr.init` does and a `RecordingStream` made directly never does: a process that recorded
-    many walks (the bench, a sweep, a notebook) kept four idle threads per recording, two of
-    the data stream's and two of its blueprint stream's (static_content._save). Run by the
-    writer as it opens the next recording, so the run does not wait for it; only the last
-    recording's threads stay. The sweep flushes the streams still held (a file's or memory's
-    in a moment; a viewer connection's within its flush timeout) and clears the process's
-    global recording, so it is left out where one is set (`rr.init`'s, whose next `rr.init`
-    sweeps): another thread logging to it meanwhile would lose its rows. Without the call (a
-    rerun other than 0.41) the threads stay as before."""
+    many walks (the bench, a sweep) kept four idle threads per recording, two of the data
+    stream's and two of its blueprint stream's (static_content._save). Run by the writer as it
+    opens the next recording, so the run does not wait for it; only the last recording's
+    threads stay.
+
+    Only with `Recording(release_streams=True)`, where the project owns the process: the sweep
+    runs flush_blocking() on every live stream in the process, with no timeout, so it can block
+    on a stream that is not ours (a viewer connection that never answers: about 1 s, then it
+    raises), and it clears the process's global recording. It is left out where a global
+    recording is set (`rr.init`'s, whose next `rr.init` sweeps), but that check and the sweep
+    are two steps: an `rr.init` in another thread between them would have its global cleared,
+    one more reason it is not for a library caller's process. Best effort: a stream that
+    fails to flush (RuntimeError) costs only the sweep, never the recording being opened.
+    Without the call (a rerun other than 0.41) the threads stay as before."""
     import rerun_bindings as bindings
     sweep = getattr(bindings, "flush_and_cleanup_orphaned_recordings", None)
     if sweep is not None and rr.get_global_data_recording() is None:
-        sweep()
+        try:
+            sweep()
+        except RuntimeError:
+            pass   # another stream's sink failed (its owner sees it); ours has not been made yet
 
 
 def _send_properties(rec, rr, config):
@@ -241,21 +258,23 @@ def _send_properties(rec, rr, config):
         config_json=json.dumps(dataclasses.asdict(config), default=str)))
 
 
-def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None) -> Path:
+def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None,
+              release_streams: bool = False) -> Path:
     """Write a finished run as a rerun recording at `path` (atomically). Returns the path.
     every_n: log steps per 3D frame (default: FRAME_HZ); scalar_every: per time-series sample
-    (default: SCALAR_HZ)."""
-    return Recording(path, res.robot, res.config, every_n, scalar_every).finish(res)
+    (default: SCALAR_HZ); release_streams: see Recording."""
+    return Recording(path, res.robot, res.config, every_n, scalar_every,
+                     release_streams=release_streams).finish(res)
 
 
-def walk_recorded(cfg, path, progress: bool = False):
+def walk_recorded(cfg, path, progress: bool = False, release_streams: bool = False):
     """A walk with its recording written as it runs (`mckibben walk --rerun`). Returns the
-    RunResult; on an error no file is left behind."""
+    RunResult; on an error no file is left behind. release_streams: see Recording."""
     from mckibben_biped.tools import walking
     # the duration filled in as walk() fills it, so that the recording knows how long the run is
     cfg, cycle = walking.resolve(cfg)
     runner = walking.runner(cfg.model, cfg.compiled)
-    rec = Recording(path, runner.robot, cfg, chunk_steps=runner.chunk_steps)
+    rec = Recording(path, runner.robot, cfg, chunk_steps=runner.chunk_steps, release_streams=release_streams)
     try:
         res = walking.walk(cfg, progress=progress, on_chunk=rec.feed, resolved=(cfg, cycle))
     except BaseException:
@@ -276,7 +295,7 @@ def overhead_ratio(duration_s: float = 10.0, repeats: int = 5, gait: str = "walk
 
     cfg = RunConfig(gait=gait, actuation=actuation, duration_s=duration_s)
     with tempfile.TemporaryDirectory() as d:
-        walk_recorded(cfg, Path(d) / "warm.rrd")   # warm: compile callbacks, import rerun
+        walk_recorded(cfg, Path(d) / "warm.rrd", release_streams=True)   # warm: compile callbacks, import rerun
         walk_t, both_t = [], []
         for i in range(repeats):
             t0 = time.perf_counter()
@@ -284,7 +303,7 @@ def overhead_ratio(duration_s: float = 10.0, repeats: int = 5, gait: str = "walk
             walk_t.append(time.perf_counter() - t0)
             out = Path(d) / f"bench{i}.rrd"   # a new file, as `walk --rerun` writes (see tools/bench/speed.py)
             t0 = time.perf_counter()
-            walk_recorded(cfg, out)
+            walk_recorded(cfg, out, release_streams=True)
             both_t.append(time.perf_counter() - t0)
             out.unlink()
     return min(both_t) / min(walk_t)

@@ -101,31 +101,70 @@ def _rerun_threads():
 @pytest.mark.skipif(not __import__("os").path.isdir("/proc/self/task"), reason="counts threads in Linux's /proc")
 def test_rerun_threads_do_not_pile_up_over_many_recordings(tmp_path):
     """rerun ends a closed stream's threads only when its list of streams is swept; without the
-    sweep at each opening (rrd._release_closed_recordings) and the blueprint stream's disconnect
-    (static_content._save), every recording left four idle threads in the process."""
+    sweep at each opening (rrd._release_closed_recordings, with release_streams as the CLI and the
+    bench open their recordings) and the blueprint stream's disconnect (static_content._save),
+    every recording left four idle threads in the process."""
     assert rr.get_global_data_recording() is None
     cfg = RunConfig(gait="walk", actuation="bundle", duration_s=0.3)
     counts = []
     for i in range(5):
-        recording.walk_recorded(cfg, tmp_path / f"r{i}.rrd")
+        recording.walk_recorded(cfg, tmp_path / f"r{i}.rrd", release_streams=True)
         counts.append(_rerun_threads())
     assert counts[-1] <= counts[1], counts   # bounded, not four more per recording
 
 
 def test_a_global_recording_is_left_alone(tmp_path):
     """The sweep clears the process's global recording, so it is not run while one is set
-    (rr.init's): the user's recording stays global and keeps taking rows during the walk."""
+    (rr.init's): the user's recording stays global and keeps taking rows during the walk (a
+    thread logs to it while the walk and its recording run, the sweep on)."""
+    import threading
     user = rr.RecordingStream("mckibben-biped-test-user", send_properties=False)
     rr.set_global_data_recording(user)
+    stop, logged = threading.Event(), []
+
+    def log_meanwhile():
+        while not stop.is_set():
+            rr.log("user/value", rr.Scalars(float(len(logged))))   # to the global recording
+            logged.append(1)
+            stop.wait(0.005)
     try:
         user_file = tmp_path / "user.rrd"
         user.save(user_file)
-        recording.walk_recorded(RunConfig(gait="walk", actuation="bundle", duration_s=0.3), tmp_path / "w.rrd")
+        t = threading.Thread(target=log_meanwhile)
+        t.start()
+        try:
+            recording.walk_recorded(RunConfig(gait="walk", actuation="bundle", duration_s=0.3), tmp_path / "w.rrd",
+                                    release_streams=True)
+            during = len(logged)
+        finally:
+            stop.set()
+            t.join()
         got = rr.get_global_data_recording()
         assert got is not None and got.get_recording_id() == user.get_recording_id()
-        rr.log("user/value", rr.Scalars(1.5))   # to the global recording
         user.disconnect()
     finally:
         rr.set_global_data_recording(None)
+    assert during > 0
     from rerun.chunk import RrdReader
-    assert "/user/value" in {str(ch.entity_path) for ch in RrdReader(str(user_file)).store().stream()}
+    rows = sum(ch.num_rows for ch in RrdReader(str(user_file)).store().stream() if str(ch.entity_path) == "/user/value")
+    assert rows == len(logged), (rows, len(logged))   # every row logged during the walk reached the file
+
+
+def test_a_failing_stream_of_the_callers_does_not_cost_the_recording(tmp_path):
+    """The sweep flushes every live stream in the process and raises when one's sink failed: a
+    caller's own stream connected to a viewer that is not there (a port nobody listens on) made
+    it raise after about 1 s, and the recording was lost. The walk recorded with the sweep on
+    still writes its file (the autouse fixture runs rerun's verify on it)."""
+    import socket
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()   # nobody listens there now
+    user = rr.RecordingStream("mckibben-biped-test-dead-viewer", send_properties=False)
+    user.connect_grpc(f"rerun+http://127.0.0.1:{port}/proxy")
+    user.log("user/value", rr.Scalars(1.0))
+    assert rr.get_global_data_recording() is None
+    out = tmp_path / "w.rrd"
+    recording.walk_recorded(RunConfig(gait="walk", actuation="bundle", duration_s=0.3), out, release_streams=True)
+    assert out.is_file() and out.stat().st_size > 0
+    del user
