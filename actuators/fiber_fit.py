@@ -250,8 +250,6 @@ def _covariance(r):
     """
     J = r.jac
     n, p = J.shape
-    dof = max(n - p, 1)
-    s2 = float(np.sum(r.fun ** 2)) / dof
     norms = np.linalg.norm(J, axis=0)
     safe = np.where(norms > 0, norms, 1.0)
     Jn = J / safe
@@ -259,6 +257,11 @@ def _covariance(r):
         Jn = np.vstack([Jn, np.zeros((p - n, p))])
     u, sv, vt = np.linalg.svd(Jn, full_matrices=False)
     rank = int(np.sum(sv > sv[0] * max(Jn.shape) * np.finfo(float).eps))
+    # the residuals have n - rank degrees of freedom, not n - p: a direction J does not resolve
+    # takes none of them (statsmodels' df_resid = nobs - rank), and n - p would inflate s^2 and
+    # the sandwich's n/dof by (n - rank)/(n - p)
+    dof = max(n - rank, 1)
+    s2 = float(np.sum(r.fun ** 2)) / dof
     # a column normalised to 1 gives sv[0] >= 1, so sv^2 of a resolved direction cannot underflow
     inv = (vt[:rank].T / sv[:rank] ** 2) @ vt[:rank]
     # sandwich (heteroscedasticity-consistent, dof-corrected) form: pressure-sensor noise makes the

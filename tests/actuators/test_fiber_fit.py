@@ -188,10 +188,12 @@ def test_fitted_block_closes_the_calibration_gap_in_diagnose(tmp_path):
 
 
 def test_covariance_of_a_rank_deficient_jacobian():
-    # Columns: a, b, 2b (a pair the data cannot tell apart) and 0 (a parameter the residuals ignore).
-    # The pair and the ignored parameter have no finite variance: +inf, and NaN covariances (the
-    # identifiability rules then flag them). The first parameter is estimable: its variance is the one
-    # of the model without the blind directions, [a, b], whose column space is the same.
+    # Columns: a, b, 2b (a pair the data cannot tell apart), c, and 0 (a parameter the residuals
+    # ignore). The pair and the ignored parameter have no finite variance: +inf, and NaN covariances
+    # (the identifiability rules then flag them). The parameters of a and c are estimable: their
+    # block is the sandwich covariance of the model X = [a, b, c], whose column space is the same,
+    # in closed form G X^T diag(f^2) X G n/(n - k) with G = (X^T X)^-1 and k = 3 = the rank of the
+    # full Jacobian (the residuals' degrees of freedom are n - rank, not n - 5).
     import types
     import warnings
 
@@ -199,18 +201,22 @@ def test_covariance_of_a_rank_deficient_jacobian():
 
     from mckibben_biped.actuators.fiber_fit import _covariance
     rng = np.random.default_rng(0)
-    a, b, fun = rng.normal(size=40), rng.normal(size=40), rng.normal(size=40)
-    full = types.SimpleNamespace(jac=np.column_stack([a, b, 2.0 * b, np.zeros(40)]), fun=fun)
-    reduced = types.SimpleNamespace(jac=np.column_stack([a, b]), fun=fun)
+    n = 40
+    a, b, c, fun = (rng.normal(size=n) for _ in range(4))
+    full = types.SimpleNamespace(jac=np.column_stack([a, b, 2.0 * b, c, np.zeros(n)]), fun=fun)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         cov = _covariance(full)[0]
-        ref = _covariance(reduced)[0]
-    # the reduced model has 2 fewer parameters, so its dof correction N/(N - p) differs
-    assert cov[0, 0] == pytest.approx(ref[0, 0] * (40 - 2) / (40 - 4), rel=1e-9)
-    assert np.all(np.isinf(np.diag(cov)[1:])) and np.all(np.isfinite(ref))
-    undefined = np.zeros((4, 4), dtype=bool)
-    undefined[1:, :] = undefined[:, 1:] = True
+    X = np.column_stack([a, b, c])
+    G = np.linalg.inv(X.T @ X)
+    ref = G @ X.T @ np.diag(fun ** 2) @ X @ G * n / (n - X.shape[1])
+    est, in_ref = [0, 3], [0, 2]   # a and c in the full model and in X
+    np.testing.assert_allclose(cov[np.ix_(est, est)], ref[np.ix_(in_ref, in_ref)], rtol=1e-9)
+    assert ref[0, 2] != 0.0   # the off-diagonal entry compared is not trivially zero
+    assert np.all(np.isinf(np.diag(cov)[[1, 2, 4]]))
+    undefined = np.zeros((5, 5), dtype=bool)
+    blind = [1, 2, 4]
+    undefined[blind, :] = undefined[:, blind] = True
     np.fill_diagonal(undefined, False)
     assert np.array_equal(np.isnan(cov), undefined)
 
