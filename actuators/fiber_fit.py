@@ -241,10 +241,11 @@ def _covariance(r):
     value is below numpy's matrix_rank tolerance, sv[0] max(N, p) eps), the data carry no
     information along that direction: a parameter with a component in it has no finite variance,
     so its diagonal entry is +inf and its covariances are NaN (undefined); the identifiability
-    rules flag it, and the report gives it a reason instead of an interval. A pseudo-inverse
-    would report the spread of the minimum-norm solution instead, which is 0 along the null
-    directions: a certainty the data do not hold. The other (estimable) parameters keep the
-    covariance computed on the range of J, which is the same for every generalised inverse.
+    rules flag it, and the report gives it a reason instead of an interval. (J^T J)^-1 here is
+    the rank-truncated Moore-Penrose inverse, with those parameters' entries masked: unmasked it
+    would report the spread of the minimum-norm solution, which is 0 along the null directions,
+    a certainty the data do not hold. The other (estimable) parameters keep the covariance
+    computed on the range of J, which is the same for every generalised inverse.
     Directions that are small but resolved (below RANK_TOL, above rounding) keep their large,
     finite variance: that is what the data say, and the identifiability rules judge it.
     """
@@ -283,7 +284,11 @@ def _curve_band(model: _Model, th, cov, which: str, P):
     val = V @ th[off:off + d]
     c = cov[off:off + d, off:off + d]
     # a coefficient without a finite variance (see _covariance) leaves the band unbounded wherever
-    # it enters the curve; elsewhere the band comes from the estimable coefficients' block
+    # it enters the curve; elsewhere the band comes from the estimable coefficients' block.
+    # A row V[i] orthogonal to the null directions would still be estimable, but its variance
+    # needs the unmasked range-space covariance and the null basis, which cov (masked) no longer
+    # holds; such rows fall only at isolated pressures, and identifiability() flags a curve with
+    # an unseen coefficient as a whole before it asks for the band, so the band stays unbounded there
     unseen = ~np.isfinite(np.diag(c))
     c = np.where(unseen[:, None] | unseen[None, :], 0.0, c)
     half = Z95 * np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", V, c, V), 0.0))
