@@ -39,9 +39,10 @@ def report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, grid, tests, s
             i = 2 * d + model.free_geom.index(g)
             e = _param_entry(r.x[i], sd[i], reason=flags.get(g))
             e["source"] = "fitted"
-            if stated is not None and e["ci95"] is not None:
+            if stated is not None:
                 e["stated"] = stated
-                e["stated_within_ci95"] = bool(e["ci95"][0] <= stated <= e["ci95"][1])
+                if e["ci95"] is not None:   # without an interval there is no within-interval verdict
+                    e["stated_within_ci95"] = bool(e["ci95"][0] <= stated <= e["ci95"][1])
             params[g] = e
         else:
             used = gv[g] if sources[g] in ("specimen", "default") else None
