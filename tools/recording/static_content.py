@@ -140,8 +140,9 @@ def _save(rec, path, actuation: str):
 
     The blueprint stream is disconnected once the file sink has its rows: its memory sink holds
     the stream itself, so without that the stream, and its batcher and forwarding threads, lived
-    as long as the process (rerun's own save() leaves them so; _release_closed_recordings in
-    tools/recording/rrd.py then ends them)."""
+    as long as the process (rerun's own save() leaves them so; the sweep of
+    _release_closed_recordings in tools/recording/rrd.py, where it is on, then ends them). It is
+    disconnected too when a call after it fails and the public save() takes over."""
     try:
         import rerun_bindings as bindings
         calls = (bindings.new_blueprint, bindings.memory_recording, bindings.send_chunks, bindings.save,
@@ -150,6 +151,7 @@ def _save(rec, path, actuation: str):
         calls = None
     if calls is not None:
         new_blueprint, memory_recording, send_chunks, save, disconnect = calls
+        bp = None
         try:
             chunks = _blueprint_chunks(actuation)
             bp = new_blueprint(application_id=APP_ID, make_default=False, make_thread_default=False,
@@ -160,6 +162,8 @@ def _save(rec, path, actuation: str):
         except (AttributeError, TypeError):   # internals changed: nothing is written to `path` yet
             pass
         else:
-            disconnect(recording=bp)
             return
+        finally:
+            if bp is not None:   # made, whether the file sink took its rows or a call after it failed
+                disconnect(recording=bp)
     rec.save(path, default_blueprint=blueprint(actuation))

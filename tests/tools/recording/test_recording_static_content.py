@@ -107,3 +107,34 @@ def test_recording_without_rerun_internals_falls_back_to_public_save(tmp_path, m
     for name in ("public", "changed"):
         assert blueprint_content(tmp_path / f"{name}.rrd") == want, name
         assert read(tmp_path / f"{name}.rrd")[1].keys() == read(tmp_path / "cached.rrd")[1].keys(), name
+
+
+def test_the_blueprint_stream_is_let_go_when_a_call_after_it_fails(tmp_path, monkeypatch):
+    """A binding call that fails after the blueprint stream is made (save's signature changed:
+    a TypeError) leaves the file to rerun's public save(), and the stream is disconnected all the
+    same: otherwise it, and its threads, lived as long as the process."""
+    import sys
+    import types
+
+    import rerun_bindings
+    res = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=0.3))
+    made, disconnected = [], []
+
+    def new_blueprint(**kw):
+        made.append(rerun_bindings.new_blueprint(**kw))
+        return made[-1]
+
+    def save(**kw):
+        raise TypeError("save() got an unexpected keyword argument 'write_footer'")
+
+    def disconnect(recording=None):
+        disconnected.append(recording)
+        rerun_bindings.disconnect(recording=recording)
+    changed = types.ModuleType("rerun_bindings")
+    changed.__dict__.update(vars(rerun_bindings))
+    changed.__dict__.update(new_blueprint=new_blueprint, save=save, disconnect=disconnect)
+    with monkeypatch.context() as mp:
+        mp.setitem(sys.modules, "rerun_bindings", changed)
+        recording.write_rrd(res, tmp_path / "public.rrd")
+    assert len(made) == 1 and disconnected == made
+    assert len(blueprint_content(tmp_path / "public.rrd")) > 30   # the public save() wrote the blueprint
