@@ -7,9 +7,10 @@ import pytest
 pytest.importorskip("rerun")
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="package")
 def run_and_rrd(tmp_path_factory):
-    """(run, path, reader, temporal, static) of a 2 s bundle walk written by write_rrd."""
+    """(run, path, reader, temporal, static) of a 2 s bundle walk written by write_rrd, once for
+    every test module of this folder that reads it."""
     from rerun.chunk import RrdReader
     from rrd_files import read, verify
 
