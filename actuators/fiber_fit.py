@@ -21,7 +21,7 @@ contraction branch (see `force_samples` for why).
 Method: weighted least squares (scipy.optimize.least_squares, trust-region reflective),
 each residual group (force; flow) weighted by its own noise level, re-estimated from the
 group's residuals after a first pass. Covariance from the Jacobian J at the solution, in
-the sandwich form (J^T J)^-1 J^T diag(r^2) J (J^T J)^-1 N/(N-p), which is s^2 (J^T J)^-1
+the sandwich form (J^T J)^-1 J^T diag(r^2) J (J^T J)^-1 N/(N - rank), which is s^2 (J^T J)^-1
 when all residuals share one variance; 95 % intervals are +-1.96 sd (asymptotic normal). A
 parameter along a direction J does not resolve at all has no finite variance (see _covariance).
 Flow residuals are taken on every w-th sample, w the derivative window, so that they are
