@@ -12,14 +12,15 @@ import math
 import numpy as np
 
 from .fiber import FiberParams, validate_fiber
-from .fiber_fit import GEOM, REL_CI_MAX, RANK_TOL, Z95, _curve_band, force_series
+from .fiber_fit import GEOM, REL_CI_MAX, RANK_TOL, force_series
+from .fiber_fit_intervals import Z95, _curve_band
 from .fiber_test_data import Test
 from .params import PolyFit
 
 
 def _param_entry(value, sd, scale=1.0, reason=None):
     v, s = value * scale, sd * scale
-    if not math.isfinite(s):   # no finite variance (fiber_fit._covariance): a reason, not an interval
+    if not math.isfinite(s):   # no finite variance (fiber_fit_intervals._covariance): a reason, not an interval
         return {"value": v, "sd": None, "ci95": None, "reason": reason}
     return {"value": v, "sd": s, "ci95": [v - Z95 * s, v + Z95 * s]}
 

@@ -199,7 +199,7 @@ def test_covariance_of_a_rank_deficient_jacobian():
 
     import numpy as np
 
-    from mckibben_biped.actuators.fiber_fit import _covariance
+    from mckibben_biped.actuators.fiber_fit_intervals import _covariance
     rng = np.random.default_rng(0)
     n = 40
     a, b, c, fun = (rng.normal(size=n) for _ in range(4))
