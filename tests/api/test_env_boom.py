@@ -1,0 +1,48 @@
+"""The dm_control environment's physics: its own copy of the run model, and the boom's pitch
+settings on it."""
+from __future__ import annotations
+
+import mckibben_biped  # noqa: F401 - first: it picks MuJoCo's GL backend before mujoco is imported
+import mujoco
+import numpy as np
+import pytest
+from dm_control.rl import control
+
+from mckibben_biped import env as E
+from mckibben_biped.robot import layout as L
+from mckibben_biped.robot.run import RunConfig
+
+pytestmark = pytest.mark.usefixtures("nothing_left_installed")
+
+
+def test_the_physics_has_its_own_copy_of_the_run_model_with_the_boom_its_buffers_hold():
+    """BipedPhysics copies robot.model (it edits its model; environments share a RobotModel). A
+    copy carries what a run left on robot.model: here a locked boom's pitch spring and damper
+    (run_setup._set_boom). The environment's first episode sets them as its buffers do (free
+    pitch), on its own model as on the robot's; everything else is the file's run model, byte
+    for byte."""
+    from mckibben_biped.robot import model as robot_model
+
+    def saved(m):
+        out = np.zeros(mujoco.mj_sizeModel(m), dtype=np.uint8)
+        mujoco.mj_saveModel(m, None, out)
+        return out
+
+    robot = robot_model.load()
+    fresh = saved(robot_model.load().model)
+    m = robot.model
+    j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rooty")
+    m.jnt_stiffness[j], m.dof_damping[m.jnt_dofadr[j]] = 2.0e4, 300.0   # as a locked run leaves them
+    physics = E.BipedPhysics.from_robot(robot)
+    assert physics._m is not m and physics._m.jnt_stiffness[j] == 2.0e4
+    env = control.Environment(physics, E.WalkTask(RunConfig(actuation="bundle", duration_s=0.1), "residual"),
+                              control_timestep=0.01, time_limit=0.1, legacy_step=False)
+    env.reset()
+    own = physics._m
+    assert own.jnt_stiffness[j] == physics.buffers.P[L.BOOM_K] == m.jnt_stiffness[j] == 0.0
+    assert own.dof_damping[own.jnt_dofadr[j]] == physics.buffers.P[L.BOOM_B] == 0.0
+    np.testing.assert_array_equal(saved(own), fresh)
+    own.opt.timestep *= 2.0   # an edit of the physics' model stays there
+    assert m.opt.timestep == own.opt.timestep / 2.0
+    env.close()
+
