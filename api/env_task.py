@@ -135,14 +135,14 @@ class WalkTask(control.Task):
 
     @staticmethod
     def _boom_as_set(physics: BipedPhysics):
-        """The boom's pitch spring and damper, as fill_buffers just set them on the robot's run
-        model (run_setup._set_boom; the buffers' BOOM_K and BOOM_B hold the same), onto the
-        physics' own copy of it (BipedPhysics.from_robot), which MuJoCo integrates."""
-        run_model, own = physics.robot.model, physics._m
-        j = mujoco.mj_name2id(run_model, mujoco.mjtObj.mjOBJ_JOINT, "rooty")
-        dof = run_model.jnt_dofadr[j]
-        own.jnt_stiffness[j] = run_model.jnt_stiffness[j]
-        own.dof_damping[dof] = run_model.dof_damping[dof]
+        """The boom's pitch spring and damper, as fill_buffers just set them for this config
+        (run_setup._set_boom), onto the physics' own model (BipedPhysics.from_robot), which
+        MuJoCo integrates. Read from this physics' buffers (ES.boom_pitch_spring), not from
+        robot.model, which every environment of the process shares (api/env.py caches the
+        RobotModel): another environment's fill_buffers writes its own boom there."""
+        own = physics._m
+        j = mujoco.mj_name2id(own, mujoco.mjtObj.mjOBJ_JOINT, "rooty")
+        own.jnt_stiffness[j], own.dof_damping[own.jnt_dofadr[j]] = ES.boom_pitch_spring(physics.buffers)
 
     def _arrays(self, physics: BipedPhysics):
         """The arrays the compiled read-out takes (their addresses never change)."""

@@ -46,3 +46,42 @@ def test_the_physics_has_its_own_copy_of_the_run_model_with_the_boom_its_buffers
     assert m.opt.timestep == own.opt.timestep / 2.0
     env.close()
 
+
+def test_a_locked_boom_environment_integrates_its_own_spring():
+    """boom_pitch="locked": the physics' own model, which MuJoCo integrates, gets the boom's stiff
+    pitch spring and damper, and balance is off. They come from the physics' own buffers: an
+    environment with a free boom made from the same RobotModel afterwards sets robot.model's to 0
+    (run_setup._set_boom), and the locked one's start still sets its own from its buffers. Held by
+    the spring, the torso's pitch stays within 0.01 rad over 0.2 s of zero residual."""
+    from mckibben_biped.robot import balance
+    from mckibben_biped.robot import model as robot_model
+
+    robot = robot_model.load()
+    m = robot.model
+    j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rooty")
+
+    def env_for(boom):
+        return control.Environment(E.BipedPhysics.from_robot(robot),
+                                   E.WalkTask(RunConfig(actuation="bundle", duration_s=0.2, boom_pitch=boom), "residual"),
+                                   control_timestep=0.01, time_limit=0.2, legacy_step=False)
+    locked = env_for("locked")
+    locked.reset()
+    own, P = locked.physics._m, locked.physics.buffers.P
+    assert own.jnt_stiffness[j] == P[L.BOOM_K] == balance.BOOM_K
+    assert own.dof_damping[own.jnt_dofadr[j]] == P[L.BOOM_B] == balance.BOOM_B
+    assert P[L.BAL_ON] == 0.0
+    free = env_for("free")
+    free.reset()
+    assert m.jnt_stiffness[j] == free.physics._m.jnt_stiffness[j] == free.physics.buffers.P[L.BOOM_K] == 0.0
+    assert free.physics.buffers.P[L.BAL_ON] == 1.0
+    E.WalkTask._boom_as_set(locked.physics)   # as its first episode does, robot.model now the free one's
+    assert own.jnt_stiffness[j] == balance.BOOM_K and own.dof_damping[own.jnt_dofadr[j]] == balance.BOOM_B
+    q = own.jnt_qposadr[j]
+    pitch = []
+    ts = locked.reset()
+    while not ts.last():
+        ts = locked.step(np.zeros(6))
+        pitch.append(float(locked.physics._d.qpos[q]))
+    assert len(pitch) == 20 and max(map(abs, pitch)) < 0.01, pitch
+    locked.close()
+    free.close()
