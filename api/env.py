@@ -64,7 +64,7 @@ class BipedEnvironment(control.Environment):
     Its `reset()` is dm_control's, but for an episode that restores the first one's start
     (every later one: WalkTask.initialize_episode), the physics skips dm_control's
     mj_resetData and forward pass before it, which the restore and after_reset's forward pass
-    overwrite (the same MjData for the episode; `tests/api/test_env.py` checks it)."""
+    overwrite (the same MjData for the episode; `tests/api/test_env_callbacks.py` checks it)."""
 
     def reset(self):
         task, physics = self.task, self.physics
