@@ -165,5 +165,8 @@ def _save(rec, path, actuation: str):
             return
         finally:
             if bp is not None:   # made, whether the file sink took its rows or a call after it failed
-                disconnect(recording=bp)
+                try:
+                    disconnect(recording=bp)
+                except (AttributeError, TypeError):   # changed internals must not lose the recording: its threads stay
+                    pass
     rec.save(path, default_blueprint=blueprint(actuation))

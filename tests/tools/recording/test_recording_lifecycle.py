@@ -150,21 +150,22 @@ def test_a_global_recording_is_left_alone(tmp_path):
     assert rows == len(logged), (rows, len(logged))   # every row logged during the walk reached the file
 
 
-def test_a_failing_stream_of_the_callers_does_not_cost_the_recording(tmp_path):
-    """The sweep flushes every live stream in the process and raises when one's sink failed: a
-    caller's own stream connected to a viewer that is not there (a port nobody listens on) made
-    it raise after about 1 s, and the recording was lost. The walk recorded with the sweep on
-    still writes its file (the autouse fixture runs rerun's verify on it)."""
-    import socket
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()   # nobody listens there now
-    user = rr.RecordingStream("mckibben-biped-test-dead-viewer", send_properties=False)
-    user.connect_grpc(f"rerun+http://127.0.0.1:{port}/proxy")
-    user.log("user/value", rr.Scalars(1.0))
-    assert rr.get_global_data_recording() is None
+def test_a_failing_stream_of_the_callers_does_not_cost_the_recording(tmp_path, monkeypatch):
+    """The sweep flushes every live stream in the process and raises when one's sink failed (a
+    caller's own stream connected to a viewer that is not there made it raise after about 1 s,
+    and the recording was lost). Here rerun's sweep is a stand-in that raises as that one did:
+    the walk recorded with the sweep on still writes a file that rerun's verify accepts."""
+    import rerun_bindings
+    from rrd_files import verify
+    calls = []
+
+    def failing_sweep():
+        calls.append(1)
+        raise RuntimeError("a stream's sink failed to flush")
+    monkeypatch.setattr(rerun_bindings, "flush_and_cleanup_orphaned_recordings", failing_sweep)
+    assert rr.get_global_data_recording() is None   # else the sweep is left out
     out = tmp_path / "w.rrd"
     recording.walk_recorded(RunConfig(gait="walk", actuation="bundle", duration_s=0.3), out, release_streams=True)
+    assert calls == [1]   # the sweep ran, once, and raised
     assert out.is_file() and out.stat().st_size > 0
-    del user
+    verify([out])
