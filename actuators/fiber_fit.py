@@ -24,7 +24,7 @@ group's residuals after a first pass. Covariance from the Jacobian J at the solu
 the sandwich form (J^T J)^-1 J^T diag(r^2) J (J^T J)^-1 N/(N - rank), which is s^2 (J^T J)^-1
 when all residuals share one variance; 95 % intervals are +-1.96 sd (asymptotic normal). A
 parameter along a direction J does not resolve at all has no finite variance (see
-fiber_fit_intervals._covariance).
+fiber_fit_intervals.covariance).
 Flow residuals are taken on every w-th sample, w the derivative window, so that they are
 close to independent.
 
@@ -48,7 +48,7 @@ from scipy.optimize import least_squares
 from . import kernels as K
 from .errors import InputError
 from .fiber import FiberParams
-from .fiber_fit_intervals import Z95, _covariance, _curve_band
+from .fiber_fit_intervals import Z95, covariance, curve_band
 from .fiber_test_data import Test, force_samples, prepare, steady_samples
 from .kernels import jit_alloc
 
@@ -233,7 +233,7 @@ def _solve(model: _Model, th0):
 
 
 def identifiability(model: _Model, r, P_grid):
-    cov, sv, vt, norms, s2 = _covariance(r)
+    cov, sv, vt, norms, s2 = covariance(r)
     flags = {}
     for i, name in enumerate(model.names):
         if norms[i] == 0:
@@ -264,7 +264,7 @@ def identifiability(model: _Model, r, P_grid):
         if any(n in flags for n in names):
             flags[key] = "; ".join(sorted({flags[n] for n in names if n in flags}))
             continue
-        val, half = _curve_band(model, r.x, cov, which, P_grid)
+        val, half = curve_band(model, r.x, cov, which, P_grid)
         rel = float(np.max(half / np.maximum(np.abs(val), 1e-300)))
         if rel > REL_CI_MAX:
             flags[key] = f"95 % band reaches +-{rel:.0%} of the curve over the tested pressures"

@@ -10,7 +10,7 @@ NULL_LOAD_TOL = 1e-8
 Z95 = 1.959964
 
 
-def _covariance(r):
+def covariance(r):
     """Covariance of the estimate from the Jacobian at the solution, and its SVD.
 
     Where J^T J is singular to working precision (a zero column, or a direction whose singular
@@ -52,14 +52,14 @@ def _covariance(r):
     return cov, sv, vt, norms, s2
 
 
-def _curve_band(model, th, cov, which: str, P):
+def curve_band(model, th, cov, which: str, P):
     """Value and 95 % half-width of Fmax(P) or eps_max(P) on a pressure grid (model: fiber_fit._Model)."""
     d = model.deg + 1
     off = 0 if which == "blocked" else d
     V = np.vander(P / model.p_ref, d, increasing=True)
     val = V @ th[off:off + d]
     c = cov[off:off + d, off:off + d]
-    # a coefficient without a finite variance (see _covariance) leaves the band unbounded wherever
+    # a coefficient without a finite variance (see covariance) leaves the band unbounded wherever
     # it enters the curve; elsewhere the band comes from the estimable coefficients' block.
     # A row V[i] orthogonal to the null directions would still be estimable, but its variance
     # needs the unmasked range-space covariance and the null basis, which cov (masked) no longer

@@ -13,14 +13,14 @@ import numpy as np
 
 from .fiber import FiberParams, validate_fiber
 from .fiber_fit import GEOM, REL_CI_MAX, RANK_TOL, force_series
-from .fiber_fit_intervals import Z95, _curve_band
+from .fiber_fit_intervals import Z95, curve_band
 from .fiber_test_data import Test
 from .params import PolyFit
 
 
 def _param_entry(value, sd, scale=1.0, reason=None):
     v, s = value * scale, sd * scale
-    if not math.isfinite(s):   # no finite variance (fiber_fit_intervals._covariance): a reason, not an interval
+    if not math.isfinite(s):   # no finite variance (fiber_fit_intervals.covariance): a reason, not an interval
         return {"value": v, "sd": None, "ci95": None, "reason": reason}
     return {"value": v, "sd": s, "ci95": [v - Z95 * s, v + Z95 * s]}
 
@@ -57,7 +57,7 @@ def report(model, r, cov, sd, sv, s2, flags, geom_flags, sources, grid, tests, s
             unident.append({"parameter": key, "reason": flags[key], "used": "nothing"})
     curves = {}
     for which, key, unit in (("blocked", "blocked_force_N", "N"), ("strain", "free_strain", "1")):
-        val, half = _curve_band(model, r.x, cov, which, grid)
+        val, half = curve_band(model, r.x, cov, which, grid)
         curves[key] = {"pressure_Pa": grid.tolist(), "value": val.tolist(), "ci95_half": half.tolist()}
     fit_min = spec.fit_min_Pa if spec.fit_min_Pa is not None else float(grid[0])
     rating = spec.rating_Pa if spec.rating_Pa is not None else float(grid[-1])

@@ -199,14 +199,14 @@ def test_covariance_of_a_rank_deficient_jacobian():
 
     import numpy as np
 
-    from mckibben_biped.actuators.fiber_fit_intervals import _covariance
+    from mckibben_biped.actuators.fiber_fit_intervals import covariance
     rng = np.random.default_rng(0)
     n = 40
     a, b, c, fun = (rng.normal(size=n) for _ in range(4))
     full = types.SimpleNamespace(jac=np.column_stack([a, b, 2.0 * b, c, np.zeros(n)]), fun=fun)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        cov = _covariance(full)[0]
+        cov = covariance(full)[0]
     X = np.column_stack([a, b, c])
     G = np.linalg.inv(X.T @ X)
     ref = G @ X.T @ np.diag(fun ** 2) @ X @ G * n / (n - X.shape[1])
