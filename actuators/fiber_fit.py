@@ -48,7 +48,7 @@ from scipy.optimize import least_squares
 from . import kernels as K
 from .errors import InputError
 from .fiber import FiberParams
-from .fiber_fit_intervals import Z95, covariance, curve_band
+from .fiber_fit_intervals import Z95, covariance, curve_band, residual_dof
 from .fiber_test_data import Test, force_samples, prepare, steady_samples
 from .kernels import jit_alloc
 
@@ -220,10 +220,13 @@ def _solve(model: _Model, th0):
     th0[fin] = np.clip(th0[fin], lo[fin] * (1 + 1e-9), hi[fin] * (1 - 1e-9))
     r = least_squares(model.residuals, th0, bounds=(lo, hi), x_scale="jac", method="trf",
                       xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
-    # re-weight each group by its own residual RMS (dof-corrected) and solve again
+    # re-weight each group by its own residual RMS (dof-corrected) and solve again. dof cancels in
+    # the groups' relative weight, and the weights' common scale cancels in the solution and in the
+    # sandwich covariance, but it sets the reported s2: counted as covariance() counts it
+    # (N - rank, not N - p) so that s2 is ~1 on a rank-deficient Jacobian too
     nf = model.n_force()
     res = r.fun
-    dof = max(res.size - r.x.size, 1)
+    dof = residual_dof(r.jac)
     model.sig_f *= math.sqrt(float(np.sum(res[:nf] ** 2)) / max(nf * dof / res.size, 1))
     if res.size > nf:
         nq = res.size - nf

@@ -10,6 +10,29 @@ NULL_LOAD_TOL = 1e-8
 Z95 = 1.959964
 
 
+def _normalised(J):
+    """J with each nonzero column scaled to unit norm (padded with zero rows to at least p rows),
+    the column norms, and the divisors used (1 for a zero column)."""
+    n, p = J.shape
+    norms = np.linalg.norm(J, axis=0)
+    safe = np.where(norms > 0, norms, 1.0)
+    Jn = J / safe
+    if n < p:   # zero rows leave J^T J as it is and give vt all p directions
+        Jn = np.vstack([Jn, np.zeros((p - n, p))])
+    return Jn, norms, safe
+
+
+def _rank(sv, shape) -> int:
+    """numpy's matrix_rank tolerance, sv[0] max(N, p) eps, on the column-normalised Jacobian."""
+    return int(np.sum(sv > sv[0] * max(shape) * np.finfo(float).eps))
+
+
+def residual_dof(J) -> int:
+    """The residuals' degrees of freedom at Jacobian J, N - rank, as covariance() counts them."""
+    Jn, _, _ = _normalised(J)
+    return max(J.shape[0] - _rank(np.linalg.svd(Jn, compute_uv=False), Jn.shape), 1)
+
+
 def covariance(r):
     """Covariance of the estimate from the Jacobian at the solution, and its SVD.
 
@@ -25,15 +48,10 @@ def covariance(r):
     Directions that are small but resolved (below RANK_TOL, above rounding) keep their large,
     finite variance: that is what the data say, and the identifiability rules judge it.
     """
-    J = r.jac
-    n, p = J.shape
-    norms = np.linalg.norm(J, axis=0)
-    safe = np.where(norms > 0, norms, 1.0)
-    Jn = J / safe
-    if n < p:   # zero rows leave J^T J as it is and give vt all p directions
-        Jn = np.vstack([Jn, np.zeros((p - n, p))])
+    n = r.jac.shape[0]
+    Jn, norms, safe = _normalised(r.jac)
     u, sv, vt = np.linalg.svd(Jn, full_matrices=False)
-    rank = int(np.sum(sv > sv[0] * max(Jn.shape) * np.finfo(float).eps))
+    rank = _rank(sv, Jn.shape)
     # the residuals have n - rank degrees of freedom, not n - p: a direction J does not resolve
     # takes none of them (statsmodels' df_resid = nobs - rank), and n - p would inflate s^2 and
     # the sandwich's n/dof by (n - rank)/(n - p)
