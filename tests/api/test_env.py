@@ -17,12 +17,9 @@ from mckibben_biped.robot import layout as L
 from mckibben_biped.robot.run import RunConfig
 from mckibben_biped.tools import walking
 
+pytestmark = pytest.mark.usefixtures("nothing_left_installed")
+
 _SHARED: dict = {}
-
-
-@pytest.fixture(autouse=True)
-def _nothing_left_installed(nothing_left_installed):
-    yield
 
 
 def _physics():
