@@ -92,6 +92,10 @@ def test_a_missing_model_file_is_one_line(tmp_path):
      'name="hip_l_cylinder" joint="hip_l" gear="0.05" ' + _PLAIN.replace('forcelimited="false"',
                                                                         'forcelimited="true" forcerange="-400 400"'),
      "actuator hip_l_cylinder"),
+    ('name="knee_r_flexor" tendon="knee_r_flexor" ' + _PLAIN,
+     'name="knee_r_flexor" tendon="knee_r_flexor" ' + _PLAIN.replace('forcelimited="false"',
+                                                                    'forcelimited="true" forcerange="-400 400"'),
+     "actuator knee_r_flexor"),
 ])
 def test_a_force_nothing_would_apply_is_refused(tmp_path, old, new, field):
     """MuJoCo would clamp, compensate, damp or limit qfrc_actuator (or the actuator's force);
