@@ -68,14 +68,12 @@ class BipedPhysics(dm_mujoco.Physics):
 
     @classmethod
     def from_robot(cls, robot: robot_model.RobotModel, compiled: bool = True) -> "BipedPhysics":
-        # A model of its own, not robot.model itself: dm_control's wrapper wraps the struct it is
-        # given without copying, and this physics edits its model (after_reset sets
-        # opt.disableflags for a forward pass; users of a dm_control physics edit physics.model,
-        # and dm_control's own Physics.copy copies the model by default), while the environments
-        # of a process share one RobotModel (api/env.py caches them). A copy of the run model
-        # (mj_copyModel), not a second compile of the MJCF: the same struct, byte for byte, at
-        # about a sixth of the cost. The boom's pitch settings, which a run sets on robot.model
-        # (run_setup._set_boom), the first episode sets on this copy too (WalkTask._boom_as_set).
+        # A model of its own: dm_control wraps the struct it is given without copying, and this
+        # physics and its users edit it (after_reset's disableflags; physics.model), while the
+        # environments of a process share one RobotModel (api/env.py caches them). mj_copyModel,
+        # not a second compile: the same struct, byte for byte, at about a sixth of the cost. The
+        # boom's pitch settings a run sets on robot.model (run_setup._set_boom) the first episode
+        # sets on this copy (WalkTask._boom_as_set).
         physics = cls.from_model(dm_wrapper.MjModel(copy.copy(robot.model)))
         physics.robot = robot
         # the raw MuJoCo structs: the readings below index them directly (dm_control's
@@ -250,10 +248,9 @@ class BipedPhysics(dm_mujoco.Physics):
             raise RuntimeError("BipedPhysics: reset inside bound(); leave it first (an episode's "
                                "start refills the buffers the block's steps charge)")
         if self._restart and keyframe_id is None:
-            # the environment's reset, whose task restores every integration input of MjData
-            # next (WalkTask.initialize_episode), after which after_reset's forward pass
-            # computes everything else: dm_control's mj_resetData and forward pass here would
-            # be overwritten (the clearing of 1.4 MB and a forward pass, ~60 us in a rollout)
+            # the environment's reset: its task restores every integration input of MjData next
+            # (WalkTask.initialize_episode) and after_reset's forward pass the rest, so dm_control's
+            # mj_resetData and forward pass here would be overwritten work (~60 us in a rollout)
             self._restart = False
             return
         # dm_control's reset runs its forward passes with actuation disabled, and MuJoCo then
