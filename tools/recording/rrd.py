@@ -38,7 +38,7 @@ from mckibben_biped.tools.recording.columns import (FRAME_HZ, SCALAR_HZ, TIMELIN
                                                     _rows, _stride, _xyzw)
 from mckibben_biped.tools.recording.cpu_sharing import SWITCH_S, _FastSwitching, _no_wakeup_preemption  # noqa: F401
 from mckibben_biped.tools.recording.static_content import APP_ID, _once, _save, _static_chunks, blueprint  # noqa: F401
-from mckibben_biped.tools.recording.streams import _release_closed_recordings
+from mckibben_biped.tools.recording.streams import release_closed_recordings
 
 # While the run goes on, rows are sent in pieces of at least this much sim time. Each piece
 # costs one send_columns per entity (~20, about 60 us each with rerun's own threads' work on
@@ -159,7 +159,7 @@ class Recording:
         (about 1 ms, most of it made once per process), after the threads of the recordings
         closed before are let go (with release_streams)."""
         if self._release_streams:
-            _release_closed_recordings(rr)
+            release_closed_recordings(rr)
         rec = rr.RecordingStream(APP_ID, send_properties=False)
         _save(rec, self._tmp, self.config.actuation)
         _send_properties(rec, rr, self.config)

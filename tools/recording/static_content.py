@@ -141,7 +141,7 @@ def _save(rec, path, actuation: str):
     The blueprint stream is disconnected once the file sink has its rows: its memory sink holds
     the stream itself, so without that the stream, and its batcher and forwarding threads, lived
     as long as the process (rerun's own save() leaves them so; the sweep of
-    _release_closed_recordings in tools/recording/streams.py, where it is on, then ends them). It is
+    release_closed_recordings in tools/recording/streams.py, where it is on, then ends them). It is
     disconnected too when a call after it fails and the public save() takes over."""
     try:
         import rerun_bindings as bindings

@@ -3,7 +3,7 @@ closed before end (tools/recording/rrd.py, `Recording(release_streams=True)`).""
 from __future__ import annotations
 
 
-def _release_closed_recordings(rr):
+def release_closed_recordings(rr):
     """Let rerun end the threads of the streams this process no longer holds. rerun keeps every
     stream it makes in a list of its own, and a dropped stream's threads (its batcher, which
     wakes every 200 ms, and its forwarding thread) end only when that list is swept, which

@@ -101,7 +101,7 @@ def _rerun_threads():
 @pytest.mark.skipif(not __import__("os").path.isdir("/proc/self/task"), reason="counts threads in Linux's /proc")
 def test_rerun_threads_do_not_pile_up_over_many_recordings(tmp_path):
     """rerun ends a closed stream's threads only when its list of streams is swept; without the
-    sweep at each opening (streams._release_closed_recordings, with release_streams as the CLI and the
+    sweep at each opening (streams.release_closed_recordings, with release_streams as the CLI and the
     bench open their recordings) and the blueprint stream's disconnect (static_content._save),
     every recording left four idle threads in the process."""
     assert rr.get_global_data_recording() is None
