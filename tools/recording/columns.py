@@ -84,6 +84,20 @@ class Rows:
             offsets = self._offsets[(n, k)] = pa.array(np.arange(0, n * k + 1, k, dtype=np.int32))
         return self.rr.ComponentColumn(descriptor, _Arrow(values), offsets=offsets)
 
+    def _grf_poses(self, rows3: slice, rowsg: slice, ng: int, xpos, xmat):
+        """fk()'s (xpos, xmat) at the GRF rows, taken from the piece's 3D frames where the GRF
+        grid is a coarser grid of the same run-wide rows (25 Hz of 50 Hz: every other frame),
+        so that the poses are converted once per piece. Copied out contiguous, so that the
+        foot points are computed as from their own fk() call, bit for bit. None otherwise."""
+        if self.grf_every % self.every_n or (rowsg.start - rows3.start) % self.every_n:
+            return None
+        k = self.grf_every // self.every_n
+        first = (rowsg.start - rows3.start) // self.every_n
+        sel = slice(first, first + (ng - 1) * k + 1, k)
+        if len(xpos[sel]) != ng:
+            return None
+        return np.ascontiguousarray(xpos[sel]), np.ascontiguousarray(xmat[sel])
+
     def send(self, rec, res, lo: int, hi: int):
         """Send log rows [lo, hi) of `res` (a RunResult or content.LogView)."""
         import pyarrow as pa
@@ -109,18 +123,18 @@ class Rows:
                     self._column(self.d_strips, _segments(rr, strips.reshape(n * nm, 2, 3)), n, nm),
                     self._column(self.d_colors, colors, n, nm)])
         rowsg = _rows(lo, hi, self.grf_every)
-        n = len(t[rowsg])
-        if n:
-            force, point = D.grf(res, rowsg)
+        ng = len(t[rowsg])
+        if ng:
+            force, point = D.grf(res, rowsg, self._grf_poses(rows3, rowsg, ng, xpos, xmat) if n else None)
             idx = [rr.TimeColumn(TIMELINE, duration=t[rowsg])]
             gone = np.isnan(point)
             origin = np.where(gone, 0.0, point).astype(np.float32).reshape(-1)
             vec = np.where(gone, 0.0, force * D.GRF_SCALE_M_PER_N).astype(np.float32).reshape(-1)
             rec.send_columns("world/grf", indexes=idx, columns=[
-                self._column(self.d_vectors, _fixed(vec, self.vec3), n, 2),
-                self._column(self.d_origins, _fixed(origin, self.vec3), n, 2)])
+                self._column(self.d_vectors, _fixed(vec, self.vec3), ng, 2),
+                self._column(self.d_origins, _fixed(origin, self.vec3), ng, 2)])
             rec.send_columns("grf/vertical", indexes=idx, columns=[
-                self._column(self.d_scalars, pa.array(np.ascontiguousarray(force[:, :, 2]).reshape(-1)), n, 2)])
+                self._column(self.d_scalars, pa.array(np.ascontiguousarray(force[:, :, 2]).reshape(-1)), ng, 2)])
         rowss = _rows(lo, hi, self.scalar_every)
         n = len(t[rowss])
         if n:

@@ -97,20 +97,25 @@ def _quat_to_mat(q):
     return out
 
 
-def grf(res: RunResult, rows) -> tuple[np.ndarray, np.ndarray]:
+def grf(res: RunResult, rows, poses=None) -> tuple[np.ndarray, np.ndarray]:
     """Ground reaction force on each foot (F, 2, 3) N and where it is drawn (F, 2, 3), feet r, l.
 
     The force is the feet's touch sensors as the simulation computed them (the normal
     contact force summed over each sole, logged by the control step one step late): the
     vertical component only, since a touch sensor does not see friction. It is drawn from
-    the sole's centre on the floor; NaN while the foot carries under 1 N.
+    the sole's centre on the floor; NaN while the foot carries under 1 N. poses: fk()'s
+    (xpos, xmat) at these rows where the caller has them already (a recording's piece has
+    them for its 3D frames, of which these rows are every other one), else computed here.
     """
     m = res.robot.model
     fz = results.foot_normal_forces_N(res.log[rows], res.robot.nact)
     n = len(fz)
     force = np.zeros((n, 2, 3))
     force[:, :, 2] = fz
-    xpos, _, xmat = fk(res, rows)
+    if poses is None:
+        xpos, _, xmat = fk(res, rows)
+    else:
+        xpos, xmat = poses
     point = np.empty((n, 2, 3))
     for k, g in enumerate(res.robot.foot_geoms):
         b = int(m.geom_bodyid[g])

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mckibben_biped.actuators.lru_store import LruStore
 from mckibben_biped.actuators.units import Pa_to_psi
 from mckibben_biped.robot.run import CHUNK_STEPS, RunResult
 from mckibben_biped.tools.recording import content as D
@@ -218,17 +219,34 @@ class Recording:
 def _send_properties(rec, rr, config):
     """What run this is, readable in the viewer's recording panel and by `rr.dataframe`:
     a recording name ("walk bundle 4 fibers 300 psi") and a `run` property holding the run's
-    gait, scheme, fibers, supply and its whole RunConfig as JSON (docs/formats.md)."""
+    gait, scheme, fibers, supply and its whole RunConfig as JSON (docs/formats.md). The
+    property's values are made once per configuration (a RunConfig is frozen; its repr is the key): building them
+    (the config as JSON, rerun's parsing of each value) was ~0.7 ms of the writer's Python per
+    recording, sending them ~0.1 ms."""
+    fibers = f" {config.fibers} fibers" if config.actuation == "bundle" else ""
+    rec.send_recording_name(f"{config.gait} {config.actuation}{fibers} {Pa_to_psi(config.supply_Pa):g} psi")
+    key = repr(config)   # not the config itself: equal configs can differ in repr (1 and 1.0, -0.0 and 0.0) and so in JSON
+    prop = _PROPERTIES.get(key)
+    if prop is None:
+        prop = _run_property(rr, config)
+        _PROPERTIES.put(key, prop, max_items=8)
+    rec.send_property("run", prop)
+
+
+# the `run` property's values per RunConfig, apart from static_content's store, so that
+# processes that record many configurations do not push the static content out
+_PROPERTIES = LruStore()
+
+
+def _run_property(rr, config):
     import dataclasses
     import json
 
     from mckibben_biped.tools.io.run_dir import FORMAT_VERSION
-    fibers = f" {config.fibers} fibers" if config.actuation == "bundle" else ""
-    rec.send_recording_name(f"{config.gait} {config.actuation}{fibers} {Pa_to_psi(config.supply_Pa):g} psi")
-    rec.send_property("run", rr.AnyValues(
+    return rr.AnyValues(
         gait=str(config.gait), actuation=config.actuation, fibers=int(config.fibers),
         supply_psi=float(Pa_to_psi(config.supply_Pa)), format_version=int(FORMAT_VERSION),
-        config_json=json.dumps(dataclasses.asdict(config), default=str)))
+        config_json=json.dumps(dataclasses.asdict(config), default=str))
 
 
 def write_rrd(res: RunResult, path, every_n: int | None = None, scalar_every: int | None = None,

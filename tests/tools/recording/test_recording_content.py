@@ -112,6 +112,45 @@ def test_muscles_and_grf(run_and_rrd):
     assert np.all(force[:, :, 2] > -1e-6)
 
 
+def test_grf_arrows_are_the_forces_at_their_rows(run_and_rrd):
+    """The recorded arrows are content.grf() at the 25 Hz rows, computed there on its own (the
+    recording takes the feet's poses from its 50 Hz frames instead): the same float32 values,
+    bit for bit, at the same times, in a file of one piece and in one sent in pieces."""
+    res, path, _, temporal, _ = run_and_rrd
+    rows = slice(0, len(res.log), 40)
+    force, point = recording_data.grf(res, rows)
+    gone = np.isnan(point)
+    want_origin = np.where(gone, 0.0, point).astype(np.float32)
+    want_vec = np.where(gone, 0.0, force * recording_data.GRF_SCALE_M_PER_N).astype(np.float32)
+    t = results.time_s(res.log)[rows]
+    assert np.any(gone) and not np.all(gone)
+    g = temporal["/world/grf"]
+    np.testing.assert_allclose(g["t"], t, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(np.asarray(g["Arrows3D:origins"], dtype=np.float32), want_origin)
+    np.testing.assert_array_equal(np.asarray(g["Arrows3D:vectors"], dtype=np.float32), want_vec)
+    np.testing.assert_array_equal(np.asarray(temporal["/grf/vertical"]["Scalars:scalars"]), force[:, :, 2])
+
+
+def test_run_property_is_the_config(run_and_rrd, tmp_path):
+    """The `run` property (made once per configuration) holds this run's config as JSON, in a
+    second recording of the same config as in the first, and not another config's."""
+    import json
+    from rrd_files import read
+    res, path, _, _, static = run_and_rrd
+
+    def run_property(st):
+        (ent,) = [e for e in st if e.endswith("/run") and "propert" in e]
+        return {c.split(":")[-1]: v for c, v in st[ent].items()}
+    first = run_property(static)
+    assert json.loads(first["config_json"][0][0])["duration_s"] == 2.0
+    recording.write_rrd(res, tmp_path / "again.rrd")
+    assert {c: str(v) for c, v in run_property(read(tmp_path / "again.rrd")[1]).items()} == \
+        {c: str(v) for c, v in first.items()}
+    other = walking.walk(RunConfig(gait="walk", actuation="bundle", duration_s=1.0))
+    recording.write_rrd(other, tmp_path / "other.rrd")
+    assert json.loads(run_property(read(tmp_path / "other.rrd")[1])["config_json"][0][0])["duration_s"] == 1.0
+
+
 def test_cylinder_scheme_records(tmp_path):
     res = walking.walk(RunConfig(gait="walk", actuation="cylinder", duration_s=0.5))
     path = recording.write_rrd(res, tmp_path / "cyl.rrd")
