@@ -5,17 +5,28 @@ its per-step powers into a small array laid out by the W_* slots; `book` integra
 them into accumulators laid out by the A_* slots, the same rectangle rule for every
 term. The ledger never feeds anything back into the simulation.
 
-Two closures compare independent computations (neither term is defined as the
-difference of the others):
-- mechanical: the fluid side, delivered - fiber_loss (p dV less the friction law's own
-  loss), against the work of the force that actually reached the load, measured outside
-  the fluid model by whoever drives the component (`mechanical_applied`);
+One closure compares independent computations, one checks the force law, and one figure
+measures the coupling:
 - supply: the source's own p_s q against the sum of the terms, each from its own
   pressure drop times flow (meter-in, meter-out, returned), the fiber losses, the
   switching and refill costs, the energy stored in compressed oil and the applied
-  mechanical work.
-What measures `mechanical_applied` is the driver's business, not the ledger's: the robot's
-is described in robot/step_logic.py (mujoco_work), the rig's is its load cell x stroke rate.
+  mechanical work;
+- virtual work (`mechanical_closure_rel`): the fluid side, delivered - fiber_loss (p dV
+  from the volume law less the friction law's own loss), against `mechanical_applied`, the
+  force the component's force law gave times the velocity it was computed at, as the
+  driver handed it over. Both sides use the same velocity, so this checks that the force
+  law is the volume law's virtual work (and that the driver handed over what the component
+  computed); it is not a measurement outside the fluid model;
+- `mechanical_integrated`: the work the driver's integrator actually did with that force,
+  force_k times the velocity it moved the load at over the step. The robot's MuJoCo
+  (semi-implicit Euler) moves a joint by qvel_{k+1} dt, so its term is tau_k qvel_{k+1} dt;
+  integrated - applied is the coupling gap, first order in dt, the energy the explicit
+  force-velocity coupling hands the body beyond what the fluid was charged for
+  (robot/results.coupling_gap).
+What measures `mechanical_applied` and `mechanical_integrated` is the driver's business,
+not the ledger's: the robot's is described in robot/step_logic.py (mujoco_work), the rig's
+is its load cell x stroke rate (the rig imposes the stroke, so no integrator moves the load
+with the force: it books no mechanical_integrated).
 """
 from __future__ import annotations
 
@@ -26,10 +37,11 @@ from .kernels import jit, jit_inline
 # Accumulator columns (J). The first six keep their historical places.
 TERMS = ("supply", "throttling", "delivered", "mechanical_positive", "mechanical_negative", "returned",
          "meter_in_throttling", "meter_out_throttling", "fiber_loss", "switching_loss", "refill",
-         "compression", "mechanical_applied", "lengthening_fluid_out", "lengthening_mechanical_in", "charge")
+         "compression", "mechanical_applied", "lengthening_fluid_out", "lengthening_mechanical_in", "charge",
+         "mechanical_integrated")
 (A_SUPPLY, A_THROTTLING, A_DELIVERED, A_MECH_POS, A_MECH_NEG, A_RETURNED, A_METER_IN, A_METER_OUT,
  A_FIBER_LOSS, A_SWITCHING, A_REFILL, A_COMPRESSION, A_MECH_MJ, A_LEN_FLUID_OUT, A_LEN_MECH_IN,
- A_CHARGE) = range(16)
+ A_CHARGE, A_MECH_INT) = range(17)
 ACC_COLS = len(TERMS)
 
 # Per-step powers (W) a component step writes; impulses (a fill at recruitment) enter as
@@ -82,7 +94,8 @@ def sum_rows(acc, rows) -> dict:
 
 
 def mechanical_closure_rel(t: dict, mech_key: str = "mechanical_applied") -> float:
-    """|(delivered - fiber_loss) - W_independent| over the positive mechanical work."""
+    """|(delivered - fiber_loss) - mechanical_applied| over the positive mechanical work: the
+    force law against the volume law's virtual work at the same velocity (module docstring)."""
     fluid = t["delivered"] - t["fiber_loss"]
     scale = max(abs(t["mechanical_positive"]), abs(t["mechanical_negative"]), 1e-300)
     return abs(fluid - t[mech_key]) / scale

@@ -59,8 +59,8 @@ class PumpSupplyParams:
                                   "pressure-compensator setting (inf: fixed displacement)", lo_open=True)
     compensator_band_Pa: float = param(1e5, "Pa", 0.0, None, "pressure rise over which the compensator "
                                        "takes the flow from full to none", lo_open=True)
-    efficiency: float = param(1.0, "1", 0.0, 1.0, "overall pump efficiency (shaft = p Q / efficiency)",
-                              lo_open=True)
+    efficiency: float = param(1.0, "1", 0.0, 1.0, "overall efficiency of the pump and of the charge pump "
+                              "that holds the return line (shaft = p Q / efficiency)", lo_open=True)
     precharge_Pa: float = param(1.45e6, "Pa", 0.0, None, "accumulator gas precharge, gauge", lo_open=True)
     gas_volume_m3: float = param(1e-3, "m^3", 0.0, 1.0, "accumulator gas volume at precharge", lo_open=True)
     polytropic_n: float = param(1.4, "1", 1.0, 1.67, "gas polytropic exponent (1 isothermal, 1.4 adiabatic)")
@@ -247,6 +247,13 @@ def steady_pressure(prm, q_demand: float) -> float:
         else:
             hi = mid
     return 0.5 * (lo + hi)
+
+
+def charge_shaft_J(charge_J: float, s: PumpSupplyParams) -> float:
+    """The charge pump's shaft energy: the actuators' charge term (p_t q, the oil lifted from
+    the reservoir to the return line's p_t) over the same efficiency the main pump is charged
+    at, so that every flow the circuit draws costs p Q / efficiency."""
+    return charge_J / s.efficiency
 
 
 def totals(acc) -> dict:

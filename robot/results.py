@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mckibben_biped.actuators import bundle as B
+from mckibben_biped.actuators import bundle as B, supply as SUP
 from mckibben_biped.gaits import JOINTS
 from mckibben_biped.robot import layout as L, validity
 from mckibben_biped.robot.run import RunResult, is_cylinder, totals
@@ -146,13 +146,26 @@ def recruitment(res: RunResult) -> dict:
 
 
 def mujoco_energy(res: RunResult, o: dict) -> dict:
-    """How the actuators' work (MuJoCo's applied qfrc_applied x qvel at the joints) splits into the
-    change of MuJoCo's kinetic + potential energy and what contacts, joint damping and
-    friction dissipated: dissipated = work - delta(kinetic + potential)."""
+    """How the actuators' work splits into the change of MuJoCo's kinetic + potential energy
+    and what contacts, joint damping and friction dissipated: dissipated = work - delta(kinetic
+    + potential). actuator_work_J (and so dissipated_J) is the handed-over qfrc_applied x the
+    qvel the fluid side computed it at (mechanical_applied); integrated_work_J is the same
+    force x the qvel MuJoCo integrated it with (mechanical_integrated), the work MuJoCo's
+    energy change actually answers to; they differ by the coupling gap (coupling_gap)."""
     e0, e1 = res.meta["energy_start_J"], res.meta["energy_end_J"]
     dk, dp = e1["kinetic"] - e0["kinetic"], e1["potential"] - e0["potential"]
     return {"actuator_work_J": o["mechanical_applied"], "delta_kinetic_J": dk, "delta_potential_J": dp,
-            "dissipated_J": o["mechanical_applied"] - dk - dp}
+            "dissipated_J": o["mechanical_applied"] - dk - dp, "integrated_work_J": o["mechanical_integrated"]}
+
+
+def coupling_gap(o: dict) -> dict:
+    """The explicit coupling's gap (J): the work MuJoCo integrated with the handed-over forces
+    (tau_k qvel_{k+1} dt) less the work the fluid side was charged for at the velocity it saw
+    (tau_k qvel_k dt, = delivered - fiber_loss). It is sum tau_k (qvel_{k+1} - qvel_k) dt,
+    first order in dt; positive, it is energy the body got that no supply term paid for. Also
+    as a share of the supply energy."""
+    gap = o["mechanical_integrated"] - o["mechanical_applied"]
+    return {"coupling_gap_J": gap, "coupling_gap_supply_share": gap / o["supply"] if o["supply"] > 0 else None}
 
 
 def lengthening(res: RunResult) -> dict:
@@ -196,6 +209,8 @@ def summary(res: RunResult) -> dict:
         "mechanical_positive_J": o["mechanical_positive"],
         "mechanical_negative_J": o["mechanical_negative"],
         "mechanical_applied_J": o["mechanical_applied"],
+        "mechanical_integrated_J": o["mechanical_integrated"],
+        **coupling_gap(o),
         "throttling_share": o["throttling"] / o["supply"] if o["supply"] > 0 else 0.0,
         "meter_in_share": o["meter_in_throttling"] / o["supply"] if o["supply"] > 0 else 0.0,
         "cot": cot,
@@ -222,8 +237,10 @@ def summary(res: RunResult) -> dict:
         # above is what the actuators drew from the node, its to_actuators term
         pump = {f"{k}_J" if k in ("pump_shaft", "pump_loss", "relief_loss", "stored", "to_actuators") else k: v
                 for k, v in res.meta["pump"].items()}
-        # the run's whole draw: the pump's shaft and the charge pump that holds the return line
-        pump["drawn_J"] = pump["pump_shaft_J"] + o["charge"]
+        # the run's whole draw: the pump's shaft and the charge pump's that holds the return
+        # line, both charged by the same rule, p Q / efficiency (actuators/supply.py)
+        pump["charge_shaft_J"] = SUP.charge_shaft_J(o["charge"], res.config.pump())
+        pump["drawn_J"] = pump["pump_shaft_J"] + pump["charge_shaft_J"]
         pump["cot"] = pump["drawn_J"] / mgd if d > 0 else None
         out["pump"] = pump
     return out

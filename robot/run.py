@@ -28,7 +28,7 @@ from mckibben_biped.gaits import JOINTS, GaitCycle
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot.binding import Binding
 from mckibben_biped.robot.model import RobotModel
-from mckibben_biped.robot.step_logic import applied_work
+from mckibben_biped.robot.step_logic import applied_work, integrated_work
 # what a run is and how it starts, importable from here as before the split
 from mckibben_biped.robot.run_config import (  # noqa: F401
     BOOM_PITCH, CYLINDER_SCHEMES, SCHEMES, SUPPLY_KINDS, RunConfig, config_kwargs, is_cylinder)
@@ -163,6 +163,7 @@ class Runner:
                     if fell:
                         break
                 applied_work(buf.P, buf.JP, buf.S, buf.ACC)   # the last step's, booked a step late
+                integrated_work(d.qvel, buf.P, buf.JP, buf.S, buf.ACC)
         finally:
             buf.log_into(None)   # the step never writes into the returned log again
         wall, cpu = _time.perf_counter() - t0, _time.thread_time() - c0

@@ -1,9 +1,11 @@
 """One control step, composed of separable compiled parts over flat arrays (robot/layout.py):
 
 1. `mujoco_work`: the work of the generalized forces MuJoCo applied on the previous step,
-   per joint, the torques that step handed over (kept in S) times that step's qvel, for the
-   mechanical closure (`applied_work`, one step late); and the check that qfrc_applied at
-   the joint dofs still holds them (nothing wrote there between the steps).
+   per joint, one step late: the torques that step handed over (kept in S) times that
+   step's qvel, the velocity the fluid side computed them at (`applied_work`, the virtual
+   work check), and times the qvel MuJoCo integrated them with, this step's
+   (`integrated_work`); and the check that qfrc_applied at the joint dofs still holds them
+   (nothing wrote there between the steps).
 2. `actuator_kinematics`: each actuator's length and velocity from its transmission
    (layout.AP): a muscle's are its fixed tendon's (MjData.ten_length, ten_velocity), a
    cylinder's the joint's qpos and qvel times its gear; bit for bit what MuJoCo's own
@@ -269,13 +271,32 @@ def applied_work(P, JP, S, ACC):
 
 
 @jit_inline
+def integrated_work(qvel, P, JP, S, ACC):
+    """Add to ACC's mechanical_integrated the work MuJoCo did with the generalized forces the
+    last step handed over (S_QFRC0): its semi-implicit Euler moved each joint by
+    qvel_{k+1} dt, the qvel it integrated, which is `qvel` now (the next step's start, or the
+    end of the run), so the work is tau_k qvel_{k+1} dt, booked as applied_work books. The
+    difference from mechanical_applied (tau_k qvel_k dt, the fluid side's velocity) is
+    tau_k (qvel_{k+1} - qvel_k) dt, first order in dt: the explicit coupling's gap
+    (actuators/ledger.py). Nothing before the first step."""
+    if S[L.S_STEP] == 0.0:
+        return
+    dt = P[L.DT]
+    col = L.J_ACT_FLEX if P[L.SCHEME] == L.SCHEME_MUSCLE else L.J_ACT_CYL
+    for j in range(6):
+        ACC[int(JP[j, col]), LG.A_MECH_INT] += S[L.S_QFRC0 + j] * qvel[int(JP[j, L.J_DOFADR])] * dt
+
+
+@jit_inline
 def mujoco_work(qfrc, qvel, P, JP, S, ACC):
-    """The work MuJoCo applied on the previous step, booked one step late (applied_work), and
-    the check that qfrc_applied at the joint dofs still holds what that step handed over: the
-    step owns those entries, and a write between steps (which hand_over overwrites before
-    MuJoCo applies it: the push would be lost unseen) counts a step in S_OVERWRITTEN, which the
-    binding raises on (robot/binding.py)."""
+    """The work of the previous step's forces, booked one step late: at the velocity the fluid
+    side computed them at (applied_work) and at the velocity MuJoCo integrated them with
+    (integrated_work); and the check that qfrc_applied at the joint dofs still holds what that
+    step handed over: the step owns those entries, and a write between steps (which hand_over
+    overwrites before MuJoCo applies it: the push would be lost unseen) counts a step in
+    S_OVERWRITTEN, which the binding raises on (robot/binding.py)."""
     applied_work(P, JP, S, ACC)
+    integrated_work(qvel, P, JP, S, ACC)
     changed = False
     for j in range(6):
         da = int(JP[j, L.J_DOFADR])
