@@ -176,3 +176,22 @@ def test_pump_supply_refused_with_the_droop_effect():
         RunConfig(supply_kind="pump", supply_droop_Pa_s_m3=1e9).validate()
     with pytest.raises(InputError, match="--supply"):
         RunConfig(supply_kind="tank").validate()
+
+
+def test_charge_pump_is_charged_at_the_pumps_efficiency(monkeypatch):
+    """Every pump pays p Q / efficiency: at efficiency 0.8 the run's draw is the main pump's
+    shaft plus the charge pump's p_t q / 0.8, the latter rebuilt here from the actuators'
+    charge term (the ledger's p_t q), so the charge pump is not charged by another rule."""
+    import dataclasses
+    from mckibben_biped.robot import results
+    from mckibben_biped.robot.run import RunConfig
+    from mckibben_biped.tools import walking
+    ideal_pump = RunConfig.pump
+    monkeypatch.setattr(RunConfig, "pump", lambda self: dataclasses.replace(ideal_pump(self), efficiency=0.8))
+    s = results.summary(walking.walk(RunConfig(gait="walk", actuation="cylinder", duration_s=0.5, supply_kind="pump")))
+    pump = s["pump"]
+    assert s["charge_J"] > 0.0
+    assert pump["charge_shaft_J"] == pytest.approx(s["charge_J"] / 0.8, rel=1e-12)
+    assert pump["drawn_J"] == pytest.approx(pump["pump_shaft_J"] + s["charge_J"] / 0.8, rel=1e-12)
+    # the main pump pays the same rule: its loss is a fifth of its shaft energy
+    assert pump["pump_loss_J"] == pytest.approx(0.2 * pump["pump_shaft_J"], rel=1e-9)

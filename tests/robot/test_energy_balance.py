@@ -171,3 +171,63 @@ def test_rig_replays_a_robot_muscle_to_its_ledger():
     for k in ("supply", "meter_in_throttling", "meter_out_throttling", "fiber_loss", "delivered", "refill",
               "switching_loss", "charge", "returned", "mechanical_positive"):
         assert r.totals[k] == pytest.approx(robot[k], rel=1e-9, abs=1e-9), k
+
+
+def _spied_walk(actuation, duration_s, timestep_s=None):
+    """A short walk on the uncompiled step with a spy around it: at every control step the
+    joints' qpos before the step (MuJoCo's, not the logged encoder side) and the torques the
+    step kept for its booking (S_QFRC0); the run's end adds the final qpos. Returns the
+    summary and sum_k tau_k . (q_{k+1} - q_k), the work done on the hinges along the path
+    MuJoCo moved them, computed from positions alone."""
+    from mckibben_biped.robot import layout as L
+    from mckibben_biped.robot.model import load
+    from mckibben_biped.robot.run import Runner
+    r = Runner(load(), compiled=False)
+    if timestep_s is not None:
+        r.robot.model.opt.timestep = timestep_s
+    step, qa = r.binding._installed, r.robot.joint_qadr
+    q, tau = {}, {}
+
+    def spy(m, d):
+        k = int(r.buf.S[L.S_STEP])
+        q[k] = d.qpos[qa].copy()
+        step(m, d)
+        tau[k] = r.buf.S[L.S_QFRC0:L.S_QFRC0 + 6].copy()
+
+    r.binding._installed = spy
+    try:
+        res = r.run(load_gait("walk"), RunConfig(actuation=actuation, duration_s=duration_s, compiled=False))
+    finally:
+        r.binding._installed = step
+    n = int(r.buf.S[L.S_STEP])
+    q[n] = r.d.qpos[qa].copy()
+    return results.summary(res), sum(float(tau[k] @ (q[k + 1] - q[k])) for k in range(n))
+
+
+@pytest.mark.parametrize("actuation", ["bundle", "cylinder"])
+def test_integrated_work_is_torque_times_joint_displacement(actuation):
+    """mechanical_integrated (the step's tau_k x the qvel MuJoCo integrated, booked a step late)
+    against sum tau_k (q_{k+1} - q_k) from MuJoCo's qpos, which the semi-implicit Euler moves
+    by qvel_{k+1} dt: equal to rounding (1e-9 relative; ~1e-13 is the subtraction of
+    positions). The fluid side's mechanical_applied (tau_k qvel_k dt) is not that work: it
+    differs by the coupling gap, which must show (here a few per cent of the work)."""
+    s, w = _spied_walk(actuation, 0.3)
+    assert s["mechanical_integrated_J"] == pytest.approx(w, rel=1e-9)
+    assert abs(s["coupling_gap_J"]) > 1e-3 * abs(w)
+    assert s["coupling_gap_J"] == s["mechanical_integrated_J"] - s["mechanical_applied_J"]
+
+
+@pytest.mark.parametrize("actuation", ["bundle", "cylinder"])
+def test_coupling_gap_is_first_order_in_the_timestep(actuation):
+    """The gap, sum tau_k (qvel_{k+1} - qvel_k) dt = sum tau_k qacc_k dt^2 over T / dt steps,
+    is O(dt): halving MuJoCo's timestep on the same 0.3 s of walk must halve it. Measured
+    (this test's runs and at 0.2 / 0.5 s, down to dt / 4): ratios 2.03-2.21, the excess over
+    2 shrinking with dt. The band 1.7-2.5 passes a first-order gap and fails a constant one
+    (ratio 1, a booking error that does not vanish with dt) or a second-order one (4). It is
+    positive: the explicit force-velocity coupling hands the body more work than the fluid
+    side was charged for (tau_k . M^-1 tau_k dt^2 > 0 dominates)."""
+    coarse = _spied_walk(actuation, 0.3)[0]
+    fine = _spied_walk(actuation, 0.3, timestep_s=5e-4)[0]   # the model's is 1e-3 (mjcf/biped.xml)
+    assert not coarse["fell"] and not fine["fell"]
+    assert coarse["coupling_gap_J"] > 0.0 and fine["coupling_gap_J"] > 0.0
+    assert 1.7 < coarse["coupling_gap_J"] / fine["coupling_gap_J"] < 2.5

@@ -60,13 +60,22 @@ def test_recruitment_does_not_chatter(walk_compare):
 
 
 def test_mujoco_energy_split(walk_compare):
-    """The actuators' work (MuJoCo's own force x velocity) = change of MuJoCo's kinetic +
-    potential energy + what contacts, damping and friction took; the last must be >= 0."""
+    """The actuators' work = change of MuJoCo's kinetic + potential energy + what contacts,
+    damping and friction took; the last must be >= 0, with the work at the fluid side's
+    velocity (actuator_work_J) and at the velocity MuJoCo integrated (integrated_work_J).
+    actuator_work_J, the handed-over torques x qvel_k, must meet the fluid side's own
+    delivered - fiber_loss (p dV from the volume law, less the friction law's loss): the
+    force law against the volume law's virtual work, to rounding (1e-9 of the positive work).
+    The coupling gap (integrated - applied) is positive, energy the explicit coupling made,
+    and below a thousandth of the supply energy (the figure the README states)."""
     for name, r in walk_compare[1]["schemes"].items():
         e = r["mujoco_energy"]
-        assert e["actuator_work_J"] == pytest.approx(r["mechanical_applied_J"])
+        fluid = r["delivered_J"] - r["fiber_loss_J"]
+        assert e["actuator_work_J"] == pytest.approx(fluid, abs=1e-9 * r["mechanical_positive_J"]), name
         assert e["dissipated_J"] > 0.0, name
+        assert e["integrated_work_J"] - e["delta_kinetic_J"] - e["delta_potential_J"] > 0.0, name
         assert abs(e["delta_kinetic_J"] + e["delta_potential_J"]) < 0.2 * e["actuator_work_J"], name
+        assert 0.0 < r["coupling_gap_J"] < 1e-3 * r["supply_J"], name
 
 
 def test_regression_totals(walk_compare):
