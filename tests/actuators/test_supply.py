@@ -188,7 +188,8 @@ def test_charge_pump_is_charged_at_the_pumps_efficiency(monkeypatch):
     from mckibben_biped.tools import walking
     ideal_pump = RunConfig.pump
     monkeypatch.setattr(RunConfig, "pump", lambda self: dataclasses.replace(ideal_pump(self), efficiency=0.8))
-    s = results.summary(walking.walk(RunConfig(gait="walk", actuation="cylinder", duration_s=0.5, supply_kind="pump")))
+    s = results.summary(walking.walk(RunConfig(gait="walk", actuation="cylinder_independent", duration_s=0.5,
+                                                   supply_kind="pump")))
     pump = s["pump"]
     assert s["charge_J"] > 0.0
     assert pump["charge_shaft_J"] == pytest.approx(s["charge_J"] / 0.8, rel=1e-12)
