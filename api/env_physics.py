@@ -72,8 +72,7 @@ class BipedPhysics(dm_mujoco.Physics):
         # physics and its users edit it (after_reset's disableflags; physics.model), while the
         # environments of a process share one RobotModel (api/env.py caches them). mj_copyModel,
         # not a second compile: the same struct, byte for byte, at about a sixth of the cost. The
-        # boom's pitch settings a run sets on robot.model (run_setup._set_boom) the first episode
-        # sets on this copy (WalkTask._boom_as_set).
+        # first episode sets the boom's pitch spring on this copy (fill_buffers' model=).
         physics = cls.from_model(dm_wrapper.MjModel(copy.copy(robot.model)))
         physics.robot = robot
         # the raw MuJoCo structs: the readings below index them directly (dm_control's

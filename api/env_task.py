@@ -109,9 +109,10 @@ class WalkTask(control.Task):
         cfg = dataclasses.replace(self.config, speed_scale=self.speed_scale)
         hip = float(self.cycle.meta.get("hip_height_m", 0.86))
         buf = physics.buffers
-        # fill_buffers tabulates the feedforward (Pinocchio RNEA over the cycle, ~10 ms)
-        fill_buffers(buf, physics.robot, self.cycle, cfg, hip)
-        self._boom_as_set(physics)
+        # fill_buffers tabulates the feedforward (Pinocchio RNEA over the cycle, ~10 ms). It sets
+        # the boom's pitch spring on the physics' own model, which MuJoCo integrates, not on
+        # robot.model, which every environment of the process shares (api/env.py caches it)
+        fill_buffers(buf, physics.robot, self.cycle, cfg, hip, model=physics._m)
         initial_state(physics.robot, physics._d, self.cycle, cfg, hip)
         self._ff = ES.feedforward(buf)                     # the gait's feedforward table
         ES.set_muscle_commands(buf, on=False)
@@ -132,17 +133,6 @@ class WalkTask(control.Task):
         mujoco.mj_getState(m, d, state, _START_STATE)
         return _EpisodeStart(physics, ES.episode_start(buf), state,
                              np.array([d.qpos[0], physics.supply_energy(), d.time]))
-
-    @staticmethod
-    def _boom_as_set(physics: BipedPhysics):
-        """The boom's pitch spring and damper, as fill_buffers just set them for this config
-        (run_setup._set_boom), onto the physics' own model (BipedPhysics.from_robot), which
-        MuJoCo integrates. Read from this physics' buffers (ES.boom_pitch_spring), not from
-        robot.model, which every environment of the process shares (api/env.py caches the
-        RobotModel): another environment's fill_buffers writes its own boom there."""
-        own = physics._m
-        j = mujoco.mj_name2id(own, mujoco.mjtObj.mjOBJ_JOINT, "rooty")
-        own.jnt_stiffness[j], own.dof_damping[own.jnt_dofadr[j]] = ES.boom_pitch_spring(physics.buffers)
 
     def _arrays(self, physics: BipedPhysics):
         """The arrays the compiled read-out takes (their addresses never change)."""

@@ -182,12 +182,6 @@ def gait_rate(buf: L.Buffers) -> float:
     return float(buf.P[L.RATE])
 
 
-def boom_pitch_spring(buf: L.Buffers) -> tuple[float, float]:
-    """The boom's pitch stiffness (N m/rad) and damping (N m s/rad) the buffers were filled for
-    (run_setup._set_boom: locked, the stiff spring-damper; free, 0)."""
-    return float(buf.P[L.BOOM_K]), float(buf.P[L.BOOM_B])
-
-
 class ActionArgs(NamedTuple):
     """What write_action takes after the action, gathered once (action_args): the arrays'
     addresses never change."""

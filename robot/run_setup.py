@@ -23,8 +23,12 @@ from mckibben_biped.robot.run_config import RunConfig, is_cylinder
 GAINS = {"hip": (400.0, 20.0), "knee": (400.0, 20.0), "ankle": (200.0, 10.0)}
 
 
-def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfig, hip_height: float):
-    m = robot.model
+def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfig, hip_height: float,
+                 model: mujoco.MjModel | None = None):
+    """`model`: the model MuJoCo steps these buffers on (default robot.model), the one the boom's
+    pitch spring is set on (_set_boom). An environment passes its physics' own copy, so that it
+    leaves robot.model, which other users of `robot` hold, as it was."""
+    m = robot.model if model is None else model
     supply, line, bundle = cfg.supply(), cfg.line(), cfg.bundle()
     valve = ValveParams(tau_s=cfg.valve_tau_s)
     P = buf.P
@@ -49,7 +53,7 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
     buf.T[:, L.T_QD:L.T_QD + 6] = ff["qd_per_rate"]
     buf.T[:, L.T_FF:L.T_FF + 6] = ff["tau_ff"]
     buf.T[:, L.T_DREF:L.T_DREF + 2] = ff["ankle_x_m"]
-    _set_boom(buf, robot, cycle, cfg)
+    _set_boom(buf, m, robot, cycle, cfg)
     # the cylinders are sized on the pressure difference they can have, (design supply - p_t) A
     # = margin x sizing force, so a charged return does not cut their force margin
     areas = robot.cylinder_area() * robot.design_supply_Pa / (robot.design_supply_Pa - supply.tank_Pa)
@@ -92,10 +96,10 @@ def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunCo
         buf.PSTATE[robot.muscle_act.ravel()] = supply.tank_Pa
 
 
-def _set_boom(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfig):
+def _set_boom(buf: L.Buffers, m: mujoco.MjModel, robot: RobotModel, cycle: GaitCycle, cfg: RunConfig):
     """Free pitch: balance on, no boom moment. Locked: the boom's stiff spring-damper on rooty
-    (set on the model, which MuJoCo integrates; damping implicitly) and balance off."""
-    m, P = robot.model, buf.P
+    (set on `m`, the model MuJoCo integrates; damping implicitly) and balance off."""
+    P = buf.P
     locked = cfg.boom_pitch == "locked"
     jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "rooty")
     m.jnt_stiffness[jid] = balance.BOOM_K if locked else 0.0
