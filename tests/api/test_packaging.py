@@ -46,3 +46,26 @@ def test_installs_beside_packages_named_robot_and_tools(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     assert "efficiency" in r.stdout.lower()
 
+
+
+def test_every_folder_holding_package_data_is_a_listed_package():
+    """setuptools treats every folder as a package: one holding package data must be in
+    `packages` (else the build warns that it would be ignored, BuildBackendWarning). A data file's
+    package is its folder's longest leading run of identifier names, as Python would import it."""
+    import tomllib
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed, dirs = set(cfg["packages"]), cfg["package-dir"]
+    checked = 0
+    for pkg, pats in cfg["package-data"].items():
+        top = max((k for k in dirs if pkg == k or pkg.startswith(k + ".")), key=len)
+        folder = ROOT / dirs[top] / Path(*pkg[len(top):].split(".")[1:])
+        for f in (f for pat in pats for f in folder.glob(pat) if f.is_file()):
+            parts = f.parent.relative_to(ROOT / dirs[top]).parts
+            lead = []
+            for part in parts:
+                if not part.isidentifier():
+                    break
+                lead.append(part)
+            assert ".".join([top] + lead) in listed, (f, pkg)
+            checked += 1
+    assert checked >= 7   # the MJCF, the OpenSim trial and the measured dyno map at least

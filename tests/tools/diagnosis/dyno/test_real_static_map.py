@@ -31,8 +31,8 @@ def result(tmp_path_factory):
 
 def test_map_is_packaged_inside_the_package():
     """The map is package data of mckibben_biped.tools.diagnosis.dyno (importlib.resources finds it
-    there, and pyproject's package-data, which decides what a wheel carries, names it), and the
-    loader reads that file, not a copy under ../shared or tests/."""
+    there, and pyproject's package-data, which decides what a wheel carries, names it in its data
+    folder's entry), and the loader reads that file, not a copy under ../shared or tests/."""
     import fnmatch
     import importlib.resources
     import tomllib
@@ -42,9 +42,11 @@ def test_map_is_packaged_inside_the_package():
     assert Path(str(res)).resolve() == MB.DATA.resolve()
     assert "shared" not in MB.DATA.parts and "tests" not in MB.DATA.parts
     pyproject = Path(__file__).resolve().parents[4] / "pyproject.toml"
-    pats = tomllib.loads(pyproject.read_text())["tool"]["setuptools"]["package-data"]["mckibben_biped.tools.diagnosis.dyno"]
-    assert any(fnmatch.fnmatch(rel, p) for p in pats), pats
-    assert any(fnmatch.fnmatch("data/martens_boblan_2017/README.md", p) for p in pats), pats
+    # the data folder is a package of its own for setuptools (pyproject lists it)
+    pats = tomllib.loads(pyproject.read_text())["tool"]["setuptools"]["package-data"][
+        "mckibben_biped.tools.diagnosis.dyno.data.martens_boblan_2017"]
+    assert any(fnmatch.fnmatch(Path(rel).name, p) for p in pats), pats
+    assert any(fnmatch.fnmatch("README.md", p) for p in pats), pats
     m = MB.load_map()
     assert m["force_N"].size == 85
     assert len(np.unique(m["length_m"])) == 5 and len(np.unique(m["pressure_Pa"])) == 17
