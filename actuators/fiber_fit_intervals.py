@@ -27,10 +27,17 @@ def _rank(sv, shape) -> int:
     return int(np.sum(sv > sv[0] * max(shape) * np.finfo(float).eps))
 
 
+def _dof(n: int, rank: int) -> int:
+    """The residuals' degrees of freedom, n - rank (at least 1), not n - p: a direction J does not
+    resolve takes none of them (statsmodels' df_resid = nobs - rank), and n - p would inflate s^2
+    and the sandwich's n/dof by (n - rank)/(n - p)."""
+    return max(n - rank, 1)
+
+
 def residual_dof(J) -> int:
-    """The residuals' degrees of freedom at Jacobian J, N - rank, as covariance() counts them."""
+    """The residuals' degrees of freedom at Jacobian J (_dof), as covariance() counts them."""
     Jn, _, _ = _normalised(J)
-    return max(J.shape[0] - _rank(np.linalg.svd(Jn, compute_uv=False), Jn.shape), 1)
+    return _dof(J.shape[0], _rank(np.linalg.svd(Jn, compute_uv=False), Jn.shape))
 
 
 def covariance(r):
@@ -52,10 +59,7 @@ def covariance(r):
     Jn, norms, safe = _normalised(r.jac)
     u, sv, vt = np.linalg.svd(Jn, full_matrices=False)
     rank = _rank(sv, Jn.shape)
-    # the residuals have n - rank degrees of freedom, not n - p: a direction J does not resolve
-    # takes none of them (statsmodels' df_resid = nobs - rank), and n - p would inflate s^2 and
-    # the sandwich's n/dof by (n - rank)/(n - p)
-    dof = max(n - rank, 1)
+    dof = _dof(n, rank)
     s2 = float(np.sum(r.fun ** 2)) / dof
     # a column normalised to 1 gives sv[0] >= 1, so sv^2 of a resolved direction cannot underflow
     inv = (vt[:rank].T / sv[:rank] ** 2) @ vt[:rank]
