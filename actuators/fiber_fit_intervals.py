@@ -75,7 +75,7 @@ def covariance(r):
 
 
 def curve_band(model, th, cov, which: str, P):
-    """Value and 95 % half-width of Fmax(P) or eps_max(P) on a pressure grid (model: fiber_fit._Model)."""
+    """Value and 95 % half-width of Fmax(P) or eps_max(P) on a pressure grid (model: fiber_fit_model.Model)."""
     d = model.deg + 1
     off = 0 if which == "blocked" else d
     V = np.vander(P / model.p_ref, d, increasing=True)

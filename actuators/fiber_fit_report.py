@@ -12,7 +12,8 @@ import math
 import numpy as np
 
 from .fiber import FiberParams, validate_fiber
-from .fiber_fit import GEOM, REL_CI_MAX, RANK_TOL, force_series
+from .fiber_fit_identify import RANK_TOL, REL_CI_MAX
+from .fiber_fit_model import GEOM, force_series
 from .fiber_fit_intervals import Z95, curve_band
 from .fiber_test_data import Test
 from .params import PolyFit

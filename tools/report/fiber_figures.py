@@ -15,7 +15,7 @@ import numpy as np
 
 from mckibben_biped.actuators import kernels as K
 from mckibben_biped.actuators.fiber import FiberParams
-from mckibben_biped.actuators.fiber_fit import force_series, tension_series
+from mckibben_biped.actuators.fiber_fit_model import force_series, tension_series
 from mckibben_biped.actuators.units import N_to_lbf, Pa_to_psi, m_to_in, psi_to_Pa
 from mckibben_biped.tools.io.files import save_figure
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from mckibben_biped.actuators import kernels as K
 from mckibben_biped.actuators.fiber import FiberParams
-from mckibben_biped.actuators.fiber_fit import flow_series, force_series, tension_series
+from mckibben_biped.actuators.fiber_fit_model import flow_series, force_series, tension_series
 from mckibben_biped.actuators.units import psi_to_Pa
 from mckibben_biped.tools.diagnosis.dyno.trial_set import atomic_write_json, write_trial_csv
 
