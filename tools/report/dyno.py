@@ -152,9 +152,7 @@ def plot(out: dict, prefix) -> list[Path]:
     s = out["single"]["series"]
     ax2.plot(m_to_in(np.asarray(s["stroke_m"])), s["mechanical_work_cum_J"], ":", label="mechanical work")
     for ax in (ax1, ax2):
-        for name, xv in pts.items():
-            ax.axvline(m_to_in(xv), color="grey", lw=0.6)
-            ax.annotate(name, (m_to_in(xv), 1.0), xycoords=("data", "axes fraction"), ha="center", va="bottom")
+        _mark_points(ax, pts)
         ax.set_xlabel("stroke (in)")
         ax.legend()
     ax1.set_ylabel("tension (lbf)")
@@ -167,9 +165,7 @@ def plot(out: dict, prefix) -> list[Path]:
     for k, style in (("single", "-"), ("bundle", "--")):
         s = out[k]["series"]
         ax.plot(m_to_in(np.asarray(s["stroke_m"])), s["efficiency"], style, label=k)
-    for name, xv in pts.items():
-        ax.axvline(m_to_in(xv), color="grey", lw=0.6)
-        ax.annotate(name, (m_to_in(xv), 1.0), xycoords=("data", "axes fraction"), ha="center", va="bottom")
+    _mark_points(ax, pts)
     ax.set_xlabel("stroke (in)")
     ax.set_ylabel("efficiency, mechanical / supply power (-)")
     ax.set_ylim(0, 1)
@@ -179,3 +175,10 @@ def plot(out: dict, prefix) -> list[Path]:
     save_figure(fig, p)
     paths.append(p)
     return paths
+
+
+def _mark_points(ax, pts: dict):
+    """The stroke's named points (A, B, C; m) as labelled vertical lines, in inches."""
+    for name, xv in pts.items():
+        ax.axvline(m_to_in(xv), color="grey", lw=0.6)
+        ax.annotate(name, (m_to_in(xv), 1.0), xycoords=("data", "axes fraction"), ha="center", va="bottom")
