@@ -71,12 +71,8 @@ def static_block(raw: dict, src: str) -> dict | None:
 
 def read_static_csv(path, rig: M.Rig, notices: list) -> dict:
     """One held length: contraction_m (constant), pressure_Pa, force_N, active_fibers; no time_s."""
-    from mckibben_biped.tools.io.files import csv_table, read_text
-    from .trial_set import check_fibers, parse_column
-    src = str(path)
-    header, data = csv_table(read_text(path, "trial file", "a readable UTF-8 CSV file"), src)
-    if not header:
-        raise InputError("header", "empty file", "a header row then data rows", src)
+    from .trial_set import check_contraction, check_fibers, parse_column, read_table
+    src, header, data = read_table(path)
     if "time_s" in header:
         raise InputError("time_s", "present", f"no time column in a static-points set (columns: "
                          f"{', '.join(STATIC_REQUIRED)})", src, "static points are equilibria, not samples in time")
@@ -91,9 +87,7 @@ def read_static_csv(path, rig: M.Rig, notices: list) -> dict:
         raise InputError("rows", len(data), f">= {MIN_STATIC_ROWS} data rows", src)
     cols = {col: parse_column(header, data, col, src) for col in STATIC_REQUIRED}
     x = cols["contraction_m"]
-    if float(np.max(np.abs(x))) >= rig.l0_m:
-        raise InputError("contraction_m", float(np.max(np.abs(x))), f"|l0 - l| < l0 = {rig.l0_m:g} m", src,
-                         "units look wrong: is it in mm?")
+    check_contraction(x, rig, src)
     if float(np.ptp(x)) > 1e-9 * rig.l0_m + 1e-12:
         raise InputError("contraction_m", f"{np.min(x):g}..{np.max(x):g} m", "one held length per file", src,
                          "a static-points trial is one fixed length")

@@ -174,11 +174,24 @@ def check_fibers(nf: np.ndarray, rig: Rig, src: str):
                          f"row {i + 2}")
 
 
-def read_csv(path: Path, rig: Rig, notices: list) -> dict:
+def read_table(path) -> tuple[str, list, list]:
+    """A trial file's (source name, header, data rows); an empty file is refused."""
     src = str(path)
     header, data = csv_table(read_text(path, "trial file", "a readable UTF-8 CSV file"), src)
     if not header:
         raise InputError("header", "empty file", "a header row then data rows", src)
+    return src, header, data
+
+
+def check_contraction(x: np.ndarray, rig: Rig, src: str):
+    """contraction_m below the fiber's rest length in size (a larger one is in other units)."""
+    if float(np.max(np.abs(x))) >= rig.l0_m:
+        raise InputError("contraction_m", float(np.max(np.abs(x))), f"|l0 - l| < l0 = {rig.l0_m:g} m", src,
+                         "units look wrong: is it in mm?")
+
+
+def read_csv(path: Path, rig: Rig, notices: list) -> dict:
+    src, header, data = read_table(path)
     for col in REQUIRED:
         if col not in header:
             raise InputError(col, "missing", f"columns {', '.join(REQUIRED)} (optional: {', '.join(OPTIONAL)})",
@@ -207,10 +220,7 @@ def read_csv(path: Path, rig: Rig, notices: list) -> dict:
         if pmax > 5.0 * ps:
             raise InputError(col, pmax, f"gauge pressure in Pa, up to about supply_pressure_Pa = {ps:g}", src,
                              "units look wrong: far above the supply")
-    x = cols["contraction_m"]
-    if float(np.max(np.abs(x))) >= rig.l0_m:
-        raise InputError("contraction_m", float(np.max(np.abs(x))), f"|l0 - l| < l0 = {rig.l0_m:g} m", src,
-                         "units look wrong: is it in mm?")
+    check_contraction(cols["contraction_m"], rig, src)
     check_signs(cols, rig, src, notices)
     return cols
 
