@@ -21,8 +21,6 @@ variant that needs no callback:
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import mujoco
 import numpy as np
 
@@ -107,15 +105,12 @@ def native_spec(path=None, supply_Pa: float = DESIGN_SUPPLY_PA, gait: str = "wal
     return spec, fits
 
 
-def write_native_mjcf(out_path, path=None, supply_Pa: float = DESIGN_SUPPLY_PA, gait: str = "walk") -> dict:
-    """Write the native variant as one MJCF file (atomically); returns the muscle fit report."""
-    from mckibben_biped.tools.io.files import atomic_path
+def native_mjcf_xml(path=None, supply_Pa: float = DESIGN_SUPPLY_PA, gait: str = "walk") -> tuple[str, dict]:
+    """(the native variant as MJCF text, the muscle fit report). Writing it is the caller's:
+    the command line claims and writes the file (tools/cli/mjcf.py)."""
     spec, fits = native_spec(path, supply_Pa, gait)
     spec.compile()
-    xml = spec.to_xml()
-    with atomic_path(Path(out_path), ".xml") as tmp:
-        tmp.write_text(xml)
-    return fits
+    return spec.to_xml(), fits
 
 
-__all__ = ["keyframe_qpos", "fit_muscle_gain", "native_spec", "write_native_mjcf", "KEY_NAME"]
+__all__ = ["keyframe_qpos", "fit_muscle_gain", "native_spec", "native_mjcf_xml", "KEY_NAME"]

@@ -21,7 +21,8 @@ def robot():
 @pytest.fixture(scope="module")
 def native(tmp_path_factory):
     path = tmp_path_factory.mktemp("native") / "biped_native.xml"
-    fits = N.write_native_mjcf(path)
+    xml, fits = N.native_mjcf_xml()
+    path.write_text(xml)
     return path, fits
 
 

@@ -20,9 +20,13 @@ def register(sub):
 
 def run(args) -> int:
     from mckibben_biped.robot import native_model
+    from mckibben_biped.tools.io.files import write_text
+    from mckibben_biped.tools.io.outputs import claim_outputs
 
     supply = check_value(RunConfig, "supply_Pa", psi_to_Pa(args.supply_psi), "--supply-psi", Pa_to_psi, "psi")
-    fits = native_model.write_native_mjcf(args.native, args.model, supply, args.gait)
+    with claim_outputs(args.force, files={"--native": args.native}):
+        xml, fits = native_model.native_mjcf_xml(args.model, supply, args.gait)
+        write_text(args.native, xml)
     worst = max(fits.values(), key=lambda f: f["max_rel"])
     print(f"wrote {args.native}: muscles as native pressure actuators (gain affine in length; fit error "
           f"RMS <= {max(f['rms_rel'] for f in fits.values()):.1%}, max {worst['max_rel']:.1%} of peak tension), "

@@ -15,7 +15,7 @@ second command on the same output is refused while the first runs; a lock left b
 process that is gone is taken over. Stale temporary files from a crashed writer are
 removed (tools/fileio.sweep_stale). On leaving, the locks are removed. If the command
 failed or was stopped, the files it newly wrote into its outputs are removed again, and
-the folders it created: a stopped command leaves no half-made output (a file it replaced
+the folders it created (a file output's missing parent folders too): a stopped command leaves no half-made output (a file it replaced
 under --force stays replaced, whole). A resumable output (a sweep) keeps what it wrote.
 """
 from __future__ import annotations
@@ -157,6 +157,22 @@ def _flag_of(d: Path, folders: dict | None) -> str | None:
     return None
 
 
+def _make_folder(d: Path, created: list):
+    """Make folder d and the missing ones above it, noting each in `created` (deepest first)
+    so that a failed command removes them again: a file output's missing parents included."""
+    if d.exists():
+        return
+    top = _nearest_existing(d)
+    try:
+        d.mkdir(parents=True)
+        q = d.absolute()
+        while q != top:
+            created.append(q)
+            q = q.parent
+    except FileExistsError:  # another command made it a moment ago: the lock decides
+        pass
+
+
 @contextmanager
 def claim_outputs(force: bool = False, folders: dict | None = None, files: dict | None = None,
                   resumable: dict | None = None):
@@ -177,16 +193,7 @@ def claim_outputs(force: bool = False, folders: dict | None = None, files: dict 
     journal = len(fileio.WRITTEN)
     try:
         for d in fol:
-            if not d.exists():
-                top = _nearest_existing(d)
-                try:
-                    d.mkdir(parents=True)
-                    q = d.absolute()
-                    while q != top:     # every folder this claim made, deepest first
-                        created.append(q)
-                        q = q.parent
-                except FileExistsError:  # another command made it a moment ago: the lock decides
-                    pass
+            _make_folder(d, created)
             lock = d / LOCK_NAME
             _take_lock(lock, d)
             locks.append(lock)
@@ -194,12 +201,12 @@ def claim_outputs(force: bool = False, folders: dict | None = None, files: dict 
             check_folder(flags[d], d, force, resumable.get(flags[d]))
             sweep_stale(d)
         for f in fil:
-            if f.parent.is_dir():
-                lock = f.parent / f".{f.name}.lock"
-                _take_lock(lock, f)
-                locks.append(lock)
-                check_file(flags[f], f, force)
-                sweep_stale(f.parent)
+            _make_folder(f.parent, created)
+            lock = f.parent / f".{f.name}.lock"
+            _take_lock(lock, f)
+            locks.append(lock)
+            check_file(flags[f], f, force)
+            sweep_stale(f.parent)
         yield
         ok = True
     finally:
@@ -224,7 +231,7 @@ def claim_outputs(force: bool = False, folders: dict | None = None, files: dict 
                         except OSError:
                             break
                         q = q.parent
-            for d in created:
+            for d in sorted(created, key=lambda q: len(q.parts), reverse=True):
                 try:
                     d.rmdir()          # only if still empty: nothing written is removed
                 except OSError:
