@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mckibben_biped.actuators.errors import InputError
 from mckibben_biped.actuators.fiber import FiberParams
 from mckibben_biped.actuators.units import Pa_to_psi
 from mckibben_biped.tools.io.files import write_json
@@ -40,12 +39,6 @@ def register(sub):
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--force", action="store_true", help="replace existing outputs")
     p.set_defaults(func=run)
-
-
-def _refuse_existing(paths, force: bool):
-    for path in paths:
-        if path is not None and Path(path).exists() and not force:
-            raise InputError("output", str(path), "a path that does not exist yet (or pass --force)", str(path))
 
 
 def report_lines(out: dict) -> list[str]:
@@ -76,32 +69,46 @@ def report_lines(out: dict) -> list[str]:
 
 
 def run(args) -> int:
-    from mckibben_biped.tools.report import fiber_figures as fiber_plots
+    """Every output is claimed before any work (tools/io/outputs.claim_outputs): an existing file
+    or a folder holding anything is refused without --force, and a failed command leaves none."""
+    from mckibben_biped.tools.io.outputs import claim_outputs
     if args.fiber_case == "fit":
-        _refuse_existing([args.json] + ([Path(args.plots) / n for n in fiber_plots.FIG_NAMES] if args.plots else []),
-                         args.force)
-        out, tests, notices = fit_folder(args.tests, args.degree)
-        for n in notices:
-            print(n)
-        for line in report_lines(out):
-            print(line)
-        if args.json:
-            write_json(args.json, out)
-            print(f"wrote {args.json}")
-        if args.plots:
-            for path in fiber_plots.fit_plots(out, tests, Path(args.plots)):
-                print(f"wrote {path}")
-        return 0 if out["fiber"] is not None else 1
+        with claim_outputs(args.force, folders={"--plots": args.plots}, files={"--json": args.json}):
+            return _fit(args)
     if args.fiber_case == "plots":
         fiber = load_fiber_json(args.fiber) if args.fiber else FiberParams()
-        out_dir = Path(args.out)
-        _refuse_existing([out_dir / n for n in fiber_plots.FIG_NAMES], args.force)
-        for path in fiber_plots.paper_figures(fiber, out_dir):
+        with claim_outputs(args.force, folders={"--out": args.out}):
+            return _plots(fiber, Path(args.out))
+    with claim_outputs(args.force, folders={"OUTDIR": args.outdir}):
+        return _synth(args)
+
+
+def _fit(args) -> int:
+    from mckibben_biped.tools.report import fiber_figures as fiber_plots
+    out, tests, notices = fit_folder(args.tests, args.degree)
+    for n in notices:
+        print(n)
+    for line in report_lines(out):
+        print(line)
+    if args.json:
+        write_json(args.json, out)
+        print(f"wrote {args.json}")
+    if args.plots:
+        for path in fiber_plots.fit_plots(out, tests, Path(args.plots)):
             print(f"wrote {path}")
-        return 0
+    return 0 if out["fiber"] is not None else 1
+
+
+def _plots(fiber: FiberParams, out_dir: Path) -> int:
+    from mckibben_biped.tools.report import fiber_figures as fiber_plots
+    for path in fiber_plots.paper_figures(fiber, out_dir):
+        print(f"wrote {path}")
+    return 0
+
+
+def _synth(args) -> int:
     from mckibben_biped.tools.rig import fiber_synth
     out_dir = Path(args.outdir)
-    _refuse_existing([out_dir / "specimen.json"], args.force)
     if args.kind == "isobaric":
         fiber_synth.paper_isobaric_set(out_dir, FiberParams(), seed=args.seed)
     else:
