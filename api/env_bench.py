@@ -84,6 +84,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 import numpy as np
 
@@ -175,23 +176,42 @@ def run(control_timestep: float = 0.01, cases=(("bundle", "torque"), ("single", 
     return out
 
 
+def _refuse(line: str) -> int:
+    """Bad input: one line on stderr, exit 2, as the `mckibben` commands do."""
+    print(f"env_bench: error: {line}", file=sys.stderr)
+    return 2
+
+
 def main(argv=None) -> int:
+    from mckibben_biped.actuators.errors import InputError
+    from mckibben_biped.tools.io.files import write_json
+    from mckibben_biped.tools.io.outputs import claim_outputs
     p = argparse.ArgumentParser(prog="python -m mckibben_biped.env_bench", description=__doc__.splitlines()[0])
-    p.add_argument("--control-timestep", type=float, default=0.01)
-    p.add_argument("--repeats", type=int, default=7)
-    p.add_argument("--steps-per-turn", type=int, default=CHUNK)
-    p.add_argument("--json", default=None)
+    p.add_argument("--control-timestep", type=float, default=0.01,
+                   help="s, in (0, 1], a multiple of the physics step (default 0.01)")
+    p.add_argument("--repeats", type=int, default=7, help="interleaved samples, 1-1000 (default 7)")
+    p.add_argument("--steps-per-turn", type=int, default=CHUNK,
+                   help=f"environment steps per turn, 1-{STEPS} (default {CHUNK})")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the results here (a new file)")
+    p.add_argument("--force", action="store_true", help="replace an existing --json file")
     args = p.parse_args(argv)
+    # every argument and the output are checked before the benchmark's minutes, not after
+    if not 0.0 < args.control_timestep <= 1.0:    # NaN fails this too
+        return _refuse(f"--control-timestep = {args.control_timestep!r} is invalid; accepted: (0, 1] s, "
+                       "a multiple of the physics step")
     if not 1 <= args.repeats <= 1000:
-        print(f"env_bench: --repeats {args.repeats}: out of range [1, 1000]")
-        return 2
+        return _refuse(f"--repeats = {args.repeats} is invalid; accepted: [1, 1000]")
     if not 1 <= args.steps_per_turn <= STEPS:
-        print(f"env_bench: --steps-per-turn {args.steps_per_turn}: out of range [1, {STEPS}]")
-        return 2
-    out = run(args.control_timestep, repeats=args.repeats, chunk=args.steps_per_turn)
-    if args.json:
-        from mckibben_biped.tools.io.files import write_json
-        write_json(args.json, out)
+        return _refuse(f"--steps-per-turn = {args.steps_per_turn} is invalid; accepted: [1, {STEPS}]")
+    try:
+        with claim_outputs(args.force, files={"--json": args.json}):
+            out = run(args.control_timestep, repeats=args.repeats, chunk=args.steps_per_turn)
+            if args.json:
+                write_json(args.json, out)
+    except InputError as e:
+        if e.field == "control_timestep":    # not a multiple of the physics step (env.load's check)
+            return _refuse(f"--control-timestep = {args.control_timestep!r} is invalid; accepted: {e.accepted}")
+        return _refuse(str(e))
     print(json.dumps(out, indent=1))
     return 0
 

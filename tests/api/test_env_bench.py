@@ -2,8 +2,11 @@
 from __future__ import annotations
 
 import mckibben_biped  # noqa: F401 - first: it picks MuJoCo's GL backend before mujoco is imported
+import json
+
 import mujoco
 import numpy as np
+import pytest
 
 from mckibben_biped import env as E
 from mckibben_biped import env_bench as EB
@@ -37,11 +40,44 @@ def test_turns_step_the_same_rollout_and_leave_nothing_installed(monkeypatch):
         assert 0.0 < r_ours <= t_ours[ends].sum() and 0.0 < r_ref <= t_ref[ends].sum()
 
 
-def test_bad_bench_arguments_are_one_line_exit_2(capsys):
-    assert EB.main(["--steps-per-turn", "0"]) == 2
-    assert EB.main(["--repeats", "0"]) == 2
-    out = capsys.readouterr().out.strip().splitlines()
-    assert len(out) == 2 and "--steps-per-turn 0" in out[0] and "--repeats 0" in out[1]
+def _refused(capsys, argv, *names):
+    """Exit 2, one line on stderr naming each of `names`, nothing on stdout, no traceback."""
+    assert EB.main([str(a) for a in argv]) == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert out == "" and len(lines) == 1 and "Traceback" not in err, (out, err)
+    for n in names:
+        assert str(n) in lines[0], (n, lines[0])
+    return lines[0]
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["--steps-per-turn", 0], ("--steps-per-turn", "0", "[1, 1000]")),
+    (["--repeats", 0], ("--repeats", "0", "[1, 1000]")),
+    (["--control-timestep", -1], ("--control-timestep", "-1", "(0, 1] s")),
+    (["--control-timestep", "nan"], ("--control-timestep", "nan")),
+])
+def test_bad_bench_arguments_are_one_line_on_stderr_exit_2(capsys, monkeypatch, argv, names):
+    ran = []
+    monkeypatch.setattr(EB, "run", lambda *a, **k: ran.append(a) or {})
+    _refused(capsys, argv, *names)
+    assert ran == []
+
+
+def test_json_output_is_claimed_before_the_benchmark_runs(capsys, monkeypatch, tmp_path):
+    """An existing --json is refused before any timing (and kept byte for byte); --force replaces it;
+    a folder is refused by name."""
+    ran = []
+    monkeypatch.setattr(EB, "run", lambda *a, **k: ran.append(a) or {"bench_version": -1})
+    js = tmp_path / "bench.json"
+    js.write_text("earlier figures")
+    _refused(capsys, ["--json", js], "--json", js, "--force")
+    assert js.read_text() == "earlier figures" and ran == []
+    _refused(capsys, ["--json", tmp_path], "--json", "folder")
+    assert ran == []
+    assert EB.main(["--json", str(js), "--force"]) == 0
+    assert json.loads(js.read_text()) == {"bench_version": -1} and len(ran) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bench.json"]
 
 
 def test_native_steps_run_under_the_package_steps_timer_state(monkeypatch):
