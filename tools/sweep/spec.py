@@ -75,8 +75,15 @@ def points_from_spec(spec: dict, source: str | None = None, base: Path | None = 
 
     More than max_points (None: no limit) is refused before anything is expanded."""
     for k in spec:
-        if k not in TABLES:
-            raise InputError(k, spec[k], "tables [grid], [fixed], [[points]]", source=source, hint="unknown table")
+        if k in TABLES:
+            continue
+        if k in KEYS:   # a key written above the tables: it belongs in one of them
+            raise InputError(k, spec[k], "a key inside [fixed] (one value) or [grid] (a list), not at the top "
+                             "level", source=source, hint=f"write it under [fixed] as {k} = ...")
+        is_table = isinstance(spec[k], dict) or (isinstance(spec[k], list) and spec[k]
+                                                 and all(isinstance(v, dict) for v in spec[k]))
+        raise InputError(k, spec[k], "tables [grid], [fixed], [[points]]", source=source,
+                         hint="unknown table" if is_table else "unknown key, and keys belong in a table")
     grid, fixed, explicit = spec.get("grid", {}), spec.get("fixed", {}), spec.get("points", [])
     if not isinstance(grid, dict) or not isinstance(fixed, dict) or not isinstance(explicit, list):
         raise InputError("spec", {k: type(v).__name__ for k, v in spec.items()},

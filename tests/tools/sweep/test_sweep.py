@@ -132,6 +132,20 @@ def test_bad_spec_is_input_error(tmp_path, text, field):
         assert "gait" in ei.value.accepted and "hysteresis_band" in ei.value.accepted
 
 
+def test_a_top_level_key_is_named_as_a_key(tmp_path):
+    spec = tmp_path / "k.toml"
+    spec.write_text("duration = -3\n[grid]\nfibers = [1, 2]\n")
+    with pytest.raises(InputError) as e:
+        S.load_spec(spec)
+    msg = str(e.value)
+    assert e.value.field == "duration" and "unknown table" not in msg
+    assert "[fixed]" in msg and "top level" in msg
+    spec.write_text("colour = 'red'\n[grid]\nfibers = [1, 2]\n")
+    with pytest.raises(InputError) as e:
+        S.load_spec(spec)
+    assert "unknown key" in str(e.value) and "unknown table" not in str(e.value)
+
+
 def test_bad_spec_cli_one_line(tmp_path, capsys):
     spec = tmp_path / "bad.toml"
     spec.write_text("[grid]\nfibres = [1, 2]\n")
