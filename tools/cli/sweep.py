@@ -39,7 +39,7 @@ def run(args) -> int:
     try:
         with claim_outputs(getattr(args, "force", False), folders={"--out": out}, resumable={"--out": "parts"}):
             rep = E.run_sweep(points, out, workers=args.workers, address=args.address,
-                              retry_failed=not args.no_retry_failed)
+                              retry_failed=not args.no_retry_failed, fresh=getattr(args, "force", False))
     except KeyboardInterrupt:
         sig = interrupts.pending()
         interrupts.clear()   # this is the one line; the CLI adds none

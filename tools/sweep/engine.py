@@ -21,6 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mckibben_biped.actuators.errors import InputError
+from mckibben_biped.tools.sweep import manifest
 from mckibben_biped.tools.sweep.figures import plot_results
 from mckibben_biped.tools.sweep.spec import KEYS, load_spec, point_id, points_from_spec, to_config
 from mckibben_biped.tools.io.files import atomic_path
@@ -203,8 +204,11 @@ def _bar(total, enabled):
 
 
 def run_sweep(spec, out_dir, workers: int | None = None, address: str | None = None,
-              progress: bool = True, retry_failed: bool = True, plots: bool = True) -> dict:
+              progress: bool = True, retry_failed: bool = True, plots: bool = True, fresh: bool = False) -> dict:
     """Run every point of `spec` (a path, a parsed dict or a list of points) not already done in `out_dir`.
+
+    A folder whose results other code or other input files made is refused (tools/sweep/manifest.py);
+    fresh=True discards those results and starts afresh.
 
     Returns {"points", "skipped", "ran", "failed", "results", "plots", "wall_s"}. A KeyboardInterrupt
     consolidates what has finished and is re-raised.
@@ -218,6 +222,7 @@ def run_sweep(spec, out_dir, workers: int | None = None, address: str | None = N
         points = list(spec)
     out_dir = Path(out_dir)
     parts_dir(out_dir).mkdir(parents=True, exist_ok=True)
+    manifest.claim(out_dir, points, fresh=fresh)
     _restore_parts(out_dir)
     have = read_parts(out_dir)
     todo = [p for p in points
