@@ -110,16 +110,20 @@ class WalkResult:
 
 
 class CompareResult:
-    """The three schemes on one gait.
+    """The four schemes on one gait.
 
     Attributes
     ----------
     summary : dict
         What `compare.json` holds: ``schemes`` (one `WalkResult.summary` per scheme),
-        ``bundle_saving_vs_cylinder_pct`` and ``bundle_saving_vs_single_pct`` (percent of
-        supply energy), ``gait``, ``fibers``, ``supply_psi``, ``duration_s``.
+        ``bundle_saving_vs_cylinder_pct``, ``bundle_saving_vs_best_cylinder_pct`` (against
+        ``best_cylinder``, the cylinder circuit of least supply energy) and
+        ``bundle_saving_vs_single_pct`` (percent of supply energy; None unless both runs walked
+        their gait: ``all_valid``, ``invalid_runs``), ``gait``, ``fibers``, ``supply_psi``,
+        ``tank_Pa``, ``duration_s``.
     runs : dict[str, WalkResult]
-        One result per scheme (``"cylinder"``, ``"single"``, ``"bundle"``).
+        One result per scheme (``"cylinder"``, ``"cylinder_independent"``, ``"single"``,
+        ``"bundle"``).
     """
 
     def __init__(self, runs: dict, summary: dict):
@@ -150,7 +154,7 @@ def walk(config: RunConfig | None = None, *, progress: bool = False, **overrides
     Parameters
     ----------
     config : RunConfig, optional
-        What to run (gait, actuation, fibers, supply pressure in psi, duration in s, ...);
+        What to run (gait, actuation, fibers, supply pressure ``supply_Pa`` in Pa, duration in s, ...);
         the default is ``RunConfig()``: the ``walk`` gait on 4-fiber bundles at 300 psi.
     progress : bool
         Show a progress bar on a terminal.
