@@ -97,7 +97,7 @@ def to_robot(human: GaitCycle, geometry: LegGeometry | None = None, clearance_m:
                          source=src, hint="heel strikes / toe-offs found in the file look wrong")
     g0 = geometry or LegGeometry()
     k = (g0.thigh_m + g0.shank_m) / (l_thigh + l_shank)
-    scale_t = math.sqrt(k)
+    scale_t = froude_scale(l_thigh + l_shank, g0.thigh_m + g0.shank_m)   # sqrt(k)
     v_r = v_s * scale_t
     period = human.period_s * scale_t
     step = v_r * period / 2.0

@@ -155,3 +155,17 @@ def test_bad_gait_files_one_line_exit_2(human, tmp_path, capsys):
     # speed on a recorded gait
     assert main(["walk", "--gait", "opensim", "--speed", "1.2", "--duration", "0.5"]) == 2
     _one_line(capsys, "--speed")
+
+
+def test_retarget_scales_time_by_the_one_froude_rule(human, monkeypatch):
+    """froude_scale keeps v^2 / (g L) equal, and to_robot takes its time scale from it (one
+    definition): a different rule there changes the robot's period and speed by that rule."""
+    ls, lr = osim.SUBJECT01_THIGH_M + osim.SUBJECT01_SHANK_M, 0.84
+    v_s = human.speed_m_s
+    v_r = v_s * retarget.froude_scale(ls, lr)
+    assert v_r ** 2 / (9.81 * lr) == pytest.approx(v_s ** 2 / (9.81 * ls), rel=1e-12)
+    base = retarget.to_robot(human)
+    monkeypatch.setattr(retarget, "froude_scale", lambda subject, robot: 1.1 * math.sqrt(robot / subject))
+    other = retarget.to_robot(human)
+    assert other.period_s == pytest.approx(1.1 * base.period_s, rel=1e-12)
+    assert other.speed_m_s == pytest.approx(1.1 * base.speed_m_s, rel=1e-12)
