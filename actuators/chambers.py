@@ -59,8 +59,8 @@ def compression_flow(volume, p_start, p_end, k_oil, dt):
 def compression_energy(volume, p, p_ref, k_oil):
     """Energy stored in oil compressed from p_ref to p at volume V: V (p^2 - p_ref^2) / (2 beta).
 
-    (For reference in tests; the step books the compression power p q_comp, whose sum is
-    this energy to first order in the step.)"""
+    The step books the compression power p q_comp instead, whose sum is this energy to first
+    order in the step (tests/actuators/test_chambers.py checks both against the work p dV)."""
     return 0.5 * volume * (p * p - p_ref * p_ref) * k_oil
 
 
