@@ -225,6 +225,14 @@ def test_degenerate_fit_reports_reasons_not_intervals(tmp_path, capsys):
     # Found by tests/tools/cli/test_fuzz.py: one test's contraction with its sign flipped (l - l0
     # logged instead of l0 - l). The refit conditional on the placeholder alpha0 predicts a force that
     # no parameter moves (a zero Jacobian); its covariance used to be 0/0 (NaN sd, RuntimeWarnings).
+    # Only what holds for any rounding is asserted. In the refit two or three samples carry all of
+    # the Jacobian, and one of them lies within ~1e-9 of the edge past which the tuned force is
+    # clipped to zero: its finite-difference row is 0 for a step that raises eps_max and ~57 for one
+    # that lowers it, and least_squares steps each parameter along its own sign (+ for the strain
+    # fit's c0, - for its c1). Whether that row exists, and so whether the strain coefficients are
+    # resolved, depends on which side of the edge the refit lands; the covariance rule itself is not
+    # at stake (the null direction's load on a coefficient that row pins is ~1e-17, on one it does not
+    # ~0.7; NULL_LOAD_TOL is 1e-8).
     import warnings
 
     folder = fiber_synth.paper_isobaric_set(tmp_path / "tests", TRUE, seed=1)
@@ -242,7 +250,20 @@ def test_degenerate_fit_reports_reasons_not_intervals(tmp_path, capsys):
     out = json.loads(js.read_text())
     assert out["fiber"] is None
     p = out["fit"]["parameters"]
-    for k in ("blocked_force_fit.c0", "blocked_force_fit.c1", "free_strain_fit.c0", "free_strain_fit.c1"):
-        assert p[k]["sd"] is None and p[k]["ci95"] is None and p[k]["reason"], (k, p[k])
-    assert all(math.isinf(h) for h in _fit(folder)["fit"]["curves"]["blocked_force_N"]["ci95_half"])
-    assert "blocked_force_fit" in out["fit"]["incomplete"]
+    for k, v in p.items():   # an interval, finite and positive, or none with a reason: never NaN
+        if v.get("sd") is None:   # (alpha0, r0, v_slip are held here: a reason and a source, no sd)
+            assert v.get("ci95") is None and v["reason"], (k, v)
+        else:
+            assert math.isfinite(v["sd"]) and v["sd"] > 0 and v["ci95"] is not None, (k, v)
+            assert v["ci95"][0] < v["value"] < v["ci95"][1], (k, v)
+    # the blocked force's coefficients are moved only by two samples with near-parallel rows (the
+    # strain fit's columns resolve the difference), so they share a null direction in any rounding
+    for k in ("blocked_force_fit.c0", "blocked_force_fit.c1"):
+        assert p[k]["sd"] is None and p[k]["reason"], (k, p[k])
+    assert any(p[f"free_strain_fit.c{i}"]["sd"] is None for i in (0, 1))   # 4 parameters, <= 3 samples
+    curves = _fit(folder)["fit"]["curves"]
+    for key, curve in (("blocked_force_fit", "blocked_force_N"), ("free_strain_fit", "free_strain")):
+        unseen = [i for i in (0, 1) if p[f"{key}.c{i}"]["sd"] is None]
+        if unseen:   # c0 enters at every pressure, c1 at every nonzero one: unbounded over the grid
+            assert key in out["fit"]["incomplete"]
+            assert all(math.isinf(h) for h in curves[curve]["ci95_half"]), key
