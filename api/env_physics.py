@@ -253,7 +253,9 @@ class BipedPhysics(dm_mujoco.Physics):
             self._restart = False
             return
         # dm_control's reset runs its forward passes with actuation disabled, and MuJoCo then
-        # calls no control callback: ours may stay installed (forward() below)
+        # calls no control callback: ours may stay installed (forward() below). The last step's
+        # integrated work is booked while MjData still holds the qvel MuJoCo integrated it with
+        ES.book_integrated(self.buffers, self._d.qvel)
         super().reset(keyframe_id)
         # mj_resetData zeroed qfrc_applied: the step's kept torques go with it
         ES.forget_hand_over(self.buffers)
@@ -334,7 +336,7 @@ class BipedPhysics(dm_mujoco.Physics):
 
     def ledger(self) -> dict:
         """The ledger since the episode began, J, over all actuators (actuators/ledger.TERMS)."""
-        return ES.ledger(self.buffers)
+        return ES.ledger(self.buffers, self._d.qvel)
 
     def fallen(self) -> bool:
         """robot/run.py's fall rule: torso below 0.55 m, or a hip or knee touching the floor."""

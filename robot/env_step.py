@@ -22,7 +22,7 @@ from mckibben_biped.actuators.bundle import BP_N, BP_P_TANK, BS_N_ACT
 from mckibben_biped.actuators.kernels import jit
 from mckibben_biped.robot import layout as L
 from mckibben_biped.robot.run import pending_mujoco_work
-from mckibben_biped.robot.step_logic import applied_work
+from mckibben_biped.robot.step_logic import applied_work, integrated_work
 
 # The action modes of write_action
 MODE_TORQUE, MODE_MUSCLE = 0, 1
@@ -93,10 +93,20 @@ def clear_refusals(buf: L.Buffers) -> None:
     buf.S[L.S_REFUSED] = 0.0
 
 
+def book_integrated(buf: L.Buffers, qvel) -> None:
+    """Book the last step's mechanical_integrated (step_logic.integrated_work, as the next
+    control step would have): its torques times qvel, the velocity MuJoCo integrated them with,
+    which must still be in MjData (before a reset zeroes it). Once the kept torques are
+    forgotten (forget_hand_over) there is nothing left to book, so booking twice adds nothing."""
+    integrated_work(qvel, buf.P, buf.JP, buf.S, buf.ACC)
+
+
 def forget_hand_over(buf: L.Buffers) -> None:
     """After MjData was reset (mj_resetData zeroes qfrc_applied): the last step's work is booked
-    (applied_work, as the next control step would have) and its kept torques are forgotten, so
-    that the next control step does not take the reset's zeros for a write between steps."""
+    (applied_work, as the next control step would have; its integrated work needs the qvel
+    the reset zeroed, so book_integrated goes before the reset) and its kept torques are
+    forgotten, so that the next control step does not take the reset's zeros for a write
+    between steps."""
     applied_work(buf.P, buf.JP, buf.S, buf.ACC)
     buf.S[L.S_QFRC0:L.S_QFRC0 + 6] = 0.0
 
@@ -109,6 +119,7 @@ def drop_hand_over(buf: L.Buffers, d, dofadr) -> None:
     own actuators, while whatever else is there stays (a push written at a joint dof goes on
     acting, and the first actuated step reports it as a write between steps)."""
     d.qfrc_applied[dofadr] -= buf.S[L.S_QFRC0:L.S_QFRC0 + 6]
+    book_integrated(buf, d.qvel)
     forget_hand_over(buf)
 
 
@@ -217,10 +228,16 @@ def supply_energy(buf: L.Buffers) -> float:
     return float(buf.ACC[:, LG.A_SUPPLY].sum())
 
 
-def ledger(buf: L.Buffers) -> dict:
-    """The ledger totals over all actuators, J (actuators/ledger.TERMS), as at a run's end."""
+def ledger(buf: L.Buffers, qvel) -> dict:
+    """The ledger totals over all actuators, J (actuators/ledger.TERMS), as at a run's end: the
+    last step's work, which the next control step would book, added at the velocity the fluid
+    side computed its torques at (mechanical_applied) and at the one MuJoCo integrated them
+    with (mechanical_integrated; qvel: MjData's now), as robot/run.py books a walk's last step."""
     tot = buf.ACC.sum(axis=0)
     tot[LG.A_MECH_MJ] += float(pending_mujoco_work(buf).sum())
+    acc = np.zeros_like(buf.ACC)
+    integrated_work(qvel, buf.P, buf.JP, buf.S, acc)
+    tot[LG.A_MECH_INT] += float(acc[:, LG.A_MECH_INT].sum())
     return {name: float(tot[i]) for i, name in enumerate(LG.TERMS)}
 
 

@@ -32,6 +32,7 @@ def test_disabled_actuation_steps_without_the_last_hand_over():
     dadr = ph.robot.joint_dofadr
     assert np.abs(d.qfrc_applied[dadr]).max() > 1.0   # a hand-over to take back
     mech = ph.ledger()["mechanical_applied"]
+    mech_int = ph.ledger()["mechanical_integrated"]
     ref = mujoco.MjData(m)
     mujoco.mj_copyData(ref, m, d)
     ref.qfrc_applied[dadr] = 0.0
@@ -52,6 +53,9 @@ def test_disabled_actuation_steps_without_the_last_hand_over():
     np.testing.assert_array_equal(d.qfrc_applied[dadr], 0.0)
     np.testing.assert_array_equal(d.qpos, ref.qpos)
     assert ph.ledger()["mechanical_applied"] == pytest.approx(mech, rel=1e-12, abs=1e-12)
+    # the last actuated step's integrated work was booked at the qvel MuJoCo integrated it
+    # with, before the disabled steps changed qvel: the same as the ledger read before them
+    assert ph.ledger()["mechanical_integrated"] == pytest.approx(mech_int, rel=1e-12, abs=1e-12)
     env.step(np.zeros(6))   # actuated again: no write between steps is reported
     assert ph.buffers.S[L.S_STEP] > steps and np.abs(d.qfrc_applied[dadr]).max() > 1.0
     env.close()
@@ -103,4 +107,34 @@ def test_a_push_at_a_joint_dof_survives_disabled_actuation_and_is_reported_after
         m.opt.disableflags = flags
     with pytest.raises(BindingError, match="qfrc_applied at an actuated joint dof"):
         env.step(np.zeros(6))
+    env.close()
+
+
+def test_episode_integrated_work_is_torque_times_joint_displacement():
+    """An environment episode's ledger has a walk's terms (tests/robot/test_energy_balance.py):
+    mechanical_integrated, each step's torques tau_k times the qvel MuJoCo integrated them with,
+    booked a step late, and the last step's added by the ledger at the episode's end, equals
+    sum tau_k (q_{k+1} - q_k) from MuJoCo's qpos (semi-implicit Euler moves q by qvel_{k+1} dt):
+    to rounding, 1e-9 relative. The last step's term alone is far above that, so a ledger that
+    left it out fails."""
+    env = E.load(time_limit=0.5)
+    env.reset()
+    ph = env.physics
+    d = ph.data.ptr
+    qa = ph.robot.joint_qadr
+    q = [d.qpos[qa].copy()]
+    tau = []
+    env.step(np.full(6, 0.3))   # an action the following steps keep: the task wrote it
+    # the env step's own sub-steps are not seen one by one: the sum starts after them, from the
+    # ledger read there (which books their last step's pending work as the episode's end would)
+    w0 = ph.ledger()["mechanical_integrated"]
+    q = [d.qpos[qa].copy()]
+    for _ in range(40):
+        ph.step(1)
+        tau.append(ph.buffers.S[L.S_QFRC0:L.S_QFRC0 + 6].copy())
+        q.append(d.qpos[qa].copy())
+    w = sum(float(t @ (q[k + 1] - q[k])) for k, t in enumerate(tau))
+    last = float(tau[-1] @ (q[-1] - q[-2]))
+    assert abs(last) > 1e-6 * abs(w) > 0.0
+    assert ph.ledger()["mechanical_integrated"] - w0 == pytest.approx(w, rel=1e-9)
     env.close()
