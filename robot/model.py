@@ -128,6 +128,7 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
         raise InputError("actuator declarations", len(decl), f"{NACT}: {{joint}}_flexor, {{joint}}_extensor and "
                          f"{{joint}}_cylinder for each of {', '.join(JOINTS)}", path)
     m = _compile(run_spec(spec), path)
+    _check_integrator(m, path)
     J = mujoco.mjtObj.mjOBJ_JOINT
     qadr, dadr, rng = [], [], []
     for name in JOINTS:
@@ -178,6 +179,21 @@ def load(path: str | Path | None = None, supply_Pa: float = DESIGN_SUPPLY_PA, ma
     _check_joints_plain(robot, m, path)
     robot.muscles = design_muscles(robot, window, supply_Pa, margin)
     return robot
+
+
+# MuJoCo's integrators whose position update is qpos += qvel_{k+1} dt: with them the booked
+# integrated work, tau_k qvel_{k+1} dt, is tau_k delta q along MuJoCo's own path
+# (robot/step_logic.integrated_work). RK4 moves the joints by a blend of four stage velocities.
+_ONE_STEP_INTEGRATORS = {mujoco.mjtIntegrator.mjINT_EULER: "Euler", mujoco.mjtIntegrator.mjINT_IMPLICIT: "implicit",
+                         mujoco.mjtIntegrator.mjINT_IMPLICITFAST: "implicitfast"}
+
+
+def _check_integrator(m, path):
+    """Refuse an integrator under which the step's booking of the work MuJoCo does is not tau . delta q."""
+    if int(m.opt.integrator) not in {int(i) for i in _ONE_STEP_INTEGRATORS}:
+        raise InputError("option/integrator", mujoco.mjtIntegrator(int(m.opt.integrator)).name.removeprefix("mjINT_"),
+                         " | ".join(_ONE_STEP_INTEGRATORS.values()), path,
+                         "the work MuJoCo does is booked as tau_k qvel_{k+1} dt, its position update under these")
 
 
 def _not_compiled(path, e: ValueError) -> InputError:

@@ -155,3 +155,25 @@ def test_a_write_at_a_joint_dof_between_steps_is_caught_and_not_booked():
         with r.binding:
             r.d.qfrc_applied[int(r.robot.joint_dofadr[4])] -= 3.0
             mujoco.mj_step(r.robot.model, r.d)
+
+
+def test_an_integrator_that_does_not_move_by_the_next_qvel_is_refused(tmp_path, capsys):
+    """The step books MuJoCo's work as tau_k qvel_{k+1} dt, which is tau_k delta q only where
+    qpos moves by qvel_{k+1} dt (Euler, implicit, implicitfast): any other integrator is
+    refused in one line naming the file, option/integrator and the accepted ones; exit 2.
+    RK4 moves qpos by a blend of four stage velocities."""
+    p = _edited(tmp_path, 'integrator="implicitfast"', 'integrator="RK4"')
+    with pytest.raises(InputError, match="option/integrator") as e:
+        robot_model.load(p)
+    msg = str(e.value)
+    assert str(p) in msg and "Euler | implicit | implicitfast" in msg and "\n" not in msg
+    assert main(["walk", "--model", str(p)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "option/integrator" in err and str(p) in err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize("integrator", ["Euler", "implicit"])
+def test_the_integrators_that_move_by_the_next_qvel_load(tmp_path, integrator):
+    p = _edited(tmp_path, 'integrator="implicitfast"', f'integrator="{integrator}"')
+    assert int(robot_model.load(p).model.opt.integrator) == int(getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}"))

@@ -158,7 +158,9 @@ def rig_run(req: Requirement, n_fibers: int, demand_N=None, stroke_m=None, v_sho
     r = dyno.run_profile(bundle, x, demand, t, cfg.supply(), f"{req.joint}.{req.side}", ValveParams(tau_s=cfg.valve_tau_s),
                          cfg.line(), velocity_m_s=v, allow_negative_demand=True)
     tt = r.totals
-    totals = {f"{k}_J": val for k, val in tt.items()}
+    # no mechanical_integrated: the rig imposes the stroke, so no integrator moves the load with
+    # the force and the ledger's 0.0 there would read as "no work" (actuators/ledger.py)
+    totals = {f"{k}_J": val for k, val in tt.items() if k != "mechanical_integrated"}
     totals.update(efficiency=r.efficiency(), switches=int(r.switches), ledger_closure_rel=LG.closure_rel(tt),
                   mechanical_closure_rel=LG.mechanical_closure_rel(tt),
                   shortfall_max_N=float(np.max(np.maximum(demand[:-1], 0) - r.series["force_N"])))
