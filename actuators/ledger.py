@@ -17,16 +17,18 @@ measures the coupling:
   driver handed it over. Both sides use the same velocity, so this checks that the force
   law is the volume law's virtual work (and that the driver handed over what the component
   computed); it is not a measurement outside the fluid model;
-- `mechanical_integrated`: the work the driver's integrator actually did with that force,
-  force_k times the velocity it moved the load at over the step. The robot's MuJoCo
-  (semi-implicit Euler) moves a joint by qvel_{k+1} dt, so its term is tau_k qvel_{k+1} dt;
-  integrated - applied is the coupling gap, first order in dt, the energy the explicit
-  force-velocity coupling hands the body beyond what the fluid was charged for
-  (robot/results.coupling_gap).
+- `mechanical_integrated`: the work along the driver's integrator's path with that force,
+  force_k times the velocity it moved the load by over the step. The robot's MuJoCo
+  (implicitfast, whose position update is semi-implicit Euler's) moves a joint by
+  qvel_{k+1} dt, so its term is tau_k qvel_{k+1} dt = tau_k delta q; integrated - applied
+  is the coupling gap, first order in dt. The body's kinetic energy takes the midpoint of
+  the two (M dv = f dt gives dKE = f (v_k + v_{k+1}) / 2 dt), so the energy the explicit
+  coupling makes for the body beyond what the fluid was charged for is half the gap; the
+  other half is the position update's own error (robot/results.coupling_gap).
 What measures `mechanical_applied` and `mechanical_integrated` is the driver's business,
 not the ledger's: the robot's is described in robot/step_logic.py (mujoco_work), the rig's
 is its load cell x stroke rate (the rig imposes the stroke, so no integrator moves the load
-with the force: it books no mechanical_integrated).
+with the force: its column stays 0 and the rig's totals leave it out).
 """
 from __future__ import annotations
 

@@ -1,8 +1,13 @@
 """A least-recently-used store for what a process computes once per distinct input: the
-generated gait cycles (gaits/cache.py) and the feedforward tables (robot/feedforward.py).
+generated gait cycles (gaits/cache.py), the feedforward tables (robot/feedforward.py), a
+recording's run property (tools/recording/rrd.py) and its static content
+(tools/recording/static_content.py).
 
-Both callers key by a digest of inputs that are not hashable as they stand (arrays, files,
-code), so functools.lru_cache, keyed by the call's arguments, cannot serve them. The lock
+Each caller makes its own key where functools.lru_cache, keyed by the call's arguments,
+cannot serve: the gait and feedforward stores by a digest of inputs that are not hashable as
+they stand (arrays, files, code), the run property by the RunConfig's repr (equal configs
+can differ in repr and so in JSON), the static content by a small tuple (the model object's
+id, the scheme). The lock
 guards the store, not the computation: two threads missing the same key both compute it,
 and the later `put` keeps its (equal) result.
 """

@@ -147,23 +147,36 @@ def recruitment(res: RunResult) -> dict:
 
 def mujoco_energy(res: RunResult, o: dict) -> dict:
     """How the actuators' work splits into the change of MuJoCo's kinetic + potential energy
-    and what contacts, joint damping and friction dissipated: dissipated = work - delta(kinetic
-    + potential). actuator_work_J (and so dissipated_J) is the handed-over qfrc_applied x the
-    qvel the fluid side computed it at (mechanical_applied); integrated_work_J is the same
-    force x the qvel MuJoCo integrated it with (mechanical_integrated), the work MuJoCo's
-    energy change actually answers to; they differ by the coupling gap (coupling_gap)."""
+    and what contacts, joint damping and friction dissipated.
+
+    actuator_work_J is the handed-over qfrc_applied x the qvel the fluid side computed it at
+    (tau_k qvel_k dt, mechanical_applied); integrated_work_J the same force x the qvel MuJoCo
+    moved the joint by (tau_k qvel_{k+1} dt, mechanical_integrated, = tau . delta q along
+    MuJoCo's path). Neither is what the body's energy takes: MuJoCo's velocity update,
+    M (qvel_{k+1} - qvel_k) = f dt, changes the kinetic energy by f (qvel_k + qvel_{k+1}) / 2 dt,
+    so a force's share of it is the midpoint of the two (tests/robot/test_coupling_midpoint.py
+    shows it on one hinge). dissipated_J = actuator_work_J - delta(kinetic + potential) keeps
+    its historical basis (the fluid side's work); dissipated_midpoint_J is the same on the
+    midpoint basis, (actuator_work_J + integrated_work_J) / 2 - delta(kinetic + potential), the
+    physically right one: it is larger by half the coupling gap. Both also carry the position
+    update's error on gravity's and the contacts' work, as any discrete energy balance does."""
     e0, e1 = res.meta["energy_start_J"], res.meta["energy_end_J"]
     dk, dp = e1["kinetic"] - e0["kinetic"], e1["potential"] - e0["potential"]
+    mid = 0.5 * (o["mechanical_applied"] + o["mechanical_integrated"])
     return {"actuator_work_J": o["mechanical_applied"], "delta_kinetic_J": dk, "delta_potential_J": dp,
-            "dissipated_J": o["mechanical_applied"] - dk - dp, "integrated_work_J": o["mechanical_integrated"]}
+            "dissipated_J": o["mechanical_applied"] - dk - dp, "integrated_work_J": o["mechanical_integrated"],
+            "dissipated_midpoint_J": mid - dk - dp}
 
 
 def coupling_gap(o: dict) -> dict:
-    """The explicit coupling's gap (J): the work MuJoCo integrated with the handed-over forces
-    (tau_k qvel_{k+1} dt) less the work the fluid side was charged for at the velocity it saw
-    (tau_k qvel_k dt, = delivered - fiber_loss). It is sum tau_k (qvel_{k+1} - qvel_k) dt,
-    first order in dt; positive, it is energy the body got that no supply term paid for. Also
-    as a share of the supply energy."""
+    """The explicit coupling's gap (J): the work along MuJoCo's path with the handed-over
+    forces (tau_k qvel_{k+1} dt, = tau . delta q) less the work the fluid side was charged for
+    at the velocity it saw (tau_k qvel_k dt, = delivered - fiber_loss): sum tau_k (qvel_{k+1} -
+    qvel_k) dt, first order in dt. It is not all energy the body got: the body's kinetic
+    energy takes the midpoint of the two works (mujoco_energy), so the energy the coupling
+    makes for the body beyond what the supply paid for is half the gap, exactly by that
+    algebra; the other half is the position update's own excess of tau . delta q over the
+    midpoint. Also as a share of the supply energy."""
     gap = o["mechanical_integrated"] - o["mechanical_applied"]
     return {"coupling_gap_J": gap, "coupling_gap_supply_share": gap / o["supply"] if o["supply"] > 0 else None}
 

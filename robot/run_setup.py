@@ -26,7 +26,9 @@ GAINS = {"hip": (400.0, 20.0), "knee": (400.0, 20.0), "ankle": (200.0, 10.0)}
 def fill_buffers(buf: L.Buffers, robot: RobotModel, cycle: GaitCycle, cfg: RunConfig, hip_height: float,
                  model: mujoco.MjModel | None = None):
     """`model`: the model MuJoCo steps these buffers on (default robot.model), the one the boom's
-    pitch spring is set on (_set_boom). An environment passes its physics' own copy, so that it
+    pitch spring is set on (_set_boom) and the one whose timestep becomes the step's P[L.DT]
+    (the dt every booked work and pressure integration uses), so that a copy stepped at
+    another timestep books at its own. An environment passes its physics' own copy, so that it
     leaves robot.model, which other users of `robot` hold, as it was."""
     m = robot.model if model is None else model
     supply, line, bundle = cfg.supply(), cfg.line(), cfg.bundle()

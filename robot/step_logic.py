@@ -273,12 +273,15 @@ def applied_work(P, JP, S, ACC):
 @jit_inline
 def integrated_work(qvel, P, JP, S, ACC):
     """Add to ACC's mechanical_integrated the work MuJoCo did with the generalized forces the
-    last step handed over (S_QFRC0): its semi-implicit Euler moved each joint by
-    qvel_{k+1} dt, the qvel it integrated, which is `qvel` now (the next step's start, or the
-    end of the run), so the work is tau_k qvel_{k+1} dt, booked as applied_work books. The
+    last step handed over (S_QFRC0) along its path: its integrator (implicitfast in
+    mjcf/biped.xml; Euler and implicit alike, the only ones robot/model.load accepts) updates
+    positions as semi-implicit Euler does, moving each joint by qvel_{k+1} dt, the qvel it
+    integrated, which is `qvel` now (the next step's start, or the end of the run), so the
+    work is tau_k qvel_{k+1} dt = tau_k delta q, booked as applied_work books. The
     difference from mechanical_applied (tau_k qvel_k dt, the fluid side's velocity) is
-    tau_k (qvel_{k+1} - qvel_k) dt, first order in dt: the explicit coupling's gap
-    (actuators/ledger.py). Nothing before the first step."""
+    tau_k (qvel_{k+1} - qvel_k) dt, first order in dt: the explicit coupling's gap, half of
+    which the body's kinetic energy takes (it takes the midpoint of the two works:
+    actuators/ledger.py). Nothing before the first step."""
     if S[L.S_STEP] == 0.0:
         return
     dt = P[L.DT]

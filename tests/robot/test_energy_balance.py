@@ -175,22 +175,24 @@ def test_rig_replays_a_robot_muscle_to_its_ledger():
 
 def _spied_walk(actuation, duration_s, timestep_s=None):
     """A short walk on the uncompiled step with a spy around it: at every control step the
-    joints' qpos before the step (MuJoCo's, not the logged encoder side) and the torques the
-    step kept for its booking (S_QFRC0); the run's end adds the final qpos. Returns the
-    summary and sum_k tau_k . (q_{k+1} - q_k), the work done on the hinges along the path
-    MuJoCo moved them, computed from positions alone."""
+    joints' qpos and qvel before the step (MuJoCo's, not the logged encoder side) and the
+    torques the step kept for its booking (S_QFRC0); the run's end adds the final qpos.
+    Returns the summary, sum_k tau_k . (q_{k+1} - q_k), the work done on the hinges along the
+    path MuJoCo moved them, from positions alone, and sum_k tau_k . qvel_k dt, the work at the
+    velocity the step saw, from MjData's qvel rather than the step's S_QVEL0."""
     from mckibben_biped.robot import layout as L
     from mckibben_biped.robot.model import load
     from mckibben_biped.robot.run import Runner
     r = Runner(load(), compiled=False)
     if timestep_s is not None:
         r.robot.model.opt.timestep = timestep_s
-    step, qa = r.binding._installed, r.robot.joint_qadr
-    q, tau = {}, {}
+    dt = r.robot.model.opt.timestep
+    step, qa, va = r.binding._installed, r.robot.joint_qadr, r.robot.joint_dofadr
+    q, v, tau = {}, {}, {}
 
     def spy(m, d):
         k = int(r.buf.S[L.S_STEP])
-        q[k] = d.qpos[qa].copy()
+        q[k], v[k] = d.qpos[qa].copy(), d.qvel[va].copy()
         step(m, d)
         tau[k] = r.buf.S[L.S_QFRC0:L.S_QFRC0 + 6].copy()
 
@@ -201,20 +203,23 @@ def _spied_walk(actuation, duration_s, timestep_s=None):
         r.binding._installed = step
     n = int(r.buf.S[L.S_STEP])
     q[n] = r.d.qpos[qa].copy()
-    return results.summary(res), sum(float(tau[k] @ (q[k + 1] - q[k])) for k in range(n))
+    return (results.summary(res), sum(float(tau[k] @ (q[k + 1] - q[k])) for k in range(n)),
+            sum(float(tau[k] @ v[k]) * dt for k in range(n)))
 
 
 @pytest.mark.parametrize("actuation", ["bundle", "cylinder"])
 def test_integrated_work_is_torque_times_joint_displacement(actuation):
     """mechanical_integrated (the step's tau_k x the qvel MuJoCo integrated, booked a step late)
-    against sum tau_k (q_{k+1} - q_k) from MuJoCo's qpos, which the semi-implicit Euler moves
-    by qvel_{k+1} dt: equal to rounding (1e-9 relative; ~1e-13 is the subtraction of
-    positions). The fluid side's mechanical_applied (tau_k qvel_k dt) is not that work: it
-    differs by the coupling gap, which must show (here a few per cent of the work)."""
-    s, w = _spied_walk(actuation, 0.3)
+    against sum tau_k (q_{k+1} - q_k) from MuJoCo's qpos, which implicitfast (mjcf/biped.xml;
+    its position update is semi-implicit Euler's, qpos += qvel_{k+1} dt) moves by
+    qvel_{k+1} dt: equal to rounding (1e-9 relative; ~1e-13 is the subtraction of positions).
+    The coupling gap is rebuilt from the spy alone, that sum less sum tau_k qvel_k dt from
+    MjData's qvel at each step's start, and must be the summary's to the same rounding (of the
+    work: the gap is a few per cent of it); it must show (> 1e-3 of the work)."""
+    s, w, w_applied = _spied_walk(actuation, 0.3)
     assert s["mechanical_integrated_J"] == pytest.approx(w, rel=1e-9)
     assert abs(s["coupling_gap_J"]) > 1e-3 * abs(w)
-    assert s["coupling_gap_J"] == s["mechanical_integrated_J"] - s["mechanical_applied_J"]
+    assert s["coupling_gap_J"] == pytest.approx(w - w_applied, abs=1e-9 * abs(w))
 
 
 @pytest.mark.parametrize("actuation", ["bundle", "cylinder"])
@@ -224,8 +229,9 @@ def test_coupling_gap_is_first_order_in_the_timestep(actuation):
     (this test's runs and at 0.2 / 0.5 s, down to dt / 4): ratios 2.03-2.21, the excess over
     2 shrinking with dt. The band 1.7-2.5 passes a first-order gap and fails a constant one
     (ratio 1, a booking error that does not vanish with dt) or a second-order one (4). It is
-    positive: the explicit force-velocity coupling hands the body more work than the fluid
-    side was charged for (tau_k . M^-1 tau_k dt^2 > 0 dominates)."""
+    positive (tau_k . M^-1 tau_k dt^2 > 0 dominates): the work along MuJoCo's path exceeds the
+    work the fluid side was charged for; the body's kinetic energy takes half that excess
+    (tests/robot/test_coupling_midpoint.py)."""
     coarse = _spied_walk(actuation, 0.3)[0]
     fine = _spied_walk(actuation, 0.3, timestep_s=5e-4)[0]   # the model's is 1e-3 (mjcf/biped.xml)
     assert not coarse["fell"] and not fine["fell"]

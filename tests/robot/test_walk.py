@@ -61,20 +61,22 @@ def test_recruitment_does_not_chatter(walk_compare):
 
 def test_mujoco_energy_split(walk_compare):
     """The actuators' work = change of MuJoCo's kinetic + potential energy + what contacts,
-    damping and friction took; the last must be >= 0, with the work at the fluid side's
-    velocity (actuator_work_J) and at the velocity MuJoCo integrated (integrated_work_J).
-    actuator_work_J, the handed-over torques x qvel_k, must meet the fluid side's own
-    delivered - fiber_loss (p dV from the volume law, less the friction law's loss): the
-    force law against the volume law's virtual work, to rounding (1e-9 of the positive work).
-    The coupling gap (integrated - applied) is positive, energy the explicit coupling made
-    (measured 36-49 J, 0.17-0.56 % of the supply, 1.2-2.3 % of the positive work): it must stay
-    below 1 % of the supply energy, the bound the README states for the default walk."""
+    damping and friction took; the last must be > 0, on the fluid side's basis (dissipated_J,
+    the handed-over torques x qvel_k) and on the midpoint basis the body's kinetic energy takes
+    (dissipated_midpoint_J, tests/robot/test_coupling_midpoint.py; larger by half the gap, by
+    its definition, so not tested as such). actuator_work_J must meet the fluid side's own delivered -
+    fiber_loss (p dV from the volume law, less the friction law's loss): the force law against
+    the volume law's virtual work, to rounding (1e-9 of the positive work).
+    The coupling gap (integrated - applied) is positive; half of it is energy the explicit
+    coupling made for the body. Its bound, 1 % of the supply energy, is a ~2x margin over what
+    `mckibben compare --json` measured on the default walk (16 s, dt = 1 ms): 36-49 J,
+    0.17-0.56 % of the supply (docs/energetics.md has the table)."""
     for name, r in walk_compare[1]["schemes"].items():
         e = r["mujoco_energy"]
         fluid = r["delivered_J"] - r["fiber_loss_J"]
         assert e["actuator_work_J"] == pytest.approx(fluid, abs=1e-9 * r["mechanical_positive_J"]), name
         assert e["dissipated_J"] > 0.0, name
-        assert e["integrated_work_J"] - e["delta_kinetic_J"] - e["delta_potential_J"] > 0.0, name
+        assert e["dissipated_midpoint_J"] > 0.0, name
         assert abs(e["delta_kinetic_J"] + e["delta_potential_J"]) < 0.2 * e["actuator_work_J"], name
         assert 0.0 < r["coupling_gap_J"] < 1e-2 * r["supply_J"], name
 

@@ -115,7 +115,7 @@ def test_muscles_and_grf(run_and_rrd):
 def test_grf_arrows_are_the_forces_at_their_rows(run_and_rrd):
     """The recorded arrows are content.grf() at the 25 Hz rows, computed there on its own (the
     recording takes the feet's poses from its 50 Hz frames instead): the same float32 values,
-    bit for bit, at the same times, in a file of one piece and in one sent in pieces."""
+    bit for bit, at the same times, in the file written in one piece (run_and_rrd)."""
     res, path, _, temporal, _ = run_and_rrd
     rows = slice(0, len(res.log), 40)
     force, point = recording_data.grf(res, rows)
