@@ -34,12 +34,13 @@ def run(args) -> int:
     from mckibben_biped.tools.io.outputs import claim_outputs
     out = Path(args.out) if args.out else default_out(args.spec)
     points = S.load_spec(args.spec, max_points=None if args.yes else S.MAX_POINTS)
-    # a sweep folder is resumed (its parts/ kept); any other non-empty folder is refused
+    # a sweep folder is resumed (its parts/ kept) when its sweep.json matches; any other non-empty
+    # folder is refused unless --force, which never lets a folder's results be discarded
     from mckibben_biped.tools.io import interrupts
     try:
         with claim_outputs(getattr(args, "force", False), folders={"--out": out}, resumable={"--out": "parts"}):
             rep = E.run_sweep(points, out, workers=args.workers, address=args.address,
-                              retry_failed=not args.no_retry_failed, fresh=getattr(args, "force", False))
+                              retry_failed=not args.no_retry_failed)
     except KeyboardInterrupt:
         sig = interrupts.pending()
         interrupts.clear()   # this is the one line; the CLI adds none

@@ -204,11 +204,11 @@ def _bar(total, enabled):
 
 
 def run_sweep(spec, out_dir, workers: int | None = None, address: str | None = None,
-              progress: bool = True, retry_failed: bool = True, plots: bool = True, fresh: bool = False) -> dict:
+              progress: bool = True, retry_failed: bool = True, plots: bool = True) -> dict:
     """Run every point of `spec` (a path, a parsed dict or a list of points) not already done in `out_dir`.
 
-    A folder whose results other code or other input files made is refused (tools/sweep/manifest.py);
-    fresh=True discards those results and starts afresh.
+    A folder whose results other code or other input files made is refused before anything in it
+    changes (tools/sweep/manifest.py); nothing in a folder is ever deleted.
 
     Returns {"points", "skipped", "ran", "failed", "results", "plots", "wall_s"}. A KeyboardInterrupt
     consolidates what has finished and is re-raised.
@@ -221,8 +221,8 @@ def run_sweep(spec, out_dir, workers: int | None = None, address: str | None = N
     else:
         points = list(spec)
     out_dir = Path(out_dir)
+    manifest.claim(out_dir, points)   # first: a refused folder is left exactly as it was
     parts_dir(out_dir).mkdir(parents=True, exist_ok=True)
-    manifest.claim(out_dir, points, fresh=fresh)
     _restore_parts(out_dir)
     have = read_parts(out_dir)
     todo = [p for p in points

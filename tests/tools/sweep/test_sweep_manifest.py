@@ -42,37 +42,84 @@ def test_resume_under_the_same_code_and_inputs_is_accepted(folder):
     assert len(list((out / "parts").glob("*.parquet"))) == 2
 
 
+def _snapshot(out):
+    """Every file of the folder and its bytes (the lock a command holds while it runs is gone after)."""
+    return {str(f.relative_to(out)): f.read_bytes() for f in sorted(out.rglob("*")) if f.is_file()}
+
+
+@pytest.mark.parametrize("force", [False, True])
 @pytest.mark.parametrize("change, words", [
     ("code", ("package's code", "source key")),
+    ("data", ("data files", "package_data_key")),
     ("gait", ("input file", "g.csv")),
     ("none", ("no sweep.json", "older version")),
+    ("garbled", ("sweep.json", "cannot be read")),
 ])
-def test_resume_under_other_code_or_inputs_is_one_line_exit_2(capsys, folder, change, words):
+def test_resume_under_other_code_or_inputs_is_one_line_exit_2(capsys, folder, change, words, force):
+    """Refused with or without --force, and the folder is left byte for byte as it was."""
     spec, out, points, gait = folder
+    E.consolidate(out, points)                       # a finished sweep: results.parquet too
     m = json.loads((out / M.NAME).read_text())
-    if change == "code":
-        m["source_key"] = "0" * 20
+    if change in ("code", "data"):
+        m["source_key" if change == "code" else "package_data_key"] = "0" * 20
         (out / M.NAME).write_text(json.dumps(m))
     elif change == "gait":
         gait.write_text("user gait, version 2\n")
-    else:
+    elif change == "none":
         (out / M.NAME).unlink()
-    parts = sorted((out / "parts").iterdir())
-    assert cli.main(["sweep", str(spec), "--out", str(out)]) == 2
+    else:
+        (out / M.NAME).write_text("{not json")
+    before = _snapshot(out)
+    assert "results.parquet" in before and len([k for k in before if k.startswith("parts")]) == 2
+    argv = ["sweep", str(spec), "--out", str(out)] + (["--force"] if force else [])
+    assert cli.main(argv) == 2
     lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and str(out) in lines[0] and "--force" in lines[0], lines
-    for w in words:
+    assert len(lines) == 1 and str(out) in lines[0], lines
+    for w in words + ("another --out", "move or delete"):
         assert w in lines[0], (w, lines[0])
-    assert sorted((out / "parts").iterdir()) == parts          # nothing discarded
+    assert _snapshot(out) == before                  # nothing discarded, nothing rewritten
 
 
-def test_force_starts_afresh(folder):
+def test_results_only_folder_without_manifest_is_refused_under_force(capsys, folder):
+    """A folder left with its results.parquet only (parts/ gone) and no manifest."""
+    spec, out, points, gait = folder
+    E.consolidate(out, points)
+    for f in (out / "parts").iterdir():
+        f.unlink()
+    (out / "parts").rmdir()
+    (out / M.NAME).unlink()
+    before = _snapshot(out)
+    assert cli.main(["sweep", str(spec), "--out", str(out), "--force"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "older version" in err and str(out) in err
+    assert _snapshot(out) == before and not (out / "parts").exists()
+
+
+def test_claim_refuses_and_changes_nothing_then_accepts_a_new_folder(folder, tmp_path):
     spec, out, points, gait = folder
     gait.write_text("user gait, version 2\n")
-    with pytest.raises(InputError):
+    before = _snapshot(out)
+    with pytest.raises(InputError) as e:
         M.claim(out, points)
-    m = M.claim(out, points, fresh=True)
-    assert list((out / "parts").glob("*.parquet")) == []
+    assert str(gait.resolve()) in str(e.value)
+    assert _snapshot(out) == before
+    fresh = tmp_path / "out2"                        # what the message says to do
+    m = M.claim(fresh, points)
     assert m["inputs"][str(gait.resolve())] == M._file_hash(str(gait.resolve()))
-    assert M.claim(out, points) == m                            # and resumes from here on
+    assert M.claim(fresh, points) == m
 
+
+def test_package_data_key_sees_files_of_a_package_installed_below_a_hidden_folder(tmp_path, monkeypatch):
+    """e.g. ~/.local/lib/python3.11/site-packages: only folders inside the package are skipped as hidden."""
+    from mckibben_biped.actuators import jit_cache
+    root = tmp_path / ".local" / "site-packages" / "mckibben_biped"
+    (root / "mjcf").mkdir(parents=True)
+    (root / ".cache").mkdir()
+    model = root / "mjcf" / "biped.xml"
+    model.write_text("<mujoco/>")
+    monkeypatch.setattr(jit_cache, "source_roots", lambda: [root])
+    k0 = M.package_data_key()
+    (root / ".cache" / "x.bin").write_bytes(b"scratch")    # hidden inside the package: ignored
+    assert M.package_data_key() == k0
+    model.write_text("<mujoco model='edited'/>")
+    assert M.package_data_key() != k0
