@@ -123,3 +123,16 @@ def test_package_data_key_sees_files_of_a_package_installed_below_a_hidden_folde
     assert M.package_data_key() == k0
     model.write_text("<mujoco model='edited'/>")
     assert M.package_data_key() != k0
+
+
+def test_every_manifest_key_is_documented(folder):
+    """docs/formats.md's sweep.json table names every key the sweep writes."""
+    import re
+    from pathlib import Path
+    spec, out, points, gait = folder
+    doc = (Path(__file__).resolve().parents[3] / "docs" / "formats.md").read_text()
+    section = doc[doc.index("## `sweep.json`"):]
+    section = section[:section.index("\n## ", 1)]
+    names = set(re.findall(r"^\| `([^`]+)` \|", section, re.M))
+    keys = json.loads((out / M.NAME).read_text())
+    assert set(keys) == names, (sorted(keys), sorted(names))
