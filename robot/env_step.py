@@ -233,11 +233,7 @@ def ledger(buf: L.Buffers, qvel) -> dict:
     last step's work, which the next control step would book, added at the velocity the fluid
     side computed its torques at (mechanical_applied) and at the one MuJoCo integrated them
     with (mechanical_integrated; qvel: MjData's now), as robot/run.py books a walk's last step."""
-    tot = buf.ACC.sum(axis=0)
-    tot[LG.A_MECH_MJ] += float(pending_mujoco_work(buf).sum())
-    acc = np.zeros_like(buf.ACC)
-    integrated_work(qvel, buf.P, buf.JP, buf.S, acc)
-    tot[LG.A_MECH_INT] += float(acc[:, LG.A_MECH_INT].sum())
+    tot = buf.ACC.sum(axis=0) + pending_mujoco_work(buf, qvel).sum(axis=0)
     return {name: float(tot[i]) for i, name in enumerate(LG.TERMS)}
 
 

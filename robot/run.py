@@ -264,14 +264,17 @@ def log_rows_into(buf: L.Buffers, log: np.ndarray) -> None:
     buf.S[L.S_LOG_BASE] = buf.S[L.S_STEP]
 
 
-def pending_mujoco_work(buf) -> np.ndarray:
-    """Per actuator, J: the work of the generalized forces MuJoCo applied in the last step,
-    which the step books a step late (robot/step_logic.applied_work, the rule mujoco_work
-    books by), on the rows it books them on. Add it to the ledger's mechanical_applied
-    wherever the stepping stops (a run adds it with applied_work itself)."""
+def pending_mujoco_work(buf, qvel) -> np.ndarray:
+    """Per actuator (rows) and ledger term (columns), J: the work of the generalized forces
+    MuJoCo applied in the last step, which the step books a step late (robot/step_logic
+    applied_work and integrated_work, the rules mujoco_work books by; qvel: MjData's now, the
+    velocity MuJoCo integrated them with), on the rows it books them on, in mechanical_applied's
+    and mechanical_integrated's columns. Add it to the ledger wherever the stepping stops (a
+    run books it with the two functions itself)."""
     acc = np.zeros_like(buf.ACC)
     applied_work(buf.P, buf.JP, buf.S, acc)
-    return acc[:, LG.A_MECH_MJ]
+    integrated_work(qvel, buf.P, buf.JP, buf.S, acc)
+    return acc
 
 
 def _mechanical_energy(m, d) -> dict:
